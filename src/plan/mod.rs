@@ -1,0 +1,73 @@
+//! Nonlinear MPC for a car-like robot (kinematic bicycle) with collision constraints
+//! fed by the forecast covariance, solved by SQP on clarabel QPs.
+
+use nalgebra::{SVector, Vector2};
+
+/// `[px, py, phi, vx, vy, r, delta]`.
+pub type State = SVector<f64, 7>;
+/// `[F, ddelta]`.
+pub type Input = SVector<f64, 2>;
+
+/// A static linear constraint on the robot centre: `normal . p <= offset`
+/// (corridor walls and obstacle faces, already shrunk by the robot radius by the caller or not: see docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HalfPlane {
+    pub normal: Vector2<f64>,
+    pub offset: f64,
+}
+
+/// Numerical outcome of one control step (kept apart from bad-input errors).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    Solved,
+    SolvedWithSlack,
+    IterationLimit,
+    Fallback,
+    NumericalError,
+}
+
+/// Everything the planner needs for one control step.
+#[derive(Debug, Clone)]
+pub struct PlanRequest<'a> {
+    /// Current robot state.
+    pub x0: State,
+    /// Goal position (metres).
+    pub goal: Vector2<f64>,
+    /// Forecast of the pedestrians (means and covariances per step, `dt` = the planner's dt).
+    pub forecast: &'a crate::predict::Forecast,
+    /// Radius of each pedestrian in `forecast` order (metres).
+    pub pedestrian_radius_m: &'a [f64],
+    /// Static linear constraints on the robot centre (walls), robot radius already included.
+    pub half_planes: &'a [HalfPlane],
+}
+
+/// A constraint that is violated in the returned plan (after the solve).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Violation {
+    /// Index into the forecast's pedestrians.
+    pub pedestrian: usize,
+    /// Horizon step (1-based).
+    pub step: usize,
+    /// By how much the constraint is violated (metres, > 0).
+    pub amount_m: f64,
+}
+
+/// The result of one control step. `input` is always finite and within bounds.
+#[derive(Debug, Clone)]
+pub struct StepOutcome {
+    pub input: Input,
+    pub status: SolveStatus,
+    pub sqp_iterations: u32,
+    /// Wall time of the whole step, and of the part spent inside clarabel (seconds).
+    pub solve_time_s: f64,
+    pub qp_time_s: f64,
+    /// Planned states `x_0 .. x_N`.
+    pub plan: Vec<State>,
+    pub violations: Vec<Violation>,
+}
+
+/// A closed-loop planner. One instance per episode (it keeps its warm start).
+pub trait Planner: Send {
+    fn step(&mut self, request: &PlanRequest<'_>) -> StepOutcome;
+}

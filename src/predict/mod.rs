@@ -1,0 +1,79 @@
+//! Forecasting: every predictor turns observed pedestrian histories into a
+//! [`Forecast`] (mean and covariance per pedestrian and future step).
+//! The planner depends on nothing else from this module.
+
+use nalgebra::{Matrix2, Vector2};
+
+/// The observed history of one pedestrian, oldest first, one position every `dt_s`;
+/// the last entry is the current observation. Positions are metres, world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    pub id: u64,
+    pub positions: Vec<Vector2<f64>>,
+    /// Ground-truth future positions, only used by the oracle predictor.
+    pub future: Option<Vec<Vector2<f64>>>,
+}
+
+/// Means `(P, K, 2)` and covariances `(P, K, 2, 2)` in metres, flattened
+/// pedestrian-major: entry `p * steps + k` is pedestrian `p`, step `k + 1`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Forecast {
+    pub dt_s: f64,
+    pub steps: usize,
+    pub ids: Vec<u64>,
+    pub mean: Vec<Vector2<f64>>,
+    pub cov: Vec<Matrix2<f64>>,
+    /// Aleatoric part of `cov`, where the predictor has one.
+    pub aleatoric: Option<Vec<Matrix2<f64>>>,
+    /// Epistemic part of `cov`, where the predictor has one.
+    pub epistemic: Option<Vec<Matrix2<f64>>>,
+}
+
+impl Forecast {
+    pub fn num_pedestrians(&self) -> usize {
+        self.ids.len()
+    }
+    pub fn mean_at(&self, p: usize, k: usize) -> Vector2<f64> {
+        self.mean[p * self.steps + k]
+    }
+    pub fn cov_at(&self, p: usize, k: usize) -> Matrix2<f64> {
+        self.cov[p * self.steps + k]
+    }
+    /// Mean-only forecast (the study's deterministic setting): all covariances zero.
+    pub fn deterministic(mut self) -> Self {
+        for c in &mut self.cov {
+            *c = Matrix2::zeros();
+        }
+        self.aleatoric = None;
+        self.epistemic = None;
+        self
+    }
+}
+
+/// Why a predictor could not produce a forecast (bad input, not a numerical outcome).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PredictError {
+    #[error("pedestrian {id}: no observed position")]
+    EmptyHistory { id: u64 },
+    #[error("pedestrian {id}: non-finite observed position")]
+    NonFinite { id: u64 },
+    #[error("oracle predictor needs the ground-truth future of pedestrian {id}")]
+    NoFuture { id: u64 },
+    #[error("{0}")]
+    Other(String),
+}
+
+/// A forecaster. Stateless across calls: everything it needs is in the observations
+/// (a Kalman filter re-runs over the history), so one instance can serve many threads.
+pub trait Predictor: Send + Sync {
+    /// Short name used in reports (`cv`, `kalman`, `ensemble`, `oracle`).
+    fn name(&self) -> &str;
+    /// Forecast `steps` future positions spaced `dt_s` apart for every observation,
+    /// in the order given.
+    fn predict(
+        &self,
+        observations: &[Observation],
+        steps: usize,
+        dt_s: f64,
+    ) -> Result<Forecast, PredictError>;
+}

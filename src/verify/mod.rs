@@ -1,0 +1,3 @@
+//! Verification: seeded Monte Carlo, statistical verdicts, golden outputs.
+
+pub mod stats;

@@ -1,0 +1,1 @@
+//! Exact statistics for verdicts (issue 5).
