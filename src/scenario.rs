@@ -122,12 +122,28 @@ pub struct RobotLimits {
     pub max_speed_m_s: f64,
     /// Reverse speed bound (>= 0). Default 0 m/s (no reversing).
     pub max_reverse_speed_m_s: f64,
-    /// Mass. Default 10 kg... see spec.
+    /// Mass. Default 5 kg (a small indoor robot: 4 N gives 0.8 m/s^2).
     pub mass_kg: f64,
     /// Rear axle to centre of mass. Default 0.15 m.
     pub l_rear_m: f64,
     /// Front axle to centre of mass. Default 0.15 m.
     pub l_front_m: f64,
+}
+
+impl Default for RobotLimits {
+    /// The study's input bounds; the rest (not given by the study) fit a small indoor robot.
+    fn default() -> Self {
+        RobotLimits {
+            max_force_n: 4.0,
+            max_steer_rate_rad_s: 0.3 * std::f64::consts::PI,
+            max_steer_rad: 0.5,
+            max_speed_m_s: 1.5,
+            max_reverse_speed_m_s: 0.0,
+            mass_kg: 5.0,
+            l_rear_m: 0.15,
+            l_front_m: 0.15,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
