@@ -15,13 +15,28 @@ pub const LANGUAGE_VERSION: u32 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "dist", rename_all = "snake_case")]
 pub enum Dist {
-    Fixed { value: f64 },
-    Uniform { low: f64, high: f64 },
-    Normal { mean: f64, std: f64 },
+    Fixed {
+        value: f64,
+    },
+    Uniform {
+        low: f64,
+        high: f64,
+    },
+    Normal {
+        mean: f64,
+        std: f64,
+    },
     /// Normal truncated to `[low, high]` (sampled by rejection / inverse CDF).
-    TruncatedNormal { mean: f64, std: f64, low: f64, high: f64 },
+    TruncatedNormal {
+        mean: f64,
+        std: f64,
+        low: f64,
+        high: f64,
+    },
     /// Weighted choice; weights are normalised at compile time to sum to 1.
-    Choice { options: Vec<WeightedValue> },
+    Choice {
+        options: Vec<WeightedValue>,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -204,7 +219,11 @@ pub enum DatasetSource {
     /// A HERMES file under `hermes/` in the data directory.
     Hermes { file: String },
     /// A generic `frame id x y` text file (path resolved relative to the scenario file).
-    Generic { path: String, dt_s: f64, unit_m: f64 },
+    Generic {
+        path: String,
+        dt_s: f64,
+        unit_m: f64,
+    },
 }
 
 /// A named noise block, with its own random stream (stream = index in the plan's list).
@@ -243,7 +262,9 @@ pub enum PredictorKind {
     Kalman,
     /// Deep ensemble; `model` is a model directory (resolved relative to the scenario
     /// file, or `models/<split>` in the crate).
-    Ensemble { model: String },
+    Ensemble {
+        model: String,
+    },
     Oracle,
 }
 
@@ -308,9 +329,13 @@ pub struct RunPlan {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum RunMode {
-    Fixed { count: u32 },
+    Fixed {
+        count: u32,
+    },
     /// Wald SPRT per probability expectation, stopping when all are decided or at `max`.
-    Sequential { max: u32 },
+    Sequential {
+        max: u32,
+    },
 }
 
 /// Predicates on a sampled scene (before simulation); a rejected sample is redrawn

@@ -25,7 +25,11 @@ pub const EXIT_INCONCLUSIVE: i32 = 3;
 pub const EXIT_ERROR: i32 = 4;
 
 #[derive(Debug, Parser)]
-#[command(name = "crowdspec", version, about = "Scenario checks for prediction-aware MPC among pedestrians")]
+#[command(
+    name = "crowdspec",
+    version,
+    about = "Scenario checks for prediction-aware MPC among pedestrians"
+)]
 pub struct Cli {
     #[command(flatten)]
     pub global: GlobalArgs,
@@ -96,10 +100,16 @@ pub struct CliError {
 
 impl CliError {
     pub fn bad_input(message: impl Into<String>) -> Self {
-        CliError { code: EXIT_BAD_INPUT, message: message.into() }
+        CliError {
+            code: EXIT_BAD_INPUT,
+            message: message.into(),
+        }
     }
     pub fn internal(message: impl Into<String>) -> Self {
-        CliError { code: EXIT_ERROR, message: message.into() }
+        CliError {
+            code: EXIT_ERROR,
+            message: message.into(),
+        }
     }
 }
 
@@ -114,7 +124,11 @@ where
     let cli = match Cli::try_parse_from(args) {
         Ok(cli) => cli,
         Err(e) => {
-            let code = if e.use_stderr() { EXIT_BAD_INPUT } else { EXIT_OK };
+            let code = if e.use_stderr() {
+                EXIT_BAD_INPUT
+            } else {
+                EXIT_OK
+            };
             let _ = e.print();
             return code;
         }

@@ -13,5 +13,7 @@ pub struct BenchPlannerArgs {
 }
 
 pub fn run_bench_planner(_g: &GlobalArgs, _a: BenchPlannerArgs) -> CliResult {
-    Err(CliError::internal("bench planner: not implemented yet (issue 4)"))
+    Err(CliError::internal(
+        "bench planner: not implemented yet (issue 4)",
+    ))
 }

@@ -52,5 +52,7 @@ pub fn run_predict(_g: &GlobalArgs, _c: PredictCommand) -> CliResult {
 }
 
 pub fn run_bench_predictor(_g: &GlobalArgs, _a: BenchPredictorArgs) -> CliResult {
-    Err(CliError::internal("bench predictor: not implemented yet (issue 3)"))
+    Err(CliError::internal(
+        "bench predictor: not implemented yet (issue 3)",
+    ))
 }

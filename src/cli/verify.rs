@@ -70,5 +70,7 @@ pub fn run_golden(_g: &GlobalArgs, _c: GoldenCommand) -> CliResult {
     Err(CliError::internal("golden: not implemented yet (issue 5)"))
 }
 pub fn run_bench_mc(_g: &GlobalArgs, _a: BenchMcArgs) -> CliResult {
-    Err(CliError::internal("bench mc: not implemented yet (issue 5)"))
+    Err(CliError::internal(
+        "bench mc: not implemented yet (issue 5)",
+    ))
 }
