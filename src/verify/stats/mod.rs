@@ -42,8 +42,8 @@ pub use decide::{
 pub use holm::{HolmResult, holm};
 pub use rounding::{format_down, format_up, round_down, round_up};
 pub use sprt::{
-    Sprt, SprtCharacteristics, SprtSettings, SprtState, WaldApproximation, exact_characteristics,
-    wald_approximation,
+    Boundaries, Sprt, SprtCharacteristics, SprtSettings, SprtState, WaldApproximation,
+    exact_characteristics, wald_approximation,
 };
 
 /// Bad input to a statistics function: a value that came from a scenario or a command line.

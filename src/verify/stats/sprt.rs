@@ -18,17 +18,24 @@
 //!
 //! After `n` runs with `k` events the log-likelihood ratio is
 //! `Λ = k ln(p1/δ) + (n - k) ln((1-p1)/(1-δ))`, computed from `(n, k)` (no accumulated rounding).
-//! With Wald's boundaries `a = ln((1-β)/α)` and `b = ln(β/(1-α))`: accept H1 (PASS) when
-//! `Λ ≥ a`, accept H0 (FAIL) when `Λ ≤ b`, otherwise continue.
+//! Accept H1 (PASS) when `Λ ≥ a`, accept H0 (FAIL) when `Λ ≤ b`, otherwise continue. Two choices
+//! of `(a, b)` ([`Boundaries`]):
+//!
+//! - [`Boundaries::Guaranteed`] (default): `a = ln(1/α)`, `b = ln β`. The likelihood ratio is a
+//!   nonnegative martingale with mean 1 under `p = δ`, so by Ville's inequality
+//!   `P(accept H1 | δ) ≤ P(sup_n Λ_n ≥ a) ≤ e^{-a} = α` exactly, and likewise `P(accept H0 | p1)
+//!   ≤ β`. The false-pass guarantee is then as strict as that of the fixed-sample rule.
+//! - [`Boundaries::Wald`]: Wald's `a = ln((1-β)/α)`, `b = ln(β/(1-α))`, whose errors are `≈ α, β`
+//!   but only bounded by `α/(1-β)` and `β/(1-α)` (for `δ = 0.05`, `p1 = δ/2`, `α = 0.05`,
+//!   `β = 0.1` the exact false-pass probability is 0.0505). Slightly fewer runs on average.
 //!
 //! # Truncation
 //!
 //! At `max_runs` runs without a decision the test stops as [`SprtState::Truncated`], verdict
 //! INCONCLUSIVE. It never turns into a PASS, so truncation can only lower the false-pass
-//! probability below that of the untruncated test. Wald's inequalities bound the untruncated
-//! errors by `α' ≤ α/(1-β)` and `β' ≤ β/(1-α)` (and `α' + β' ≤ α + β`); in practice the overshoot
-//! of the discrete steps makes them smaller than `α` and `β`. [`exact_characteristics`] computes
-//! the truncated test's error probabilities and expected sample size exactly.
+//! probability below that of the untruncated test. [`exact_characteristics`] computes the
+//! truncated test's decision probabilities and expected sample size exactly;
+//! [`wald_approximation`] gives Wald's classical approximations (boundaries hit exactly).
 //!
 //! The boundaries are fixed before the first run: running on after a decision, or restarting
 //! until a PASS, is not offered ("rerun until it passes" is exactly what this avoids).
@@ -42,12 +49,27 @@ pub struct SprtSettings {
     pub delta: f64,
     /// `p1 = ratio · δ` is the alternative H1 `p ≤ p1`. In (0, 1). Default 0.5 (`p1 = δ/2`).
     pub ratio: f64,
-    /// `α`: probability of accepting H1 (a PASS) when `p = δ`. In (0, 1). Default 0.05.
+    /// `α`: probability of accepting H1 (a false PASS) when `p = δ`: at most `α` with
+    /// [`Boundaries::Guaranteed`], about `α` with [`Boundaries::Wald`]. In (0, 1). Default 0.05.
     pub alpha: f64,
-    /// `β`: probability of accepting H0 (a FAIL) when `p = p1`. In (0, 1). Default 0.1.
+    /// `β`: probability of accepting H0 (a FAIL) when `p = p1`, bounded like `α`. In (0, 1),
+    /// `α + β < 1`. Default 0.1.
     pub beta: f64,
     /// Truncation: the test stops INCONCLUSIVE after this many runs. At least 1. Default 10 000.
     pub max_runs: u64,
+    /// Which boundaries. Default [`Boundaries::Guaranteed`].
+    pub boundaries: Boundaries,
+}
+
+/// The SPRT's stopping boundaries on the log-likelihood ratio (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Boundaries {
+    /// `a = ln(1/α)`, `b = ln β`: error probabilities at most `α` and `β` (Ville's inequality).
+    #[default]
+    Guaranteed,
+    /// Wald's `a = ln((1-β)/α)`, `b = ln(β/(1-α))`: errors approximately `α` and `β`.
+    Wald,
 }
 
 impl Default for SprtSettings {
@@ -58,6 +80,7 @@ impl Default for SprtSettings {
             alpha: 0.05,
             beta: 0.1,
             max_runs: 10_000,
+            boundaries: Boundaries::Guaranteed,
         }
     }
 }
@@ -96,9 +119,9 @@ pub struct Sprt {
     step_event: f64,
     /// `ln((1-p1)/(1-δ)) > 0`: the LLR step of a run without the event.
     step_clean: f64,
-    /// Upper boundary `a = ln((1-β)/α)`.
+    /// Upper boundary `a`.
     upper: f64,
-    /// Lower boundary `b = ln(β/(1-α))`.
+    /// Lower boundary `b`.
     lower: f64,
     runs: u64,
     events: u64,
@@ -129,8 +152,14 @@ impl Sprt {
             settings,
             step_event: (p1 / s.delta).ln(),
             step_clean: ((-p1).ln_1p() - (-s.delta).ln_1p()),
-            upper: ((1.0 - s.beta) / s.alpha).ln(),
-            lower: (s.beta / (1.0 - s.alpha)).ln(),
+            upper: match s.boundaries {
+                Boundaries::Guaranteed => -s.alpha.ln(),
+                Boundaries::Wald => ((1.0 - s.beta) / s.alpha).ln(),
+            },
+            lower: match s.boundaries {
+                Boundaries::Guaranteed => s.beta.ln(),
+                Boundaries::Wald => (s.beta / (1.0 - s.alpha)).ln(),
+            },
             runs: 0,
             events: 0,
             state: SprtState::Continue,
@@ -214,11 +243,15 @@ pub struct SprtCharacteristics {
     pub truncated: f64,
     /// `E[N]`, the expected number of runs until the test stops.
     pub expected_runs: f64,
+    /// Standard deviation of `N`.
+    pub sd_runs: f64,
+    /// `E[Λ_N]`, the expected log-likelihood ratio when the test stops.
+    pub expected_llr: f64,
 }
 
 /// Computes [`SprtCharacteristics`] exactly by propagating the distribution of the event count
-/// among the paths that have not stopped, run by run, up to `max_runs` (cost
-/// `O(max_runs · width)`, the width being the number of event counts between the boundaries).
+/// among the paths that have not stopped, run by run, up to `max_runs`. Only the band of event
+/// counts between the boundaries is kept, so the cost is `O(max_runs · (a - b) / (z0 - z1))`.
 pub fn exact_characteristics(
     settings: SprtSettings,
     p: f64,
@@ -230,54 +263,56 @@ pub fn exact_characteristics(
             value: p,
         });
     }
-    let (mut accept_h1, mut accept_h0, mut truncated, mut expected_runs) = (0.0, 0.0, 0.0, 0.0);
-    // alive[k] = P(still running after `runs` runs with k events).
+    let mut out = SprtCharacteristics {
+        p,
+        accept_h1: 0.0,
+        accept_h0: 0.0,
+        truncated: 0.0,
+        expected_runs: 0.0,
+        sd_runs: 0.0,
+        expected_llr: 0.0,
+    };
+    let mut second_moment = 0.0;
+    // alive[i] = P(still running after `runs` runs with `offset + i` events).
+    let mut offset = 0_u64;
     let mut alive: Vec<f64> = vec![1.0];
     let mut next: Vec<f64> = Vec::new();
     for runs in 1..=settings.max_runs {
         next.clear();
         next.resize(alive.len() + 1, 0.0);
-        for (k, &mass) in alive.iter().enumerate() {
-            next[k] += mass * (1.0 - p);
-            next[k + 1] += mass * p;
+        for (i, &mass) in alive.iter().enumerate() {
+            next[i] += mass * (1.0 - p);
+            next[i + 1] += mass * p;
         }
         let at_max = runs >= settings.max_runs;
-        let mut any_alive = false;
-        for (k, mass) in next.iter_mut().enumerate() {
+        for (i, mass) in next.iter_mut().enumerate() {
             if *mass == 0.0 {
                 continue;
             }
-            let state = classify(
-                llr(k as u64, runs, test.step_event, test.step_clean),
-                test.lower,
-                test.upper,
-                at_max,
-            );
-            let stopped = match state {
-                SprtState::Continue => {
-                    any_alive = true;
-                    continue;
-                }
-                SprtState::AcceptH1 => &mut accept_h1,
-                SprtState::AcceptH0 => &mut accept_h0,
-                SprtState::Truncated => &mut truncated,
+            let k = offset + i as u64;
+            let value = llr(k, runs, test.step_event, test.step_clean);
+            let slot = match classify(value, test.lower, test.upper, at_max) {
+                SprtState::Continue => continue,
+                SprtState::AcceptH1 => &mut out.accept_h1,
+                SprtState::AcceptH0 => &mut out.accept_h0,
+                SprtState::Truncated => &mut out.truncated,
             };
-            *stopped += *mass;
-            expected_runs += *mass * runs as f64;
+            *slot += *mass;
+            out.expected_runs += *mass * runs as f64;
+            second_moment += *mass * (runs as f64).powi(2);
+            out.expected_llr += *mass * value;
             *mass = 0.0;
         }
-        std::mem::swap(&mut alive, &mut next);
-        if !any_alive {
-            break;
-        }
+        // Keep only the band of live event counts.
+        let first = next.iter().position(|&m| m != 0.0);
+        let Some(first) = first else { break };
+        let last = next.iter().rposition(|&m| m != 0.0).unwrap_or(first);
+        alive.clear();
+        alive.extend_from_slice(&next[first..=last]);
+        offset += first as u64;
     }
-    Ok(SprtCharacteristics {
-        p,
-        accept_h1,
-        accept_h0,
-        truncated,
-        expected_runs,
-    })
+    out.sd_runs = (second_moment - out.expected_runs.powi(2)).max(0.0).sqrt();
+    Ok(out)
 }
 
 /// Wald's approximate operating characteristic and average sample number at a rate `p`.
@@ -289,7 +324,7 @@ pub struct WaldApproximation {
     /// (`h(δ) = 1`, `h(p1) = -1`; 0 where the LLR step has mean zero).
     pub h: f64,
     /// `L(p) ≈ (A^h - 1) / (A^h - B^h)`: the probability of accepting H0 (FAIL), with
-    /// `A = (1-β)/α`, `B = β/(1-α)`.
+    /// `A = e^a`, `B = e^b` the boundaries (Wald's `A = (1-β)/α`, `B = β/(1-α)`).
     pub accept_h0: f64,
     /// `E_p[N] ≈ (L ln B + (1 - L) ln A) / E_p[z]` with `z` the LLR step of one run
     /// (`-ln A ln B / E_p[z²]` where `E_p[z] = 0`). Ignores truncation and overshoot.
