@@ -12,11 +12,12 @@ use crowdspec::verify::stats::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn wald_settings() -> SprtSettings {
-    SprtSettings {
-        boundaries: Boundaries::Wald,
-        ..SprtSettings::default()
-    }
+fn guaranteed() -> Sprt {
+    Sprt::new(SprtSettings::default()).unwrap()
+}
+
+fn wald() -> Sprt {
+    Sprt::with_boundaries(SprtSettings::default(), Boundaries::Wald).unwrap()
 }
 
 /// The design points of the default settings: `δ = 0.05`, `p1 = 0.025`.
@@ -95,7 +96,7 @@ fn invalid_settings_are_errors() {
 /// `E_s[N] = -ln A ln B / E_s[z²] = 361.41`.
 #[test]
 fn wald_formulas_known_values() {
-    let s = wald_settings();
+    let s = &wald();
     let w = wald_approximation(s, DELTA).unwrap();
     assert_rel("h(δ)", w.h, 1.0, 1e-9);
     assert_rel("L(δ)", w.accept_h0, 0.95, 1e-9);
@@ -108,7 +109,7 @@ fn wald_formulas_known_values() {
     assert!(w.h.abs() < 1e-6, "h = {}", w.h);
     assert_rel("E_s[N]", w.expected_runs, 361.406_820_677_390_67, 1e-4);
     // Guaranteed boundaries A = 20, B = 0.1: L(δ) = 19/19.9, L(p1) = (1/20 - 1)/(1/20 - 10).
-    let g = SprtSettings::default();
+    let g = &guaranteed();
     assert_rel(
         "L_g(δ)",
         wald_approximation(g, DELTA).unwrap().accept_h0,
@@ -148,25 +149,29 @@ fn wald_formulas_known_values() {
 /// boundaries only satisfy Wald's inequalities `α' ≤ α/(1-β)`, `β' ≤ β/(1-α)`.
 #[test]
 fn exact_errors_respect_the_design() {
-    let g = SprtSettings::default();
+    let g = &guaranteed();
     for p in [DELTA, 0.06, 0.08, 0.1, 0.3] {
         let e = exact_characteristics(g, p).unwrap();
-        assert!(e.accept_h1 <= g.alpha, "{e:?}");
+        assert!(e.accept_h1 <= g.settings().alpha, "{e:?}");
         assert!(e.truncated < 1e-9, "{e:?}");
     }
     let e = exact_characteristics(g, P1).unwrap();
-    assert!(e.accept_h0 <= g.beta, "{e:?}");
-    let w = wald_settings();
+    assert!(e.accept_h0 <= g.settings().beta, "{e:?}");
+    let w = &wald();
+    let (alpha, beta) = (w.settings().alpha, w.settings().beta);
     let e = exact_characteristics(w, DELTA).unwrap();
-    assert!(e.accept_h1 <= w.alpha / (1.0 - w.beta), "{e:?}");
+    assert!(e.accept_h1 <= alpha / (1.0 - beta), "{e:?}");
+    // Wald's boundaries do exceed α here: 0.0505.
+    assert!(e.accept_h1 > alpha, "{e:?}");
     let e = exact_characteristics(w, P1).unwrap();
-    assert!(e.accept_h0 <= w.beta / (1.0 - w.alpha), "{e:?}");
+    assert!(e.accept_h0 <= beta / (1.0 - alpha), "{e:?}");
     // Probabilities add up; truncation takes the remaining mass when max_runs is small.
-    let short = SprtSettings {
+    let short = Sprt::new(SprtSettings {
         max_runs: 50,
         ..SprtSettings::default()
-    };
-    let e = exact_characteristics(short, DELTA).unwrap();
+    })
+    .unwrap();
+    let e = exact_characteristics(&short, DELTA).unwrap();
     assert_rel("total", e.accept_h1 + e.accept_h0 + e.truncated, 1.0, 1e-12);
     assert!(e.truncated > 0.5 && e.accept_h1 == 0.0, "{e:?}");
 }
@@ -181,14 +186,13 @@ fn exact_errors_respect_the_design() {
 /// overshoot on each side.
 #[test]
 fn exact_against_wald() {
-    for settings in [SprtSettings::default(), wald_settings()] {
-        let t = Sprt::new(settings).unwrap();
+    for t in [guaranteed(), wald()] {
         let (b, a) = t.boundaries();
         let z1 = (P1 / DELTA).ln();
         let z0 = ((1.0 - P1) / (1.0 - DELTA)).ln();
         for p in [0.005, 0.0125, P1, 0.0375, DELTA, 0.075, 0.1, 0.2] {
-            let e = exact_characteristics(settings, p).unwrap();
-            let w = wald_approximation(settings, p).unwrap();
+            let e = exact_characteristics(&t, p).unwrap();
+            let w = wald_approximation(&t, p).unwrap();
             assert!(
                 (e.accept_h0 - w.accept_h0).abs() < 0.03,
                 "OC at {p}: exact {e:?} vs Wald {w:?}"
@@ -226,13 +230,13 @@ fn exact_against_wald() {
 
 /// Runs `reps` seeded SPRTs at rate `p`; returns (accept H1, accept H0, truncated) counts and
 /// the mean and standard deviation of the number of runs.
-fn simulate(settings: SprtSettings, p: f64, reps: u32, seed: u64) -> ([u32; 3], f64) {
+fn simulate(test: &Sprt, p: f64, reps: u32, seed: u64) -> ([u32; 3], f64) {
     let mut counts = [0_u32; 3];
     let mut total = 0_u64;
     for rep in 0..reps {
         // One stream per replication, as the Monte Carlo seeds one per run index.
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (u64::from(rep) << 20));
-        let mut t = Sprt::new(settings).unwrap();
+        let mut t = test.clone();
         let state = loop {
             let s = t.update(rng.random_bool(p));
             if s != SprtState::Continue {
@@ -258,10 +262,10 @@ fn simulate(settings: SprtSettings, p: f64, reps: u32, seed: u64) -> ([u32; 3], 
 fn simulation_against_exact_and_wald() {
     let reps = 3000;
     for (i, p) in [P1, 0.0375, DELTA, 0.1].into_iter().enumerate() {
-        let settings = SprtSettings::default();
-        let e = exact_characteristics(settings, p).unwrap();
-        let w = wald_approximation(settings, p).unwrap();
-        let (counts, mean_runs) = simulate(settings, p, reps, 0x5EED_0000 + i as u64);
+        let test = guaranteed();
+        let e = exact_characteristics(&test, p).unwrap();
+        let w = wald_approximation(&test, p).unwrap();
+        let (counts, mean_runs) = simulate(&test, p, reps, 0x5EED_0000 + i as u64);
         let n = f64::from(reps);
         let accept_h0 = f64::from(counts[1]) / n;
         let se_rate = (e.accept_h0 * (1.0 - e.accept_h0) / n).sqrt().max(1.0 / n);
@@ -290,7 +294,7 @@ fn simulation_against_exact_and_wald() {
         // The false-pass rate at δ and above stays below α.
         if p >= DELTA {
             assert!(
-                f64::from(counts[0]) / n < settings.alpha,
+                f64::from(counts[0]) / n < test.settings().alpha,
                 "p = {p}: {counts:?}"
             );
         }

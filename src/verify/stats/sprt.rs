@@ -57,8 +57,6 @@ pub struct SprtSettings {
     pub beta: f64,
     /// Truncation: the test stops INCONCLUSIVE after this many runs. At least 1. Default 10 000.
     pub max_runs: u64,
-    /// Which boundaries. Default [`Boundaries::Guaranteed`].
-    pub boundaries: Boundaries,
 }
 
 /// The SPRT's stopping boundaries on the log-likelihood ratio (see the module docs).
@@ -80,7 +78,6 @@ impl Default for SprtSettings {
             alpha: 0.05,
             beta: 0.1,
             max_runs: 10_000,
-            boundaries: Boundaries::Guaranteed,
         }
     }
 }
@@ -115,6 +112,7 @@ impl SprtState {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sprt {
     settings: SprtSettings,
+    boundaries: Boundaries,
     /// `ln(p1/δ) < 0`: the LLR step of an event.
     step_event: f64,
     /// `ln((1-p1)/(1-δ)) > 0`: the LLR step of a run without the event.
@@ -129,8 +127,16 @@ pub struct Sprt {
 }
 
 impl Sprt {
-    /// Validates `settings` and starts a test with no runs.
+    /// Validates `settings` and starts a test with no runs, with [`Boundaries::Guaranteed`].
     pub fn new(settings: SprtSettings) -> Result<Self, StatsError> {
+        Self::with_boundaries(settings, Boundaries::Guaranteed)
+    }
+
+    /// Validates `settings` and starts a test with no runs and the given boundaries.
+    pub fn with_boundaries(
+        settings: SprtSettings,
+        boundaries: Boundaries,
+    ) -> Result<Self, StatsError> {
         let s = settings;
         let open = |v: f64| v > 0.0 && v < 1.0;
         if !open(s.delta) {
@@ -150,13 +156,14 @@ impl Sprt {
         let p1 = s.ratio * s.delta;
         Ok(Self {
             settings,
+            boundaries,
             step_event: (p1 / s.delta).ln(),
             step_clean: ((-p1).ln_1p() - (-s.delta).ln_1p()),
-            upper: match s.boundaries {
+            upper: match boundaries {
                 Boundaries::Guaranteed => -s.alpha.ln(),
                 Boundaries::Wald => ((1.0 - s.beta) / s.alpha).ln(),
             },
-            lower: match s.boundaries {
+            lower: match boundaries {
                 Boundaries::Guaranteed => s.beta.ln(),
                 Boundaries::Wald => (s.beta / (1.0 - s.alpha)).ln(),
             },
@@ -169,6 +176,11 @@ impl Sprt {
     /// The validated settings.
     pub fn settings(&self) -> &SprtSettings {
         &self.settings
+    }
+
+    /// The boundaries' kind.
+    pub fn boundary_kind(&self) -> Boundaries {
+        self.boundaries
     }
 
     /// `p1 = ratio · δ`.
@@ -249,14 +261,12 @@ pub struct SprtCharacteristics {
     pub expected_llr: f64,
 }
 
-/// Computes [`SprtCharacteristics`] exactly by propagating the distribution of the event count
+/// Computes [`SprtCharacteristics`] of `test` (its settings and boundaries; the runs it has seen
+/// are ignored) exactly by propagating the distribution of the event count
 /// among the paths that have not stopped, run by run, up to `max_runs`. Only the band of event
 /// counts between the boundaries is kept, so the cost is `O(max_runs · (a - b) / (z0 - z1))`.
-pub fn exact_characteristics(
-    settings: SprtSettings,
-    p: f64,
-) -> Result<SprtCharacteristics, StatsError> {
-    let test = Sprt::new(settings)?;
+pub fn exact_characteristics(test: &Sprt, p: f64) -> Result<SprtCharacteristics, StatsError> {
+    let settings = test.settings;
     if !(0.0..=1.0).contains(&p) {
         return Err(StatsError::Threshold {
             name: "p",
@@ -331,13 +341,13 @@ pub struct WaldApproximation {
     pub expected_runs: f64,
 }
 
-/// Wald's approximations (boundaries hit exactly, no truncation) for `settings` at rate `p`.
+/// Wald's approximations (boundaries hit exactly, no truncation) for `test`'s settings and
+/// boundaries at rate `p`.
 ///
 /// With `r1 = p1/δ` and `r0 = (1-p1)/(1-δ)`, the parametric form of the OC curve is
 /// `p(h) = (1 - r0^h) / (r1^h - r0^h)`, increasing from 0 to 1 as `h` runs over the reals; `h` is
 /// found by bisection on it.
-pub fn wald_approximation(settings: SprtSettings, p: f64) -> Result<WaldApproximation, StatsError> {
-    let test = Sprt::new(settings)?;
+pub fn wald_approximation(test: &Sprt, p: f64) -> Result<WaldApproximation, StatsError> {
     if !(0.0..=1.0).contains(&p) {
         return Err(StatsError::Threshold {
             name: "p",
