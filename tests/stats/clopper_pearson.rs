@@ -148,6 +148,9 @@ fn large_n_half() {
     assert!((u - (0.5 + half_width)).abs() < 3e-6, "U = {u}");
     assert!((l - (0.5 - half_width)).abs() < 3e-6, "L = {l}");
     assert!((u - 0.5 - (0.5 - l)).abs() < 1e-9, "symmetric: {l} {u}");
+    // mpmath, 30 digits, summing the 12 001 binomial terms within 24 standard deviations below
+    // k and bisecting: U(5e5, 1e6) = 0.500822926050523.
+    assert_rel("U(5e5, 1e6)", u, 0.500_822_926_050_523, 1e-12);
 }
 
 #[test]
