@@ -109,10 +109,7 @@ fn search_min_runs(
     threshold: f64,
 ) -> Result<u64, StatsError> {
     if !ratio.is_finite() || ratio >= MAX_RUNS as f64 {
-        return Err(StatsError::Threshold {
-            name: "threshold (needs more than 2^53 runs)",
-            value: threshold,
-        });
+        return Err(StatsError::TooManyRuns { threshold });
     }
     let mut n = (ratio.max(0.0).floor() as u64 + 1).max(1);
     while n > 1 && passes(n - 1) {

@@ -29,10 +29,7 @@ pub struct HolmResult {
 pub fn holm(p_values: &[f64], alpha: f64) -> Result<HolmResult, StatsError> {
     let alpha = check_alpha(alpha)?;
     if let Some(&bad) = p_values.iter().find(|p| !(0.0..=1.0).contains(*p)) {
-        return Err(StatsError::Threshold {
-            name: "p-value",
-            value: bad,
-        });
+        return Err(StatsError::PValue(bad));
     }
     let m = p_values.len();
     let mut order: Vec<usize> = (0..m).collect();

@@ -16,6 +16,17 @@
 //! - [`compare`]: exact McNemar (paired seeds) and Fisher (2x2) tests for `golden diff`;
 //! - [`rounding`]: rounding in the safe direction for golden files.
 //!
+//! ```
+//! use crowdspec::verify::stats::{Claim, Decision, decide, min_runs_zero_failures};
+//!
+//! // 59 runs without a collision show `p < 5 %` at 95 %; 58 cannot.
+//! assert_eq!(min_runs_zero_failures(0.05, 0.95)?, 59);
+//! let outcome = decide(Claim::RateBelow { delta: 0.05 }, 0, 59, 0.95)?;
+//! assert_eq!(outcome.decision, Decision::Pass);
+//! assert!(outcome.bound < 0.05 && outcome.p_pass < 0.05);
+//! # Ok::<(), crowdspec::verify::stats::StatsError>(())
+//! ```
+//!
 //! Conventions. `k` counts *events* out of `n` Bernoulli runs; for a collision claim an event is
 //! a collision, for a goal claim it is a reached goal. A *confidence* `c` lies strictly in
 //! (0, 1) and `α = 1 - c`. All functions are pure and deterministic; inputs that could come from
@@ -78,6 +89,18 @@ pub enum StatsError {
         /// Index of the first NaN in the sample as given.
         index: usize,
     },
+    /// A p-value outside `[0, 1]` (or NaN) given to a multiple-testing correction.
+    #[error("p-value {0} is not in [0, 1]")]
+    PValue(f64),
+    /// A claim so tight that no practical number of runs can pass it.
+    #[error("threshold {threshold} needs more than 2^53 runs to pass")]
+    TooManyRuns {
+        /// The claim's threshold.
+        threshold: f64,
+    },
+    /// A rate outside `[0, 1]` given to the SPRT's characteristics.
+    #[error("rate {0} is not in [0, 1]")]
+    Rate(f64),
     /// Invalid SPRT settings.
     #[error("invalid SPRT settings: {0}")]
     Sprt(&'static str),

@@ -394,7 +394,8 @@ pub fn wald_approximation(test: &Sprt, p: f64) -> Result<WaldApproximation, Stat
         0.5 * (lo + hi)
     };
     let accept_h0 = oc_accept_h0(h, ln_a, ln_b);
-    let expected_runs = if mean.abs() > 1e-12 * (z1.abs() + z0.abs()) {
+    // Near the drift-free rate both numerator and denominator vanish: use the limit there.
+    let expected_runs = if h.abs() > 1e-6 {
         (accept_h0 * ln_b + (1.0 - accept_h0) * ln_a) / mean
     } else {
         -ln_a * ln_b / (p * z1 * z1 + (1.0 - p) * z0 * z0)
