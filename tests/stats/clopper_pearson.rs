@@ -4,10 +4,9 @@ use crowdspec::verify::stats::{
     StatsError, lower_bound, min_runs_all_success, min_runs_zero_failures, two_sided, upper_bound,
 };
 
-/// Two-sided 95 % intervals as printed by R's `binom.test(k, n)` (which uses Clopper-Pearson),
-/// the same as the tables of Clopper & Pearson (1934) and Conover's *Practical Nonparametric
-/// Statistics* to the digits they print; the last row is the `binom.test(682, 925)` example of R's
-/// documentation.
+/// Two-sided 95 % intervals as printed by R's `binom.test(k, n)` (Clopper-Pearson, 7 significant
+/// digits), each confirmed with mpmath at 40 digits; the last row is the `binom.test(682, 925)`
+/// example of R's documentation.
 const PUBLISHED_TWO_SIDED_95: &[(u64, u64, f64, f64)] = &[
     (0, 10, 0.0, 0.308_497_1),
     (1, 10, 0.002_528_579, 0.445_016_1),
