@@ -1,0 +1,143 @@
+//! The syntax tree: a file is a list of entries; an entry is a key, values and an
+//! optional block. Every node carries a byte [`Span`].
+//!
+//! `Span`'s `PartialEq` always answers `true`, so comparing two trees compares their
+//! content only (the round-trip property `parse(format(ast)) == ast` ignores where
+//! things were). Tests that pin spans compare `start` / `end` explicitly.
+
+use super::diagnostic::FileId;
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Span {
+    pub file: FileId,
+    pub start: usize,
+    pub end: usize,
+}
+
+impl PartialEq for Span {
+    fn eq(&self, _other: &Span) -> bool {
+        true
+    }
+}
+
+impl Span {
+    pub fn new(file: FileId, start: usize, end: usize) -> Self {
+        Span { file, start, end }
+    }
+    pub fn range(&self) -> std::ops::Range<usize> {
+        self.start..self.end
+    }
+    pub fn to(&self, other: Span) -> Span {
+        Span::new(self.file, self.start, other.end.max(self.start))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ident {
+    pub name: String,
+    pub span: Span,
+}
+
+/// Comments and blank lines kept by the formatter.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trivia {
+    /// A blank line precedes this entry (or its leading comments).
+    pub blank_before: bool,
+    /// Comment lines before the entry, without the `#`.
+    pub leading: Vec<String>,
+    /// A comment at the end of the entry's line.
+    pub trailing: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entry {
+    /// Written `override KEY ...`.
+    pub is_override: bool,
+    pub key: Ident,
+    pub values: Vec<Value>,
+    pub block: Option<Block>,
+    pub trivia: Trivia,
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Block {
+    pub entries: Vec<Entry>,
+    /// Comments before the closing `}` (with a blank line before them when `closing_blank`).
+    pub closing: Vec<String>,
+    pub closing_blank: bool,
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct File {
+    pub entries: Vec<Entry>,
+    /// Comments after the last entry.
+    pub closing: Vec<String>,
+    pub closing_blank: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Value {
+    pub kind: ValueKind,
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ValueKind {
+    /// A number as written (its text is kept for the formatter) and its unit.
+    Number {
+        text: String,
+        unit: Option<Unit>,
+    },
+    Str(String),
+    /// An identifier or dotted path (`hard`, `base.corridor`).
+    Path(Vec<String>),
+    /// `name(args)`, or a tuple `(args)` when `name` is None.
+    Call {
+        name: Option<Ident>,
+        args: Vec<Arg>,
+    },
+    List(Vec<Value>),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arg {
+    pub name: Option<Ident>,
+    pub value: Value,
+}
+
+/// A unit expression such as `m/s^2`: atoms with an exponent (negative after `/`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unit {
+    pub atoms: Vec<UnitAtom>,
+    pub span: Span,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitAtom {
+    /// Written after `/` (divides).
+    pub divide: bool,
+    pub name: String,
+    /// Exponent written with `^` (1 when absent).
+    pub power: i32,
+}
+
+/// Unit names the parser binds to a preceding number.
+pub const UNIT_NAMES: &[&str] = &["m", "s", "deg", "rad", "N", "kg", "percent"];
+
+impl Value {
+    pub fn as_ident(&self) -> Option<&str> {
+        match &self.kind {
+            ValueKind::Path(p) if p.len() == 1 => Some(&p[0]),
+            _ => None,
+        }
+    }
+}
+
+impl Entry {
+    /// The first value when it is an identifier (the label of `pedestrian NAME {`).
+    pub fn label(&self) -> Option<&str> {
+        self.values.first().and_then(|v| v.as_ident())
+    }
+}

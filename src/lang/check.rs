@@ -1,0 +1,2113 @@
+//! The schema: turns the (merged, swept) entries of one scenario into a
+//! [`ScenarioPlan`], collecting every error. Units are checked by dimension and
+//! converted to SI here.
+
+use std::path::{Path, PathBuf};
+
+use super::CompileOptions;
+use super::ast::*;
+use super::diagnostic::{Report, SourceMap, did_you_mean};
+use super::format;
+use super::units::{self, Dim};
+use crate::scenario::*;
+
+/// Largest run count (fixed or sequential maximum) a plan may ask for.
+pub const MAX_RUNS: u64 = 100_000;
+
+pub struct Checker<'a> {
+    pub reports: Vec<Report>,
+    pub sources: &'a SourceMap,
+    pub opts: &'a CompileOptions,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Range {
+    Any,
+    Positive,
+    NonNeg,
+}
+
+type Schema = &'static [(&'static str, bool)];
+
+struct Fields<'e> {
+    map: Vec<(&'static str, Vec<&'e Entry>)>,
+}
+
+impl<'e> Fields<'e> {
+    fn one(&self, key: &str) -> Option<&'e Entry> {
+        self.map
+            .iter()
+            .find(|(k, _)| *k == key)
+            .and_then(|(_, v)| v.first().copied())
+    }
+    fn all(&self, key: &str) -> Vec<&'e Entry> {
+        self.map
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_default()
+    }
+}
+
+fn keys_list(schema: Schema) -> String {
+    schema
+        .iter()
+        .map(|(k, _)| format!("`{k}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+const SCENARIO: Schema = &[
+    ("description", false),
+    ("world", false),
+    ("robot", false),
+    ("pedestrian", true),
+    ("replay", true),
+    ("noise", true),
+    ("predictor", false),
+    ("planner", false),
+    ("runs", false),
+    ("seed", false),
+    ("confidence", false),
+    ("assume", true),
+    ("expect", true),
+    ("sweep", true),
+];
+const WORLD: Schema = &[
+    ("corridor", false),
+    ("room", false),
+    ("open", false),
+    ("obstacle", true),
+    ("dt", false),
+    ("time_limit", false),
+];
+const CORRIDOR: Schema = &[("length", false), ("width", false)];
+const ROBOT: Schema = &[
+    ("start", false),
+    ("heading", false),
+    ("goal", false),
+    ("goal_tolerance", false),
+    ("radius", false),
+    ("limits", false),
+];
+const LIMITS: Schema = &[
+    ("max_force", false),
+    ("max_steer_rate", false),
+    ("max_steer", false),
+    ("max_speed", false),
+    ("max_reverse_speed", false),
+    ("mass", false),
+    ("l_rear", false),
+    ("l_front", false),
+];
+const PEDESTRIAN: Schema = &[
+    ("waypoints", false),
+    ("speed", false),
+    ("start_time", false),
+    ("count", false),
+    ("spacing", false),
+    ("radius", false),
+    ("noise", false),
+];
+const REPLAY: Schema = &[
+    ("source", false),
+    ("window_start", false),
+    ("window", false),
+    ("max_count", false),
+    ("offset", false),
+    ("radius", false),
+    ("noise", false),
+];
+const NOISE: Schema = &[
+    ("initial_position", false),
+    ("speed", false),
+    ("heading", false),
+    ("path_deviation", false),
+    ("sensing", false),
+    ("missed_detection", false),
+];
+const PREDICTOR: Schema = &[
+    ("kind", false),
+    ("stochastic", false),
+    ("horizon", false),
+    ("calibrated", false),
+];
+const PLANNER: Schema = &[
+    ("constraint", false),
+    ("horizon", false),
+    ("mode", false),
+    ("max_pedestrians", false),
+    ("weights", false),
+];
+const WEIGHTS: Schema = &[
+    ("q", false),
+    ("terminal_scale", false),
+    ("r", false),
+    ("s", false),
+];
+
+/// Repeatable keys whose first value names the entry (their identity when merging).
+pub const LABELLED: &[&str] = &["pedestrian", "replay", "noise", "expect", "assume"];
+
+/// ETH/UCY scenes and their default raw files.
+pub const ETHUCY_SCENES: &[(&str, &str)] = &[
+    ("eth", "biwi_eth"),
+    ("hotel", "biwi_hotel"),
+    ("univ", "students003"),
+    ("zara1", "crowds_zara01"),
+    ("zara2", "crowds_zara02"),
+];
+
+fn kind_name(v: &Value) -> &'static str {
+    match &v.kind {
+        ValueKind::Number { unit: None, .. } => "a plain number",
+        ValueKind::Number { .. } => "a quantity",
+        ValueKind::Str(_) => "a string",
+        ValueKind::Path(_) => "a name",
+        ValueKind::Call { name: None, .. } => "a tuple",
+        ValueKind::Call { .. } => "a call",
+        ValueKind::List(_) => "a list",
+    }
+}
+
+impl<'a> Checker<'a> {
+    pub fn new(sources: &'a SourceMap, opts: &'a CompileOptions) -> Self {
+        Checker {
+            reports: Vec::new(),
+            sources,
+            opts,
+        }
+    }
+
+    fn err(&mut self, span: Span, msg: impl Into<String>) -> &mut Report {
+        self.reports.push(Report::new(span.file, span.range(), msg));
+        let n = self.reports.len();
+        &mut self.reports[n - 1]
+    }
+    fn err_hint(&mut self, span: Span, msg: impl Into<String>, hint: impl Into<String>) {
+        self.reports
+            .push(Report::new(span.file, span.range(), msg).hint(hint));
+    }
+
+    fn fields<'e>(&mut self, entries: &'e [Entry], schema: Schema, what: &str) -> Fields<'e> {
+        let mut map: Vec<(&'static str, Vec<&'e Entry>)> =
+            schema.iter().map(|(k, _)| (*k, Vec::new())).collect();
+        for e in entries {
+            match schema.iter().position(|(k, _)| *k == e.key.name) {
+                Some(i) => {
+                    let (k, repeatable) = schema[i];
+                    if !repeatable && let Some(first) = map[i].1.first() {
+                        let first_span = first.key.span;
+                        let r = Report::new(
+                            e.key.span.file,
+                            e.key.span.range(),
+                            format!("duplicate `{k}` in {what}"),
+                        )
+                        .label(first_span.file, first_span.range(), "first set here")
+                        .hint(format!("`{k}` may appear once; remove one of them"));
+                        self.reports.push(r);
+                        continue;
+                    }
+                    map[i].1.push(e);
+                }
+                None => {
+                    let hint = did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k))
+                        .unwrap_or_else(|| format!("{what} takes {}", keys_list(schema)));
+                    self.reports.push(
+                        Report::new(
+                            e.key.span.file,
+                            e.key.span.range(),
+                            format!("unknown key `{}` in {what}", e.key.name),
+                        )
+                        .hint(hint),
+                    );
+                }
+            }
+        }
+        Fields { map }
+    }
+
+    fn missing(&mut self, owner: Span, key: &str, what: &str, example: &str) {
+        self.err_hint(
+            owner,
+            format!("missing `{key}` in {what}"),
+            format!("add `{key} {example}`"),
+        );
+    }
+
+    /// The single value of an entry (no block allowed).
+    fn single<'e>(&mut self, e: &'e Entry) -> Option<&'e Value> {
+        if let Some(b) = &e.block {
+            self.err_hint(
+                b.span,
+                format!("`{}` takes a value, not a block", e.key.name),
+                format!("write `{} VALUE`", e.key.name),
+            );
+            return None;
+        }
+        match e.values.len() {
+            1 => Some(&e.values[0]),
+            0 => {
+                self.err_hint(
+                    e.key.span,
+                    format!("`{}` needs a value", e.key.name),
+                    format!("write `{} VALUE`", e.key.name),
+                );
+                None
+            }
+            _ => {
+                let extra = e.values[1].span.to(e.values[e.values.len() - 1].span);
+                let mut hint = format!("`{}` takes one value", e.key.name);
+                if let Some(w) = e.values[1].as_ident()
+                    && let Some(h) = did_you_mean(w, units::UNIT_HINTS.iter().copied())
+                {
+                    hint = format!("unknown unit `{w}`: {h}");
+                }
+                self.err_hint(
+                    extra,
+                    format!("unexpected value after `{}`", e.key.name),
+                    hint,
+                );
+                None
+            }
+        }
+    }
+
+    /// The block of an entry (no values allowed).
+    fn block<'e>(&mut self, e: &'e Entry) -> Option<&'e Block> {
+        if let Some(v) = e.values.first() {
+            self.err_hint(
+                v.span,
+                format!("`{}` takes a block, not a value", e.key.name),
+                format!("write `{} {{ ... }}`", e.key.name),
+            );
+            return None;
+        }
+        match &e.block {
+            Some(b) => Some(b),
+            None => {
+                self.err_hint(
+                    e.key.span,
+                    format!("`{}` needs a block", e.key.name),
+                    format!("write `{} {{ ... }}`", e.key.name),
+                );
+                None
+            }
+        }
+    }
+
+    /// A number with a unit of dimension `dim`, in SI; finite.
+    fn quantity(&mut self, v: &Value, dim: Dim, what: &str) -> Option<f64> {
+        let ValueKind::Number { text, unit } = &v.kind else {
+            let ex = dim.example_unit();
+            self.err_hint(
+                v.span,
+                format!("{what} must be {}, found {}", dim.describe(), kind_name(v)),
+                if ex.is_empty() {
+                    "write a number".to_string()
+                } else {
+                    format!("write a number with a unit, like `1 {ex}`")
+                },
+            );
+            return None;
+        };
+        let x: f64 = match text.parse::<f64>() {
+            Ok(x) if x.is_finite() => x,
+            _ => {
+                self.err_hint(
+                    v.span,
+                    format!("number `{text}` is out of range"),
+                    "numbers must be finite",
+                );
+                return None;
+            }
+        };
+        let (factor, got) = match unit {
+            None => (1.0, units::NONE),
+            Some(u) => match units::resolve(u) {
+                Ok(r) => r,
+                Err(name) => {
+                    self.err(u.span, format!("unknown unit `{name}`"));
+                    return None;
+                }
+            },
+        };
+        if got != dim {
+            if unit.is_none() {
+                self.err_hint(
+                    v.span,
+                    format!("{what} needs a unit: it is {}", dim.describe()),
+                    format!("write `{text} {}`", dim.example_unit()),
+                );
+            } else {
+                let u = unit.as_ref().map(format::unit_text).unwrap_or_default();
+                let hint = if dim == units::NONE {
+                    "write a plain number or a percentage (`5 percent`)".to_string()
+                } else {
+                    format!(
+                        "use a unit of {}, like `{}`",
+                        dim.describe(),
+                        dim.example_unit()
+                    )
+                };
+                self.err_hint(
+                    v.span,
+                    format!(
+                        "wrong unit for {what}: `{u}` is {}, expected {}",
+                        got.describe(),
+                        dim.describe()
+                    ),
+                    hint,
+                );
+            }
+            return None;
+        }
+        Some(x * factor)
+    }
+
+    fn check_range(&mut self, v: &Value, x: f64, range: Range, what: &str) -> bool {
+        let ok = match range {
+            Range::Any => true,
+            Range::Positive => x > 0.0,
+            Range::NonNeg => x >= 0.0,
+        };
+        if !ok {
+            let need = if range == Range::Positive {
+                "positive"
+            } else {
+                "at least 0"
+            };
+            self.err(
+                v.span,
+                format!("{what} must be {need}, found {}", format::value(v)),
+            );
+        }
+        ok
+    }
+
+    fn scalar(&mut self, v: &Value, dim: Dim, range: Range, what: &str) -> Option<f64> {
+        let x = self.quantity(v, dim, what)?;
+        self.check_range(v, x, range, what).then_some(x)
+    }
+
+    /// Bind call arguments to parameter names (positional in order, or named).
+    fn bind<'v>(
+        &mut self,
+        call: &Value,
+        fname: &str,
+        args: &'v [Arg],
+        params: &[&str],
+        required: usize,
+    ) -> Option<Vec<Option<&'v Value>>> {
+        let mut out: Vec<Option<&Value>> = vec![None; params.len()];
+        let mut ok = true;
+        let mut next = 0usize;
+        for a in args {
+            let idx = match &a.name {
+                Some(n) => match params.iter().position(|p| *p == n.name) {
+                    Some(i) => i,
+                    None => {
+                        let hint = did_you_mean(&n.name, params.iter().copied())
+                            .unwrap_or_else(|| format!("`{fname}` takes {}", params.join(", ")));
+                        self.err_hint(
+                            n.span,
+                            format!("unknown argument `{}` of `{fname}`", n.name),
+                            hint,
+                        );
+                        ok = false;
+                        continue;
+                    }
+                },
+                None => {
+                    let i = next;
+                    next += 1;
+                    if i >= params.len() {
+                        self.err_hint(
+                            a.value.span,
+                            format!("too many arguments to `{fname}`"),
+                            format!("`{fname}` takes {}", params.join(", ")),
+                        );
+                        ok = false;
+                        continue;
+                    }
+                    i
+                }
+            };
+            if out[idx].is_some() {
+                self.err(
+                    a.value.span,
+                    format!("argument `{}` of `{fname}` given twice", params[idx]),
+                );
+                ok = false;
+                continue;
+            }
+            out[idx] = Some(&a.value);
+        }
+        for (i, p) in params.iter().enumerate().take(required) {
+            if out[i].is_none() {
+                self.err_hint(
+                    call.span,
+                    format!("`{fname}` is missing its argument `{p}`"),
+                    format!("write `{fname}({})`", params[..required].join(", ")),
+                );
+                ok = false;
+            }
+        }
+        ok.then_some(out)
+    }
+
+    /// A fixed quantity or a distribution over quantities of `dim`.
+    fn dist(&mut self, v: &Value, dim: Dim, range: Range, what: &str) -> Option<Dist> {
+        let ValueKind::Call {
+            name: Some(fname),
+            args,
+        } = &v.kind
+        else {
+            return self.scalar(v, dim, range, what).map(Dist::fixed);
+        };
+        let support = |this: &mut Self, v: &Value, x: f64| this.check_range(v, x, range, what);
+        match fname.name.as_str() {
+            "uniform" => {
+                let b = self.bind(v, "uniform", args, &["low", "high"], 2)?;
+                let (lv, hv) = (b[0]?, b[1]?);
+                let low = self.quantity(lv, dim, what)?;
+                let high = self.quantity(hv, dim, what)?;
+                if low >= high {
+                    self.err(
+                        v.span,
+                        format!(
+                            "uniform needs low < high, found {} and {}",
+                            format::value(lv),
+                            format::value(hv)
+                        ),
+                    );
+                    return None;
+                }
+                support(self, lv, low).then_some(Dist::Uniform { low, high })
+            }
+            "normal" => {
+                let b = self.bind(v, "normal", args, &["mean", "std"], 2)?;
+                let mean = self.quantity(b[0]?, dim, what)?;
+                let std = self.quantity(b[1]?, dim, what)?;
+                if std <= 0.0 {
+                    self.err(b[1]?.span, "the standard deviation must be positive");
+                    return None;
+                }
+                if range != Range::Any {
+                    self.err_hint(
+                        v.span,
+                        format!(
+                            "{what} must be {}, but a normal distribution can take any value",
+                            if range == Range::Positive {
+                                "positive"
+                            } else {
+                                "at least 0"
+                            }
+                        ),
+                        "use truncated_normal(mean, std, low, high)",
+                    );
+                    return None;
+                }
+                Some(Dist::Normal { mean, std })
+            }
+            "truncated_normal" => {
+                let b = self.bind(
+                    v,
+                    "truncated_normal",
+                    args,
+                    &["mean", "std", "low", "high"],
+                    4,
+                )?;
+                let mean = self.quantity(b[0]?, dim, what)?;
+                let std = self.quantity(b[1]?, dim, what)?;
+                let low = self.quantity(b[2]?, dim, what)?;
+                let high = self.quantity(b[3]?, dim, what)?;
+                if std <= 0.0 {
+                    self.err(b[1]?.span, "the standard deviation must be positive");
+                    return None;
+                }
+                if low >= high {
+                    self.err(v.span, "truncated_normal needs low < high");
+                    return None;
+                }
+                support(self, b[2]?, low).then_some(Dist::TruncatedNormal {
+                    mean,
+                    std,
+                    low,
+                    high,
+                })
+            }
+            "choice" => {
+                if args.is_empty() {
+                    self.err_hint(
+                        v.span,
+                        "choice needs at least one option",
+                        "write `choice((weight, value), ...)`",
+                    );
+                    return None;
+                }
+                let mut options = Vec::new();
+                for a in args {
+                    let ValueKind::Call {
+                        name: None,
+                        args: pair,
+                    } = &a.value.kind
+                    else {
+                        self.err_hint(
+                            a.value.span,
+                            "a choice option is a `(weight, value)` pair",
+                            "write `choice((0.7, 1.2 m/s), (0.3, 0.9 m/s))`",
+                        );
+                        return None;
+                    };
+                    let b =
+                        self.bind(&a.value, "a choice option", pair, &["weight", "value"], 2)?;
+                    let w = self.quantity(b[0]?, units::NONE, "a choice weight")?;
+                    if w <= 0.0 {
+                        self.err(b[0]?.span, "choice weights must be positive");
+                        return None;
+                    }
+                    let x = self.quantity(b[1]?, dim, what)?;
+                    if !support(self, b[1]?, x) {
+                        return None;
+                    }
+                    options.push(WeightedValue {
+                        weight: w,
+                        value: x,
+                    });
+                }
+                let total: f64 = options.iter().map(|o| o.weight).sum();
+                for o in &mut options {
+                    o.weight /= total;
+                }
+                Some(Dist::Choice { options })
+            }
+            other => {
+                let hint = did_you_mean(other, ["uniform", "normal", "truncated_normal", "choice"])
+                    .unwrap_or_else(|| {
+                        "distributions: uniform, normal, truncated_normal, choice".into()
+                    });
+                self.err_hint(fname.span, format!("unknown distribution `{other}`"), hint);
+                None
+            }
+        }
+    }
+
+    fn tuple<'v>(&mut self, v: &'v Value, what: &str) -> Option<&'v [Arg]> {
+        match &v.kind {
+            ValueKind::Call { name: None, args } => Some(args),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    format!("{what} must be a point, found {}", kind_name(v)),
+                    "write `(x, y)`, e.g. `(1 m, 0 m)`",
+                );
+                None
+            }
+        }
+    }
+
+    fn point(&mut self, v: &Value, what: &str) -> Option<(Dist, Dist)> {
+        let args = self.tuple(v, what)?;
+        let b = self.bind(v, "a point", args, &["x", "y"], 2)?;
+        let x = self.dist(b[0]?, units::LENGTH, Range::Any, what);
+        let y = self.dist(b[1]?, units::LENGTH, Range::Any, what);
+        Some((x?, y?))
+    }
+
+    fn fixed_point(&mut self, v: &Value, what: &str) -> Option<[f64; 2]> {
+        let args = self.tuple(v, what)?;
+        let b = self.bind(v, "a point", args, &["x", "y"], 2)?;
+        let x = self.quantity(b[0]?, units::LENGTH, what);
+        let y = self.quantity(b[1]?, units::LENGTH, what);
+        Some([x?, y?])
+    }
+
+    fn list<'v>(&mut self, v: &'v Value, what: &str, example: &str) -> Option<&'v [Value]> {
+        match &v.kind {
+            ValueKind::List(items) => Some(items),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    format!("{what} must be a list, found {}", kind_name(v)),
+                    format!("write `{example}`"),
+                );
+                None
+            }
+        }
+    }
+
+    fn integer(&mut self, v: &Value, min: u64, max: u64, what: &str) -> Option<u64> {
+        let ValueKind::Number { text, unit: None } = &v.kind else {
+            self.err_hint(
+                v.span,
+                format!("{what} must be a whole number, found {}", kind_name(v)),
+                "write e.g. `12`",
+            );
+            return None;
+        };
+        let n = match text.parse::<u64>() {
+            Ok(n) => n,
+            Err(_) => {
+                self.err_hint(
+                    v.span,
+                    format!("{what} must be a whole number, found `{text}`"),
+                    format!("write a whole number between {min} and {max}"),
+                );
+                return None;
+            }
+        };
+        if n < min || n > max {
+            self.err(
+                v.span,
+                format!("{what} must be between {min} and {max}, found {n}"),
+            );
+            return None;
+        }
+        Some(n)
+    }
+
+    /// A probability: a plain number or percentage in (0, 1) (or [0, 1) when `allow_zero`).
+    fn probability(&mut self, v: &Value, what: &str, allow_zero: bool) -> Option<f64> {
+        let p = self.quantity(v, units::NONE, what)?;
+        let ok = if allow_zero {
+            (0.0..1.0).contains(&p)
+        } else {
+            p > 0.0 && p < 1.0
+        };
+        if !ok {
+            let range = if allow_zero { "[0, 1)" } else { "(0, 1)" };
+            self.err_hint(
+                v.span,
+                format!("{what} must lie in {range}, found {}", format::value(v)),
+                "write a fraction like `0.05` or a percentage like `5 percent`",
+            );
+            return None;
+        }
+        Some(p)
+    }
+
+    fn boolean(&mut self, v: &Value, what: &str) -> Option<bool> {
+        match v.as_ident() {
+            Some("true") => Some(true),
+            Some("false") => Some(false),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    format!("{what} must be `true` or `false`"),
+                    "write `true` or `false`",
+                );
+                None
+            }
+        }
+    }
+
+    fn string(&mut self, v: &Value, what: &str) -> Option<String> {
+        match &v.kind {
+            ValueKind::Str(s) => Some(s.clone()),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    format!("{what} must be a string, found {}", kind_name(v)),
+                    "write it in double quotes",
+                );
+                None
+            }
+        }
+    }
+
+    fn name_list(&mut self, v: &Value, what: &str) -> Option<Vec<(String, Span)>> {
+        let items = self.list(v, what, "[name, ...]")?;
+        let mut out = Vec::new();
+        for it in items {
+            match it.as_ident() {
+                Some(n) => out.push((n.to_string(), it.span)),
+                None => {
+                    self.err(
+                        it.span,
+                        format!("{what} lists names, found {}", kind_name(it)),
+                    );
+                }
+            }
+        }
+        Some(out)
+    }
+
+    fn get<T>(
+        &mut self,
+        f: &Fields,
+        key: &str,
+        default: T,
+        read: impl FnOnce(&mut Self, &Value) -> Option<T>,
+    ) -> Option<T> {
+        match f.one(key) {
+            None => Some(default),
+            Some(e) => {
+                let v = self.single(e)?;
+                read(self, v)
+            }
+        }
+    }
+
+    /// Check one scenario's entries. `name_span` locates the scenario's name.
+    pub fn scenario(
+        &mut self,
+        name: &str,
+        source: &str,
+        sweep: Vec<SweepBinding>,
+        name_span: Span,
+        entries: &[Entry],
+    ) -> Option<ScenarioPlan> {
+        let before = self.reports.len();
+        let what = format!("scenario `{name}`");
+        let f = self.fields(entries, SCENARIO, &what);
+        let description = match f.one("description") {
+            Some(e) => self.single(e).and_then(|v| self.string(v, "`description`")),
+            None => None,
+        };
+        let world = match f.one("world") {
+            Some(e) => self.block(e).and_then(|b| self.world(e, b)),
+            None => {
+                self.missing(
+                    name_span,
+                    "world",
+                    &what,
+                    "{ corridor { length 10 m  width 3 m } }",
+                );
+                None
+            }
+        };
+        let robot = match f.one("robot") {
+            Some(e) => self.block(e).and_then(|b| self.robot(e, b)),
+            None => {
+                self.missing(
+                    name_span,
+                    "robot",
+                    &what,
+                    "{ start (0 m, 0 m)  goal (10 m, 0 m) }",
+                );
+                None
+            }
+        };
+        // noise models first (pedestrians refer to them)
+        let mut noise = Vec::new();
+        let mut noise_spans = Vec::new();
+        for e in f.all("noise") {
+            if let Some((label, b)) = self.labelled(e, "noise")
+                && let Some(m) = self.noise(label, b)
+            {
+                noise.push(m);
+                noise_spans.push(e.values[0].span);
+            }
+        }
+        let noise_names: Vec<String> = noise.iter().map(|m| m.name.clone()).collect();
+        let mut used = vec![false; noise.len()];
+        let mut pedestrians = Vec::new();
+        let mut names: Vec<(String, Span)> = Vec::new();
+        let mut needs_data = false;
+        for e in f.all("pedestrian").into_iter().chain(f.all("replay")) {
+            let kind = e.key.name.as_str();
+            let Some((label, b)) = self.labelled(e, kind) else {
+                continue;
+            };
+            if let Some((_, first)) = names.iter().find(|(n, _)| n == label) {
+                let first = *first;
+                self.reports.push(
+                    Report::new(
+                        e.values[0].span.file,
+                        e.values[0].span.range(),
+                        format!("duplicate pedestrian name `{label}`"),
+                    )
+                    .label(first.file, first.range(), "first used here")
+                    .hint("pedestrian and replay names must be unique in a scenario"),
+                );
+                continue;
+            }
+            names.push((label.to_string(), e.values[0].span));
+            let spec = if kind == "pedestrian" {
+                self.pedestrian(label, b, &noise_names, &mut used)
+            } else {
+                let r = self.replay(
+                    label,
+                    b,
+                    &noise_names,
+                    &mut used,
+                    world.as_ref().map(|w: &World| w.time_limit_s),
+                );
+                if let Some(PedestrianSpec::Replay(rp)) = &r
+                    && !matches!(rp.source, DatasetSource::Generic { .. })
+                {
+                    needs_data = true;
+                }
+                r
+            };
+            if let Some(s) = spec {
+                pedestrians.push(s);
+            }
+        }
+        for (i, u) in used.iter().enumerate() {
+            if !u {
+                self.err_hint(
+                    noise_spans[i],
+                    format!("noise model `{}` is never used", noise_names[i]),
+                    "list it in a pedestrian's `noise [...]`, or remove it",
+                );
+            }
+        }
+        let predictor = match f.one("predictor") {
+            Some(e) => self.block(e).and_then(|b| self.predictor(b)),
+            None => Some(default_predictor()),
+        };
+        let planner = match f.one("planner") {
+            Some(e) => self.block(e).and_then(|b| self.planner(b)),
+            None => Some(default_planner()),
+        };
+        let runs_entry = f.one("runs");
+        let mode = match runs_entry {
+            Some(e) => self.single(e).and_then(|v| self.runs(v)),
+            None => {
+                self.missing(name_span, "runs", &what, "100");
+                None
+            }
+        };
+        let master_seed = self.get(&f, "seed", 0, |c, v| c.integer(v, 0, u64::MAX, "`seed`"));
+        let confidence = self.get(&f, "confidence", 0.95, |c, v| {
+            c.probability(v, "`confidence`", false)
+        });
+        let mut assumptions = Vec::new();
+        for e in f.all("assume") {
+            if let Some(a) = self.assumption(e) {
+                assumptions.push(a);
+            }
+        }
+        let mut expectations = Vec::new();
+        let mut exp_entries = Vec::new();
+        let conf = confidence.unwrap_or(0.95);
+        for e in f.all("expect") {
+            if let Some(x) = self.expectation(e, conf) {
+                if let Some(prev) = expectations.iter().position(|p: &Expectation| p.id == x.id) {
+                    let first: &Entry = exp_entries[prev];
+                    self.reports.push(
+                        Report::new(
+                            e.span.file,
+                            e.span.range(),
+                            format!("duplicate expectation `{}`", x.id),
+                        )
+                        .label(first.span.file, first.span.range(), "first here")
+                        .hint("each kind of expectation may appear once per scenario"),
+                    );
+                    continue;
+                }
+                expectations.push(x);
+                exp_entries.push(e);
+            }
+        }
+        if f.all("expect").is_empty() {
+            self.err_hint(
+                name_span,
+                format!("{what} has no expectations"),
+                "add e.g. `expect collision below 5 percent`",
+            );
+        }
+        // minimum runs
+        if let (Some(mode), Some(re)) = (&mode, runs_entry) {
+            let n = match mode {
+                RunMode::Fixed { count } => *count as u64,
+                RunMode::Sequential { max } => *max as u64,
+            };
+            for (x, e) in expectations.iter().zip(&exp_entries) {
+                let need = min_runs(x);
+                if n < need {
+                    let span = re.values.first().map(|v| v.span).unwrap_or(re.key.span);
+                    self.reports.push(
+                        Report::new(span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
+                            .label(e.span.file, e.span.range(), format!("needs {need} runs at {} confidence", pct(x.confidence)))
+                            .hint(format!("with zero failures, {n} runs cannot push the one-sided Clopper-Pearson bound past the threshold; use `runs {need}` or more (Holm correction over several claims may need more)")),
+                    );
+                }
+            }
+        }
+        // geometry: a fixed goal must lie in the world and outside every obstacle
+        if let (Some(w), Some(r)) = (&world, &robot)
+            && let (Dist::Fixed { value: gx }, Dist::Fixed { value: gy }) =
+                (&r.goal_x_m, &r.goal_y_m)
+            && let Some(e) = f
+                .one("robot")
+                .and_then(|e| e.block.as_ref())
+                .and_then(|b| b.entries.iter().find(|x| x.key.name == "goal"))
+        {
+            let span = e.values.first().map(|v| v.span).unwrap_or(e.key.span);
+            if let Some(msg) = goal_problem(w, [*gx, *gy]) {
+                self.err_hint(span, msg, "move the goal into free space");
+            }
+        }
+        if self.reports.len() > before {
+            return None;
+        }
+        Some(ScenarioPlan {
+            language_version: LANGUAGE_VERSION,
+            name: name.to_string(),
+            source: source.to_string(),
+            description,
+            sweep,
+            world: world?,
+            robot: robot?,
+            pedestrians,
+            noise,
+            predictor: predictor?,
+            planner: planner?,
+            runs: RunPlan {
+                mode: mode?,
+                master_seed: master_seed?,
+            },
+            assumptions,
+            expectations,
+            needs_data,
+        })
+    }
+
+    fn labelled<'e>(&mut self, e: &'e Entry, kind: &str) -> Option<(&'e str, &'e Block)> {
+        let Some(label) = e.label().filter(|_| e.values.len() == 1) else {
+            self.err_hint(
+                e.key.span,
+                format!("`{kind}` needs a name"),
+                format!("write `{kind} NAME {{ ... }}`"),
+            );
+            return None;
+        };
+        let Some(b) = &e.block else {
+            self.err_hint(
+                e.span,
+                format!("`{kind} {label}` needs a block"),
+                format!("write `{kind} {label} {{ ... }}`"),
+            );
+            return None;
+        };
+        Some((label, b))
+    }
+
+    fn world(&mut self, e: &Entry, b: &Block) -> Option<World> {
+        let f = self.fields(&b.entries, WORLD, "`world`");
+        let shapes: Vec<&Entry> = ["corridor", "room", "open"]
+            .iter()
+            .filter_map(|k| f.one(k))
+            .collect();
+        let mut shape = None;
+        match shapes.len() {
+            0 => self.err_hint(
+                e.key.span,
+                "`world` needs a shape",
+                "add `corridor { length 10 m  width 3 m }`, `room [(0 m, 0 m), ...]` or `open`",
+            ),
+            1 => {
+                let s = shapes[0];
+                shape = match s.key.name.as_str() {
+                    "corridor" => self.block(s).and_then(|cb| {
+                        let cf = self.fields(&cb.entries, CORRIDOR, "`corridor`");
+                        let l = match cf.one("length") {
+                            Some(x) => self.single(x).and_then(|v| {
+                                self.scalar(v, units::LENGTH, Range::Positive, "`length`")
+                            }),
+                            None => {
+                                self.missing(s.key.span, "length", "`corridor`", "12 m");
+                                None
+                            }
+                        };
+                        let w = match cf.one("width") {
+                            Some(x) => self.single(x).and_then(|v| {
+                                self.scalar(v, units::LENGTH, Range::Positive, "`width`")
+                            }),
+                            None => {
+                                self.missing(s.key.span, "width", "`corridor`", "3 m");
+                                None
+                            }
+                        };
+                        Some(WorldShape::Corridor {
+                            length_m: l?,
+                            width_m: w?,
+                        })
+                    }),
+                    "room" => self
+                        .single(s)
+                        .and_then(|v| self.polygon(v, "`room`"))
+                        .map(|vertices| WorldShape::Room { vertices }),
+                    _ => {
+                        if let Some(v) = s.values.first() {
+                            self.err(v.span, "`open` takes no value");
+                            None
+                        } else {
+                            Some(WorldShape::Open)
+                        }
+                    }
+                };
+            }
+            _ => {
+                let r = Report::new(
+                    shapes[1].key.span.file,
+                    shapes[1].key.span.range(),
+                    "`world` has more than one shape",
+                )
+                .label(
+                    shapes[0].key.span.file,
+                    shapes[0].key.span.range(),
+                    "first shape",
+                )
+                .hint("keep one of `corridor`, `room`, `open`");
+                self.reports.push(r);
+            }
+        }
+        let mut obstacles = Vec::new();
+        for o in f.all("obstacle") {
+            if let Some(v) = self.single(o) {
+                match &v.kind {
+                    ValueKind::Call {
+                        name: Some(n),
+                        args,
+                    } if n.name == "segment" => {
+                        if let Some(bd) = self.bind(v, "segment", args, &["a", "b"], 2) {
+                            let a = self.fixed_point(bd[0]?, "a segment end");
+                            let b2 = self.fixed_point(bd[1]?, "a segment end");
+                            if let (Some(a), Some(b2)) = (a, b2) {
+                                obstacles.push(Obstacle::Segment { a, b: b2 });
+                            }
+                        }
+                    }
+                    ValueKind::Call {
+                        name: Some(n),
+                        args,
+                    } if n.name == "polygon" => {
+                        if let Some(bd) = self.bind(v, "polygon", args, &["vertices"], 1)
+                            && let Some(vertices) = self.polygon(bd[0]?, "a polygon")
+                        {
+                            obstacles.push(Obstacle::Polygon { vertices });
+                        }
+                    }
+                    _ => self.err_hint(
+                        v.span,
+                        "unknown obstacle",
+                        "write `segment((x, y), (x, y))` or `polygon([(x, y), ...])`",
+                    ),
+                }
+            }
+        }
+        let dt = self.get(&f, "dt", 0.4, |c, v| {
+            c.scalar(v, units::TIME, Range::Positive, "`dt`")
+        });
+        let tl = self.get(&f, "time_limit", 30.0, |c, v| {
+            c.scalar(v, units::TIME, Range::Positive, "`time_limit`")
+        });
+        if let (Some(d), Some(t)) = (dt, tl)
+            && t < d
+            && let Some(te) = f.one("time_limit")
+        {
+            self.err(te.span, "`time_limit` is shorter than one time step `dt`");
+        }
+        Some(World {
+            shape: shape?,
+            obstacles,
+            dt_s: dt?,
+            time_limit_s: tl?,
+        })
+    }
+
+    fn polygon(&mut self, v: &Value, what: &str) -> Option<Vec<[f64; 2]>> {
+        let items = self.list(v, what, "[(0 m, 0 m), (4 m, 0 m), (4 m, 3 m)]")?;
+        let mut pts = Vec::new();
+        for it in items {
+            pts.push(self.fixed_point(it, "a vertex"));
+        }
+        let pts: Option<Vec<[f64; 2]>> = pts.into_iter().collect();
+        let pts = pts?;
+        if pts.len() < 3 {
+            self.err(
+                v.span,
+                format!("{what} needs at least 3 vertices, found {}", pts.len()),
+            );
+            return None;
+        }
+        Some(pts)
+    }
+
+    fn robot(&mut self, e: &Entry, b: &Block) -> Option<Robot> {
+        let f = self.fields(&b.entries, ROBOT, "`robot`");
+        let start = match f.one("start") {
+            Some(x) => self.single(x).and_then(|v| self.point(v, "`start`")),
+            None => {
+                self.missing(e.key.span, "start", "`robot`", "(0 m, 0 m)");
+                None
+            }
+        };
+        let goal = match f.one("goal") {
+            Some(x) => self.single(x).and_then(|v| self.point(v, "`goal`")),
+            None => {
+                self.missing(e.key.span, "goal", "`robot`", "(10 m, 0 m)");
+                None
+            }
+        };
+        let heading = self.get(&f, "heading", Dist::fixed(0.0), |c, v| {
+            c.dist(v, units::ANGLE, Range::Any, "`heading`")
+        });
+        let tol = self.get(&f, "goal_tolerance", 0.6, |c, v| {
+            c.scalar(v, units::LENGTH, Range::Positive, "`goal_tolerance`")
+        });
+        let radius = self.get(&f, "radius", 0.3, |c, v| {
+            c.scalar(v, units::LENGTH, Range::Positive, "`radius`")
+        });
+        let limits = match f.one("limits") {
+            Some(x) => self.block(x).and_then(|lb| self.limits(lb)),
+            None => Some(RobotLimits::default()),
+        };
+        let (sx, sy) = start?;
+        let (gx, gy) = goal?;
+        Some(Robot {
+            start_x_m: sx,
+            start_y_m: sy,
+            start_heading_rad: heading?,
+            goal_x_m: gx,
+            goal_y_m: gy,
+            goal_tolerance_m: tol?,
+            radius_m: radius?,
+            limits: limits?,
+        })
+    }
+
+    fn limits(&mut self, b: &Block) -> Option<RobotLimits> {
+        let f = self.fields(&b.entries, LIMITS, "`limits`");
+        let d = RobotLimits::default();
+        let mut ok = true;
+        let mut rd = |c: &mut Self, key: &str, dim: Dim, range: Range, def: f64| -> f64 {
+            match c.get(&f, key, def, |c, v| {
+                c.scalar(v, dim, range, &format!("`{key}`"))
+            }) {
+                Some(x) => x,
+                None => {
+                    ok = false;
+                    def
+                }
+            }
+        };
+        let l = RobotLimits {
+            max_force_n: rd(
+                self,
+                "max_force",
+                units::FORCE,
+                Range::Positive,
+                d.max_force_n,
+            ),
+            max_steer_rate_rad_s: rd(
+                self,
+                "max_steer_rate",
+                units::ANGULAR_RATE,
+                Range::Positive,
+                d.max_steer_rate_rad_s,
+            ),
+            max_steer_rad: rd(
+                self,
+                "max_steer",
+                units::ANGLE,
+                Range::Positive,
+                d.max_steer_rad,
+            ),
+            max_speed_m_s: rd(
+                self,
+                "max_speed",
+                units::SPEED,
+                Range::Positive,
+                d.max_speed_m_s,
+            ),
+            max_reverse_speed_m_s: rd(
+                self,
+                "max_reverse_speed",
+                units::SPEED,
+                Range::NonNeg,
+                d.max_reverse_speed_m_s,
+            ),
+            mass_kg: rd(self, "mass", units::MASS, Range::Positive, d.mass_kg),
+            l_rear_m: rd(self, "l_rear", units::LENGTH, Range::Positive, d.l_rear_m),
+            l_front_m: rd(self, "l_front", units::LENGTH, Range::Positive, d.l_front_m),
+        };
+        ok.then_some(l)
+    }
+
+    fn noise_refs(
+        &mut self,
+        f: &Fields,
+        names: &[String],
+        used: &mut [bool],
+    ) -> Option<Vec<String>> {
+        let Some(e) = f.one("noise") else {
+            return Some(Vec::new());
+        };
+        let v = self.single(e)?;
+        let list = self.name_list(v, "`noise`")?;
+        let mut out = Vec::new();
+        let mut ok = true;
+        for (n, span) in list {
+            match names.iter().position(|m| *m == n) {
+                Some(i) => {
+                    used[i] = true;
+                    out.push(n);
+                }
+                None => {
+                    let hint =
+                        did_you_mean(&n, names.iter().map(|s| s.as_str())).unwrap_or_else(|| {
+                            if names.is_empty() {
+                                "this scenario defines no noise models; add `noise NAME { ... }`"
+                                    .into()
+                            } else {
+                                format!("noise models here: {}", names.join(", "))
+                            }
+                        });
+                    self.err_hint(span, format!("unknown noise model `{n}`"), hint);
+                    ok = false;
+                }
+            }
+        }
+        ok.then_some(out)
+    }
+
+    fn pedestrian(
+        &mut self,
+        name: &str,
+        b: &Block,
+        noise: &[String],
+        used: &mut [bool],
+    ) -> Option<PedestrianSpec> {
+        let what = format!("`pedestrian {name}`");
+        let f = self.fields(&b.entries, PEDESTRIAN, &what);
+        let waypoints = match f.one("waypoints") {
+            Some(e) => self.single(e).and_then(|v| self.waypoints(v)),
+            None => {
+                self.missing(b.span, "waypoints", &what, "[(10 m, 0 m), (0 m, 0 m)]");
+                None
+            }
+        };
+        let speed = self.get(&f, "speed", Dist::fixed(1.3), |c, v| {
+            c.dist(v, units::SPEED, Range::Positive, "`speed`")
+        });
+        let start_time = self.get(&f, "start_time", Dist::fixed(0.0), |c, v| {
+            c.dist(v, units::TIME, Range::NonNeg, "`start_time`")
+        });
+        let count = self.get(&f, "count", 1, |c, v| c.integer(v, 1, 1000, "`count`"));
+        let spacing = self.get(&f, "spacing", [0.0, 0.0], |c, v| {
+            c.fixed_point(v, "`spacing`")
+        });
+        let radius = self.get(&f, "radius", Dist::fixed(0.15), |c, v| {
+            c.dist(v, units::LENGTH, Range::Positive, "`radius`")
+        });
+        let nrefs = self.noise_refs(&f, noise, used);
+        if let (Some(c), Some(s)) = (count, spacing)
+            && c > 1
+            && s == [0.0, 0.0]
+        {
+            let span = f.one("count").map(|e| e.span).unwrap_or(b.span);
+            self.err_hint(
+                span,
+                format!("{c} pedestrians would stand on top of each other"),
+                "add `spacing (1 m, 0 m)` (the offset between group members)",
+            );
+            return None;
+        }
+        Some(PedestrianSpec::Scripted(ScriptedPedestrians {
+            name: name.to_string(),
+            count: count? as u32,
+            spacing_m: spacing?,
+            radius_m: radius?,
+            start_time_s: start_time?,
+            speed_m_s: speed?,
+            waypoints: waypoints?,
+            noise: nrefs?,
+        }))
+    }
+
+    fn waypoints(&mut self, v: &Value) -> Option<Vec<Waypoint>> {
+        let items = self.list(v, "`waypoints`", "[(10 m, 0 m), (0 m, 0 m)]")?;
+        let mut out = Vec::new();
+        let mut ok = true;
+        for it in items {
+            let Some(args) = self.tuple(it, "a waypoint") else {
+                ok = false;
+                continue;
+            };
+            let Some(bd) = self.bind(it, "a waypoint", args, &["x", "y", "wait"], 2) else {
+                ok = false;
+                continue;
+            };
+            let x = bd[0].and_then(|a| self.dist(a, units::LENGTH, Range::Any, "a waypoint x"));
+            let y = bd[1].and_then(|a| self.dist(a, units::LENGTH, Range::Any, "a waypoint y"));
+            let wait = match bd[2] {
+                Some(w) => self.dist(w, units::TIME, Range::NonNeg, "`wait`"),
+                None => Some(Dist::fixed(0.0)),
+            };
+            match (x, y, wait) {
+                (Some(x_m), Some(y_m), Some(wait_s)) => out.push(Waypoint { x_m, y_m, wait_s }),
+                _ => ok = false,
+            }
+        }
+        if ok && out.len() < 2 {
+            self.err_hint(
+                v.span,
+                "`waypoints` needs at least 2 points",
+                "the first point is the start, the last the end",
+            );
+            return None;
+        }
+        ok.then_some(out)
+    }
+
+    fn replay(
+        &mut self,
+        name: &str,
+        b: &Block,
+        noise: &[String],
+        used: &mut [bool],
+        time_limit: Option<f64>,
+    ) -> Option<PedestrianSpec> {
+        let what = format!("`replay {name}`");
+        let f = self.fields(&b.entries, REPLAY, &what);
+        let source = match f.one("source") {
+            Some(e) => self.single(e).and_then(|v| self.source(v)),
+            None => {
+                self.missing(b.span, "source", &what, "ethucy(scene: zara1)");
+                None
+            }
+        };
+        let window_start = self.get(&f, "window_start", Dist::fixed(0.0), |c, v| {
+            c.dist(v, units::TIME, Range::NonNeg, "`window_start`")
+        });
+        let window = self.get(&f, "window", time_limit.unwrap_or(30.0), |c, v| {
+            c.scalar(v, units::TIME, Range::Positive, "`window`")
+        });
+        let max_count = match f.one("max_count") {
+            None => Some(None),
+            Some(e) => self
+                .single(e)
+                .and_then(|v| self.integer(v, 1, 10_000, "`max_count`"))
+                .map(|n| Some(n as u32)),
+        };
+        let offset = self.get(&f, "offset", [0.0, 0.0], |c, v| {
+            c.fixed_point(v, "`offset`")
+        });
+        let radius = self.get(&f, "radius", Dist::fixed(0.15), |c, v| {
+            c.dist(v, units::LENGTH, Range::Positive, "`radius`")
+        });
+        let nrefs = self.noise_refs(&f, noise, used);
+        Some(PedestrianSpec::Replay(ReplayPedestrians {
+            name: name.to_string(),
+            source: source?,
+            window_start_s: window_start?,
+            window_duration_s: window?,
+            max_count: max_count?,
+            offset_m: offset?,
+            radius_m: radius?,
+            noise: nrefs?,
+        }))
+    }
+
+    fn source(&mut self, v: &Value) -> Option<DatasetSource> {
+        let ValueKind::Call {
+            name: Some(n),
+            args,
+        } = &v.kind
+        else {
+            self.err_hint(v.span, "unknown data source", "write `ethucy(scene: zara1)`, `hermes(\"boa-300-050-070\")` or `file(\"peds.txt\", dt: 0.4 s)`");
+            return None;
+        };
+        match n.name.as_str() {
+            "ethucy" => {
+                let b = self.bind(v, "ethucy", args, &["scene", "file"], 1)?;
+                let sv = b[0]?;
+                let Some(scene) = sv.as_ident().or(match &sv.kind {
+                    ValueKind::Str(s) => Some(s.as_str()),
+                    _ => None,
+                }) else {
+                    self.err(sv.span, "`scene` must be a name such as `zara1`");
+                    return None;
+                };
+                let Some((_, deffile)) = ETHUCY_SCENES.iter().find(|(s, _)| *s == scene) else {
+                    let hint = did_you_mean(scene, ETHUCY_SCENES.iter().map(|(s, _)| *s))
+                        .unwrap_or_else(|| "scenes: eth, hotel, univ, zara1, zara2".into());
+                    self.err_hint(sv.span, format!("unknown ETH/UCY scene `{scene}`"), hint);
+                    return None;
+                };
+                let file = match b[1] {
+                    Some(fv) => self.string(fv, "`file`")?,
+                    None => deffile.to_string(),
+                };
+                let rel = format!("ethucy/raw/all_data/{file}.txt");
+                self.data_file(v, &rel)?;
+                Some(DatasetSource::EthUcy {
+                    scene: scene.to_string(),
+                    file,
+                })
+            }
+            "hermes" => {
+                let b = self.bind(v, "hermes", args, &["file"], 1)?;
+                let file = self.string(b[0]?, "`file`")?;
+                let rel = format!("hermes/{file}.txt");
+                self.data_file(v, &rel)?;
+                Some(DatasetSource::Hermes { file })
+            }
+            "file" => {
+                let b = self.bind(v, "file", args, &["path", "dt", "unit"], 2)?;
+                let path = self.string(b[0]?, "`path`")?;
+                let dt = self.scalar(b[1]?, units::TIME, Range::Positive, "`dt`")?;
+                let unit = match b[2] {
+                    Some(u) => self.scalar(u, units::LENGTH, Range::Positive, "`unit`")?,
+                    None => 1.0,
+                };
+                let resolved = self.dir_of(v.span).join(&path);
+                if !resolved.is_file() {
+                    self.err_hint(
+                        b[0]?.span,
+                        format!("data file `{}` not found", display_path(&resolved)),
+                        "the path is relative to the scenario file that names it",
+                    );
+                    return None;
+                }
+                Some(DatasetSource::Generic {
+                    path: display_path(&resolved),
+                    dt_s: dt,
+                    unit_m: unit,
+                })
+            }
+            other => {
+                let hint = did_you_mean(other, ["ethucy", "hermes", "file"])
+                    .unwrap_or_else(|| "sources: ethucy, hermes, file".into());
+                self.err_hint(n.span, format!("unknown data source `{other}`"), hint);
+                None
+            }
+        }
+    }
+
+    fn data_file(&mut self, v: &Value, rel: &str) -> Option<()> {
+        match &self.opts.data_dir {
+            None => {
+                self.err_hint(v.span, format!("this scenario replays data (`{rel}`) but no data directory is set"), "pass `--data-dir DIR` or set `CROWDSPEC_DATA=DIR` (the folder holding `ethucy/` and `hermes/`)");
+                None
+            }
+            Some(d) => {
+                if !d.is_dir() {
+                    self.err_hint(v.span, format!("data directory `{}` does not exist", d.display()), "pass `--data-dir DIR` or set `CROWDSPEC_DATA=DIR` (the folder holding `ethucy/` and `hermes/`)");
+                    return None;
+                }
+                let p = d.join(rel);
+                if !p.is_file() {
+                    self.err_hint(v.span, format!("data file `{rel}` not found in the data directory `{}`", d.display()), "check the name, or point `--data-dir` / `CROWDSPEC_DATA` at the folder holding `ethucy/` and `hermes/`");
+                    return None;
+                }
+                Some(())
+            }
+        }
+    }
+
+    /// Directory of the file a span lies in (the working directory for in-memory text).
+    fn dir_of(&self, span: Span) -> PathBuf {
+        self.sources
+            .get(span.file)
+            .path
+            .as_ref()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."))
+    }
+
+    fn noise(&mut self, name: &str, b: &Block) -> Option<NoiseModel> {
+        let f = self.fields(&b.entries, NOISE, &format!("`noise {name}`"));
+        let mut ok = true;
+        let mut opt = |c: &mut Self, key: &str, dim: Dim| -> Option<Dist> {
+            let e = f.one(key)?;
+            let r = c
+                .single(e)
+                .and_then(|v| c.dist(v, dim, Range::NonNeg, &format!("`{key}`")));
+            if r.is_none() {
+                ok = false;
+            }
+            r
+        };
+        let initial_position_m = opt(self, "initial_position", units::LENGTH);
+        let speed_m_s = opt(self, "speed", units::SPEED);
+        let heading_rad = opt(self, "heading", units::ANGLE);
+        let path_deviation_m = opt(self, "path_deviation", units::LENGTH);
+        let sensing_m = opt(self, "sensing", units::LENGTH);
+        let missed_detection = match f.one("missed_detection") {
+            None => None,
+            Some(e) => {
+                let r = self
+                    .single(e)
+                    .and_then(|v| self.probability(v, "`missed_detection`", true));
+                if r.is_none() {
+                    ok = false;
+                }
+                r
+            }
+        };
+        ok.then(|| NoiseModel {
+            name: name.to_string(),
+            initial_position_m,
+            speed_m_s,
+            heading_rad,
+            path_deviation_m,
+            sensing_m,
+            missed_detection,
+        })
+    }
+
+    fn predictor(&mut self, b: &Block) -> Option<PredictorSpec> {
+        let f = self.fields(&b.entries, PREDICTOR, "`predictor`");
+        let d = default_predictor();
+        let kind = self.get(&f, "kind", d.kind.clone(), |c, v| c.predictor_kind(v));
+        let stochastic = self.get(&f, "stochastic", d.stochastic, |c, v| {
+            c.boolean(v, "`stochastic`")
+        });
+        let horizon = self.get(&f, "horizon", d.horizon_steps as u64, |c, v| {
+            c.integer(v, 1, 100, "`horizon`")
+        });
+        let calibrated = self.get(&f, "calibrated", d.calibrated, |c, v| {
+            c.boolean(v, "`calibrated`")
+        });
+        Some(PredictorSpec {
+            kind: kind?,
+            stochastic: stochastic?,
+            horizon_steps: horizon? as u32,
+            calibrated: calibrated?,
+        })
+    }
+
+    fn predictor_kind(&mut self, v: &Value) -> Option<PredictorKind> {
+        const KINDS: [&str; 4] = ["cv", "kalman", "oracle", "ensemble"];
+        let (name, span) = match &v.kind {
+            ValueKind::Path(p) if p.len() == 1 => (p[0].as_str(), v.span),
+            ValueKind::Call { name: Some(n), .. } => (n.name.as_str(), n.span),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    "unknown predictor",
+                    "write `cv`, `kalman`, `oracle` or `ensemble(model: \"models/zara1\")`",
+                );
+                return None;
+            }
+        };
+        match (name, &v.kind) {
+            ("cv", ValueKind::Path(_)) => Some(PredictorKind::ConstantVelocity),
+            ("kalman", ValueKind::Path(_)) => Some(PredictorKind::Kalman),
+            ("oracle", ValueKind::Path(_)) => Some(PredictorKind::Oracle),
+            ("ensemble", ValueKind::Call { args, .. }) => {
+                let b = self.bind(v, "ensemble", args, &["model"], 1)?;
+                let mv = b[0]?;
+                let model = self.string(mv, "`model`")?;
+                let found = self.find_upwards(mv.span, &model);
+                match found {
+                    Some(p) => Some(PredictorKind::Ensemble {
+                        model: display_path(&p),
+                    }),
+                    None => {
+                        self.err_hint(
+                            mv.span,
+                            format!("model directory `{model}` not found"),
+                            format!("looked in `{}` and its parent directories; train it with `crowdspec predict train` or use `cv` / `kalman`", display_path(&self.dir_of(mv.span))),
+                        );
+                        None
+                    }
+                }
+            }
+            ("ensemble", _) => {
+                self.err_hint(
+                    span,
+                    "`ensemble` needs its model directory",
+                    "write `ensemble(model: \"models/zara1\")`",
+                );
+                None
+            }
+            (n, ValueKind::Call { .. }) if KINDS.contains(&n) => {
+                self.err_hint(
+                    span,
+                    format!("`{n}` takes no arguments"),
+                    format!("write `{n}`"),
+                );
+                None
+            }
+            (n, _) => {
+                let hint = did_you_mean(n, KINDS).unwrap_or_else(|| {
+                    "predictors: cv, kalman, oracle, ensemble(model: \"DIR\")".into()
+                });
+                self.err_hint(span, format!("unknown predictor `{n}`"), hint);
+                None
+            }
+        }
+    }
+
+    /// `rel` relative to the directory of the file naming it, then each parent.
+    fn find_upwards(&self, span: Span, rel: &str) -> Option<PathBuf> {
+        let p = Path::new(rel);
+        if p.is_absolute() {
+            return p.is_dir().then(|| p.to_path_buf());
+        }
+        let start = self.dir_of(span);
+        let start = std::path::absolute(&start).unwrap_or(start);
+        let mut dir: Option<&Path> = Some(&start);
+        while let Some(d) = dir {
+            let c = d.join(p);
+            if c.is_dir() {
+                return Some(c);
+            }
+            dir = d.parent();
+        }
+        None
+    }
+
+    fn planner(&mut self, b: &Block) -> Option<PlannerSpec> {
+        let f = self.fields(&b.entries, PLANNER, "`planner`");
+        let d = default_planner();
+        let constraint = self.get(&f, "constraint", d.constraint.clone(), |c, v| {
+            c.constraint(v)
+        });
+        let horizon = self.get(&f, "horizon", d.horizon_steps as u64, |c, v| {
+            c.integer(v, 1, 100, "`horizon`")
+        });
+        let mode = self.get(&f, "mode", d.mode, |c, v| match v.as_ident() {
+            Some("sqp") => Some(SolverMode::Sqp),
+            Some("rti") => Some(SolverMode::Rti),
+            other => {
+                let hint = other
+                    .and_then(|o| did_you_mean(o, ["sqp", "rti"]))
+                    .unwrap_or_else(|| {
+                        "modes: `sqp` (converged) or `rti` (real-time iteration)".into()
+                    });
+                c.err_hint(v.span, "unknown solver mode", hint);
+                None
+            }
+        });
+        let maxp = self.get(&f, "max_pedestrians", d.max_pedestrians as u64, |c, v| {
+            c.integer(v, 1, 1000, "`max_pedestrians`")
+        });
+        let weights = match f.one("weights") {
+            None => Some(Weights::default()),
+            Some(e) => self.block(e).and_then(|wb| self.weights(wb)),
+        };
+        Some(PlannerSpec {
+            constraint: constraint?,
+            horizon_steps: horizon? as u32,
+            mode: mode?,
+            max_pedestrians: maxp? as u32,
+            weights: weights?,
+        })
+    }
+
+    fn weights(&mut self, b: &Block) -> Option<Weights> {
+        let f = self.fields(&b.entries, WEIGHTS, "`weights`");
+        let d = Weights::default();
+        let q = self.get(&f, "q", d.q.to_vec(), |c, v| c.numbers(v, 7, "`q`"));
+        let ts = self.get(&f, "terminal_scale", d.terminal_scale, |c, v| {
+            c.scalar(v, units::NONE, Range::NonNeg, "`terminal_scale`")
+        });
+        let r = self.get(&f, "r", d.r.to_vec(), |c, v| c.numbers(v, 2, "`r`"));
+        let s = self.get(&f, "s", d.s.to_vec(), |c, v| c.numbers(v, 2, "`s`"));
+        let (q, r, s) = (q?, r?, s?);
+        Some(Weights {
+            q: [q[0], q[1], q[2], q[3], q[4], q[5], q[6]],
+            terminal_scale: ts?,
+            r: [r[0], r[1]],
+            s: [s[0], s[1]],
+        })
+    }
+
+    fn numbers(&mut self, v: &Value, n: usize, what: &str) -> Option<Vec<f64>> {
+        let items = self.list(v, what, "[1, 1]")?;
+        if items.len() != n {
+            self.err(
+                v.span,
+                format!("{what} needs {n} numbers, found {}", items.len()),
+            );
+            return None;
+        }
+        let xs: Vec<Option<f64>> = items
+            .iter()
+            .map(|it| self.scalar(it, units::NONE, Range::NonNeg, what))
+            .collect();
+        xs.into_iter().collect()
+    }
+
+    fn constraint(&mut self, v: &Value) -> Option<ConstraintSpec> {
+        const KINDS: [&str; 3] = ["hard", "chance", "cbf"];
+        match &v.kind {
+            ValueKind::Path(p) if p.len() == 1 && p[0] == "hard" => Some(ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            }),
+            ValueKind::Call {
+                name: Some(n),
+                args,
+            } => match n.name.as_str() {
+                "hard" => {
+                    let b = self.bind(v, "hard", args, &["sigma"], 0)?;
+                    let s = match b[0] {
+                        Some(x) => self.scalar(x, units::NONE, Range::NonNeg, "`sigma`")?,
+                        None => 1.0,
+                    };
+                    Some(ConstraintSpec::Hard { sigma_multiple: s })
+                }
+                "chance" => {
+                    let b = self.bind(v, "chance", args, &["delta"], 1)?;
+                    let d = self.probability(b[0]?, "`delta`", false)?;
+                    Some(ConstraintSpec::Chance { delta: d })
+                }
+                "cbf" => {
+                    let b = self.bind(v, "cbf", args, &["gamma"], 1)?;
+                    let gv = b[0]?;
+                    let g = self.quantity(gv, units::NONE, "`gamma`")?;
+                    if !(g > 0.0 && g <= 1.0) {
+                        self.err(
+                            gv.span,
+                            format!("`gamma` must lie in (0, 1], found {}", format::value(gv)),
+                        );
+                        return None;
+                    }
+                    Some(ConstraintSpec::Cbf { gamma: g })
+                }
+                other => {
+                    let hint = did_you_mean(other, KINDS)
+                        .unwrap_or_else(|| "constraints: hard, chance(delta), cbf(gamma)".into());
+                    self.err_hint(n.span, format!("unknown constraint `{other}`"), hint);
+                    None
+                }
+            },
+            ValueKind::Path(p) if p.len() == 1 && (p[0] == "chance" || p[0] == "cbf") => {
+                let arg = if p[0] == "chance" { "delta" } else { "gamma" };
+                self.err_hint(
+                    v.span,
+                    format!("`{}` needs its parameter `{arg}`", p[0]),
+                    format!("write `{}(0.05)`", p[0]),
+                );
+                None
+            }
+            _ => {
+                let name = v.as_ident().unwrap_or("");
+                let hint = did_you_mean(name, KINDS)
+                    .unwrap_or_else(|| "constraints: hard, chance(delta), cbf(gamma)".into());
+                self.err_hint(v.span, "unknown constraint", hint);
+                None
+            }
+        }
+    }
+
+    fn runs(&mut self, v: &Value) -> Option<RunMode> {
+        match &v.kind {
+            ValueKind::Call {
+                name: Some(n),
+                args,
+            } if n.name == "sequential" => {
+                let b = self.bind(v, "sequential", args, &["max"], 1)?;
+                let m = self.run_count(b[0]?)?;
+                Some(RunMode::Sequential { max: m })
+            }
+            ValueKind::Number { .. } => self.run_count(v).map(|count| RunMode::Fixed { count }),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    "`runs` takes a run count or `sequential(max: N)`",
+                    "write `runs 100` or `runs sequential(max: 500)`",
+                );
+                None
+            }
+        }
+    }
+
+    fn run_count(&mut self, v: &Value) -> Option<u32> {
+        if let ValueKind::Number { text, unit: None } = &v.kind
+            && let Ok(n) = text.parse::<u64>()
+            && n > MAX_RUNS
+        {
+            self.err_hint(
+                v.span,
+                format!("{n} runs requested, more than the maximum of {MAX_RUNS}"),
+                "split the scenario, or use `sequential(max: N)` with N at most the maximum",
+            );
+            return None;
+        }
+        self.integer(v, 1, MAX_RUNS, "the run count")
+            .map(|n| n as u32)
+    }
+
+    fn assumption(&mut self, e: &Entry) -> Option<Assumption> {
+        const KINDS: [&str; 3] = ["start_clearance", "goal_clearance", "pedestrian_separation"];
+        if e.block.is_some() || e.values.len() != 2 {
+            self.err_hint(
+                e.span,
+                "an assumption is `assume KIND DISTANCE`",
+                "write e.g. `assume start_clearance 1 m`",
+            );
+            return None;
+        }
+        let kind = e.values[0].as_ident();
+        let d = |c: &mut Self| c.scalar(&e.values[1], units::LENGTH, Range::NonNeg, "the distance");
+        match kind {
+            Some("start_clearance") => {
+                d(self).map(|distance_m| Assumption::MinStartClearance { distance_m })
+            }
+            Some("goal_clearance") => {
+                d(self).map(|distance_m| Assumption::MinGoalClearance { distance_m })
+            }
+            Some("pedestrian_separation") => {
+                d(self).map(|distance_m| Assumption::MinPedestrianSeparation { distance_m })
+            }
+            _ => {
+                let hint = kind
+                    .and_then(|k| did_you_mean(k, KINDS))
+                    .unwrap_or_else(|| format!("assumptions: {}", KINDS.join(", ")));
+                self.err_hint(e.values[0].span, "unknown assumption", hint);
+                None
+            }
+        }
+    }
+
+    fn expectation(&mut self, e: &Entry, default_conf: f64) -> Option<Expectation> {
+        const KINDS: [(&str, &[&str]); 4] = [
+            ("collision", &["below"]),
+            ("goal_reached", &["at_least"]),
+            ("min_distance", &["at_least", "fraction"]),
+            ("time_to_goal", &["quantile", "at_most"]),
+        ];
+        if let Some(b) = &e.block {
+            self.err(b.span, "`expect` takes no block");
+            return None;
+        }
+        let Some(first) = e.values.first() else {
+            self.err_hint(
+                e.key.span,
+                "`expect` needs a claim",
+                "write e.g. `expect collision below 5 percent`",
+            );
+            return None;
+        };
+        let kind = first.as_ident().unwrap_or("");
+        let Some((kind, words)) = KINDS.iter().find(|(k, _)| *k == kind) else {
+            let hint = did_you_mean(kind, KINDS.iter().map(|(k, _)| *k)).unwrap_or_else(|| {
+                "expectations: collision, goal_reached, min_distance, time_to_goal".into()
+            });
+            self.err_hint(first.span, "unknown expectation", hint);
+            return None;
+        };
+        let mut allowed: Vec<&str> = words.to_vec();
+        allowed.push("confidence");
+        let mut got: Vec<Option<&Value>> = vec![None; allowed.len()];
+        let mut i = 1;
+        let mut ok = true;
+        while i < e.values.len() {
+            let w = &e.values[i];
+            let Some(word) = w.as_ident() else {
+                self.err_hint(
+                    w.span,
+                    format!(
+                        "expected one of {} here",
+                        allowed
+                            .iter()
+                            .map(|a| format!("`{a}`"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                    format!("write `expect {kind} {}`", example_expect(kind)),
+                );
+                return None;
+            };
+            let Some(k) = allowed.iter().position(|a| *a == word) else {
+                let hint = did_you_mean(word, allowed.iter().copied())
+                    .unwrap_or_else(|| format!("write `expect {kind} {}`", example_expect(kind)));
+                self.err_hint(
+                    w.span,
+                    format!("unexpected `{word}` in `expect {kind}`"),
+                    hint,
+                );
+                return None;
+            };
+            let Some(v) = e.values.get(i + 1) else {
+                self.err_hint(
+                    w.span,
+                    format!("`{word}` needs a value"),
+                    format!("write `expect {kind} {}`", example_expect(kind)),
+                );
+                return None;
+            };
+            if got[k].is_some() {
+                self.err(w.span, format!("`{word}` given twice"));
+                ok = false;
+            }
+            got[k] = Some(v);
+            i += 2;
+        }
+        for (k, w) in words.iter().enumerate() {
+            if got[k].is_none() {
+                self.err_hint(
+                    e.span,
+                    format!("`expect {kind}` is missing `{w}`"),
+                    format!("write `expect {kind} {}`", example_expect(kind)),
+                );
+                ok = false;
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let confidence = match got[words.len()] {
+            Some(v) => self.probability(v, "`confidence`", false)?,
+            None => default_conf,
+        };
+        let p = |c: &mut Self, v: &Value, w: &str| c.probability(v, &format!("`{w}`"), false);
+        let kind_v = match *kind {
+            "collision" => ExpectationKind::CollisionProbability {
+                below: p(self, got[0]?, "below")?,
+            },
+            "goal_reached" => ExpectationKind::GoalReached {
+                at_least: p(self, got[0]?, "at_least")?,
+            },
+            "min_distance" => {
+                let d = self.scalar(got[0]?, units::LENGTH, Range::Any, "the distance")?;
+                let q = p(self, got[1]?, "fraction")?;
+                ExpectationKind::MinDistance {
+                    distance_m: d,
+                    fraction: q,
+                }
+            }
+            _ => {
+                let q = p(self, got[0]?, "quantile")?;
+                let t = self.scalar(got[1]?, units::TIME, Range::Positive, "the time")?;
+                ExpectationKind::TimeToGoalQuantile {
+                    quantile: q,
+                    at_most_s: t,
+                }
+            }
+        };
+        Some(Expectation {
+            id: kind.to_string(),
+            kind: kind_v,
+            confidence,
+        })
+    }
+}
+
+fn example_expect(kind: &str) -> &'static str {
+    match kind {
+        "collision" => "below 5 percent",
+        "goal_reached" => "at_least 90 percent",
+        "min_distance" => "at_least 0.2 m fraction 90 percent",
+        _ => "quantile 0.9 at_most 20 s",
+    }
+}
+
+fn pct(c: f64) -> String {
+    let p = c * 100.0;
+    if (p - p.round()).abs() < 1e-9 {
+        format!("{} %", p.round())
+    } else {
+        format!("{p} %")
+    }
+}
+
+/// The fewest runs with which an expectation can pass at all (most favourable outcome:
+/// zero events for an upper claim, all successes for a lower claim), exact
+/// Clopper-Pearson one-sided bound.
+pub fn min_runs(x: &Expectation) -> u64 {
+    let alpha = 1.0 - x.confidence;
+    let n = match x.kind {
+        // upper bound with k = 0 is 1 - alpha^(1/n); need < below
+        ExpectationKind::CollisionProbability { below } => alpha.ln() / (1.0 - below).ln(),
+        // lower bound with k = n is alpha^(1/n); need >= p
+        ExpectationKind::GoalReached { at_least: p }
+        | ExpectationKind::MinDistance { fraction: p, .. }
+        | ExpectationKind::TimeToGoalQuantile { quantile: p, .. } => alpha.ln() / p.ln(),
+    };
+    // guard against n landing exactly on an integer through rounding
+    let c = n.ceil();
+    let c = if (n - (c - 1.0)).abs() < 1e-9 {
+        c - 1.0
+    } else {
+        c
+    };
+    c.max(1.0) as u64
+}
+
+pub fn default_predictor() -> PredictorSpec {
+    PredictorSpec {
+        kind: PredictorKind::ConstantVelocity,
+        stochastic: true,
+        horizon_steps: 12,
+        calibrated: false,
+    }
+}
+
+pub fn default_planner() -> PlannerSpec {
+    PlannerSpec {
+        constraint: ConstraintSpec::Cbf { gamma: 0.3 },
+        horizon_steps: 12,
+        mode: SolverMode::Sqp,
+        max_pedestrians: 8,
+        weights: Weights::default(),
+    }
+}
+
+fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
+    let mut c = false;
+    let n = poly.len();
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + 1) % n];
+        if (a[1] > p[1]) != (b[1] > p[1])
+            && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            c = !c;
+        }
+    }
+    c
+}
+
+fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
+    match &w.shape {
+        WorldShape::Corridor { length_m, width_m } => {
+            if g[0] < 0.0 || g[0] > *length_m || g[1].abs() > width_m / 2.0 {
+                return Some(format!(
+                    "the goal ({} m, {} m) lies outside the corridor",
+                    g[0], g[1]
+                ));
+            }
+        }
+        WorldShape::Room { vertices } => {
+            if !inside(vertices, g) {
+                return Some("the goal lies outside the room".into());
+            }
+        }
+        WorldShape::Open => {}
+    }
+    for o in &w.obstacles {
+        if let Obstacle::Polygon { vertices } = o
+            && inside(vertices, g)
+        {
+            return Some("the goal lies inside an obstacle".into());
+        }
+    }
+    None
+}
+
+/// A path relative to the working directory when it lies under it.
+pub fn display_path(p: &Path) -> String {
+    let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let abs = normalize(&abs);
+    if let Ok(cwd) = std::env::current_dir()
+        && let Ok(rel) = abs.strip_prefix(normalize(&cwd))
+    {
+        let s = rel.to_string_lossy().replace('\\', "/");
+        return if s.is_empty() { ".".into() } else { s };
+    }
+    abs.to_string_lossy().into_owned()
+}
+
+fn normalize(p: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            std::path::Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    out
+}

@@ -1,0 +1,676 @@
+//! Composition: loading files and their imports (cycles detected), resolving
+//! `extends` chains with explicit overrides, expanding sweeps, then checking each
+//! scenario with [`super::check`].
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::ast::*;
+use super::check::{Checker, LABELLED};
+use super::diagnostic::{FileId, Report, SourceFile, SourceMap, did_you_mean};
+use super::{CompileOptions, Compiled, Diagnostics, format, parser};
+use crate::scenario::{LANGUAGE_VERSION, SweepBinding};
+
+/// Largest number of members one sweep may expand into.
+pub const MAX_SWEEP_MEMBERS: usize = 1000;
+
+pub enum Root<'a> {
+    File(&'a Path),
+    Text(&'a str, &'a str),
+}
+
+struct Decl {
+    is_base: bool,
+    name: String,
+    name_span: Span,
+    extends: Option<(Vec<String>, Span)>,
+    entries: Vec<Entry>,
+}
+
+struct Module {
+    decls: Vec<Decl>,
+    imports: Vec<(String, usize)>,
+}
+
+struct Loader {
+    map: SourceMap,
+    modules: Vec<Module>,
+    by_path: HashMap<PathBuf, usize>,
+    stack: Vec<(PathBuf, String)>,
+    reports: Vec<Report>,
+}
+
+pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagnostics> {
+    let mut l = Loader {
+        map: SourceMap::default(),
+        modules: Vec::new(),
+        by_path: HashMap::new(),
+        stack: Vec::new(),
+        reports: Vec::new(),
+    };
+    let (root_idx, source_name) = match root {
+        Root::File(p) => {
+            let name = p.to_string_lossy().replace('\\', "/");
+            (l.load_file(p, name.clone(), None), name)
+        }
+        Root::Text(name, text) => {
+            let id = l.map.add(SourceFile::new(name, None, text.to_string()));
+            (l.load_text(id, PathBuf::from(".")), name.to_string())
+        }
+    };
+    let Some(root_idx) = root_idx else {
+        return Err(Diagnostics::from_reports(l.reports, &l.map));
+    };
+    if !l.reports.is_empty() {
+        return Err(Diagnostics::from_reports(l.reports, &l.map));
+    }
+    // resolve and check every scenario of the root file
+    let mut members: Vec<(String, Vec<SweepBinding>, Span, Vec<Entry>)> = Vec::new();
+    for d in 0..l.modules[root_idx].decls.len() {
+        if l.modules[root_idx].decls[d].is_base {
+            continue;
+        }
+        let mut visiting = Vec::new();
+        if let Some(entries) = l.resolve(root_idx, d, &mut visiting) {
+            let decl = &l.modules[root_idx].decls[d];
+            let (name, span) = (decl.name.clone(), decl.name_span);
+            l.expand(&name, span, entries, &mut members);
+        }
+    }
+    // bases of the root file are checked through the scenarios that extend them
+    if !l.reports.is_empty() {
+        return Err(Diagnostics::from_reports(l.reports, &l.map));
+    }
+    let map = l.map;
+    let mut checker = Checker::new(&map, opts);
+    let mut plans = Vec::new();
+    for (name, bindings, span, entries) in members {
+        if let Some(p) = checker.scenario(&name, &source_name, bindings, span, &entries) {
+            plans.push(p);
+        }
+    }
+    if !checker.reports.is_empty() {
+        let reports = std::mem::take(&mut checker.reports);
+        return Err(Diagnostics::from_reports(reports, &map));
+    }
+    Ok(Compiled::new(plans))
+}
+
+fn identity(e: &Entry) -> (String, Option<String>) {
+    let labelled = LABELLED.contains(&e.key.name.as_str()) || e.key.name == "sweep";
+    let label = if labelled {
+        e.values.first().map(format::value)
+    } else {
+        None
+    };
+    (e.key.name.clone(), label)
+}
+
+impl Loader {
+    fn report(&mut self, span: Span, msg: impl Into<String>, hint: impl Into<String>) {
+        self.reports
+            .push(Report::new(span.file, span.range(), msg).hint(hint));
+    }
+
+    fn load_file(&mut self, path: &Path, display: String, from: Option<Span>) -> Option<usize> {
+        let canon = match std::fs::canonicalize(path) {
+            Ok(c) => c,
+            Err(e) => {
+                self.unreadable(&display, from, &e.to_string());
+                return None;
+            }
+        };
+        if let Some(pos) = self.stack.iter().position(|(c, _)| *c == canon) {
+            let mut cycle: Vec<String> = self.stack[pos..].iter().map(|(_, d)| d.clone()).collect();
+            cycle.push(display.clone());
+            if let Some(span) = from {
+                self.report(
+                    span,
+                    format!("import cycle: {}", cycle.join(" -> ")),
+                    "files may not import themselves, directly or through others",
+                );
+            }
+            return None;
+        }
+        if let Some(&i) = self.by_path.get(&canon) {
+            return Some(i);
+        }
+        let bytes = match std::fs::read(path) {
+            Ok(b) => b,
+            Err(e) => {
+                self.unreadable(&display, from, &e.to_string());
+                return None;
+            }
+        };
+        let (text, bad) = match String::from_utf8(bytes) {
+            Ok(s) => (s, None),
+            Err(e) => {
+                let at = e.utf8_error().valid_up_to();
+                (String::from_utf8_lossy(e.as_bytes()).into_owned(), Some(at))
+            }
+        };
+        let id = self.map.add(SourceFile::new(
+            display.clone(),
+            Some(path.to_path_buf()),
+            text,
+        ));
+        if let Some(at) = bad {
+            self.reports.push(
+                Report::new(id, at..at + 1, "the file is not valid UTF-8 text").hint(format!(
+                    "byte {at} starts an invalid UTF-8 sequence; is this a binary file?"
+                )),
+            );
+            return None;
+        }
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        self.stack.push((canon.clone(), display));
+        let r = self.load_text(id, dir);
+        self.stack.pop();
+        if let Some(i) = r {
+            self.by_path.insert(canon, i);
+        }
+        r
+    }
+
+    fn unreadable(&mut self, display: &str, from: Option<Span>, why: &str) {
+        match from {
+            Some(span) => self.report(
+                span,
+                format!("cannot read imported file `{display}`: {why}"),
+                "import paths are relative to the file that names them",
+            ),
+            None => {
+                let id = self
+                    .map
+                    .add(SourceFile::new(display.to_string(), None, String::new()));
+                self.reports.push(Report::new(
+                    id,
+                    0..0,
+                    format!("cannot read `{display}`: {why}"),
+                ));
+            }
+        }
+    }
+
+    fn load_text(&mut self, id: FileId, dir: PathBuf) -> Option<usize> {
+        let text = self.map.get(id).text.clone();
+        let (file, errs) = parser::parse(id, &text);
+        if !errs.is_empty() {
+            self.reports.extend(errs);
+            return None;
+        }
+        let mut module = Module {
+            decls: Vec::new(),
+            imports: Vec::new(),
+        };
+        let before = self.reports.len();
+        for (i, e) in file.entries.iter().enumerate() {
+            match e.key.name.as_str() {
+                "crowdspec" if i == 0 => self.version(e),
+                "crowdspec" => self.report(
+                    e.key.span,
+                    "duplicate language-version line",
+                    "`crowdspec 1` appears once, as the first line",
+                ),
+                "import" => {
+                    let ok = e.block.is_none()
+                        && e.values.len() == 3
+                        && e.values[1].as_ident() == Some("as")
+                        && e.values[2].as_ident().is_some();
+                    let path = match e.values.first().map(|v| &v.kind) {
+                        Some(ValueKind::Str(s)) if ok => s.clone(),
+                        _ => {
+                            self.report(
+                                e.span,
+                                "malformed import",
+                                "write `import \"other.crowd\" as name`",
+                            );
+                            continue;
+                        }
+                    };
+                    let ns = e.values[2].as_ident().unwrap_or_default().to_string();
+                    if module.imports.iter().any(|(n, _)| *n == ns) {
+                        self.report(
+                            e.values[2].span,
+                            format!("duplicate import name `{ns}`"),
+                            "give each import its own name",
+                        );
+                        continue;
+                    }
+                    let display = if dir.as_os_str().is_empty() || dir == Path::new(".") {
+                        path.clone()
+                    } else {
+                        format!("{}/{}", dir.to_string_lossy().replace('\\', "/"), path)
+                    };
+                    let p = dir.join(&path);
+                    if let Some(m) = self.load_file(&p, display, Some(e.values[0].span)) {
+                        module.imports.push((ns, m));
+                    }
+                }
+                "scenario" | "base" => {
+                    let is_base = e.key.name == "base";
+                    let name = e.values.first().and_then(|v| v.as_ident());
+                    let ext_ok = e.values.len() == 1
+                        || (e.values.len() == 3
+                            && e.values[1].as_ident() == Some("extends")
+                            && matches!(e.values[2].kind, ValueKind::Path(_)));
+                    let (Some(name), true, Some(block)) = (name, ext_ok, &e.block) else {
+                        self.report(
+                            e.span,
+                            format!("malformed `{}`", e.key.name),
+                            format!(
+                                "write `{} NAME {{ ... }}` or `{} NAME extends OTHER {{ ... }}`",
+                                e.key.name, e.key.name
+                            ),
+                        );
+                        continue;
+                    };
+                    if let Some(prev) = module.decls.iter().find(|d| d.name == name) {
+                        let r = Report::new(
+                            e.values[0].span.file,
+                            e.values[0].span.range(),
+                            format!("duplicate scenario name `{name}`"),
+                        )
+                        .label(
+                            prev.name_span.file,
+                            prev.name_span.range(),
+                            "first defined here",
+                        )
+                        .hint("names are unique per file (was the file pasted twice?)");
+                        self.reports.push(r);
+                        continue;
+                    }
+                    let extends = e.values.get(2).and_then(|v| match &v.kind {
+                        ValueKind::Path(p) => Some((p.clone(), v.span)),
+                        _ => None,
+                    });
+                    module.decls.push(Decl {
+                        is_base,
+                        name: name.to_string(),
+                        name_span: e.values[0].span,
+                        extends,
+                        entries: block.entries.clone(),
+                    });
+                }
+                other => {
+                    let hint =
+                        did_you_mean(other, ["import", "scenario", "base"]).unwrap_or_else(|| {
+                            "the top level holds `import`, `base` and `scenario`".into()
+                        });
+                    self.report(e.key.span, format!("unknown top-level key `{other}`"), hint);
+                }
+            }
+        }
+        let _ = before;
+        self.modules.push(module);
+        Some(self.modules.len() - 1)
+    }
+
+    fn version(&mut self, e: &Entry) {
+        match (e.values.as_slice(), &e.block) {
+            ([v], None) => match &v.kind {
+                ValueKind::Number { text, unit: None } if text.parse::<u32>() == Ok(LANGUAGE_VERSION) => {}
+                ValueKind::Number { text, unit: None } => self.report(
+                    v.span,
+                    format!("unsupported language version `{text}`"),
+                    format!("this crowdspec reads version {LANGUAGE_VERSION}: write `crowdspec {LANGUAGE_VERSION}`"),
+                ),
+                _ => self.report(v.span, "malformed language-version line", "write `crowdspec 1`"),
+            },
+            _ => self.report(e.span, "malformed language-version line", "write `crowdspec 1`"),
+        }
+    }
+
+    /// Merged entries of declaration `d` of module `m`.
+    fn resolve(
+        &mut self,
+        m: usize,
+        d: usize,
+        visiting: &mut Vec<(usize, usize)>,
+    ) -> Option<Vec<Entry>> {
+        if visiting.contains(&(m, d)) {
+            let names: Vec<String> = visiting
+                .iter()
+                .chain(std::iter::once(&(m, d)))
+                .map(|(mm, dd)| self.modules[*mm].decls[*dd].name.clone())
+                .collect();
+            let span = self.modules[m].decls[d].name_span;
+            self.report(
+                span,
+                format!("`extends` cycle: {}", names.join(" -> ")),
+                "a scenario cannot extend itself",
+            );
+            return None;
+        }
+        visiting.push((m, d));
+        let decl = &self.modules[m].decls[d];
+        let own = decl.entries.clone();
+        let ext = decl.extends.clone();
+        let result = match ext {
+            None => Some(self.merge(Vec::new(), &own, None)),
+            Some((path, span)) => {
+                let target = self.find(m, &path, span);
+                match target {
+                    Some((tm, td)) => {
+                        let base = self.resolve(tm, td, visiting);
+                        base.map(|b| {
+                            let name = path.join(".");
+                            self.merge(b, &own, Some(&name))
+                        })
+                    }
+                    None => None,
+                }
+            }
+        };
+        visiting.pop();
+        result
+    }
+
+    fn find(&mut self, m: usize, path: &[String], span: Span) -> Option<(usize, usize)> {
+        let (module, name) = match path {
+            [n] => (m, n.as_str()),
+            [ns, n] => match self.modules[m].imports.iter().find(|(x, _)| x == ns) {
+                Some((_, im)) => (*im, n.as_str()),
+                None => {
+                    let names: Vec<&str> = self.modules[m]
+                        .imports
+                        .iter()
+                        .map(|(x, _)| x.as_str())
+                        .collect();
+                    let hint = did_you_mean(ns, names.iter().copied()).unwrap_or_else(|| {
+                        if names.is_empty() {
+                            format!("import it first: `import \"{ns}.crowd\" as {ns}`")
+                        } else {
+                            format!("imports here: {}", names.join(", "))
+                        }
+                    });
+                    self.report(span, format!("unknown import `{ns}`"), hint);
+                    return None;
+                }
+            },
+            _ => {
+                self.report(
+                    span,
+                    "malformed scenario reference",
+                    "write `NAME` or `IMPORT.NAME`",
+                );
+                return None;
+            }
+        };
+        match self.modules[module]
+            .decls
+            .iter()
+            .position(|d| d.name == name)
+        {
+            Some(i) => Some((module, i)),
+            None => {
+                let names: Vec<String> = self.modules[module]
+                    .decls
+                    .iter()
+                    .map(|d| d.name.clone())
+                    .collect();
+                let hint = did_you_mean(name, names.iter().map(|s| s.as_str()))
+                    .unwrap_or_else(|| format!("defined there: {}", names.join(", ")));
+                self.report(
+                    span,
+                    format!("unknown scenario or base `{}`", path.join(".")),
+                    hint,
+                );
+                None
+            }
+        }
+    }
+
+    fn merge(&mut self, base: Vec<Entry>, child: &[Entry], base_name: Option<&str>) -> Vec<Entry> {
+        let mut out = base;
+        for c in child {
+            let mut c2 = c.clone();
+            c2.is_override = false;
+            if c.key.name == "obstacle" {
+                if c.is_override {
+                    self.report(
+                        c.key.span,
+                        "`override` does not apply to `obstacle`",
+                        "obstacles are added to the base's; remove `override`",
+                    );
+                }
+                out.push(c2);
+                continue;
+            }
+            let id = identity(c);
+            match out.iter().position(|e| identity(e) == id) {
+                Some(j) => {
+                    if c.is_override {
+                        out[j] = c2;
+                    } else if let (Some(cb), Some(bb)) = (&c.block, &out[j].block)
+                        && c.values == out[j].values
+                        && base_name.is_some()
+                    {
+                        let bname = base_name.unwrap_or_default().to_string();
+                        let merged = self.merge(bb.entries.clone(), &cb.entries, Some(&bname));
+                        if let Some(b) = out[j].block.as_mut() {
+                            b.entries = merged;
+                        }
+                    } else {
+                        let what = match &id.1 {
+                            Some(l) => format!("{} {l}", id.0),
+                            None => id.0.clone(),
+                        };
+                        let prev = out[j].key.span;
+                        let (msg, hint) = match base_name {
+                            Some(b) => (
+                                format!("`{what}` is already set by `{b}`"),
+                                format!("write `override {what} ...` to replace it"),
+                            ),
+                            None => (
+                                format!("duplicate `{what}`"),
+                                format!("`{what}` may appear once; remove one of them"),
+                            ),
+                        };
+                        self.reports.push(
+                            Report::new(c.key.span.file, c.key.span.range(), msg)
+                                .label(prev.file, prev.range(), "set here")
+                                .hint(hint),
+                        );
+                    }
+                }
+                None => {
+                    if c.is_override {
+                        let msg = match base_name {
+                            Some(b) => {
+                                format!("`override {}`: `{b}` does not set `{}`", id.0, id.0)
+                            }
+                            None => {
+                                format!("`override {}` in a scenario that extends nothing", id.0)
+                            }
+                        };
+                        self.report(c.key.span, msg, "remove `override`");
+                    }
+                    out.push(c2);
+                }
+            }
+        }
+        out
+    }
+
+    fn expand(
+        &mut self,
+        name: &str,
+        name_span: Span,
+        entries: Vec<Entry>,
+        out: &mut Vec<(String, Vec<SweepBinding>, Span, Vec<Entry>)>,
+    ) {
+        let mut sweeps: Vec<(Vec<String>, String, Vec<Value>, Span)> = Vec::new();
+        let mut rest = Vec::new();
+        let mut bad = false;
+        for e in entries {
+            if e.key.name != "sweep" {
+                rest.push(e);
+                continue;
+            }
+            match (e.values.as_slice(), &e.block) {
+                ([p, kw, list], None) if kw.as_ident() == Some("in") => match (&p.kind, &list.kind)
+                {
+                    (ValueKind::Path(path), ValueKind::List(items)) if !items.is_empty() => {
+                        sweeps.push((path.clone(), path.join("."), items.clone(), e.span));
+                    }
+                    (ValueKind::Path(_), ValueKind::List(_)) => {
+                        self.report(
+                            list.span,
+                            "a sweep needs at least one value",
+                            "write `sweep planner.horizon in [4, 8, 12]`",
+                        );
+                        bad = true;
+                    }
+                    _ => {
+                        self.report(e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
+                        bad = true;
+                    }
+                },
+                _ => {
+                    self.report(e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
+                    bad = true;
+                }
+            }
+        }
+        if bad {
+            return;
+        }
+        if sweeps.is_empty() {
+            out.push((name.to_string(), Vec::new(), name_span, rest));
+            return;
+        }
+        let total: usize = sweeps
+            .iter()
+            .map(|s| s.2.len())
+            .try_fold(1usize, |a, n| a.checked_mul(n))
+            .unwrap_or(usize::MAX);
+        if total > MAX_SWEEP_MEMBERS {
+            self.report(
+                sweeps[0].3,
+                format!("the sweeps expand into {total} scenarios, more than {MAX_SWEEP_MEMBERS}"),
+                "sweep fewer values or split the file",
+            );
+            return;
+        }
+        let mut idx = vec![0usize; sweeps.len()];
+        loop {
+            let mut entries = rest.clone();
+            let mut bindings = Vec::new();
+            let mut ok = true;
+            for (k, (path, text, values, span)) in sweeps.iter().enumerate() {
+                let v = &values[idx[k]];
+                if let Err(msg) = set_path(&mut entries, path, v, *span) {
+                    self.report(
+                        *span,
+                        msg,
+                        "a sweep path names an entry by its keys, e.g. `planner.constraint`",
+                    );
+                    ok = false;
+                }
+                bindings.push(SweepBinding {
+                    key: text.clone(),
+                    value: format::value(v),
+                });
+            }
+            if !ok {
+                return;
+            }
+            let label: Vec<String> = bindings
+                .iter()
+                .map(|b| format!("{}={}", b.key, b.value))
+                .collect();
+            out.push((
+                format!("{name}[{}]", label.join(",")),
+                bindings,
+                name_span,
+                entries,
+            ));
+            // next combination (last sweep varies fastest)
+            let mut k = sweeps.len();
+            loop {
+                if k == 0 {
+                    return;
+                }
+                k -= 1;
+                idx[k] += 1;
+                if idx[k] < sweeps[k].2.len() {
+                    break;
+                }
+                idx[k] = 0;
+            }
+        }
+    }
+}
+
+fn set_path(
+    entries: &mut Vec<Entry>,
+    path: &[String],
+    value: &Value,
+    span: Span,
+) -> Result<(), String> {
+    let Some(comp) = path.first() else {
+        return Err("empty sweep path".into());
+    };
+    let labelled = LABELLED.contains(&comp.as_str());
+    let (pos, rest) = if labelled && path.len() > 1 {
+        (
+            entries
+                .iter()
+                .position(|e| e.key.name == *comp && e.label() == Some(path[1].as_str())),
+            &path[2..],
+        )
+    } else {
+        (entries.iter().position(|e| e.key.name == *comp), &path[1..])
+    };
+    let pos = match pos {
+        Some(p) => p,
+        None if labelled => {
+            return Err(format!(
+                "sweep path `{}` names no entry of the scenario",
+                path.join(".")
+            ));
+        }
+        None => {
+            entries.push(Entry {
+                is_override: false,
+                key: Ident {
+                    name: comp.clone(),
+                    span,
+                },
+                values: Vec::new(),
+                block: if rest.is_empty() {
+                    None
+                } else {
+                    Some(Block {
+                        entries: Vec::new(),
+                        closing: Vec::new(),
+                        closing_blank: false,
+                        span,
+                    })
+                },
+                trivia: Trivia::default(),
+                span,
+            });
+            entries.len() - 1
+        }
+    };
+    let e = &mut entries[pos];
+    if rest.is_empty() {
+        if e.block.is_some() {
+            return Err(format!(
+                "`{}` is a block; sweep one of its entries, e.g. `{}.KEY`",
+                path.join("."),
+                path.join(".")
+            ));
+        }
+        e.values = vec![value.clone()];
+        e.span = span;
+        Ok(())
+    } else {
+        match e.block.as_mut() {
+            Some(b) => set_path(&mut b.entries, rest, value, span),
+            None => Err(format!("`{comp}` has no block to sweep into")),
+        }
+    }
+}

@@ -1,0 +1,258 @@
+//! Tokens with byte offsets. Identifiers, numbers and comments are recognised with nom
+//! over a `nom_locate` span; strings are scanned by hand (escapes). Errors are collected
+//! and lexing continues after the bad character.
+
+use nom::branch::alt;
+use nom::bytes::complete::{tag, take_while, take_while1};
+use nom::character::complete::{char, digit1, one_of};
+use nom::combinator::{opt, recognize};
+use nom::multi::many0;
+use nom::{IResult, Parser};
+use nom_locate::LocatedSpan;
+
+use super::diagnostic::{FileId, Report};
+
+type In<'a> = LocatedSpan<&'a str>;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Tok {
+    Ident(String),
+    Number(String),
+    Str(String),
+    Punct(char),
+    Newline,
+    Comment(String),
+    Eof,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Token {
+    pub tok: Tok,
+    pub start: usize,
+    pub end: usize,
+}
+
+fn ident_part(i: In) -> IResult<In, In> {
+    recognize((
+        take_while1(|c: char| c.is_ascii_alphabetic() || c == '_'),
+        take_while(|c: char| c.is_ascii_alphanumeric() || c == '_'),
+    ))
+    .parse(i)
+}
+
+fn path(i: In) -> IResult<In, In> {
+    recognize((ident_part, many0((char('.'), ident_part)))).parse(i)
+}
+
+fn number(i: In) -> IResult<In, In> {
+    recognize((
+        opt(char('-')),
+        digit1,
+        opt((char('.'), digit1)),
+        opt((one_of("eE"), opt(one_of("+-")), digit1)),
+    ))
+    .parse(i)
+}
+
+fn comment(i: In) -> IResult<In, In> {
+    recognize((tag("#"), take_while(|c: char| c != '\n'))).parse(i)
+}
+
+fn word(i: In) -> IResult<In, (u8, In)> {
+    alt((
+        number.map(|s| (0u8, s)),
+        path.map(|s| (1u8, s)),
+        comment.map(|s| (2u8, s)),
+    ))
+    .parse(i)
+}
+
+/// Split `text` into tokens (always ending with `Eof`) and lexical errors.
+pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
+    let mut toks = Vec::new();
+    let mut errs = Vec::new();
+    let bytes = text.as_bytes();
+    let mut pos = 0usize;
+    while pos < text.len() {
+        let c = bytes[pos];
+        match c {
+            b' ' | b'\t' | b'\r' => {
+                pos += 1;
+            }
+            b'\n' => {
+                toks.push(Token {
+                    tok: Tok::Newline,
+                    start: pos,
+                    end: pos + 1,
+                });
+                pos += 1;
+            }
+            b'{' | b'}' | b'(' | b')' | b'[' | b']' | b',' | b':' | b';' | b'/' | b'^' | b'*' => {
+                toks.push(Token {
+                    tok: Tok::Punct(c as char),
+                    start: pos,
+                    end: pos + 1,
+                });
+                pos += 1;
+            }
+            b'"' => {
+                let (tok, end, err) = string(file, text, pos);
+                if let Some(e) = err {
+                    errs.push(e);
+                }
+                toks.push(Token {
+                    tok,
+                    start: pos,
+                    end,
+                });
+                pos = end;
+            }
+            _ => {
+                // nom over a located span starting here
+                let rest = &text[pos..];
+                let input = In::new(rest);
+                match word(input) {
+                    Ok((_, (kind, s))) => {
+                        let len = s.fragment().len();
+                        let lexeme = s.fragment().to_string();
+                        let end = pos + s.location_offset() + len;
+                        if kind == 0 {
+                            // a number glued to letters ("3m") is two tokens; fine.
+                            // reject a trailing '.' or digits-dot-letters like `1.` handled by nom
+                            if lexeme
+                                .parse::<f64>()
+                                .map(|v| !v.is_finite())
+                                .unwrap_or(true)
+                            {
+                                errs.push(
+                                    Report::new(
+                                        file,
+                                        pos..end,
+                                        format!("number `{lexeme}` is out of range"),
+                                    )
+                                    .hint(
+                                        "numbers must be finite (NaN and infinity are not allowed)",
+                                    ),
+                                );
+                            }
+                        }
+                        let tok = match kind {
+                            0 => Tok::Number(lexeme),
+                            1 => Tok::Ident(lexeme),
+                            _ => Tok::Comment(lexeme.trim_end().to_string()),
+                        };
+                        toks.push(Token {
+                            tok,
+                            start: pos,
+                            end,
+                        });
+                        pos = end;
+                    }
+                    Err(_) => {
+                        let ch = rest.chars().next().unwrap_or('?');
+                        let len = ch.len_utf8();
+                        let hint = if ch == '-' || ch == '.' {
+                            "numbers are written like `-1.5` or `0.5` (a digit before the point)"
+                        } else if ch == '=' {
+                            "write `key value` (no `=`)"
+                        } else {
+                            "expected a key, a value, a bracket or a comment"
+                        };
+                        // merge runs of bad characters into one error
+                        let mut end = pos + len;
+                        while end < text.len() {
+                            let nc = text[end..].chars().next().unwrap_or(' ');
+                            if nc.is_ascii_alphanumeric()
+                                || nc.is_ascii_whitespace()
+                                || "{}()[],:;/^*\"#_-.".contains(nc)
+                            {
+                                break;
+                            }
+                            end += nc.len_utf8();
+                        }
+                        errs.push(
+                            Report::new(
+                                file,
+                                pos..end,
+                                format!("unexpected character `{}`", ch.escape_default()),
+                            )
+                            .hint(hint),
+                        );
+                        pos = end;
+                    }
+                }
+            }
+        }
+    }
+    toks.push(Token {
+        tok: Tok::Eof,
+        start: text.len(),
+        end: text.len(),
+    });
+    (toks, errs)
+}
+
+fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>) {
+    let mut out = String::new();
+    let mut chars = text[start + 1..].char_indices();
+    while let Some((i, c)) = chars.next() {
+        let at = start + 1 + i;
+        match c {
+            '"' => return (Tok::Str(out), at + 1, None),
+            '\n' => {
+                return (
+                    Tok::Str(out),
+                    at,
+                    Some(
+                        Report::new(file, start..at, "unterminated string")
+                            .hint("close the string with `\"` on the same line"),
+                    ),
+                );
+            }
+            '\\' => match chars.next() {
+                Some((_, 'n')) => out.push('\n'),
+                Some((_, 't')) => out.push('\t'),
+                Some((_, '"')) => out.push('"'),
+                Some((_, '\\')) => out.push('\\'),
+                Some((j, other)) => {
+                    let e = start + 1 + j;
+                    return (
+                        Tok::Str(out),
+                        skip_string(text, e),
+                        Some(
+                            Report::new(
+                                file,
+                                at..e + other.len_utf8(),
+                                format!("unknown escape `\\{}`", other.escape_default()),
+                            )
+                            .hint("escapes are `\\\"`, `\\\\`, `\\n` and `\\t`"),
+                        ),
+                    );
+                }
+                None => break,
+            },
+            c => out.push(c),
+        }
+    }
+    (
+        Tok::Str(out),
+        text.len(),
+        Some(
+            Report::new(file, start..text.len(), "unterminated string")
+                .hint("close the string with `\"`"),
+        ),
+    )
+}
+
+fn skip_string(text: &str, from: usize) -> usize {
+    let rest = &text[from..];
+    for (i, c) in rest.char_indices() {
+        if c == '"' {
+            return from + i + 1;
+        }
+        if c == '\n' {
+            return from + i;
+        }
+    }
+    text.len()
+}

@@ -1,0 +1,564 @@
+//! Recursive-descent parser over the tokens of [`super::lexer`]. Errors are collected;
+//! after an error the parser skips to the end of the entry (balancing brackets) and
+//! continues, so independent errors are reported together. Nesting is bounded by
+//! [`MAX_DEPTH`], so no input can overflow the stack.
+
+use super::ast::*;
+use super::diagnostic::{FileId, Report};
+use super::lexer::{Tok, Token, lex};
+
+/// Deepest nesting of blocks and brackets accepted.
+pub const MAX_DEPTH: usize = 64;
+
+/// Parse a whole file. Returns the tree (possibly partial) and every error found.
+pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
+    let (toks, mut errs) = lex(file, text);
+    let mut p = Parser {
+        file,
+        toks,
+        pos: 0,
+        errs: Vec::new(),
+        depth: 0,
+        fatal: false,
+    };
+    let (entries, closing, closing_blank) = p.entries(None);
+    errs.append(&mut p.errs);
+    let f = File {
+        entries,
+        closing,
+        closing_blank,
+    };
+    if errs.is_empty() {
+        match f.entries.first() {
+            None => errs.push(
+                Report::new(file, 0..text.len().min(1), "empty scenario file")
+                    .hint("a file starts with the language-version line `crowdspec 1`"),
+            ),
+            Some(e) if e.key.name != "crowdspec" => errs.push(
+                Report::new(file, e.key.span.range(), "missing language-version line")
+                    .primary("expected `crowdspec 1` before this")
+                    .hint("add `crowdspec 1` as the first line"),
+            ),
+            _ => {}
+        }
+    }
+    (f, errs)
+}
+
+struct Parser {
+    file: FileId,
+    toks: Vec<Token>,
+    pos: usize,
+    errs: Vec<Report>,
+    depth: usize,
+    fatal: bool,
+}
+
+type PResult<T> = Result<T, ()>;
+
+fn describe(t: &Tok) -> String {
+    match t {
+        Tok::Ident(s) => format!("`{s}`"),
+        Tok::Number(s) => format!("number `{s}`"),
+        Tok::Str(_) => "a string".into(),
+        Tok::Punct(c) => format!("`{c}`"),
+        Tok::Newline => "end of line".into(),
+        Tok::Comment(_) => "a comment".into(),
+        Tok::Eof => "end of file".into(),
+    }
+}
+
+impl Parser {
+    fn peek(&self) -> &Token {
+        &self.toks[self.pos.min(self.toks.len() - 1)]
+    }
+    fn peek_at(&self, k: usize) -> &Token {
+        &self.toks[(self.pos + k).min(self.toks.len() - 1)]
+    }
+    fn bump(&mut self) -> Token {
+        let t = self.peek().clone();
+        if self.pos < self.toks.len() - 1 {
+            self.pos += 1;
+        }
+        t
+    }
+    fn span(&self, start: usize, end: usize) -> Span {
+        Span::new(self.file, start, end)
+    }
+    fn is_punct(&self, c: char) -> bool {
+        self.peek().tok == Tok::Punct(c)
+    }
+    fn error(&mut self, r: Report) {
+        self.errs.push(r);
+    }
+    fn unexpected(&mut self, what: &str, expected: &[&str]) {
+        let t = self.peek().clone();
+        let mut r = Report::new(
+            self.file,
+            t.start..t.end.max(t.start),
+            format!("expected {what}, found {}", describe(&t.tok)),
+        );
+        if !expected.is_empty() {
+            r = r.hint(format!("expected one of: {}", expected.join(", ")));
+        }
+        self.error(r);
+    }
+
+    fn enter(&mut self, open: &Token) -> PResult<()> {
+        self.depth += 1;
+        if self.depth > MAX_DEPTH {
+            self.error(
+                Report::new(
+                    self.file,
+                    open.start..open.end,
+                    format!("nesting deeper than {MAX_DEPTH} levels"),
+                )
+                .hint("scenario files never need deep nesting; check for unbalanced brackets"),
+            );
+            self.fatal = true;
+            return Err(());
+        }
+        Ok(())
+    }
+
+    /// Entries until `}` (when `closer` is given) or end of file. Returns the entries,
+    /// the comments before the closer and whether a blank line precedes those comments.
+    fn entries(&mut self, closer: Option<&Token>) -> (Vec<Entry>, Vec<String>, bool) {
+        let mut entries = Vec::new();
+        // comment lines waiting for the next entry; "" separates paragraphs
+        let mut pending: Vec<String> = Vec::new();
+        let mut pending_blank = false;
+        let mut blank = false;
+        let mut newlines = 0usize;
+        let mut seen_content = false;
+        loop {
+            if self.fatal {
+                return (entries, pending, pending_blank);
+            }
+            let t = self.peek().clone();
+            match &t.tok {
+                Tok::Newline | Tok::Punct(';') => {
+                    self.bump();
+                    if t.tok == Tok::Newline {
+                        newlines += 1;
+                        if newlines >= 2 && seen_content {
+                            blank = true;
+                        }
+                    }
+                }
+                Tok::Comment(c) => {
+                    self.bump();
+                    if pending.is_empty() {
+                        pending_blank = blank;
+                    } else if blank {
+                        pending.push(String::new());
+                    }
+                    blank = false;
+                    pending.push(c.clone());
+                    newlines = 0;
+                    seen_content = true;
+                }
+                Tok::Punct('}') => {
+                    if closer.is_some() {
+                        return (entries, pending, pending_blank);
+                    }
+                    self.error(
+                        Report::new(self.file, t.start..t.end, "unmatched `}`")
+                            .hint("remove it, or add the `{` it closes"),
+                    );
+                    self.bump();
+                }
+                Tok::Eof => {
+                    if let Some(open) = closer {
+                        self.error(
+                            Report::new(
+                                self.file,
+                                t.start..t.end,
+                                "unexpected end of file: unclosed `{`",
+                            )
+                            .label(self.file, open.start..open.end, "this `{` is never closed")
+                            .hint("add the missing `}` (is the file truncated?)"),
+                        );
+                    }
+                    return (entries, pending, pending_blank);
+                }
+                Tok::Ident(_) => {
+                    let blank_before = if pending.is_empty() {
+                        blank
+                    } else {
+                        pending_blank
+                    };
+                    let leading = std::mem::take(&mut pending);
+                    blank = false;
+                    pending_blank = false;
+                    newlines = 0;
+                    seen_content = true;
+                    match self.entry() {
+                        Ok(mut e) => {
+                            e.trivia.blank_before = blank_before;
+                            e.trivia.leading = leading;
+                            entries.push(e);
+                        }
+                        Err(()) => self.recover(),
+                    }
+                }
+                _ => {
+                    self.unexpected("a key", &["a key (identifier)", "`}`", "a comment"]);
+                    self.bump();
+                    self.recover();
+                }
+            }
+        }
+    }
+
+    /// Skip to the end of the current entry, balancing brackets.
+    fn recover(&mut self) {
+        if self.fatal {
+            return;
+        }
+        let mut depth: i64 = 0;
+        loop {
+            let t = self.peek().tok.clone();
+            match t {
+                Tok::Eof => return,
+                Tok::Newline | Tok::Punct(';') if depth <= 0 => return,
+                Tok::Punct('(' | '[' | '{') => depth += 1,
+                Tok::Punct('}') if depth <= 0 => return,
+                Tok::Punct(')' | ']' | '}') => depth -= 1,
+                _ => {}
+            }
+            self.bump();
+        }
+    }
+
+    fn entry(&mut self) -> PResult<Entry> {
+        let first = self.bump();
+        let Tok::Ident(mut name) = first.tok.clone() else {
+            return Err(());
+        };
+        let mut key_tok = first.clone();
+        let mut is_override = false;
+        if name == "override" {
+            if let Tok::Ident(n) = self.peek().tok.clone() {
+                is_override = true;
+                key_tok = self.bump();
+                name = n;
+            } else {
+                self.unexpected("the key to override after `override`", &["a key"]);
+                return Err(());
+            }
+        }
+        if name.contains('.') {
+            self.error(
+                Report::new(
+                    self.file,
+                    key_tok.start..key_tok.end,
+                    format!("`{name}` is not a key"),
+                )
+                .hint(
+                    "keys are plain identifiers; dotted paths are values (`extends base.corridor`)",
+                ),
+            );
+            return Err(());
+        }
+        let key = Ident {
+            name,
+            span: self.span(key_tok.start, key_tok.end),
+        };
+        let mut values = Vec::new();
+        while self.starts_value() {
+            values.push(self.value()?);
+        }
+        let mut block = None;
+        if self.is_punct('{') {
+            block = Some(self.block()?);
+        }
+        let end = self.toks[self.pos.saturating_sub(1)].end;
+        let mut trivia = Trivia::default();
+        // terminator
+        match self.peek().tok.clone() {
+            Tok::Comment(c) => {
+                trivia.trailing = Some(c.clone());
+                self.bump();
+            }
+            Tok::Newline | Tok::Punct(';') | Tok::Punct('}') | Tok::Eof => {}
+            _ => {
+                let expected: &[&str] = if block.is_some() {
+                    &["end of line"]
+                } else {
+                    &["a value", "`{`", "end of line"]
+                };
+                self.unexpected("end of the entry", expected);
+                return Err(());
+            }
+        }
+        Ok(Entry {
+            is_override,
+            key,
+            values,
+            block,
+            trivia,
+            span: self.span(first.start, end),
+        })
+    }
+
+    fn block(&mut self) -> PResult<Block> {
+        let open = self.bump();
+        self.enter(&open)?;
+        let (entries, closing, closing_blank) = self.entries(Some(&open));
+        self.depth -= 1;
+        if self.fatal {
+            return Err(());
+        }
+        let close = self.peek().clone();
+        if close.tok != Tok::Punct('}') {
+            return Err(());
+        }
+        self.bump();
+        Ok(Block {
+            entries,
+            closing,
+            closing_blank,
+            span: self.span(open.start, close.end),
+        })
+    }
+
+    fn starts_value(&self) -> bool {
+        matches!(
+            self.peek().tok,
+            Tok::Number(_) | Tok::Str(_) | Tok::Ident(_) | Tok::Punct('(') | Tok::Punct('[')
+        )
+    }
+
+    /// Skip newlines inside brackets; comments there are an error.
+    fn skip_nl(&mut self) {
+        loop {
+            match self.peek().tok.clone() {
+                Tok::Newline => {
+                    self.bump();
+                }
+                Tok::Comment(_) => {
+                    let t = self.bump();
+                    self.error(
+                        Report::new(self.file, t.start..t.end, "comment inside brackets")
+                            .hint("the formatter keeps comments only between entries: put it on the line above"),
+                    );
+                }
+                _ => return,
+            }
+        }
+    }
+
+    fn value(&mut self) -> PResult<Value> {
+        let t = self.peek().clone();
+        match t.tok.clone() {
+            Tok::Number(text) => {
+                self.bump();
+                let unit = self.unit()?;
+                let end = unit.as_ref().map(|u| u.span.end).unwrap_or(t.end);
+                Ok(Value {
+                    kind: ValueKind::Number { text, unit },
+                    span: self.span(t.start, end),
+                })
+            }
+            Tok::Str(s) => {
+                self.bump();
+                Ok(Value {
+                    kind: ValueKind::Str(s),
+                    span: self.span(t.start, t.end),
+                })
+            }
+            Tok::Ident(name) => {
+                self.bump();
+                let next = self.peek().clone();
+                if next.tok == Tok::Punct('(') && next.start == t.end && !name.contains('.') {
+                    let (args, end) = self.args()?;
+                    return Ok(Value {
+                        kind: ValueKind::Call {
+                            name: Some(Ident {
+                                name,
+                                span: self.span(t.start, t.end),
+                            }),
+                            args,
+                        },
+                        span: self.span(t.start, end),
+                    });
+                }
+                Ok(Value {
+                    kind: ValueKind::Path(name.split('.').map(str::to_string).collect()),
+                    span: self.span(t.start, t.end),
+                })
+            }
+            Tok::Punct('(') => {
+                let (args, end) = self.args()?;
+                Ok(Value {
+                    kind: ValueKind::Call { name: None, args },
+                    span: self.span(t.start, end),
+                })
+            }
+            Tok::Punct('[') => {
+                let open = self.bump();
+                self.enter(&open)?;
+                let mut items = Vec::new();
+                loop {
+                    self.skip_nl();
+                    if self.is_punct(']') {
+                        break;
+                    }
+                    if !self.starts_value() {
+                        self.unclosed(&open, ']');
+                        return Err(());
+                    }
+                    items.push(self.value()?);
+                    self.skip_nl();
+                    if self.is_punct(',') {
+                        self.bump();
+                    } else if !self.is_punct(']') {
+                        self.unclosed(&open, ']');
+                        return Err(());
+                    }
+                }
+                let close = self.bump();
+                self.depth -= 1;
+                Ok(Value {
+                    kind: ValueKind::List(items),
+                    span: self.span(open.start, close.end),
+                })
+            }
+            _ => {
+                self.unexpected("a value", &["a number", "a string", "a name", "`(`", "`[`"]);
+                Err(())
+            }
+        }
+    }
+
+    fn unclosed(&mut self, open: &Token, close: char) {
+        let t = self.peek().clone();
+        let what = if t.tok == Tok::Eof {
+            "unexpected end of file".to_string()
+        } else {
+            format!("expected `,` or `{close}`, found {}", describe(&t.tok))
+        };
+        self.error(
+            Report::new(self.file, t.start..t.end.max(t.start), what)
+                .label(
+                    self.file,
+                    open.start..open.end,
+                    format!("`{}` opened here", open_char(close)),
+                )
+                .hint(format!("separate items with `,` and close with `{close}`")),
+        );
+    }
+
+    fn args(&mut self) -> PResult<(Vec<Arg>, usize)> {
+        let open = self.bump();
+        self.enter(&open)?;
+        let mut args = Vec::new();
+        loop {
+            self.skip_nl();
+            if self.is_punct(')') {
+                break;
+            }
+            if !self.starts_value() {
+                self.unclosed(&open, ')');
+                return Err(());
+            }
+            let mut name = None;
+            if let Tok::Ident(n) = self.peek().tok.clone()
+                && self.peek_at(1).tok == Tok::Punct(':')
+                && !n.contains('.')
+            {
+                let t = self.bump();
+                self.bump();
+                self.skip_nl();
+                name = Some(Ident {
+                    name: n,
+                    span: self.span(t.start, t.end),
+                });
+            }
+            let value = self.value()?;
+            args.push(Arg { name, value });
+            self.skip_nl();
+            if self.is_punct(',') {
+                self.bump();
+            } else if !self.is_punct(')') {
+                self.unclosed(&open, ')');
+                return Err(());
+            }
+        }
+        let close = self.bump();
+        self.depth -= 1;
+        Ok((args, close.end))
+    }
+
+    fn unit(&mut self) -> PResult<Option<Unit>> {
+        let t = self.peek().clone();
+        let Tok::Ident(name) = &t.tok else {
+            return Ok(None);
+        };
+        if !UNIT_NAMES.contains(&name.as_str()) {
+            return Ok(None);
+        }
+        let mut atoms = Vec::new();
+        let mut end;
+        let mut divide = false;
+        loop {
+            let at = self.bump();
+            let Tok::Ident(n) = at.tok.clone() else {
+                return Err(());
+            };
+            end = at.end;
+            let mut power = 1;
+            if self.is_punct('^') {
+                self.bump();
+                let p = self.peek().clone();
+                match &p.tok {
+                    Tok::Number(s) if s.parse::<i32>().is_ok() => {
+                        power = s.parse::<i32>().unwrap_or(1);
+                        end = p.end;
+                        self.bump();
+                    }
+                    _ => {
+                        self.unexpected(
+                            "an integer exponent after `^`",
+                            &["an integer such as `2`"],
+                        );
+                        return Err(());
+                    }
+                }
+            }
+            atoms.push(UnitAtom {
+                divide,
+                name: n,
+                power,
+            });
+            if self.is_punct('/') || self.is_punct('*') {
+                divide = self.is_punct('/');
+                self.bump();
+                match &self.peek().tok {
+                    Tok::Ident(n) if UNIT_NAMES.contains(&n.as_str()) => continue,
+                    _ => {
+                        let expected: Vec<String> =
+                            UNIT_NAMES.iter().map(|u| format!("`{u}`")).collect();
+                        let e: Vec<&str> = expected.iter().map(|s| s.as_str()).collect();
+                        self.unexpected("a unit", &e);
+                        return Err(());
+                    }
+                }
+            }
+            break;
+        }
+        Ok(Some(Unit {
+            atoms,
+            span: self.span(t.start, end),
+        }))
+    }
+}
+
+fn open_char(close: char) -> char {
+    match close {
+        ')' => '(',
+        ']' => '[',
+        _ => '{',
+    }
+}
