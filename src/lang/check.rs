@@ -845,8 +845,13 @@ impl<'a> Checker<'a> {
                 pedestrians.push(s);
             }
         }
+        let refs_ok = self
+            .reports
+            .iter()
+            .skip(before)
+            .all(|r| !r.message.starts_with("unknown noise model"));
         for (i, u) in used.iter().enumerate() {
-            if !u {
+            if !u && refs_ok {
                 self.err_hint(
                     noise_spans[i],
                     format!("noise model `{}` is never used", noise_names[i]),
@@ -922,7 +927,7 @@ impl<'a> Checker<'a> {
                     self.reports.push(
                         Report::new(span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
                             .label(e.span.file, e.span.range(), format!("needs {need} runs at {} confidence", pct(x.confidence)))
-                            .hint(format!("with zero failures, {n} runs cannot push the one-sided Clopper-Pearson bound past the threshold; use `runs {need}` or more (Holm correction over several claims may need more)")),
+                            .hint(format!("even with {}, {n} runs cannot push the one-sided Clopper-Pearson bound past the threshold; use `runs {need}` or more (Holm correction over several claims may need more)", if matches!(x.kind, ExpectationKind::CollisionProbability { .. }) { "no collision at all" } else { "every run succeeding" })),
                     );
                 }
             }

@@ -438,6 +438,15 @@ impl Loader {
                 continue;
             }
             let id = identity(c);
+            if c.is_override && base_name.is_none() {
+                self.report(
+                    c.key.span,
+                    format!("`override {}` in a scenario that extends nothing", id.0),
+                    "remove `override`",
+                );
+                out.push(c2);
+                continue;
+            }
             match out.iter().position(|e| identity(e) == id) {
                 Some(j) => {
                     if c.is_override {

@@ -31,7 +31,7 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
     if errs.is_empty() {
         match f.entries.first() {
             None => errs.push(
-                Report::new(file, 0..text.len().min(1), "empty scenario file")
+                Report::new(file, 0..0, "empty scenario file")
                     .hint("a file starts with the language-version line `crowdspec 1`"),
             ),
             Some(e) if e.key.name != "crowdspec" => errs.push(

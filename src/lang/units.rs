@@ -92,4 +92,6 @@ pub fn resolve(unit: &Unit) -> Result<(f64, Dim), String> {
 }
 
 /// Names suggested when an unknown word follows a number.
-pub const UNIT_HINTS: &[&str] = &["m", "s", "deg", "rad", "N", "kg", "percent"];
+pub const UNIT_HINTS: &[&str] = &[
+    "m", "s", "deg", "rad", "N", "kg", "percent", "m/s", "m/s^2", "deg/s", "rad/s",
+];

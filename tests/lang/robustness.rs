@@ -1,0 +1,263 @@
+//! No input makes the library or the binary panic or overflow its stack: empty files,
+//! binary garbage, 200,000 nested brackets, a 5 MB line, truncated and duplicated files
+//! all give a located error (exit code 2 from the CLI). Plus the no-panic properties.
+
+use crowdspec::cli::{EXIT_BAD_INPUT, EXIT_OK, main_with_args};
+use crowdspec::lang::{CompileOptions, compile_str, decode, format_str, parse_str};
+use proptest::prelude::*;
+
+fn fails_located(name: &str, text: &str) -> crowdspec::lang::Diagnostics {
+    let d = compile_str(name, text, &CompileOptions::default()).expect_err("must fail");
+    assert!(!d.is_empty());
+    for x in d.iter() {
+        assert!(x.line >= 1 && x.column >= 1);
+        assert!(x.span.start <= text.len());
+    }
+    let _ = d.render(false);
+    d
+}
+
+fn write_tmp(dir: &tempfile::TempDir, name: &str, bytes: &[u8]) -> std::path::PathBuf {
+    let p = dir.path().join(name);
+    std::fs::write(&p, bytes).expect("write temp file");
+    p
+}
+
+fn cli(args: &[&str]) -> i32 {
+    let mut v = vec!["crowdspec", "--color", "never"];
+    v.extend_from_slice(args);
+    main_with_args(v)
+}
+
+#[test]
+fn empty_file() {
+    let d = fails_located("empty.crowd", "");
+    assert!(d.data[0].message.contains("empty"));
+    let d = fails_located("blank.crowd", "\n\n   \n# only a comment\n");
+    assert!(d.data[0].message.contains("empty"));
+}
+
+#[test]
+fn deeply_nested_brackets_do_not_overflow() {
+    for open in ["[", "(", "a {", "x("] {
+        let text = format!("crowdspec 1\nx {}\n", open.repeat(200_000));
+        let d = fails_located("deep.crowd", &text);
+        assert!(
+            d.iter().any(|x| x.message.contains("nesting deeper than")),
+            "{open}: {}",
+            d.data[0].message
+        );
+        // formatting and plain parsing refuse it the same way
+        assert!(format_str(&text).is_err());
+    }
+    // balanced but too deep
+    let text = format!(
+        "crowdspec 1\nx {}1{}\n",
+        "[".repeat(100_000),
+        "]".repeat(100_000)
+    );
+    let d = fails_located("deep.crowd", &text);
+    assert!(d.iter().any(|x| x.message.contains("nesting deeper than")));
+}
+
+#[test]
+fn five_megabyte_line_is_linear() {
+    let mut text = String::from("crowdspec 1\nscenario s {\n  description \"");
+    text.push_str(&"a".repeat(5_000_000));
+    text.push_str("\"\n}\n");
+    // a long valid string: check errors only (missing world etc.), no blow-up
+    let d = fails_located("long.crowd", &text);
+    assert!(d.iter().any(|x| x.message.contains("missing `world`")));
+    // a long line of numbers inside a list
+    let mut text = String::from("crowdspec 1\nx [");
+    for i in 0..600_000 {
+        text.push_str(&format!("{i}.5 m, "));
+    }
+    text.push_str("]\n");
+    assert!(text.len() > 5_000_000);
+    assert!(parse_str("long.crowd", &text).is_ok());
+    // a 5 MB line of garbage: errors are capped, not one per byte
+    let text = format!("crowdspec 1\n{}\n", "=@!".repeat(1_700_000));
+    let d = fails_located("garbage.crowd", &text);
+    assert!(d.len() <= crowdspec::lang::diagnostic::MAX_DIAGNOSTICS);
+}
+
+#[test]
+fn binary_garbage_is_a_located_error_and_exit_2() {
+    let bytes: Vec<u8> = (0..4096u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    let d = decode("garbage.crowd", &bytes).expect_err("not UTF-8");
+    assert_eq!(d.data[0].message, "the file is not valid UTF-8 text");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write_tmp(&dir, "garbage.crowd", &bytes);
+    let ps = p.to_string_lossy().to_string();
+    assert_eq!(cli(&["fmt", &ps]), EXIT_BAD_INPUT);
+    assert_eq!(cli(&["compile", &ps]), EXIT_BAD_INPUT);
+    // valid UTF-8 garbage
+    let p = write_tmp(
+        &dir,
+        "noise.crowd",
+        "crowdspec 1\n\u{0}\u{7f}§±∑ ☃ {{{ ]]] \"".as_bytes(),
+    );
+    let ps = p.to_string_lossy().to_string();
+    assert_eq!(cli(&["fmt", &ps]), EXIT_BAD_INPUT);
+    assert_eq!(cli(&["compile", &ps]), EXIT_BAD_INPUT);
+}
+
+#[test]
+fn truncated_files_are_located_errors() {
+    let text =
+        std::fs::read_to_string("scenarios/corridor_head_on.crowd").expect("shipped scenario");
+    // every truncation point at a char boundary: parse never panics; compile never panics
+    let cuts: Vec<usize> = (0..text.len())
+        .filter(|i| text.is_char_boundary(*i))
+        .step_by(7)
+        .collect();
+    for cut in cuts {
+        let t = &text[..cut];
+        let _ = parse_str("cut.crowd", t);
+        let _ = compile_str("scenarios/cut.crowd", t, &CompileOptions::default());
+    }
+    // cut inside the scenario block: an unclosed-block error pointing at the `{`
+    let cut = text.find("speed").expect("has speed");
+    let d = parse_str("cut.crowd", &text[..cut]).expect_err("truncated");
+    assert!(
+        d.iter().any(|x| x.message.contains("unclosed `{`")),
+        "{}",
+        d.render(false)
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write_tmp(&dir, "cut.crowd", &text.as_bytes()[..cut]);
+    assert_eq!(cli(&["compile", &p.to_string_lossy()]), EXIT_BAD_INPUT);
+}
+
+#[test]
+fn duplicated_files_are_located_errors() {
+    let text =
+        std::fs::read_to_string("scenarios/corridor_head_on.crowd").expect("shipped scenario");
+    let doubled = format!("{text}{text}");
+    let d = parse_str("dup.crowd", &doubled).map(|_| ()).err();
+    assert!(d.is_none(), "a doubled file parses; the checks reject it");
+    let d = compile_str("scenarios/dup.crowd", &doubled, &CompileOptions::default())
+        .expect_err("duplicate");
+    let msgs: Vec<&str> = d.iter().map(|x| x.message.as_str()).collect();
+    assert!(
+        msgs.iter()
+            .any(|m| m.contains("duplicate language-version line")),
+        "{msgs:?}"
+    );
+    // duplicated next to a copy of base.crowd so the import resolves
+    let dir = tempfile::tempdir().expect("tempdir");
+    let base = std::fs::read("scenarios/base.crowd").expect("base");
+    write_tmp(&dir, "base.crowd", &base);
+    let p = write_tmp(&dir, "dup.crowd", doubled.as_bytes());
+    let code = cli(&["compile", &p.to_string_lossy()]);
+    assert_eq!(code, EXIT_BAD_INPUT);
+}
+
+#[test]
+fn nan_and_infinity_are_rejected() {
+    for v in [
+        "NaN m",
+        "nan m",
+        "inf m",
+        "1e999 m",
+        "-1e400 m",
+        "infinity m",
+    ] {
+        let text = super::scenario_with(&format!(
+            "  description \"x\"\n  pedestrian p {{\n    waypoints [(11 m, 0 m), (0 m, 0 m)]\n    radius {v}\n  }}"
+        ));
+        let d = compile_str("nan.crowd", &text, &CompileOptions::default());
+        assert!(d.is_err(), "{v} accepted");
+    }
+}
+
+#[test]
+fn cli_exit_codes() {
+    assert_eq!(
+        cli(&["fmt", "--check", "scenarios/corridor_head_on.crowd"]),
+        EXIT_OK
+    );
+    assert_eq!(
+        cli(&["compile", "scenarios/corridor_head_on.crowd"]),
+        EXIT_OK
+    );
+    assert_eq!(
+        cli(&[
+            "compile",
+            "scenarios/corridor_head_on.crowd",
+            "--emit",
+            "yaml"
+        ]),
+        EXIT_OK
+    );
+    assert_eq!(cli(&["compile", "no/such/file.crowd"]), EXIT_BAD_INPUT);
+    assert_eq!(
+        cli(&["compile", "tests/lang/fixtures/errors/missing_unit.crowd"]),
+        EXIT_BAD_INPUT
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = write_tmp(
+        &dir,
+        "ugly.crowd",
+        b"crowdspec 1\nscenario  s {   runs 3 }\n",
+    );
+    assert_eq!(
+        cli(&["fmt", "--check", &p.to_string_lossy()]),
+        crowdspec::cli::EXIT_FAILED
+    );
+}
+
+/// A valid file to mutate.
+fn sample() -> String {
+    std::fs::read_to_string("scenarios/corridor_following.crowd").expect("shipped scenario")
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
+
+    #[test]
+    fn random_strings_never_panic(s in "\\PC{0,300}") {
+        let _ = parse_str("r.crowd", &s);
+        let _ = format_str(&s);
+        let _ = compile_str("r.crowd", &format!("crowdspec 1\n{s}"), &CompileOptions::default());
+    }
+
+    #[test]
+    fn token_soup_never_panics(parts in prop::collection::vec(prop::sample::select(vec![
+        "{", "}", "(", ")", "[", "]", ",", ":", ";", "/", "^", "\n", " ", "# c\n", "\"s\"", "1", "-2.5", "m", "m/s",
+        "scenario", "base", "extends", "import", "override", "world", "robot", "runs", "expect", "sweep", "in",
+        "corridor", "length", "width", "uniform(", "normal(", "x:", "1e999", "percent", "deg",
+    ]), 0..80)) {
+        let s: String = parts.concat();
+        let _ = parse_str("t.crowd", &s);
+        let _ = compile_str("t.crowd", &format!("crowdspec 1\n{s}"), &CompileOptions::default());
+        if let Ok(f) = format_str(&s) {
+            // formatting is idempotent on whatever parses
+            prop_assert_eq!(format_str(&f).ok(), Some(f.clone()));
+        }
+    }
+
+    #[test]
+    fn mutated_valid_files_never_panic(ops in prop::collection::vec((0usize..10_000, 0usize..4, any::<u8>()), 1..8)) {
+        let mut bytes = sample().into_bytes();
+        for (pos, op, b) in ops {
+            let i = pos % (bytes.len() + 1);
+            match op {
+                0 => bytes.insert(i, b),
+                1 if i < bytes.len() => { bytes.remove(i); }
+                2 if i < bytes.len() => bytes[i] = b,
+                _ => { let end = (i + 40).min(bytes.len()); let chunk = bytes[i..end].to_vec(); bytes.splice(i..i, chunk); }
+            }
+        }
+        match decode("m.crowd", &bytes) {
+            Ok(text) => {
+                let _ = parse_str("m.crowd", &text);
+                let _ = compile_str("scenarios/m.crowd", &text, &CompileOptions::default());
+            }
+            Err(d) => prop_assert!(d.len() == 1),
+        }
+    }
+}

@@ -1,0 +1,185 @@
+//! Every shipped scenario parses, checks and is in canonical form; the compiled plan of
+//! every file is a golden snapshot under `golden/compile/`.
+
+use std::path::{Path, PathBuf};
+
+use crowdspec::lang::{CompileOptions, compile_file, format_str};
+
+use super::root;
+
+fn crowd_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            crowd_files(&p, out);
+        } else if p.extension().is_some_and(|e| e == "crowd") {
+            out.push(p);
+        }
+    }
+}
+
+/// Shipped files, relative to the crate root (`scenarios/...`).
+fn shipped() -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    crowd_files(&root().join("scenarios"), &mut v);
+    v.into_iter().map(|p| super::rel(&p)).collect()
+}
+
+fn data_dir() -> Option<PathBuf> {
+    std::env::var_os("CROWDSPEC_DATA").map(PathBuf::from)
+}
+
+/// Top-level files need no data; subfolders may.
+fn is_data_free(p: &Path) -> bool {
+    p.parent() == Some(Path::new("scenarios"))
+}
+
+#[test]
+fn at_least_the_required_scenarios_ship() {
+    let files = shipped();
+    for want in [
+        "scenarios/base.crowd",
+        "scenarios/corridor_head_on.crowd",
+        "scenarios/corridor_following.crowd",
+        "scenarios/crossing.crowd",
+        "scenarios/overtaking.crowd",
+        "scenarios/data/eth_ucy_crowd.crowd",
+        "scenarios/paper/table1.crowd",
+        "scenarios/paper/table2.crowd",
+    ] {
+        assert!(files.iter().any(|f| f == Path::new(want)), "{want} missing");
+    }
+}
+
+#[test]
+fn every_shipped_file_is_canonically_formatted() {
+    for f in shipped() {
+        let text = std::fs::read_to_string(&f).expect("readable");
+        let formatted = format_str(&text)
+            .unwrap_or_else(|d| panic!("{} does not parse:\n{}", f.display(), d.render(false)));
+        assert_eq!(
+            formatted,
+            text,
+            "{} is not in canonical form (run `crowdspec fmt --write`)",
+            f.display()
+        );
+        // documented: every file has comments
+        assert!(
+            text.lines().any(|l| l.trim_start().starts_with('#')),
+            "{} has no comments",
+            f.display()
+        );
+    }
+}
+
+#[test]
+fn data_free_files_compile_without_data() {
+    let opts = CompileOptions { data_dir: None };
+    for f in shipped().into_iter().filter(|f| is_data_free(f)) {
+        let c = compile_file(&f, &opts)
+            .unwrap_or_else(|d| panic!("{}:\n{}", f.display(), d.render(false)));
+        for s in &c.scenarios {
+            assert!(
+                !s.needs_data,
+                "{} needs data but sits at the top level",
+                s.name
+            );
+        }
+    }
+}
+
+#[test]
+fn data_files_say_how_to_set_the_data_directory() {
+    let opts = CompileOptions { data_dir: None };
+    for f in shipped().into_iter().filter(|f| !is_data_free(f)) {
+        let d = compile_file(&f, &opts).expect_err("needs data");
+        let text = d.render(false);
+        assert!(
+            text.contains("CROWDSPEC_DATA") && text.contains("--data-dir"),
+            "{}:\n{text}",
+            f.display()
+        );
+    }
+    let missing = CompileOptions {
+        data_dir: Some(PathBuf::from("no/such/data/dir")),
+    };
+    let d = compile_file(Path::new("scenarios/data/eth_ucy_crowd.crowd"), &missing)
+        .expect_err("missing dir");
+    assert!(
+        d.render(false)
+            .contains("`no/such/data/dir` does not exist"),
+        "{}",
+        d.render(false)
+    );
+}
+
+/// Whether the trained ensembles are present (`models/` comes from `crowdspec predict train`).
+fn models_present(p: &Path) -> bool {
+    let text = std::fs::read_to_string(p).unwrap_or_default();
+    let mut ok = true;
+    for line in text.lines() {
+        if let Some(i) = line.find("ensemble(model: \"") {
+            let rest = &line[i + 17..];
+            if let Some(j) = rest.find('"') {
+                ok &= root().join(&rest[..j]).is_dir();
+            }
+        }
+    }
+    ok
+}
+
+#[test]
+fn compiled_plans_match_golden_snapshots() {
+    let data = data_dir();
+    for f in shipped() {
+        if !is_data_free(&f) {
+            if data.is_none() {
+                println!("note: CROWDSPEC_DATA unset, not compiling {}", f.display());
+                continue;
+            }
+            if !models_present(&f) {
+                println!(
+                    "note: a model named by {} is not trained yet (models/), not compiling it",
+                    f.display()
+                );
+                continue;
+            }
+        }
+        let opts = CompileOptions {
+            data_dir: data.clone(),
+        };
+        let c = compile_file(&f, &opts)
+            .unwrap_or_else(|d| panic!("{}:\n{}", f.display(), d.render(false)));
+        let json = serde_json::to_string_pretty(&c).expect("serialises");
+        assert!(
+            !json.contains(env!("CARGO_MANIFEST_DIR")),
+            "absolute path in the plan of {}",
+            f.display()
+        );
+        if let Some(d) = &data {
+            assert!(
+                !json.contains(&*d.to_string_lossy()),
+                "data directory in the plan of {}",
+                f.display()
+            );
+        }
+        let name = f.strip_prefix("scenarios").unwrap_or(&f).with_extension("");
+        let name = name.to_string_lossy().replace(['/', '\\'], "__");
+        insta::with_settings!({
+            snapshot_path => root().join("golden/compile"),
+            prepend_module_to_snapshot => false,
+            omit_expression => true,
+        }, {
+            insta::assert_snapshot!(name, json);
+        });
+        // YAML is the same plan
+        let yaml = serde_yaml_ng::to_string(&c).expect("yaml");
+        let back: serde_json::Value = serde_yaml_ng::from_str(&yaml).expect("yaml parses");
+        let json_v: serde_json::Value = serde_json::from_str(&json).expect("json parses");
+        assert_eq!(back, json_v);
+    }
+}
