@@ -257,12 +257,16 @@ impl<'a> Checker<'a> {
             }
             _ => {
                 let extra = e.values[1].span.to(e.values[e.values.len() - 1].span);
-                let mut hint = format!("`{}` takes one value", e.key.name);
-                if let Some(w) = e.values[1].as_ident()
-                    && let Some(h) = did_you_mean(w, units::UNIT_HINTS.iter().copied())
-                {
-                    hint = format!("unknown unit `{w}`: {h}");
+                let after_number = matches!(e.values[0].kind, ValueKind::Number { .. });
+                if after_number && let Some(w) = e.values[1].as_ident() {
+                    let hint = units::conversion_hint(w)
+                        .map(str::to_string)
+                        .or_else(|| did_you_mean(w, units::UNIT_HINTS.iter().copied()))
+                        .unwrap_or_else(|| format!("units: {}", units::UNIT_HINTS.join(", ")));
+                    self.err_hint(e.values[1].span, format!("unknown unit `{w}`"), hint);
+                    return None;
                 }
+                let hint = format!("`{}` takes one value", e.key.name);
                 self.err_hint(
                     extra,
                     format!("unexpected value after `{}`", e.key.name),
@@ -791,17 +795,27 @@ impl<'a> Checker<'a> {
         };
         // noise models first (pedestrians refer to them)
         let mut noise = Vec::new();
-        let mut noise_spans = Vec::new();
         for e in f.all("noise") {
             if let Some((label, b)) = self.labelled(e, "noise")
                 && let Some(m) = self.noise(label, b)
             {
                 noise.push(m);
-                noise_spans.push(e.values[0].span);
             }
         }
-        let noise_names: Vec<String> = noise.iter().map(|m| m.name.clone()).collect();
-        let mut used = vec![false; noise.len()];
+        // every declared name resolves, even when its block has errors (no follow-on errors)
+        let noise_names: Vec<String> = f
+            .all("noise")
+            .iter()
+            .filter_map(|e| e.label().map(str::to_string))
+            .collect();
+        let declared_spans: Vec<Span> = f
+            .all("noise")
+            .iter()
+            .filter(|e| e.label().is_some())
+            .map(|e| e.values[0].span)
+            .collect();
+        let noise_spans = declared_spans;
+        let mut used = vec![false; noise_names.len()];
         let mut pedestrians = Vec::new();
         let mut names: Vec<(String, Span)> = Vec::new();
         let mut needs_data = false;
@@ -922,7 +936,19 @@ impl<'a> Checker<'a> {
             };
             for (x, e) in expectations.iter().zip(&exp_entries) {
                 let need = min_runs(x);
-                if n < need {
+                if n < need && need > MAX_RUNS {
+                    self.reports.push(
+                        Report::new(
+                            e.span.file,
+                            e.span.range(),
+                            format!(
+                                "expectation `{}` is too tight to ever pass within {MAX_RUNS} runs",
+                                x.id
+                            ),
+                        )
+                        .hint("loosen the threshold or lower the confidence"),
+                    );
+                } else if n < need {
                     let span = re.values.first().map(|v| v.span).unwrap_or(re.key.span);
                     self.reports.push(
                         Report::new(span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
@@ -2007,26 +2033,39 @@ fn pct(c: f64) -> String {
 }
 
 /// The fewest runs with which an expectation can pass at all (most favourable outcome:
-/// zero events for an upper claim, all successes for a lower claim), exact
-/// Clopper-Pearson one-sided bound.
+/// zero events for an upper claim, all successes for a lower claim), by the exact
+/// Clopper-Pearson one-sided bound and the strict verdict rule of `spec/language.md`:
+/// an upper claim `p < P` needs `1 - alpha^(1/n) < P`, a lower claim `p >= Q` needs
+/// `alpha^(1/n) > Q`. Starts from the closed form `floor(ln alpha / ln(1 - P)) + 1` and
+/// steps to the exact smallest `n` in floating point (the same search as
+/// `verify::stats::min_runs_zero_failures` / `min_runs_all_success`).
 pub fn min_runs(x: &Expectation) -> u64 {
     let alpha = 1.0 - x.confidence;
-    let n = match x.kind {
-        // upper bound with k = 0 is 1 - alpha^(1/n); need < below
-        ExpectationKind::CollisionProbability { below } => alpha.ln() / (1.0 - below).ln(),
-        // lower bound with k = n is alpha^(1/n); need >= p
+    let la = alpha.ln();
+    // alpha^(1/n) computed as exp(ln alpha / n)
+    let root = |n: u64| (la / n as f64).exp();
+    let (ratio, passes): (f64, Box<dyn Fn(u64) -> bool>) = match x.kind {
+        ExpectationKind::CollisionProbability { below } => (
+            la / (-below).ln_1p(),
+            Box::new(move |n| -(la / n as f64).exp_m1() < below),
+        ),
         ExpectationKind::GoalReached { at_least: p }
         | ExpectationKind::MinDistance { fraction: p, .. }
-        | ExpectationKind::TimeToGoalQuantile { quantile: p, .. } => alpha.ln() / p.ln(),
+        | ExpectationKind::TimeToGoalQuantile { quantile: p, .. } => {
+            (la / p.ln(), Box::new(move |n| root(n) > p))
+        }
     };
-    // guard against n landing exactly on an integer through rounding
-    let c = n.ceil();
-    let c = if (n - (c - 1.0)).abs() < 1e-9 {
-        c - 1.0
-    } else {
-        c
-    };
-    c.max(1.0) as u64
+    if !ratio.is_finite() || ratio >= MAX_RUNS as f64 * 10.0 {
+        return u64::MAX;
+    }
+    let mut n = (ratio.max(0.0).floor() as u64 + 1).max(1);
+    while n > 1 && passes(n - 1) {
+        n -= 1;
+    }
+    while !passes(n) {
+        n += 1;
+    }
+    n
 }
 
 pub fn default_predictor() -> PredictorSpec {

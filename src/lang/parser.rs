@@ -434,6 +434,19 @@ impl Parser {
 
     fn unclosed(&mut self, open: &Token, close: char) {
         let t = self.peek().clone();
+        let prev_number = self.pos > 0 && matches!(self.toks[self.pos - 1].tok, Tok::Number(_));
+        if let (Tok::Ident(w), true) = (&t.tok, prev_number) {
+            let hint = super::units::conversion_hint(w)
+                .map(str::to_string)
+                .or_else(|| {
+                    super::diagnostic::did_you_mean(w, super::units::UNIT_HINTS.iter().copied())
+                })
+                .unwrap_or_else(|| format!("units: {}", super::units::UNIT_HINTS.join(", ")));
+            self.error(
+                Report::new(self.file, t.start..t.end, format!("unknown unit `{w}`")).hint(hint),
+            );
+            return;
+        }
         let what = if t.tok == Tok::Eof {
             "unexpected end of file".to_string()
         } else {

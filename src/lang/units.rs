@@ -95,3 +95,22 @@ pub fn resolve(unit: &Unit) -> Result<(f64, Dim), String> {
 pub const UNIT_HINTS: &[&str] = &[
     "m", "s", "deg", "rad", "N", "kg", "percent", "m/s", "m/s^2", "deg/s", "rad/s",
 ];
+
+/// A hint converting a common unit the language does not have into one it has.
+pub fn conversion_hint(word: &str) -> Option<&'static str> {
+    Some(match word {
+        "cm" => "write lengths in `m` (5 cm = 0.05 m)",
+        "mm" => "write lengths in `m` (50 mm = 0.05 m)",
+        "km" => "write lengths in `m`",
+        "ms" => "write times in `s` (200 ms = 0.2 s)",
+        "min" | "h" => "write times in `s`",
+        "mps" => "write speeds in `m/s`",
+        "kph" | "kmh" => "write speeds in `m/s` (3.6 km/h = 1 m/s)",
+        "degrees" | "degree" => "write angles in `deg` or `rad`",
+        "radians" | "radian" => "write angles in `rad` or `deg`",
+        "meters" | "metres" | "meter" | "metre" => "write lengths in `m`",
+        "seconds" | "second" | "sec" => "write times in `s`",
+        "%" | "pct" => "write percentages as `5 percent`",
+        _ => return None,
+    })
+}

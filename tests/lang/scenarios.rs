@@ -183,3 +183,43 @@ fn compiled_plans_match_golden_snapshots() {
         assert_eq!(back, json_v);
     }
 }
+
+/// The ```crowd examples of the spec and the book parse, are canonical, and compile
+/// (imports of the tutorial resolve against the tutorial's own files and `scenarios/`).
+#[test]
+fn spec_and_book_examples_compile() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::copy("scenarios/base.crowd", dir.path().join("base.crowd")).expect("copy base");
+    let mut blocks = Vec::new();
+    for doc in ["spec/language.md", "book/src/first-scenario.md"] {
+        let text = std::fs::read_to_string(doc).expect("doc");
+        let mut rest = text.as_str();
+        while let Some(i) = rest.find("```crowd\n") {
+            let body = &rest[i + 9..];
+            let end = body.find("```").expect("closed block");
+            blocks.push((doc, body[..end].to_string()));
+            rest = &body[end..];
+        }
+    }
+    assert!(blocks.len() >= 5, "found {} examples", blocks.len());
+    // the tutorial's files, by the names it gives them
+    for (_, b) in &blocks {
+        if b.contains("now with randomness") {
+            std::fs::write(dir.path().join("hallway2.crowd"), b).expect("write");
+        }
+    }
+    for (i, (doc, b)) in blocks.iter().enumerate() {
+        let formatted =
+            format_str(b).unwrap_or_else(|d| panic!("{doc} example {i}:\n{}", d.render(false)));
+        assert_eq!(&formatted, b, "{doc} example {i} is not canonical");
+        let p = dir.path().join(format!("example_{i}.crowd"));
+        std::fs::write(&p, b).expect("write");
+        compile_file(&p, &CompileOptions::default())
+            .unwrap_or_else(|d| panic!("{doc} example {i}:\n{}", d.render(false)));
+    }
+    let reference = std::fs::read_to_string("book/src/language-reference.md").expect("reference");
+    assert!(
+        reference.contains("{{#include ../../spec/language.md}}"),
+        "the book's reference includes the spec"
+    );
+}

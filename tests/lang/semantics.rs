@@ -276,7 +276,7 @@ fn extends_and_imports_compose() {
     let s = &c.scenarios[0];
     assert_eq!(s.name, "corridor_following");
     assert_eq!(s.source, "scenarios/corridor_following.crowd");
-    assert_eq!(s.runs.mode, RunMode::Fixed { count: 120 });
+    assert_eq!(s.runs.mode, RunMode::Fixed { count: 150 });
     assert_eq!(s.noise.len(), 1);
     let t = s
         .expectations
