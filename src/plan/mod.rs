@@ -71,3 +71,16 @@ pub struct StepOutcome {
 pub trait Planner: Send {
     fn step(&mut self, request: &PlanRequest<'_>) -> StepOutcome;
 }
+
+pub mod bench;
+pub mod constraints;
+pub mod dynamics;
+pub mod export;
+pub mod mpc;
+pub mod problem;
+pub mod qp;
+pub mod settings;
+
+pub use dynamics::BicycleParams;
+pub use mpc::{Iterate, KktResidual, Mpc, SolveReport};
+pub use settings::{MpcSettings, PlanError};

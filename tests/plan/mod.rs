@@ -1,1 +1,2 @@
 //! Integration tests for the plan stage.
+mod quick;

@@ -1,0 +1,282 @@
+//! The canonical closed-loop planner benchmark (`crowdspec bench planner`): pedestrians
+//! crossing the robot's path at constant velocity, forecast by their true constant-velocity
+//! motion with covariances that grow along the horizon, seeded.
+
+use nalgebra::{Matrix2, Vector2};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::export::ExportEpisode;
+use super::{Mpc, MpcSettings, PlanError, PlanRequest, Planner, SolveStatus, State};
+use crate::predict::Forecast;
+
+/// A scripted pedestrian: constant velocity from `start`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchPedestrian {
+    pub start: [f64; 2],
+    pub velocity: [f64; 2],
+    pub radius_m: f64,
+}
+
+/// One benchmark scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchScene {
+    pub robot_start: [f64; 3],
+    pub goal: [f64; 2],
+    pub pedestrians: Vec<BenchPedestrian>,
+    /// Forecast standard deviations: `sigma(t) = sigma0 + rate t`, along and across the
+    /// walking direction.
+    pub sigma0_m: f64,
+    pub sigma_rate_along_m_s: f64,
+    pub sigma_rate_across_m_s: f64,
+}
+
+/// The canonical scene: the robot drives from (0, 0) to (18, 0); `count` pedestrians cross its
+/// line (half from each side) at x in [3, 15], with speeds 0.8..1.3 m/s, timed so that they reach the
+/// line between 1 s and 14 s; seeded by `seed` (ChaCha8).
+pub fn canonical_scene(count: usize, seed: u64) -> BenchScene {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut pedestrians = Vec::with_capacity(count);
+    for i in 0..count {
+        let x = rng.random_range(3.0..15.0);
+        let speed = rng.random_range(0.8..1.3);
+        let t_cross = rng.random_range(1.0..14.0);
+        let side = if i % 2 == 0 { 1.0 } else { -1.0 };
+        let drift = rng.random_range(-0.2..0.2);
+        let vy = -side * speed;
+        let y0 = -vy * t_cross;
+        let x0 = x - drift * t_cross;
+        pedestrians.push(BenchPedestrian {
+            start: [x0, y0],
+            velocity: [drift, vy],
+            radius_m: 0.15,
+        });
+    }
+    BenchScene {
+        robot_start: [0.0, 0.0, 0.0],
+        goal: [18.0, 0.0],
+        pedestrians,
+        sigma0_m: 0.05,
+        sigma_rate_along_m_s: 0.12,
+        sigma_rate_across_m_s: 0.06,
+    }
+}
+
+impl BenchScene {
+    /// True position of pedestrian `i` at time `t_s`.
+    pub fn position(&self, i: usize, t_s: f64) -> Vector2<f64> {
+        let p = &self.pedestrians[i];
+        Vector2::new(p.start[0], p.start[1]) + Vector2::new(p.velocity[0], p.velocity[1]) * t_s
+    }
+
+    /// Forecast at time `t_s` for `steps` steps of `dt_s`.
+    pub fn forecast(&self, t_s: f64, steps: usize, dt_s: f64) -> Forecast {
+        let np = self.pedestrians.len();
+        let mut mean = Vec::with_capacity(np * steps);
+        let mut cov = Vec::with_capacity(np * steps);
+        for (i, p) in self.pedestrians.iter().enumerate() {
+            let v = Vector2::new(p.velocity[0], p.velocity[1]);
+            let dir = if v.norm() > 1e-9 {
+                v / v.norm()
+            } else {
+                Vector2::new(1.0, 0.0)
+            };
+            let rot = Matrix2::new(dir[0], -dir[1], dir[1], dir[0]);
+            for k in 1..=steps {
+                let tau = k as f64 * dt_s;
+                mean.push(self.position(i, t_s + tau));
+                let sa = self.sigma0_m + self.sigma_rate_along_m_s * tau;
+                let sc = self.sigma0_m + self.sigma_rate_across_m_s * tau;
+                let d = Matrix2::new(sa * sa, 0.0, 0.0, sc * sc);
+                cov.push(rot * d * rot.transpose());
+            }
+        }
+        Forecast {
+            dt_s,
+            steps,
+            ids: (0..np as u64).collect(),
+            mean,
+            cov,
+            aleatoric: None,
+            epistemic: None,
+        }
+    }
+}
+
+/// Per-step record of a closed-loop episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    pub solve_time_s: f64,
+    pub qp_time_s: f64,
+    pub sqp_iterations: u32,
+    pub status: SolveStatus,
+    /// Smallest surface-to-surface distance to any pedestrian after the step (m).
+    pub min_distance_m: f64,
+}
+
+/// A closed-loop episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    pub steps: Vec<StepRecord>,
+    pub goal_reached: bool,
+    pub final_distance_to_goal_m: f64,
+    pub min_distance_m: f64,
+}
+
+/// Closed loop: the robot follows `u_0` of each plan (RK4, the planner's own model), pedestrians
+/// follow their scripts; the episode ends `extra_steps` after the robot is within
+/// `goal_tolerance_m` of the goal, or after `max_steps`.
+pub fn run_episode(
+    settings: &MpcSettings,
+    scene: &BenchScene,
+    max_steps: usize,
+    goal_tolerance_m: f64,
+    mut export: Option<&mut Vec<super::export::OcpInstance>>,
+) -> Result<Episode, PlanError> {
+    let mut mpc = Mpc::new(settings.clone())?;
+    mpc.set_recording(export.is_some());
+    let dt = settings.dt_s;
+    let mut x = State::zeros();
+    x[0] = scene.robot_start[0];
+    x[1] = scene.robot_start[1];
+    x[2] = scene.robot_start[2];
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let mut steps = Vec::new();
+    let mut min_all = f64::INFINITY;
+    let mut reached = false;
+    for step in 0..max_steps {
+        let t = step as f64 * dt;
+        let forecast = scene.forecast(t, settings.horizon_steps, dt);
+        let req = PlanRequest {
+            x0: x,
+            goal,
+            forecast: &forecast,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+        };
+        let out = mpc.step(&req);
+        x = super::dynamics::rk4_step(&x, &out.input, dt, &settings.bicycle);
+        let p = Vector2::new(x[0], x[1]);
+        let mut dmin = f64::INFINITY;
+        for (i, ped) in scene.pedestrians.iter().enumerate() {
+            let d = (p - scene.position(i, t + dt)).norm() - settings.robot_radius_m - ped.radius_m;
+            dmin = dmin.min(d);
+        }
+        min_all = min_all.min(dmin);
+        steps.push(StepRecord {
+            solve_time_s: out.solve_time_s,
+            qp_time_s: out.qp_time_s,
+            sqp_iterations: out.sqp_iterations,
+            status: out.status,
+            min_distance_m: dmin,
+        });
+        if (p - goal).norm() <= goal_tolerance_m {
+            reached = true;
+            break;
+        }
+    }
+    if let Some(e) = export.as_mut() {
+        e.extend(mpc.take_instances());
+    }
+    let p = Vector2::new(x[0], x[1]);
+    Ok(Episode {
+        steps,
+        goal_reached: reached,
+        final_distance_to_goal_m: (p - goal).norm(),
+        min_distance_m: min_all,
+    })
+}
+
+/// Summary of one benchmark configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchResult {
+    pub constraint: String,
+    pub mode: String,
+    pub pedestrians: usize,
+    pub horizon: usize,
+    pub median_ms: f64,
+    pub p95_ms: f64,
+    pub max_ms: f64,
+    pub iterations_mean: f64,
+    /// Share of the step time spent inside clarabel.
+    pub qp_share: f64,
+    /// Steps that ended with `IterationLimit` or `NumericalError`.
+    pub failures: usize,
+    /// Steps that applied the fallback (`Fallback`).
+    pub fallbacks: usize,
+    /// Steps that ended with `SolvedWithSlack`.
+    pub with_slack: usize,
+    pub steps: usize,
+    pub goal_reached: bool,
+    pub min_distance_m: f64,
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let idx = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[idx.min(sorted.len() - 1)]
+}
+
+/// Reduce repeated episodes of one configuration: times are the per-step minimum over the
+/// repeats (the least-disturbed measurement of the same deterministic computation), then
+/// median / p95 / max over steps.
+pub fn summarize(
+    constraint: &str,
+    mode: &str,
+    pedestrians: usize,
+    horizon: usize,
+    repeats: &[Episode],
+) -> BenchResult {
+    let first = &repeats[0];
+    let n = first.steps.len();
+    let mut times: Vec<f64> = (0..n)
+        .map(|i| {
+            repeats
+                .iter()
+                .filter_map(|e| e.steps.get(i))
+                .map(|s| s.solve_time_s)
+                .fold(f64::INFINITY, f64::min)
+                * 1e3
+        })
+        .collect();
+    let qp: f64 = first.steps.iter().map(|s| s.qp_time_s).sum();
+    let total: f64 = first.steps.iter().map(|s| s.solve_time_s).sum();
+    times.sort_by(f64::total_cmp);
+    let count =
+        |f: &dyn Fn(SolveStatus) -> bool| first.steps.iter().filter(|s| f(s.status)).count();
+    BenchResult {
+        constraint: constraint.to_string(),
+        mode: mode.to_string(),
+        pedestrians,
+        horizon,
+        median_ms: quantile(&times, 0.5),
+        p95_ms: quantile(&times, 0.95),
+        max_ms: times.last().copied().unwrap_or(0.0),
+        iterations_mean: if n > 0 {
+            first
+                .steps
+                .iter()
+                .map(|s| s.sqp_iterations as f64)
+                .sum::<f64>()
+                / n as f64
+        } else {
+            0.0
+        },
+        qp_share: if total > 0.0 { qp / total } else { 0.0 },
+        failures: count(&|s| {
+            matches!(s, SolveStatus::IterationLimit | SolveStatus::NumericalError)
+        }),
+        fallbacks: count(&|s| s == SolveStatus::Fallback),
+        with_slack: count(&|s| s == SolveStatus::SolvedWithSlack),
+        steps: n,
+        goal_reached: first.goal_reached,
+        min_distance_m: first.min_distance_m,
+    }
+}
+
+/// Keep the type used by the CLI reachable.
+pub type ExportEpisodes = Vec<ExportEpisode>;

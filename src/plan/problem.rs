@@ -1,0 +1,292 @@
+//! One control step's optimal control problem, resampled onto the planner's grid:
+//! reference, bounds, pedestrian tracks and walls. Built from a [`PlanRequest`]
+//! with every non-finite or degenerate input made harmless.
+
+use nalgebra::{Matrix2, Vector2};
+
+use super::constraints::{self, LinearRow};
+use super::settings::MpcSettings;
+use super::{HalfPlane, Input, PlanRequest, State};
+use crate::predict::Forecast;
+use crate::scenario::ConstraintSpec;
+
+/// Covariance entries are clamped to this magnitude (m^2).
+const MAX_COV_M2: f64 = 1e6;
+/// Pedestrians farther than this from the robot at every step are ignored (m).
+const IGNORE_DISTANCE_M: f64 = 1e5;
+
+/// A pedestrian's forecast on the planner's grid `t_k = k dt`, `k = 0..=N`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Track {
+    /// Index into the request's forecast.
+    pub index: usize,
+    pub radius_m: f64,
+    /// Means at `k = 0..=N` (`k = 0` is extrapolated back from the first two forecast steps).
+    pub mean: Vec<[f64; 2]>,
+    /// Covariances at `k = 0..=N`, row-major `[s_xx, s_xy, s_yx, s_yy]` (zero at `k = 0`).
+    pub cov: Vec<[f64; 4]>,
+}
+
+impl Track {
+    pub fn mean_at(&self, k: usize) -> Vector2<f64> {
+        Vector2::new(self.mean[k][0], self.mean[k][1])
+    }
+    pub fn cov_at(&self, k: usize) -> Matrix2<f64> {
+        let c = self.cov[k];
+        Matrix2::new(c[0], c[1], c[2], c[3])
+    }
+}
+
+/// The resampled OCP data of one control step.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    pub n: usize,
+    pub dt_s: f64,
+    pub x0: State,
+    pub goal: Vector2<f64>,
+    pub xref: State,
+    pub u_prev: Input,
+    pub tracks: Vec<Track>,
+    /// Walls with unit normals (`normal . p <= offset`).
+    pub walls: Vec<HalfPlane>,
+    /// `vx` and `delta` bounds per step `k = 1..=N` (index `k - 1`), widened where the
+    /// current state lies outside the nominal box so that the QP stays feasible.
+    pub vx_hi: Vec<f64>,
+    pub vx_lo: Vec<f64>,
+    pub delta_hi: Vec<f64>,
+    pub delta_lo: Vec<f64>,
+}
+
+fn finite2(v: &Vector2<f64>) -> bool {
+    v[0].is_finite() && v[1].is_finite()
+}
+
+fn clean_cov(c: &Matrix2<f64>) -> Matrix2<f64> {
+    c.map(|v| {
+        if v.is_finite() {
+            v.clamp(-MAX_COV_M2, MAX_COV_M2)
+        } else {
+            0.0
+        }
+    })
+}
+
+/// Mean and covariance of pedestrian `p` at time `t_s >= 0` from a forecast whose step `j`
+/// (0-based) lies at `(j + 1) dt_f`: linear interpolation between forecast steps; before the first
+/// step, linear extrapolation of the mean from the first two steps with the covariance scaled down
+/// to zero at `t = 0`; after the last step, constant-velocity extrapolation of the mean from the
+/// last two steps with the last covariance held.
+pub fn forecast_at(f: &Forecast, p: usize, t_s: f64) -> (Vector2<f64>, Matrix2<f64>) {
+    let s = f.steps;
+    let dt_f = if f.dt_s.is_finite() && f.dt_s > 0.0 {
+        f.dt_s
+    } else {
+        1.0
+    };
+    let idx = t_s / dt_f - 1.0;
+    let m = |j: usize| f.mean_at(p, j);
+    let c = |j: usize| clean_cov(&f.cov_at(p, j));
+    if s == 1 {
+        let scale = (1.0 + idx).clamp(0.0, 1.0);
+        return (m(0), c(0) * scale);
+    }
+    if idx <= 0.0 {
+        let v = m(1) - m(0);
+        let scale = (1.0 + idx).clamp(0.0, 1.0);
+        (m(0) + v * idx, c(0) * scale)
+    } else if idx >= (s - 1) as f64 {
+        let v = m(s - 1) - m(s - 2);
+        (m(s - 1) + v * (idx - (s - 1) as f64), c(s - 1))
+    } else {
+        let j = idx.floor() as usize;
+        let w = idx - j as f64;
+        (
+            m(j) * (1.0 - w) + m(j + 1) * w,
+            c(j) * (1.0 - w) + c(j + 1) * w,
+        )
+    }
+}
+
+/// Wrap an angle into `(-pi, pi]`.
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let w = (a + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
+    if w.is_finite() { w } else { 0.0 }
+}
+
+impl Problem {
+    /// Resample a request. `x0` must be finite (the caller checks).
+    pub fn new(req: &PlanRequest<'_>, u_prev: Input, s: &MpcSettings) -> Problem {
+        let n = s.horizon_steps;
+        let dt = s.dt_s;
+        let x0 = req.x0;
+        let p0 = Vector2::new(x0[0], x0[1]);
+        let goal = if finite2(&req.goal) { req.goal } else { p0 };
+        let mut xref = State::zeros();
+        xref[0] = goal[0];
+        xref[1] = goal[1];
+        let to_goal = goal - p0;
+        xref[2] = if to_goal.norm() > s.heading_reference_radius_m {
+            x0[2] + wrap_angle(to_goal[1].atan2(to_goal[0]) - x0[2])
+        } else {
+            x0[2]
+        };
+
+        let f = req.forecast;
+        let mut tracks = Vec::new();
+        let np = f.num_pedestrians();
+        if f.steps > 0 && f.mean.len() >= np * f.steps && f.cov.len() >= np * f.steps {
+            for p in 0..np {
+                let ok = (0..f.steps).all(|j| finite2(&f.mean_at(p, j)));
+                if !ok {
+                    continue;
+                }
+                let radius_m = match req.pedestrian_radius_m.get(p) {
+                    Some(&r) if r.is_finite() && r >= 0.0 => r.min(1e3),
+                    _ => s.default_pedestrian_radius_m,
+                };
+                let mut mean = Vec::with_capacity(n + 1);
+                let mut cov = Vec::with_capacity(n + 1);
+                let mut near = false;
+                for k in 0..=n {
+                    let (m, c) = forecast_at(f, p, k as f64 * dt);
+                    if !finite2(&m) {
+                        near = false;
+                        break;
+                    }
+                    near |= (m - p0).norm() < IGNORE_DISTANCE_M;
+                    mean.push([m[0], m[1]]);
+                    cov.push([c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]]);
+                }
+                if near && mean.len() == n + 1 {
+                    tracks.push(Track {
+                        index: p,
+                        radius_m,
+                        mean,
+                        cov,
+                    });
+                }
+            }
+        }
+
+        let walls = req
+            .half_planes
+            .iter()
+            .filter_map(|h| {
+                let norm = h.normal.norm();
+                if norm.is_finite() && norm > 1e-12 && h.offset.is_finite() {
+                    Some(HalfPlane {
+                        normal: h.normal / norm,
+                        offset: h.offset / norm,
+                    })
+                } else {
+                    None
+                }
+            })
+            .collect();
+
+        let b = &s.bicycle;
+        let acc = b.max_force_n / b.mass_kg * dt;
+        let rate = b.max_steer_rate_rad_s * dt;
+        let slack = 1e-9;
+        let mut vx_hi = Vec::with_capacity(n);
+        let mut vx_lo = Vec::with_capacity(n);
+        let mut delta_hi = Vec::with_capacity(n);
+        let mut delta_lo = Vec::with_capacity(n);
+        for k in 1..=n {
+            let kf = k as f64;
+            vx_hi.push(b.max_speed_m_s.max(x0[3] - kf * acc + slack));
+            vx_lo.push((-b.max_reverse_speed_m_s).min(x0[3] + kf * acc - slack));
+            delta_hi.push(b.max_steer_rad.max(x0[6] - kf * rate + slack));
+            delta_lo.push((-b.max_steer_rad).min(x0[6] + kf * rate - slack));
+        }
+
+        Problem {
+            n,
+            dt_s: dt,
+            x0,
+            goal,
+            xref,
+            u_prev: s.bicycle.clamp_input(&u_prev),
+            tracks,
+            walls,
+            vx_hi,
+            vx_lo,
+            delta_hi,
+            delta_lo,
+        }
+    }
+
+    /// The nonlinear collision constraint of `track` at step `k` (1..=N), linearised at the
+    /// positions `pk` (step k) and `pkm1` (step k - 1).
+    pub fn collision_row(
+        &self,
+        s: &MpcSettings,
+        track: &Track,
+        k: usize,
+        pk: &Vector2<f64>,
+        pkm1: &Vector2<f64>,
+    ) -> LinearRow {
+        let r = s.robot_radius_m;
+        let a0 = track.radius_m;
+        let row = match s.constraint {
+            ConstraintSpec::Hard { sigma_multiple } => constraints::hard(
+                pk,
+                &track.mean_at(k),
+                &track.cov_at(k),
+                r,
+                a0,
+                sigma_multiple,
+            ),
+            ConstraintSpec::Chance { delta } => {
+                constraints::chance(pk, &track.mean_at(k), &track.cov_at(k), r, a0, delta)
+            }
+            ConstraintSpec::Cbf { gamma } => {
+                let now = constraints::barrier(pk, &track.mean_at(k), &track.cov_at(k), r, a0);
+                let prev =
+                    constraints::barrier(pkm1, &track.mean_at(k - 1), &track.cov_at(k - 1), r, a0);
+                constraints::cbf(now, prev, gamma)
+            }
+        };
+        if row.value.is_finite() && finite2(&row.grad_now) && finite2(&row.grad_prev) {
+            row
+        } else {
+            // Only reachable for absurd magnitudes: an inactive row keeps the QP well posed.
+            LinearRow {
+                value: 1e6,
+                grad_now: Vector2::zeros(),
+                grad_prev: Vector2::zeros(),
+            }
+        }
+    }
+
+    /// Relevance score of a track against a planned path (lower = more relevant): the smallest
+    /// clearance `||p_k - mu_k|| - (r_robot + a0 + sqrt(lambda_max))` over the horizon plus
+    /// `relevance_time_weight_m_s` times the time at which it occurs.
+    pub fn relevance(&self, s: &MpcSettings, track: &Track, xs: &[State]) -> f64 {
+        let mut best = f64::INFINITY;
+        for (k, x) in xs.iter().enumerate().take(self.n + 1).skip(1) {
+            let p = Vector2::new(x[0], x[1]);
+            let clearance = (p - track.mean_at(k)).norm()
+                - constraints::hard_radius(s.robot_radius_m, track.radius_m, &track.cov_at(k), 1.0);
+            let score = clearance + s.relevance_time_weight_m_s * k as f64 * self.dt_s;
+            if score < best {
+                best = score;
+            }
+        }
+        if best.is_finite() { best } else { f64::MAX }
+    }
+
+    /// Indices (into `tracks`) of the `k` most relevant tracks for the path `xs`, in
+    /// increasing score (ties by index).
+    pub fn select(&self, s: &MpcSettings, xs: &[State], k: usize) -> Vec<usize> {
+        let mut scored: Vec<(f64, usize)> = self
+            .tracks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (self.relevance(s, t, xs), i))
+            .collect();
+        scored.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        scored.into_iter().take(k).map(|(_, i)| i).collect()
+    }
+}

@@ -1,0 +1,290 @@
+//! The sparse multiple-shooting QP of one SQP iteration, with a fixed sparsity pattern so
+//! that one clarabel solver per episode is updated in place (`update_P/q/A/b`).
+//!
+//! Variables `z = [u_0, x_1, u_1, x_2, .., u_{N-1}, x_N, s_1 .. s_N]` (`x_0` is fixed and
+//! eliminated; `s_k >= 0` is the slack shared by the collision and wall rows of step `k`).
+//! Rows: `7N` linearised dynamics (zero cone), then in the non-negative cone `K N` collision
+//! rows, `H N` wall rows, `4N` input bounds, `4N` bounds on `vx` and `delta`, `N` slack signs.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus, SupportedConeT, ZeroConeT,
+};
+
+use super::settings::{MpcSettings, PlanError};
+
+/// Index arithmetic of the QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Layout {
+    /// Horizon N.
+    pub n: usize,
+    /// Collision rows per step (pedestrian slots).
+    pub k: usize,
+    /// Wall rows per step.
+    pub h: usize,
+    /// CBF rows couple steps k-1 and k.
+    pub cbf: bool,
+}
+
+impl Layout {
+    pub fn num_vars(&self) -> usize {
+        10 * self.n
+    }
+    /// Column of input component `i` at step `k` (0..N).
+    pub fn u(&self, k: usize, i: usize) -> usize {
+        9 * k + i
+    }
+    /// Column of state component `i` at step `k` (1..=N).
+    pub fn x(&self, k: usize, i: usize) -> usize {
+        9 * (k - 1) + 2 + i
+    }
+    /// Column of the slack of step `k` (1..=N).
+    pub fn s(&self, k: usize) -> usize {
+        9 * self.n + k - 1
+    }
+    pub fn num_dyn_rows(&self) -> usize {
+        7 * self.n
+    }
+    pub fn coll_row(&self, k: usize, j: usize) -> usize {
+        self.num_dyn_rows() + (k - 1) * self.k + j
+    }
+    pub fn wall_row(&self, k: usize, h: usize) -> usize {
+        self.num_dyn_rows() + self.n * self.k + (k - 1) * self.h + h
+    }
+    pub fn ubound_row(&self, k: usize, i: usize) -> usize {
+        self.num_dyn_rows() + self.n * (self.k + self.h) + 4 * k + i
+    }
+    pub fn xbound_row(&self, k: usize, i: usize) -> usize {
+        self.num_dyn_rows() + self.n * (self.k + self.h + 4) + 4 * (k - 1) + i
+    }
+    pub fn slack_row(&self, k: usize) -> usize {
+        self.num_dyn_rows() + self.n * (self.k + self.h + 8) + k - 1
+    }
+    pub fn num_rows(&self) -> usize {
+        self.num_dyn_rows() + self.n * (self.k + self.h + 9)
+    }
+}
+
+/// A sparse matrix kept as triplets in a fixed order plus the permutation to CSC.
+#[derive(Debug, Clone)]
+pub struct Pattern {
+    pub rows: usize,
+    pub cols: usize,
+    pub colptr: Vec<usize>,
+    pub rowval: Vec<usize>,
+    /// Triplet `t` goes to `nzval[perm[t]]`.
+    pub perm: Vec<usize>,
+    pub nzval: Vec<f64>,
+}
+
+impl Pattern {
+    /// Build from triplets (no duplicates).
+    pub fn from_triplets(rows: usize, cols: usize, trip: &[(usize, usize, f64)]) -> Pattern {
+        let mut order: Vec<usize> = (0..trip.len()).collect();
+        order.sort_by_key(|&t| (trip[t].1, trip[t].0));
+        let mut perm = vec![0; trip.len()];
+        let mut rowval = Vec::with_capacity(trip.len());
+        let mut nzval = Vec::with_capacity(trip.len());
+        let mut colptr = vec![0; cols + 1];
+        for (pos, &t) in order.iter().enumerate() {
+            perm[t] = pos;
+            rowval.push(trip[t].0);
+            nzval.push(trip[t].2);
+            colptr[trip[t].1 + 1] += 1;
+        }
+        for c in 0..cols {
+            colptr[c + 1] += colptr[c];
+        }
+        Pattern {
+            rows,
+            cols,
+            colptr,
+            rowval,
+            perm,
+            nzval,
+        }
+    }
+
+    /// Overwrite the values from triplets in the same order as at construction.
+    pub fn set_values(&mut self, trip: &[(usize, usize, f64)]) {
+        for (t, &(_, _, v)) in trip.iter().enumerate() {
+            self.nzval[self.perm[t]] = v;
+        }
+    }
+
+    pub fn to_csc(&self) -> CscMatrix<f64> {
+        CscMatrix::new(
+            self.rows,
+            self.cols,
+            self.colptr.clone(),
+            self.rowval.clone(),
+            self.nzval.clone(),
+        )
+    }
+
+    /// `y = M x`.
+    pub fn mul(&self, x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..self.cols {
+            for idx in self.colptr[c]..self.colptr[c + 1] {
+                y[self.rowval[idx]] += self.nzval[idx] * x[c];
+            }
+        }
+    }
+
+    /// `y = M^T x`.
+    pub fn mul_t(&self, x: &[f64], y: &mut [f64]) {
+        for c in 0..self.cols {
+            let mut acc = 0.0;
+            for idx in self.colptr[c]..self.colptr[c + 1] {
+                acc += self.nzval[idx] * x[self.rowval[idx]];
+            }
+            y[c] = acc;
+        }
+    }
+
+    /// `y = M x` for `M` symmetric stored as its upper triangle.
+    pub fn mul_sym_upper(&self, x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..self.cols {
+            for idx in self.colptr[c]..self.colptr[c + 1] {
+                let r = self.rowval[idx];
+                let v = self.nzval[idx];
+                y[r] += v * x[c];
+                if r != c {
+                    y[c] += v * x[r];
+                }
+            }
+        }
+    }
+}
+
+/// What a QP solve returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpOutcome {
+    Solved,
+    Failed(SolverStatus),
+}
+
+/// One clarabel solver with a fixed structure, updated in place between solves.
+pub struct QpSolver {
+    pub layout: Layout,
+    pub a: Pattern,
+    pub p: Pattern,
+    solver: DefaultSolver<f64>,
+    qbuf: Vec<f64>,
+    bbuf: Vec<f64>,
+}
+
+impl std::fmt::Debug for QpSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QpSolver")
+            .field("layout", &self.layout)
+            .finish_non_exhaustive()
+    }
+}
+
+fn clarabel_settings(s: &MpcSettings) -> Result<DefaultSettings<f64>, PlanError> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(s.qp_max_iterations)
+        .tol_gap_abs(s.qp_tol)
+        .tol_gap_rel(s.qp_tol)
+        .tol_feas(s.qp_tol)
+        .tol_ktratio(s.qp_tol)
+        .iterative_refinement_enable(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_threads(1)
+        .build()
+        .map_err(|e| PlanError::Solver(e.to_string()))
+}
+
+impl QpSolver {
+    /// Set up with the first data; later solves only update values.
+    pub fn new(
+        layout: Layout,
+        s: &MpcSettings,
+        a_trip: &[(usize, usize, f64)],
+        p_trip: &[(usize, usize, f64)],
+        q: &[f64],
+        b: &[f64],
+    ) -> Result<QpSolver, PlanError> {
+        let nv = layout.num_vars();
+        let m = layout.num_rows();
+        let a = Pattern::from_triplets(m, nv, a_trip);
+        let p = Pattern::from_triplets(nv, nv, p_trip);
+        let cones: [SupportedConeT<f64>; 2] = [
+            ZeroConeT(layout.num_dyn_rows()),
+            NonnegativeConeT(m - layout.num_dyn_rows()),
+        ];
+        let solver = DefaultSolver::new(
+            &p.to_csc(),
+            q,
+            &a.to_csc(),
+            b,
+            &cones,
+            clarabel_settings(s)?,
+        )
+        .map_err(|e| PlanError::Solver(e.to_string()))?;
+        if !solver.is_data_update_allowed() {
+            return Err(PlanError::Solver(
+                "clarabel does not allow data updates with these settings".into(),
+            ));
+        }
+        Ok(QpSolver {
+            layout,
+            a,
+            p,
+            solver,
+            qbuf: q.to_vec(),
+            bbuf: b.to_vec(),
+        })
+    }
+
+    /// Replace `A`, `q`, `b` (same pattern) and solve. Returns the outcome; the primal and
+    /// dual solutions are copied into `z` and `y`.
+    pub fn solve(
+        &mut self,
+        a_trip: &[(usize, usize, f64)],
+        q: &[f64],
+        b: &[f64],
+        z: &mut Vec<f64>,
+        y: &mut Vec<f64>,
+    ) -> QpOutcome {
+        self.a.set_values(a_trip);
+        self.qbuf.clear();
+        self.qbuf.extend_from_slice(q);
+        self.bbuf.clear();
+        self.bbuf.extend_from_slice(b);
+        let upd = self
+            .solver
+            .update_A(&self.a.nzval)
+            .and_then(|_| self.solver.update_q(&self.qbuf))
+            .and_then(|_| self.solver.update_b(&self.bbuf));
+        if upd.is_err() {
+            return QpOutcome::Failed(SolverStatus::NumericalError);
+        }
+        self.solve_current(z, y)
+    }
+
+    /// Solve with the data given at construction.
+    pub fn solve_current(&mut self, z: &mut Vec<f64>, y: &mut Vec<f64>) -> QpOutcome {
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        let ok = matches!(
+            sol.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) && sol.x.iter().all(|v| v.is_finite())
+            && sol.z.iter().all(|v| v.is_finite());
+        if !ok {
+            return QpOutcome::Failed(sol.status);
+        }
+        z.clear();
+        z.extend_from_slice(&sol.x);
+        y.clear();
+        y.extend_from_slice(&sol.z);
+        QpOutcome::Solved
+    }
+}

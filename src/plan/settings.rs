@@ -1,0 +1,210 @@
+//! Planner settings: one struct with the study's defaults, validated once.
+
+use super::dynamics::BicycleParams;
+use crate::scenario::{ConstraintSpec, PlannerSpec, Robot, SolverMode, Weights};
+
+/// Bad planner settings (a user error, kept apart from numerical outcomes).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error("planner setting `{field}` = {value}: {reason}")]
+    InvalidSetting {
+        field: &'static str,
+        value: String,
+        reason: &'static str,
+    },
+    #[error("clarabel rejected the QP set-up: {0}")]
+    Solver(String),
+}
+
+/// Everything the MPC needs besides the per-step request. Defaults are the study's values
+/// (`../shared/reference/NOTES.md`) and the documented choices of `book/src/planner.md`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MpcSettings {
+    /// Horizon N in steps. Default 12.
+    pub horizon_steps: usize,
+    /// Control and discretisation step (s). Default 0.4.
+    pub dt_s: f64,
+    /// Collision constraint family. Default `Cbf { gamma: 0.3 }` (the study's final choice).
+    pub constraint: ConstraintSpec,
+    /// Converged SQP or one QP per control step. Default `Sqp`.
+    pub mode: SolverMode,
+    /// K: pedestrians in the QP (the most relevant ones). Default 8.
+    pub max_pedestrians: usize,
+    /// Cost weights (the study's Q, P = 10 Q, R, S = 100 R).
+    pub weights: Weights,
+    /// Robot radius (m). Default 0.3.
+    pub robot_radius_m: f64,
+    /// Pedestrian radius a0 when the request gives none (m). Default 0.15.
+    pub default_pedestrian_radius_m: f64,
+    /// Bicycle model and bounds.
+    pub bicycle: BicycleParams,
+    /// Exact-penalty weight on the per-step slack of the collision and wall rows. Default 1e4.
+    pub slack_penalty: f64,
+    /// SQP iteration cap (QPs per control step). Default 20.
+    pub max_sqp_iterations: u32,
+    /// Stationarity tolerance of the KKT stopping test, relative to `1 + |grad f|_inf`. Default 1e-4.
+    pub kkt_stationarity_tol: f64,
+    /// Primal tolerance (dynamics defects, constraint violation; m). Default 1e-5.
+    pub kkt_primal_tol: f64,
+    /// Complementarity tolerance `|y_i g_i|`. Default 1e-5.
+    pub kkt_complementarity_tol: f64,
+    /// Slack above this counts as "solved with slack" (m). Default 1e-5.
+    pub slack_tol_m: f64,
+    /// A constraint violated by more than this in the returned plan is reported (m). Default 1e-4.
+    pub violation_tol_m: f64,
+    /// Clarabel gap and feasibility tolerances. Default 1e-6.
+    pub qp_tol: f64,
+    /// Clarabel iteration cap. Default 50.
+    pub qp_max_iterations: u32,
+    /// Weight (m/s) of the time of closest approach in the relevance score. Default 0.25.
+    pub relevance_time_weight_m_s: f64,
+    /// Distance to the goal below which the reference heading is the current heading (m). Default 0.5.
+    pub heading_reference_radius_m: f64,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        MpcSettings {
+            horizon_steps: 12,
+            dt_s: 0.4,
+            constraint: ConstraintSpec::Cbf { gamma: 0.3 },
+            mode: SolverMode::Sqp,
+            max_pedestrians: 8,
+            weights: Weights::default(),
+            robot_radius_m: 0.3,
+            default_pedestrian_radius_m: 0.15,
+            bicycle: BicycleParams::default(),
+            slack_penalty: 1e4,
+            max_sqp_iterations: 20,
+            kkt_stationarity_tol: 1e-4,
+            kkt_primal_tol: 1e-5,
+            kkt_complementarity_tol: 1e-5,
+            slack_tol_m: 1e-5,
+            violation_tol_m: 1e-4,
+            qp_tol: 1e-6,
+            qp_max_iterations: 50,
+            relevance_time_weight_m_s: 0.25,
+            heading_reference_radius_m: 0.5,
+        }
+    }
+}
+
+fn bad(field: &'static str, value: f64, reason: &'static str) -> PlanError {
+    PlanError::InvalidSetting {
+        field,
+        value: format!("{value}"),
+        reason,
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), PlanError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, v, "must be finite and > 0"))
+    }
+}
+
+fn non_negative(field: &'static str, v: f64) -> Result<(), PlanError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, v, "must be finite and >= 0"))
+    }
+}
+
+impl MpcSettings {
+    /// Settings of a compiled scenario's planner block, robot and world step.
+    pub fn from_scenario(spec: &PlannerSpec, robot: &Robot, dt_s: f64) -> Result<Self, PlanError> {
+        let s = MpcSettings {
+            horizon_steps: spec.horizon_steps as usize,
+            dt_s,
+            constraint: spec.constraint.clone(),
+            mode: spec.mode,
+            max_pedestrians: spec.max_pedestrians as usize,
+            weights: spec.weights.clone(),
+            robot_radius_m: robot.radius_m,
+            bicycle: BicycleParams::from_limits(&robot.limits),
+            ..MpcSettings::default()
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Check every field once; [`super::Mpc::new`] calls this.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        if self.horizon_steps == 0 || self.horizon_steps > 200 {
+            return Err(bad(
+                "horizon_steps",
+                self.horizon_steps as f64,
+                "must be in 1..=200",
+            ));
+        }
+        if self.max_pedestrians > 1000 {
+            return Err(bad(
+                "max_pedestrians",
+                self.max_pedestrians as f64,
+                "must be at most 1000",
+            ));
+        }
+        positive("dt_s", self.dt_s)?;
+        match self.constraint {
+            ConstraintSpec::Hard { sigma_multiple } => {
+                non_negative("constraint.sigma_multiple", sigma_multiple)?
+            }
+            ConstraintSpec::Chance { delta } => {
+                if !(delta.is_finite() && delta > 0.0 && delta < 1.0) {
+                    return Err(bad("constraint.delta", delta, "must be in (0, 1)"));
+                }
+            }
+            ConstraintSpec::Cbf { gamma } => {
+                if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {
+                    return Err(bad("constraint.gamma", gamma, "must be in (0, 1]"));
+                }
+            }
+        }
+        for &q in &self.weights.q {
+            non_negative("weights.q", q)?;
+        }
+        for &r in &self.weights.r {
+            non_negative("weights.r", r)?;
+        }
+        for &s in &self.weights.s {
+            non_negative("weights.s", s)?;
+        }
+        non_negative("weights.terminal_scale", self.weights.terminal_scale)?;
+        non_negative("robot_radius_m", self.robot_radius_m)?;
+        non_negative(
+            "default_pedestrian_radius_m",
+            self.default_pedestrian_radius_m,
+        )?;
+        let b = &self.bicycle;
+        positive("bicycle.mass_kg", b.mass_kg)?;
+        positive("bicycle.l_rear_m", b.l_rear_m)?;
+        non_negative("bicycle.l_front_m", b.l_front_m)?;
+        positive("bicycle.max_force_n", b.max_force_n)?;
+        positive("bicycle.max_steer_rate_rad_s", b.max_steer_rate_rad_s)?;
+        positive("bicycle.max_steer_rad", b.max_steer_rad)?;
+        positive("bicycle.max_speed_m_s", b.max_speed_m_s)?;
+        non_negative("bicycle.max_reverse_speed_m_s", b.max_reverse_speed_m_s)?;
+        positive("slack_penalty", self.slack_penalty)?;
+        if self.max_sqp_iterations == 0 {
+            return Err(bad("max_sqp_iterations", 0.0, "must be >= 1"));
+        }
+        positive("kkt_stationarity_tol", self.kkt_stationarity_tol)?;
+        positive("kkt_primal_tol", self.kkt_primal_tol)?;
+        positive("kkt_complementarity_tol", self.kkt_complementarity_tol)?;
+        positive("slack_tol_m", self.slack_tol_m)?;
+        positive("violation_tol_m", self.violation_tol_m)?;
+        positive("qp_tol", self.qp_tol)?;
+        if self.qp_max_iterations == 0 {
+            return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));
+        }
+        non_negative("relevance_time_weight_m_s", self.relevance_time_weight_m_s)?;
+        non_negative(
+            "heading_reference_radius_m",
+            self.heading_reference_radius_m,
+        )?;
+        Ok(())
+    }
+}
