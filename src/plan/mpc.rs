@@ -9,11 +9,11 @@
 
 use std::time::Instant;
 
-use nalgebra::Vector2;
+use nalgebra::{SMatrix, SymmetricEigen, Vector2};
 
 use super::dynamics::{self, InputJacobian, StateJacobian};
 use super::problem::Problem;
-use super::qp::{Layout, QpOutcome, QpSolver};
+use super::qp::{Layout, Pattern, QpOutcome, QpSolver};
 use super::settings::{MpcSettings, PlanError};
 use super::{Input, PlanRequest, Planner, SolveStatus, State, StepOutcome, Violation};
 use crate::scenario::{ConstraintSpec, SolverMode};
@@ -66,6 +66,10 @@ pub struct Mpc {
     record: Option<Vec<super::export::OcpInstance>>,
     step_index: usize,
     trip: Vec<(usize, usize, f64)>,
+    cost_p: Option<(Layout, Pattern)>,
+    /// Final multipliers of the previous step: dynamics rows, and collision rows keyed by
+    /// (forecast index, step).
+    prev_y: Option<(Vec<f64>, Vec<(usize, usize, f64)>)>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -87,6 +91,44 @@ fn pos(x: &State) -> Vector2<f64> {
     Vector2::new(x[0], x[1])
 }
 
+/// Nonlinear values, in the QP's `A z - b` form, of the dynamics rows
+/// (`x_{k+1} - F(x_k, u_k)`) and collision rows (`-(g + s_k)`) at an iterate.
+fn nonlinear_rows(
+    s: &MpcSettings,
+    l: &Layout,
+    prob: &Problem,
+    slots: &[usize],
+    it: &Iterate,
+) -> Vec<(usize, f64)> {
+    let mut out = Vec::with_capacity(l.num_dyn_rows() + l.n * l.k);
+    for k in 0..l.n {
+        let f = dynamics::rk4_step(&it.xs[k], &it.us[k], prob.dt_s, &s.bicycle);
+        for i in 0..7 {
+            out.push((7 * k + i, it.xs[k + 1][i] - f[i]));
+        }
+    }
+    for k in 1..=l.n {
+        let pk = pos(&it.xs[k]);
+        let pkm1 = pos(&it.xs[k - 1]);
+        for (j, &t) in slots.iter().enumerate() {
+            let r = prob.collision_row(s, &prob.tracks[t], k, &pk, &pkm1);
+            out.push((l.coll_row(k, j), -(r.value + it.slack[k - 1])));
+        }
+    }
+    out
+}
+
+/// `[A B]^T y`.
+fn jt_y(
+    a: &StateJacobian,
+    b: &InputJacobian,
+    y: &nalgebra::SVector<f64, 7>,
+) -> nalgebra::SVector<f64, 9> {
+    let ga = a.transpose() * y;
+    let gb = b.transpose() * y;
+    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { ga[i] } else { gb[i - 7] })
+}
+
 fn all_finite(it: &Iterate) -> bool {
     it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
         && it.us.iter().all(|u| u.iter().all(|v| v.is_finite()))
@@ -105,6 +147,8 @@ impl Mpc {
             record: None,
             step_index: 0,
             trip: Vec::new(),
+            cost_p: None,
+            prev_y: None,
         })
     }
 
@@ -118,6 +162,7 @@ impl Mpc {
         self.u_prev = Input::zeros();
         self.last = None;
         self.step_index = 0;
+        self.prev_y = None;
     }
 
     /// Details of the last step.
@@ -281,26 +326,199 @@ impl Mpc {
         }
     }
 
-    /// Upper triangle of the cost Hessian `P` (clarabel's `1/2 z'Pz + q'z`).
-    fn hessian_triplets(&self, l: &Layout) -> Vec<(usize, usize, f64)> {
+    /// Upper triangle of the QP Hessian `P` (clarabel's `1/2 z'Pz + q'z`): the cost's Hessian
+    /// (exact, the cost is quadratic) plus the curvature of the constraints weighted by the
+    /// multipliers `ydyn` (dynamics rows, `7N`) and `ycoll` (collision rows, `K N`), i.e. the
+    /// Hessian of the Lagrangian. Per stage block `(x_k, u_k)` the non-rate part is projected
+    /// onto the positive semi-definite cone (eigenvalues clipped at 0) so that the QP is convex;
+    /// the input-rate term (PSD by itself) is added afterwards. The dynamics curvature is a
+    /// forward difference of `J(w)^T y`.
+    fn hessian_triplets(
+        &self,
+        l: &Layout,
+        prob: &Problem,
+        it: &Iterate,
+        slots: &[usize],
+        ydyn: Option<&[f64]>,
+        ycoll: Option<&[f64]>,
+    ) -> Vec<(usize, usize, f64)> {
         let w = &self.s.weights;
         let n = l.n;
-        let mut t = Vec::new();
-        for k in 0..n {
-            for i in 0..2 {
-                let rate_terms = if k + 1 < n { 2.0 } else { 1.0 };
-                t.push((
-                    l.u(k, i),
-                    l.u(k, i),
-                    2.0 * w.r[i] + 2.0 * w.s[i] * rate_terms,
-                ));
-                if k + 1 < n {
-                    t.push((l.u(k, i), l.u(k + 1, i), -2.0 * w.s[i]));
+        let mut t = Vec::with_capacity(3 + 45 * n + 28 + 2 * n);
+        let bp = &self.s.bicycle;
+        for k in 0..=n {
+            // block variables: k = 0: u_0; 1 <= k < N: (x_k, u_k); k = N: x_N
+            let mut blk = SMatrix::<f64, 9, 9>::zeros();
+            let mut curved = false;
+            if k >= 1 {
+                let scale = if k == n { w.terminal_scale } else { 1.0 };
+                for i in 0..7 {
+                    blk[(i, i)] = 2.0 * scale * w.q[i];
                 }
             }
-            let scale = if k + 1 == n { w.terminal_scale } else { 1.0 };
-            for i in 0..7 {
-                t.push((l.x(k + 1, i), l.x(k + 1, i), 2.0 * scale * w.q[i]));
+            if k < n {
+                for i in 0..2 {
+                    blk[(7 + i, 7 + i)] = 2.0 * w.r[i];
+                }
+            }
+            if let (Some(yd), true, false) = (ydyn, k < n, std::env::var("NO_DYN").is_ok()) {
+                let y = nalgebra::SVector::<f64, 7>::from_fn(|i, _| yd[7 * k + i]);
+                if y.iter().any(|v| *v != 0.0) {
+                    let (_, a0, b0) =
+                        dynamics::rk4_step_with_jacobians(&it.xs[k], &it.us[k], prob.dt_s, bp);
+                    let g0 = jt_y(&a0, &b0, &y);
+                    // F is linear in px, py: skip those directions.
+                    for j in 2..9 {
+                        if k == 0 && j < 7 {
+                            continue;
+                        }
+                        let mut x = it.xs[k];
+                        let mut u = it.us[k];
+                        let base = if j < 7 { x[j] } else { u[j - 7] };
+                        let h = 1e-7 * (1.0 + base.abs());
+                        if j < 7 {
+                            x[j] += h;
+                        } else {
+                            u[j - 7] += h;
+                        }
+                        let (_, a1, b1) = dynamics::rk4_step_with_jacobians(&x, &u, prob.dt_s, bp);
+                        let g1 = jt_y(&a1, &b1, &y);
+                        for i in 0..9 {
+                            let v = -(g1[i] - g0[i]) / h;
+                            blk[(i, j)] += 0.5 * v;
+                            blk[(j, i)] += 0.5 * v;
+                        }
+                    }
+                    curved = true;
+                }
+            }
+            if let (Some(yc), true, false) = (ycoll, k >= 1, std::env::var("NO_COLL").is_ok()) {
+                for (j, &tr) in slots.iter().enumerate() {
+                    let yv = yc[(k - 1) * l.k + j];
+                    if yv <= 0.0 {
+                        continue;
+                    }
+                    let track = &prob.tracks[tr];
+                    let pk = pos(&it.xs[k]);
+                    let (rho, kap) =
+                        super::constraints::distance_and_direction(&pk, &track.mean_at(k));
+                    let hess =
+                        (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
+                    // g = |p_k - mu_k| - ... : Lagrangian term -y g, curvature -y H
+                    for a in 0..2 {
+                        for b in 0..2 {
+                            blk[(a, b)] -= yv * hess[(a, b)];
+                        }
+                    }
+                    curved = true;
+                    if l.cbf && k + 1 <= n {
+                        // row k+1 has + (1 - gamma) y h_k(p_k) with positive curvature: handled when
+                        // the row of step k+1 is visited below.
+                    }
+                }
+                if l.cbf && k < n {
+                    let gamma = match self.s.constraint {
+                        ConstraintSpec::Cbf { gamma } => gamma,
+                        _ => 1.0,
+                    };
+                    for (j, &tr) in slots.iter().enumerate() {
+                        let yv = yc[k * l.k + j];
+                        if yv <= 0.0 {
+                            continue;
+                        }
+                        let track = &prob.tracks[tr];
+                        let pk = pos(&it.xs[k]);
+                        let (rho, kap) =
+                            super::constraints::distance_and_direction(&pk, &track.mean_at(k));
+                        let hess =
+                            (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
+                        for a in 0..2 {
+                            for b in 0..2 {
+                                blk[(a, b)] += (1.0 - gamma) * yv * hess[(a, b)];
+                            }
+                        }
+                    }
+                }
+            }
+            if k == 0 {
+                for a in 0..9 {
+                    for b in 0..9 {
+                        if a < 7 || b < 7 {
+                            blk[(a, b)] = 0.0;
+                        }
+                    }
+                }
+            }
+            if curved && std::env::var("DIAG").is_ok() {
+                let mut d = SMatrix::<f64, 9, 9>::zeros();
+                for i in 0..9 {
+                    d[(i, i)] = blk[(i, i)].max(0.0);
+                }
+                blk = d;
+            } else if curved {
+                let sym = (blk + blk.transpose()) * 0.5;
+                if sym.iter().all(|v| v.is_finite()) {
+                    let mut e = SymmetricEigen::new(sym);
+                    if std::env::var("EIG_DEBUG").is_ok() {
+                        let mn = e.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
+                        let mx = e
+                            .eigenvalues
+                            .iter()
+                            .cloned()
+                            .fold(f64::NEG_INFINITY, f64::max);
+                        eprintln!(
+                            "      block {k} eig min {mn:.3e} max {mx:.3e} diag phi {:.3e}",
+                            sym[(2, 2)]
+                        );
+                    }
+                    let mirror = std::env::var("MIRROR").is_ok();
+                    for v in e.eigenvalues.iter_mut() {
+                        let floor: f64 = std::env::var("FLOOR")
+                            .ok()
+                            .and_then(|v| v.parse().ok())
+                            .unwrap_or(0.0);
+                        *v = if mirror { v.abs() } else { v.max(floor) };
+                    }
+                    blk = e.recompose();
+                } else {
+                    blk = SMatrix::<f64, 9, 9>::zeros();
+                    for i in 0..7 {
+                        let scale = if k == n { w.terminal_scale } else { 1.0 };
+                        blk[(i, i)] = if k >= 1 { 2.0 * scale * w.q[i] } else { 0.0 };
+                    }
+                    for i in 0..2 {
+                        blk[(7 + i, 7 + i)] = if k < n { 2.0 * w.r[i] } else { 0.0 };
+                    }
+                }
+            }
+            let lm: f64 = std::env::var("LM")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.0);
+            if ydyn.is_some() || ycoll.is_some() {
+                for i in 0..9 {
+                    blk[(i, i)] += lm;
+                }
+            }
+            if k < n {
+                for i in 0..2 {
+                    let rate_terms = if k + 1 < n { 2.0 } else { 1.0 };
+                    blk[(7 + i, 7 + i)] += 2.0 * w.s[i] * rate_terms;
+                }
+            }
+            // emit the upper triangle in a fixed order
+            let col = |i: usize| if i < 7 { l.x(k, i) } else { l.u(k, i - 7) };
+            let lo = if k == 0 { 7 } else { 0 };
+            let hi = if k == n { 7 } else { 9 };
+            for c in lo..hi {
+                for r in lo..=c {
+                    t.push((col(r), col(c), blk[(r, c)]));
+                }
+            }
+            if k + 1 < n {
+                for i in 0..2 {
+                    t.push((l.u(k, i), l.u(k + 1, i), -2.0 * w.s[i]));
+                }
             }
         }
         t
@@ -368,8 +586,8 @@ impl Mpc {
         v
     }
 
-    fn quad_value(&self, qp: &QpSolver, q: &[f64], z: &[f64], pz: &mut [f64]) -> f64 {
-        qp.p.mul_sym_upper(z, pz);
+    fn quad_value(&self, cost_p: &Pattern, q: &[f64], z: &[f64], pz: &mut [f64]) -> f64 {
+        cost_p.mul_sym_upper(z, pz);
         let mut v = 0.0;
         for i in 0..z.len() {
             v += 0.5 * z[i] * pz[i] + q[i] * z[i];
@@ -377,12 +595,21 @@ impl Mpc {
         v
     }
 
-    fn kkt(&self, qp: &mut QpSolver, q: &[f64], b: &[f64], z: &[f64], y: &[f64]) -> KktResidual {
+    #[allow(clippy::too_many_arguments)]
+    fn kkt(
+        &self,
+        qp: &mut QpSolver,
+        cost_p: &Pattern,
+        q: &[f64],
+        b: &[f64],
+        z: &[f64],
+        y: &[f64],
+    ) -> KktResidual {
         let l = qp.layout;
         let nv = l.num_vars();
         qp.a.set_values(&self.trip);
         let mut grad = vec![0.0; nv];
-        qp.p.mul_sym_upper(z, &mut grad);
+        cost_p.mul_sym_upper(z, &mut grad);
         for i in 0..nv {
             grad[i] += q[i];
         }
@@ -390,9 +617,23 @@ impl Mpc {
         qp.a.mul_t(y, &mut aty);
         let mut stat: f64 = 0.0;
         let mut gnorm: f64 = 0.0;
+        let mut arg = 0;
         for i in 0..(9 * l.n) {
+            if (grad[i] + aty[i]).abs() > stat {
+                arg = i;
+            }
             stat = stat.max((grad[i] + aty[i]).abs());
             gnorm = gnorm.max(grad[i].abs());
+        }
+        if std::env::var("KKT_DEBUG").is_ok() {
+            eprintln!(
+                "      kkt argmax col {arg} (stage {}, comp {}) r {:.3e} grad {:.3e} aty {:.3e}",
+                arg / 9,
+                arg % 9,
+                grad[arg] + aty[arg],
+                grad[arg],
+                aty[arg]
+            );
         }
         let mut az = vec![0.0; l.num_rows()];
         qp.a.mul(z, &mut az);
@@ -555,6 +796,13 @@ impl Mpc {
         let prob = Problem::new(req, self.u_prev, &self.s);
         let n = prob.n;
         let mut it = self.warm_start(&x0);
+        // keep the warm start inside the (linear) state bounds: the merit function only
+        // measures the nonlinear rows
+        for k in 1..=n {
+            let x = &mut it.xs[k];
+            x[3] = x[3].clamp(prob.vx_lo[k - 1], prob.vx_hi[k - 1]);
+            x[6] = x[6].clamp(prob.delta_lo[k - 1], prob.delta_hi[k - 1]);
+        }
         let kslots = self.s.max_pedestrians.min(prob.tracks.len());
         let slots = prob.select(&self.s, &it.xs, kslots);
         let layout = self.layout_for(&prob, kslots);
@@ -576,7 +824,38 @@ impl Mpc {
             self.qp = None;
         }
         let nv = layout.num_vars();
+        if self.cost_p.as_ref().is_none_or(|(l, _)| *l != layout) {
+            let t = self.hessian_triplets(&layout, &prob, &it, &slots, None, None);
+            self.cost_p = Some((layout, Pattern::from_triplets(nv, nv, &t)));
+        }
+        let Some((_, cost_p)) = self.cost_p.take() else {
+            return self.brake_outcome(&x0, t0);
+        };
+        // multipliers for the first Hessian: the previous step's, shifted by one step
+        let (mut ydyn, mut ycoll) = (None::<Vec<f64>>, None::<Vec<f64>>);
+        if let Some((pd, pc)) = &self.prev_y {
+            if pd.len() == 7 * n {
+                let mut v = vec![0.0; 7 * n];
+                for k in 0..n {
+                    let src = (k + 1).min(n - 1);
+                    v[7 * k..7 * k + 7].copy_from_slice(&pd[7 * src..7 * src + 7]);
+                }
+                ydyn = Some(v);
+            }
+            let mut c = vec![0.0; n * kslots];
+            for k in 1..=n {
+                for (j, &t) in slots.iter().enumerate() {
+                    let id = prob.tracks[t].index;
+                    let kk = (k + 1).min(n);
+                    if let Some(&(_, _, yv)) = pc.iter().find(|e| e.0 == id && e.1 == kk) {
+                        c[(k - 1) * kslots + j] = yv;
+                    }
+                }
+            }
+            ycoll = Some(c);
+        }
         let mut pz = vec![0.0; nv];
+        let mut hess_p = cost_p.clone();
         let mut i = 0u32;
         let mut trace = Vec::new();
         loop {
@@ -586,7 +865,7 @@ impl Mpc {
             if have_y && !rti {
                 let mut qp = self.qp.take();
                 if let Some(qp_ref) = qp.as_mut() {
-                    kkt = self.kkt(qp_ref, &q, &b, &z, &y);
+                    kkt = self.kkt(qp_ref, &cost_p, &q, &b, &z, &y);
                 }
                 self.qp = qp;
                 if self.kkt_ok(&kkt) {
@@ -598,20 +877,37 @@ impl Mpc {
                 break;
             }
             i += 1;
+            let p_trip = self.hessian_triplets(
+                &layout,
+                &prob,
+                &it,
+                &slots,
+                ydyn.as_deref(),
+                ycoll.as_deref(),
+            );
+            // The QP is in absolute variables: centre the curvature term at the iterate,
+            // q_qp = q - (P_qp - P_cost) z.
+            hess_p.set_values(&p_trip);
+            hess_p.mul_sym_upper(&z, &mut pz);
+            let mut q_qp = q.clone();
+            for j in 0..nv {
+                q_qp[j] -= pz[j];
+            }
+            cost_p.mul_sym_upper(&z, &mut pz);
+            for j in 0..nv {
+                q_qp[j] += pz[j];
+            }
             let tq = Instant::now();
             let outcome = match self.qp.as_mut() {
-                Some(qp) => qp.solve(&self.trip, &q, &b, &mut zq, &mut yq),
-                None => {
-                    let p_trip = self.hessian_triplets(&layout);
-                    match QpSolver::new(layout, &self.s, &self.trip, &p_trip, &q, &b) {
-                        Ok(mut qp) => {
-                            let o = qp.solve_current(&mut zq, &mut yq);
-                            self.qp = Some(qp);
-                            o
-                        }
-                        Err(_) => QpOutcome::Failed(clarabel::solver::SolverStatus::NumericalError),
+                Some(qp) => qp.solve(&self.trip, &p_trip, &q_qp, &b, &mut zq, &mut yq),
+                None => match QpSolver::new(layout, &self.s, &self.trip, &p_trip, &q_qp, &b) {
+                    Ok(mut qp) => {
+                        let o = qp.solve_current(&mut zq, &mut yq);
+                        self.qp = Some(qp);
+                        o
                     }
-                }
+                    Err(_) => QpOutcome::Failed(clarabel::solver::SolverStatus::NumericalError),
+                },
             };
             qp_time += tq.elapsed().as_secs_f64();
             iterations += 1;
@@ -621,6 +917,9 @@ impl Mpc {
             }
             if rti {
                 it = self.from_z(&layout, &zq, &x0);
+                let nd = layout.num_dyn_rows();
+                ydyn = Some(yq[..nd].to_vec());
+                ycoll = Some(yq[nd..nd + layout.n * layout.k].to_vec());
                 converged = true;
                 break;
             }
@@ -630,39 +929,137 @@ impl Mpc {
                 .iter()
                 .fold(0.0f64, |m, v| m.max(v.abs()));
             mu = f64::max(mu, 1.5 * ymax + 1.0);
-            let Some(qp) = self.qp.as_ref() else {
-                failed = true;
-                break;
-            };
-            let f0 = self.quad_value(qp, &q, &z, &mut pz);
+            let f0 = self.quad_value(&cost_p, &q, &z, &mut pz);
             // pz now holds P z; grad f = P z + q
             let gd: f64 = (0..nv).map(|j| (pz[j] + q[j]) * d[j]).sum();
             let inf0 = self.infeasibility(&prob, &slots, &it);
+            if std::env::var("LS_DEBUG").is_ok() {
+                if let Some(qp) = self.qp.as_mut() {
+                    qp.a.set_values(&self.trip);
+                    let mut az = vec![0.0; layout.num_rows()];
+                    qp.a.mul(&z, &mut az);
+                    let mut worst = (0.0f64, 0usize);
+                    for r in layout.num_dyn_rows()..layout.num_rows() {
+                        if az[r] - b[r] > worst.0 {
+                            worst = (az[r] - b[r], r);
+                        }
+                    }
+                    let mut azq = vec![0.0; layout.num_rows()];
+                    qp.a.mul(&zq, &mut azq);
+                    let mut worstq = (0.0f64, 0usize);
+                    for r in 0..layout.num_rows() {
+                        let v = if r < layout.num_dyn_rows() {
+                            (azq[r] - b[r]).abs()
+                        } else {
+                            azq[r] - b[r]
+                        };
+                        if v > worstq.0 {
+                            worstq = (v, r);
+                        }
+                    }
+                    let mut pd = vec![0.0; nv];
+                    cost_p.mul_sym_upper(&d, &mut pd);
+                    let dpd: f64 = d.iter().zip(&pd).map(|(a, b)| a * b).sum();
+                    eprintln!(
+                        "   z infeas lin {:?} zq infeas {:?} dPd {dpd:.3e} layout {:?}",
+                        worst, worstq, layout
+                    );
+                }
+            }
             let m0 = f0 + mu * inf0;
             let dm = gd - mu * inf0;
             let mut alpha = 1.0;
             let mut accepted = None;
             let mut zt = vec![0.0; nv];
+            let mut tried_soc = false;
+            let mut soc_qp_time = 0.0;
             for _ in 0..12 {
                 for j in 0..nv {
                     zt[j] = z[j] + alpha * d[j];
                 }
                 let trial = self.from_z(&layout, &zt, &x0);
-                let ft = self.quad_value(qp, &q, &zt, &mut pz);
-                let mt = ft + mu * self.infeasibility(&prob, &slots, &trial);
-                if mt <= m0 + 1e-4 * alpha * dm.min(0.0) || dm >= 0.0 && mt <= m0 {
+                let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
+                let inft = self.infeasibility(&prob, &slots, &trial);
+                let mt = ft + mu * inft;
+                if std::env::var("LS_DEBUG").is_ok() {
+                    let nl = nonlinear_rows(&self.s, &layout, &prob, &slots, &trial);
+                    let dynv: f64 = nl
+                        .iter()
+                        .filter(|e| e.0 < layout.num_dyn_rows())
+                        .map(|e| e.1.abs())
+                        .sum();
+                    let colv: f64 = nl
+                        .iter()
+                        .filter(|e| e.0 >= layout.num_dyn_rows())
+                        .map(|e| e.1.max(0.0))
+                        .sum();
+                    let ddyn: f64 = (0..layout.n)
+                        .map(|k| {
+                            (0..7)
+                                .map(|i| d[layout.x(k + 1, i)].abs())
+                                .fold(0.0, f64::max)
+                        })
+                        .fold(0.0, f64::max);
+                    eprintln!(
+                        "    a {alpha:.4} df {:.3} dm {dm:.3} inf0 {inf0:.3e} dyn {dynv:.3e} coll {colv:.3e} mu {mu:.1} |dx| {ddyn:.3}",
+                        ft - f0
+                    );
+                }
+                if std::env::var("FULL").is_ok()
+                    || mt <= m0 + 1e-4 * alpha * dm.min(0.0)
+                    || dm >= 0.0 && mt <= m0
+                {
                     accepted = Some(trial);
                     break;
                 }
+                if alpha == 1.0 && !tried_soc && self.s.second_order_correction {
+                    // Second-order correction (against the Maratos effect): re-solve the QP with
+                    // the constraints shifted by their nonlinear error at the full step.
+                    tried_soc = true;
+                    if let Some(qp) = self.qp.as_mut() {
+                        let mut azq = vec![0.0; layout.num_rows()];
+                        qp.a.mul(&zq, &mut azq);
+                        let mut bsoc = b.clone();
+                        let nl = nonlinear_rows(&self.s, &layout, &prob, &slots, &trial);
+                        for (r, v) in nl {
+                            bsoc[r] = azq[r] - v;
+                        }
+                        let tq = Instant::now();
+                        let mut zs = Vec::new();
+                        let mut ys = Vec::new();
+                        let o = qp.solve(&self.trip, &p_trip, &q_qp, &bsoc, &mut zs, &mut ys);
+                        soc_qp_time += tq.elapsed().as_secs_f64();
+                        if o == QpOutcome::Solved {
+                            let trial_s = self.from_z(&layout, &zs, &x0);
+                            let fs = self.quad_value(&cost_p, &q, &zs, &mut pz);
+                            let ms = fs + mu * self.infeasibility(&prob, &slots, &trial_s);
+                            if ms <= m0 + 1e-4 * dm.min(0.0) {
+                                accepted = Some(trial_s);
+                                yq = ys;
+                                break;
+                            }
+                        }
+                    }
+                }
                 alpha *= 0.5;
             }
+            qp_time += soc_qp_time;
             trace.push((kkt, alpha));
             it = match accepted {
                 Some(t) => t,
                 None => self.from_z(&layout, &zt, &x0),
             };
-            y.clone_from(&yq);
+            if have_y && y.len() == yq.len() && alpha < 1.0 {
+                for (a, b) in y.iter_mut().zip(&yq) {
+                    *a += alpha * (b - *a);
+                }
+            } else {
+                y.clone_from(&yq);
+            }
             have_y = true;
+            let nd = layout.num_dyn_rows();
+            ydyn = Some(y[..nd].to_vec());
+            ycoll = Some(y[nd..nd + layout.n * layout.k].to_vec());
             if !all_finite(&it) {
                 failed = true;
                 break;
@@ -762,6 +1159,19 @@ impl Mpc {
             iterate: it.clone(),
             trace,
         });
+        self.cost_p = Some((layout, cost_p));
+        self.prev_y = match (&ydyn, &ycoll) {
+            (Some(d), Some(c)) if !failed => {
+                let mut m = Vec::with_capacity(c.len());
+                for k in 1..=n {
+                    for (j, &t) in slots.iter().enumerate() {
+                        m.push((prob.tracks[t].index, k, c[(k - 1) * kslots + j]));
+                    }
+                }
+                Some((d.clone(), m))
+            }
+            _ => None,
+        };
         self.warm = Some((it.xs, it.us));
         self.u_prev = input;
         self.step_index += 1;

@@ -248,6 +248,7 @@ impl QpSolver {
     pub fn solve(
         &mut self,
         a_trip: &[(usize, usize, f64)],
+        p_trip: &[(usize, usize, f64)],
         q: &[f64],
         b: &[f64],
         z: &mut Vec<f64>,
@@ -258,9 +259,11 @@ impl QpSolver {
         self.qbuf.extend_from_slice(q);
         self.bbuf.clear();
         self.bbuf.extend_from_slice(b);
+        self.p.set_values(p_trip);
         let upd = self
             .solver
-            .update_A(&self.a.nzval)
+            .update_P(&self.p.nzval)
+            .and_then(|_| self.solver.update_A(&self.a.nzval))
             .and_then(|_| self.solver.update_q(&self.qbuf))
             .and_then(|_| self.solver.update_b(&self.bbuf));
         if upd.is_err() {

@@ -52,6 +52,8 @@ pub struct MpcSettings {
     pub slack_tol_m: f64,
     /// A constraint violated by more than this in the returned plan is reported (m). Default 1e-4.
     pub violation_tol_m: f64,
+    /// Try a second-order correction when the full SQP step is rejected. Default true.
+    pub second_order_correction: bool,
     /// Clarabel gap and feasibility tolerances. Default 1e-6.
     pub qp_tol: f64,
     /// Clarabel iteration cap. Default 50.
@@ -81,6 +83,7 @@ impl Default for MpcSettings {
             kkt_complementarity_tol: 1e-5,
             slack_tol_m: 1e-5,
             violation_tol_m: 1e-4,
+            second_order_correction: true,
             qp_tol: 1e-6,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,

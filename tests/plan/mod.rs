@@ -1,2 +1,3 @@
 //! Integration tests for the plan stage.
+mod dynamics;
 mod quick;
