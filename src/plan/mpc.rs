@@ -1,0 +1,1194 @@
+//! The SQP / RTI nonlinear MPC on clarabel QPs.
+//!
+//! Each control step: resample the forecast onto the grid ([`Problem`]), shift the previous
+//! solution as the warm start, pick the K most relevant pedestrians, then iterate
+//! linearise -> QP -> L1-merit line search until the KKT conditions of the NLP hold
+//! (stationarity, primal feasibility, complementarity, with the QP's multipliers), or take one
+//! full QP step (RTI). The Hessian is the cost's (exact: the cost is quadratic), i.e.
+//! Gauss-Newton; constraint curvature is left out (see `book/src/planner.md`).
+
+use std::time::Instant;
+
+use nalgebra::{SMatrix, SymmetricEigen, Vector2};
+
+use super::dynamics::{self, InputJacobian, StateJacobian};
+use super::problem::Problem;
+use super::qp::{Layout, Pattern, QpOutcome, QpSolver};
+use super::settings::{MpcSettings, PlanError};
+use super::{Input, PlanRequest, Planner, SolveStatus, State, StepOutcome, Violation};
+use crate::scenario::{ConstraintSpec, SolverMode};
+
+/// The SQP iterate: `x_0 .. x_N` (`x_0` fixed), `u_0 .. u_{N-1}`, slacks `s_1 .. s_N`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Iterate {
+    pub xs: Vec<State>,
+    pub us: Vec<Input>,
+    pub slack: Vec<f64>,
+}
+
+/// KKT residuals of the NLP at an iterate with the last QP's multipliers.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct KktResidual {
+    /// `|grad_(u,x) L|_inf / (1 + |grad_(u,x) f|_inf)`.
+    pub stationarity: f64,
+    /// Largest dynamics defect or constraint violation.
+    pub primal: f64,
+    /// `max_i y_i g_i / (1 + |y|_inf)` over the inequality rows.
+    pub complementarity: f64,
+}
+
+/// Details of the last control step, beyond [`StepOutcome`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveReport {
+    /// The problem's cost at the returned iterate (without the slack penalty).
+    pub cost: f64,
+    /// Largest slack of the returned iterate (m).
+    pub max_slack_m: f64,
+    /// KKT residuals at the returned iterate (zeros when never checked, e.g. in RTI).
+    pub kkt: KktResidual,
+    /// Whether the KKT test passed (SQP) or the QP solved (RTI).
+    pub converged: bool,
+    /// Forecast indices of the pedestrians in the QP.
+    pub selected: Vec<usize>,
+    /// The iterate (multiple-shooting states and inputs, slacks).
+    pub iterate: Iterate,
+    /// Per SQP iteration: the KKT residual before the QP and the accepted step length.
+    pub trace: Vec<(KktResidual, f64)>,
+}
+
+/// Nonlinear MPC. One instance per episode: it keeps the warm start and the clarabel solver.
+pub struct Mpc {
+    s: MpcSettings,
+    qp: Option<QpSolver>,
+    warm: Option<(Vec<State>, Vec<Input>)>,
+    u_prev: Input,
+    last: Option<SolveReport>,
+    record: Option<Vec<super::export::OcpInstance>>,
+    step_index: usize,
+    trip: Vec<(usize, usize, f64)>,
+    cost_p: Option<(Layout, Pattern)>,
+    /// Final multipliers of the previous step: dynamics rows, and collision rows keyed by
+    /// (forecast index, step).
+    prev_y: Option<(Vec<f64>, Vec<(usize, usize, f64)>)>,
+}
+
+impl std::fmt::Debug for Mpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mpc")
+            .field("settings", &self.s)
+            .finish_non_exhaustive()
+    }
+}
+
+struct Lin {
+    next: Vec<State>,
+    ax: Vec<StateJacobian>,
+    bu: Vec<InputJacobian>,
+    rows: Vec<super::constraints::LinearRow>,
+}
+
+fn pos(x: &State) -> Vector2<f64> {
+    Vector2::new(x[0], x[1])
+}
+
+/// Nonlinear values, in the QP's `A z - b` form, of the dynamics rows
+/// (`x_{k+1} - F(x_k, u_k)`) and collision rows (`-(g + s_k)`) at an iterate.
+fn nonlinear_rows(
+    s: &MpcSettings,
+    l: &Layout,
+    prob: &Problem,
+    slots: &[usize],
+    it: &Iterate,
+) -> Vec<(usize, f64)> {
+    let mut out = Vec::with_capacity(l.num_dyn_rows() + l.n * l.k);
+    for k in 0..l.n {
+        let f = dynamics::rk4_step(&it.xs[k], &it.us[k], prob.dt_s, &s.bicycle);
+        for i in 0..7 {
+            out.push((7 * k + i, it.xs[k + 1][i] - f[i]));
+        }
+    }
+    for k in 1..=l.n {
+        let pk = pos(&it.xs[k]);
+        let pkm1 = pos(&it.xs[k - 1]);
+        for (j, &t) in slots.iter().enumerate() {
+            let r = prob.collision_row(s, &prob.tracks[t], k, &pk, &pkm1);
+            out.push((l.coll_row(k, j), -(r.value + it.slack[k - 1])));
+        }
+    }
+    out
+}
+
+/// `[A B]^T y`.
+fn jt_y(
+    a: &StateJacobian,
+    b: &InputJacobian,
+    y: &nalgebra::SVector<f64, 7>,
+) -> nalgebra::SVector<f64, 9> {
+    let ga = a.transpose() * y;
+    let gb = b.transpose() * y;
+    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { ga[i] } else { gb[i - 7] })
+}
+
+fn all_finite(it: &Iterate) -> bool {
+    it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
+        && it.us.iter().all(|u| u.iter().all(|v| v.is_finite()))
+        && it.slack.iter().all(|v| v.is_finite())
+}
+
+impl Mpc {
+    pub fn new(settings: MpcSettings) -> Result<Self, PlanError> {
+        settings.validate()?;
+        Ok(Mpc {
+            s: settings,
+            qp: None,
+            warm: None,
+            u_prev: Input::zeros(),
+            last: None,
+            record: None,
+            step_index: 0,
+            trip: Vec::new(),
+            cost_p: None,
+            prev_y: None,
+        })
+    }
+
+    pub fn settings(&self) -> &MpcSettings {
+        &self.s
+    }
+
+    /// Forget the warm start and the previous input (a new episode); keeps the solver.
+    pub fn reset(&mut self) {
+        self.warm = None;
+        self.u_prev = Input::zeros();
+        self.last = None;
+        self.step_index = 0;
+        self.prev_y = None;
+    }
+
+    /// Details of the last step.
+    pub fn last_report(&self) -> Option<&SolveReport> {
+        self.last.as_ref()
+    }
+
+    /// Record every OCP instance from now on (for `--export`).
+    pub fn set_recording(&mut self, on: bool) {
+        self.record = if on { Some(Vec::new()) } else { None };
+    }
+
+    /// The instances recorded so far (emptied).
+    pub fn take_instances(&mut self) -> Vec<super::export::OcpInstance> {
+        self.record.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    fn layout_for(&self, prob: &Problem, k: usize) -> Layout {
+        Layout {
+            n: prob.n,
+            k,
+            h: prob.walls.len(),
+            cbf: matches!(self.s.constraint, ConstraintSpec::Cbf { .. }),
+        }
+    }
+
+    fn to_z(&self, l: &Layout, it: &Iterate) -> Vec<f64> {
+        let mut z = vec![0.0; l.num_vars()];
+        for k in 0..l.n {
+            z[l.u(k, 0)] = it.us[k][0];
+            z[l.u(k, 1)] = it.us[k][1];
+            for i in 0..7 {
+                z[l.x(k + 1, i)] = it.xs[k + 1][i];
+            }
+            z[l.s(k + 1)] = it.slack[k];
+        }
+        z
+    }
+
+    fn from_z(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
+        let mut xs = Vec::with_capacity(l.n + 1);
+        xs.push(*x0);
+        let mut us = Vec::with_capacity(l.n);
+        let mut slack = Vec::with_capacity(l.n);
+        for k in 0..l.n {
+            us.push(Input::new(z[l.u(k, 0)], z[l.u(k, 1)]));
+            xs.push(State::from_fn(|i, _| z[l.x(k + 1, i)]));
+            slack.push(z[l.s(k + 1)]);
+        }
+        Iterate { xs, us, slack }
+    }
+
+    fn linearize(&self, prob: &Problem, slots: &[usize], it: &Iterate) -> Lin {
+        let n = prob.n;
+        let mut next = Vec::with_capacity(n);
+        let mut ax = Vec::with_capacity(n);
+        let mut bu = Vec::with_capacity(n);
+        for k in 0..n {
+            let (f, a, b) =
+                dynamics::rk4_step_with_jacobians(&it.xs[k], &it.us[k], prob.dt_s, &self.s.bicycle);
+            next.push(f);
+            ax.push(a);
+            bu.push(b);
+        }
+        let mut rows = Vec::with_capacity(n * slots.len());
+        for k in 1..=n {
+            for &t in slots {
+                rows.push(prob.collision_row(
+                    &self.s,
+                    &prob.tracks[t],
+                    k,
+                    &pos(&it.xs[k]),
+                    &pos(&it.xs[k - 1]),
+                ));
+            }
+        }
+        Lin { next, ax, bu, rows }
+    }
+
+    /// Constraint matrix triplets (fixed order) and right-hand side at the iterate.
+    fn assemble(&mut self, l: &Layout, prob: &Problem, lin: &Lin, it: &Iterate, b: &mut Vec<f64>) {
+        let trip = &mut self.trip;
+        trip.clear();
+        b.clear();
+        b.resize(l.num_rows(), 0.0);
+        let n = l.n;
+        // dynamics: x_{k+1} - A x_k - B u_k = f(xbar, ubar) - A xbar - B ubar
+        for k in 0..n {
+            let a = &lin.ax[k];
+            let bm = &lin.bu[k];
+            let c = lin.next[k] - bm * it.us[k] - if k > 0 { a * it.xs[k] } else { State::zeros() };
+            for i in 0..7 {
+                let row = 7 * k + i;
+                trip.push((row, l.x(k + 1, i), 1.0));
+                if k > 0 {
+                    for j in 0..7 {
+                        trip.push((row, l.x(k, j), -a[(i, j)]));
+                    }
+                }
+                for j in 0..2 {
+                    trip.push((row, l.u(k, j), -bm[(i, j)]));
+                }
+                b[row] = c[i];
+            }
+        }
+        // collision rows: -g_now.p_k - g_prev.p_{k-1} - s_k <= g - g_now.pbar_k - g_prev.pbar_{k-1}
+        for k in 1..=n {
+            for j in 0..l.k {
+                let row = l.coll_row(k, j);
+                let r = &lin.rows[(k - 1) * l.k + j];
+                let pk = pos(&it.xs[k]);
+                trip.push((row, l.x(k, 0), -r.grad_now[0]));
+                trip.push((row, l.x(k, 1), -r.grad_now[1]));
+                let mut rhs = r.value - r.grad_now.dot(&pk);
+                if l.cbf && k >= 2 {
+                    trip.push((row, l.x(k - 1, 0), -r.grad_prev[0]));
+                    trip.push((row, l.x(k - 1, 1), -r.grad_prev[1]));
+                    rhs -= r.grad_prev.dot(&pos(&it.xs[k - 1]));
+                }
+                trip.push((row, l.s(k), -1.0));
+                b[row] = rhs;
+            }
+        }
+        // walls: n.p_k - s_k <= offset
+        for k in 1..=n {
+            for (h, w) in prob.walls.iter().enumerate() {
+                let row = l.wall_row(k, h);
+                trip.push((row, l.x(k, 0), w.normal[0]));
+                trip.push((row, l.x(k, 1), w.normal[1]));
+                trip.push((row, l.s(k), -1.0));
+                b[row] = w.offset;
+            }
+        }
+        let bp = &self.s.bicycle;
+        for k in 0..n {
+            let base = l.ubound_row(k, 0);
+            trip.push((base, l.u(k, 0), 1.0));
+            trip.push((base + 1, l.u(k, 0), -1.0));
+            trip.push((base + 2, l.u(k, 1), 1.0));
+            trip.push((base + 3, l.u(k, 1), -1.0));
+            b[base] = bp.max_force_n;
+            b[base + 1] = bp.max_force_n;
+            b[base + 2] = bp.max_steer_rate_rad_s;
+            b[base + 3] = bp.max_steer_rate_rad_s;
+        }
+        for k in 1..=n {
+            let base = l.xbound_row(k, 0);
+            trip.push((base, l.x(k, 3), 1.0));
+            trip.push((base + 1, l.x(k, 3), -1.0));
+            trip.push((base + 2, l.x(k, 6), 1.0));
+            trip.push((base + 3, l.x(k, 6), -1.0));
+            b[base] = prob.vx_hi[k - 1];
+            b[base + 1] = -prob.vx_lo[k - 1];
+            b[base + 2] = prob.delta_hi[k - 1];
+            b[base + 3] = -prob.delta_lo[k - 1];
+        }
+        for k in 1..=n {
+            let row = l.slack_row(k);
+            trip.push((row, l.s(k), -1.0));
+            b[row] = 0.0;
+        }
+    }
+
+    /// Upper triangle of the QP Hessian `P` (clarabel's `1/2 z'Pz + q'z`): the cost's Hessian
+    /// (exact, the cost is quadratic) plus the curvature of the constraints weighted by the
+    /// multipliers `ydyn` (dynamics rows, `7N`) and `ycoll` (collision rows, `K N`), i.e. the
+    /// Hessian of the Lagrangian. Per stage block `(x_k, u_k)` the non-rate part is projected
+    /// onto the positive semi-definite cone (eigenvalues clipped at 0) so that the QP is convex;
+    /// the input-rate term (PSD by itself) is added afterwards. The dynamics curvature is a
+    /// forward difference of `J(w)^T y`.
+    fn hessian_triplets(
+        &self,
+        l: &Layout,
+        prob: &Problem,
+        it: &Iterate,
+        slots: &[usize],
+        ydyn: Option<&[f64]>,
+        ycoll: Option<&[f64]>,
+    ) -> Vec<(usize, usize, f64)> {
+        let w = &self.s.weights;
+        let n = l.n;
+        let mut t = Vec::with_capacity(3 + 45 * n + 28 + 2 * n);
+        let bp = &self.s.bicycle;
+        for k in 0..=n {
+            // block variables: k = 0: u_0; 1 <= k < N: (x_k, u_k); k = N: x_N
+            let mut blk = SMatrix::<f64, 9, 9>::zeros();
+            let mut curved = false;
+            if k >= 1 {
+                let scale = if k == n { w.terminal_scale } else { 1.0 };
+                for i in 0..7 {
+                    blk[(i, i)] = 2.0 * scale * w.q[i];
+                }
+            }
+            if k < n {
+                for i in 0..2 {
+                    blk[(7 + i, 7 + i)] = 2.0 * w.r[i];
+                }
+            }
+            if let (Some(yd), true, false) = (ydyn, k < n, std::env::var("NO_DYN").is_ok()) {
+                let y = nalgebra::SVector::<f64, 7>::from_fn(|i, _| yd[7 * k + i]);
+                if y.iter().any(|v| *v != 0.0) {
+                    let (_, a0, b0) =
+                        dynamics::rk4_step_with_jacobians(&it.xs[k], &it.us[k], prob.dt_s, bp);
+                    let g0 = jt_y(&a0, &b0, &y);
+                    // F is linear in px, py: skip those directions.
+                    for j in 2..9 {
+                        if k == 0 && j < 7 {
+                            continue;
+                        }
+                        let mut x = it.xs[k];
+                        let mut u = it.us[k];
+                        let base = if j < 7 { x[j] } else { u[j - 7] };
+                        let h = 1e-7 * (1.0 + base.abs());
+                        if j < 7 {
+                            x[j] += h;
+                        } else {
+                            u[j - 7] += h;
+                        }
+                        let (_, a1, b1) = dynamics::rk4_step_with_jacobians(&x, &u, prob.dt_s, bp);
+                        let g1 = jt_y(&a1, &b1, &y);
+                        for i in 0..9 {
+                            let v = -(g1[i] - g0[i]) / h;
+                            blk[(i, j)] += 0.5 * v;
+                            blk[(j, i)] += 0.5 * v;
+                        }
+                    }
+                    curved = true;
+                }
+            }
+            if let (Some(yc), true, false) = (ycoll, k >= 1, std::env::var("NO_COLL").is_ok()) {
+                for (j, &tr) in slots.iter().enumerate() {
+                    let yv = yc[(k - 1) * l.k + j];
+                    if yv <= 0.0 {
+                        continue;
+                    }
+                    let track = &prob.tracks[tr];
+                    let pk = pos(&it.xs[k]);
+                    let (rho, kap) =
+                        super::constraints::distance_and_direction(&pk, &track.mean_at(k));
+                    let hess =
+                        (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
+                    // g = |p_k - mu_k| - ... : Lagrangian term -y g, curvature -y H
+                    for a in 0..2 {
+                        for b in 0..2 {
+                            blk[(a, b)] -= yv * hess[(a, b)];
+                        }
+                    }
+                    curved = true;
+                    if l.cbf && k + 1 <= n {
+                        // row k+1 has + (1 - gamma) y h_k(p_k) with positive curvature: handled when
+                        // the row of step k+1 is visited below.
+                    }
+                }
+                if l.cbf && k < n {
+                    let gamma = match self.s.constraint {
+                        ConstraintSpec::Cbf { gamma } => gamma,
+                        _ => 1.0,
+                    };
+                    for (j, &tr) in slots.iter().enumerate() {
+                        let yv = yc[k * l.k + j];
+                        if yv <= 0.0 {
+                            continue;
+                        }
+                        let track = &prob.tracks[tr];
+                        let pk = pos(&it.xs[k]);
+                        let (rho, kap) =
+                            super::constraints::distance_and_direction(&pk, &track.mean_at(k));
+                        let hess =
+                            (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
+                        for a in 0..2 {
+                            for b in 0..2 {
+                                blk[(a, b)] += (1.0 - gamma) * yv * hess[(a, b)];
+                            }
+                        }
+                    }
+                }
+            }
+            if k == 0 {
+                for a in 0..9 {
+                    for b in 0..9 {
+                        if a < 7 || b < 7 {
+                            blk[(a, b)] = 0.0;
+                        }
+                    }
+                }
+            }
+            if curved && std::env::var("DIAG").is_ok() {
+                let mut d = SMatrix::<f64, 9, 9>::zeros();
+                for i in 0..9 {
+                    d[(i, i)] = blk[(i, i)].max(0.0);
+                }
+                blk = d;
+            } else if curved {
+                let sym = (blk + blk.transpose()) * 0.5;
+                if sym.iter().all(|v| v.is_finite()) {
+                    let mut e = SymmetricEigen::new(sym);
+                    if std::env::var("EIG_DEBUG").is_ok() {
+                        let mn = e.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
+                        let mx = e
+                            .eigenvalues
+                            .iter()
+                            .cloned()
+                            .fold(f64::NEG_INFINITY, f64::max);
+                        eprintln!(
+                            "      block {k} eig min {mn:.3e} max {mx:.3e} diag phi {:.3e}",
+                            sym[(2, 2)]
+                        );
+                    }
+                    let mirror = std::env::var("MIRROR").is_ok();
+                    for v in e.eigenvalues.iter_mut() {
+                        let floor: f64 = std::env::var("FLOOR")
+                            .ok()
+                            .and_then(|v| v.parse().ok())
+                            .unwrap_or(0.0);
+                        *v = if mirror { v.abs() } else { v.max(floor) };
+                    }
+                    blk = e.recompose();
+                } else {
+                    blk = SMatrix::<f64, 9, 9>::zeros();
+                    for i in 0..7 {
+                        let scale = if k == n { w.terminal_scale } else { 1.0 };
+                        blk[(i, i)] = if k >= 1 { 2.0 * scale * w.q[i] } else { 0.0 };
+                    }
+                    for i in 0..2 {
+                        blk[(7 + i, 7 + i)] = if k < n { 2.0 * w.r[i] } else { 0.0 };
+                    }
+                }
+            }
+            let lm: f64 = std::env::var("LM")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.0);
+            if ydyn.is_some() || ycoll.is_some() {
+                for i in 0..9 {
+                    blk[(i, i)] += lm;
+                }
+            }
+            if k < n {
+                for i in 0..2 {
+                    let rate_terms = if k + 1 < n { 2.0 } else { 1.0 };
+                    blk[(7 + i, 7 + i)] += 2.0 * w.s[i] * rate_terms;
+                }
+            }
+            // emit the upper triangle in a fixed order
+            let col = |i: usize| if i < 7 { l.x(k, i) } else { l.u(k, i - 7) };
+            let lo = if k == 0 { 7 } else { 0 };
+            let hi = if k == n { 7 } else { 9 };
+            for c in lo..hi {
+                for r in lo..=c {
+                    t.push((col(r), col(c), blk[(r, c)]));
+                }
+            }
+            if k + 1 < n {
+                for i in 0..2 {
+                    t.push((l.u(k, i), l.u(k + 1, i), -2.0 * w.s[i]));
+                }
+            }
+        }
+        t
+    }
+
+    fn linear_cost(&self, l: &Layout, prob: &Problem) -> Vec<f64> {
+        let w = &self.s.weights;
+        let n = l.n;
+        let mut q = vec![0.0; l.num_vars()];
+        for i in 0..2 {
+            q[l.u(0, i)] = -2.0 * w.s[i] * prob.u_prev[i];
+        }
+        for k in 1..=n {
+            let scale = if k == n { w.terminal_scale } else { 1.0 };
+            for i in 0..7 {
+                q[l.x(k, i)] = -2.0 * scale * w.q[i] * prob.xref[i];
+            }
+            q[l.s(k)] = self.s.slack_penalty;
+        }
+        q
+    }
+
+    /// The OCP cost of an iterate (stage 0 included, slack penalty excluded).
+    pub fn cost(&self, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
+        let w = &self.s.weights;
+        let n = prob.n;
+        let mut c = 0.0;
+        for (k, x) in xs.iter().enumerate().take(n + 1) {
+            let scale = if k == n { w.terminal_scale } else { 1.0 };
+            let e = x - prob.xref;
+            for i in 0..7 {
+                c += scale * w.q[i] * e[i] * e[i];
+            }
+        }
+        let mut prev = prob.u_prev;
+        for u in us.iter().take(n) {
+            for i in 0..2 {
+                let du = u[i] - prev[i];
+                c += w.r[i] * u[i] * u[i] + w.s[i] * du * du;
+            }
+            prev = *u;
+        }
+        c
+    }
+
+    /// L1 norm of dynamics defects and constraint violations (with slack) of an iterate.
+    fn infeasibility(&self, prob: &Problem, slots: &[usize], it: &Iterate) -> f64 {
+        let n = prob.n;
+        let mut v = 0.0;
+        for k in 0..n {
+            let f = dynamics::rk4_step(&it.xs[k], &it.us[k], prob.dt_s, &self.s.bicycle);
+            v += (f - it.xs[k + 1]).abs().sum();
+        }
+        for k in 1..=n {
+            let pk = pos(&it.xs[k]);
+            let pkm1 = pos(&it.xs[k - 1]);
+            for &t in slots {
+                let r = prob.collision_row(&self.s, &prob.tracks[t], k, &pk, &pkm1);
+                v += (-(r.value + it.slack[k - 1])).max(0.0);
+            }
+            for w in &prob.walls {
+                v += (w.normal.dot(&pk) - w.offset - it.slack[k - 1]).max(0.0);
+            }
+        }
+        v
+    }
+
+    fn quad_value(&self, cost_p: &Pattern, q: &[f64], z: &[f64], pz: &mut [f64]) -> f64 {
+        cost_p.mul_sym_upper(z, pz);
+        let mut v = 0.0;
+        for i in 0..z.len() {
+            v += 0.5 * z[i] * pz[i] + q[i] * z[i];
+        }
+        v
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn kkt(
+        &self,
+        qp: &mut QpSolver,
+        cost_p: &Pattern,
+        q: &[f64],
+        b: &[f64],
+        z: &[f64],
+        y: &[f64],
+    ) -> KktResidual {
+        let l = qp.layout;
+        let nv = l.num_vars();
+        qp.a.set_values(&self.trip);
+        let mut grad = vec![0.0; nv];
+        cost_p.mul_sym_upper(z, &mut grad);
+        for i in 0..nv {
+            grad[i] += q[i];
+        }
+        let mut aty = vec![0.0; nv];
+        qp.a.mul_t(y, &mut aty);
+        let mut stat: f64 = 0.0;
+        let mut gnorm: f64 = 0.0;
+        let mut arg = 0;
+        for i in 0..(9 * l.n) {
+            if (grad[i] + aty[i]).abs() > stat {
+                arg = i;
+            }
+            stat = stat.max((grad[i] + aty[i]).abs());
+            gnorm = gnorm.max(grad[i].abs());
+        }
+        if std::env::var("KKT_DEBUG").is_ok() {
+            eprintln!(
+                "      kkt argmax col {arg} (stage {}, comp {}) r {:.3e} grad {:.3e} aty {:.3e}",
+                arg / 9,
+                arg % 9,
+                grad[arg] + aty[arg],
+                grad[arg],
+                aty[arg]
+            );
+        }
+        let mut az = vec![0.0; l.num_rows()];
+        qp.a.mul(z, &mut az);
+        let mut primal: f64 = 0.0;
+        let mut compl: f64 = 0.0;
+        let mut ynorm: f64 = 0.0;
+        for r in 0..l.num_rows() {
+            let sl = b[r] - az[r];
+            if r < l.num_dyn_rows() {
+                primal = primal.max(sl.abs());
+            } else {
+                primal = primal.max((-sl).max(0.0));
+                compl = compl.max(y[r].max(0.0) * sl.max(0.0));
+                ynorm = ynorm.max(y[r].abs());
+            }
+        }
+        KktResidual {
+            stationarity: stat / (1.0 + gnorm),
+            primal,
+            complementarity: compl / (1.0 + ynorm),
+        }
+    }
+
+    fn kkt_ok(&self, r: &KktResidual) -> bool {
+        r.stationarity <= self.s.kkt_stationarity_tol
+            && r.primal <= self.s.kkt_primal_tol
+            && r.complementarity <= self.s.kkt_complementarity_tol
+    }
+
+    fn brake_input(&self, x: &State) -> Input {
+        let b = &self.s.bicycle;
+        let vx = if x[3].is_finite() { x[3] } else { 0.0 };
+        let f = (-b.mass_kg * vx / self.s.dt_s).clamp(-b.max_force_n, b.max_force_n);
+        b.clamp_input(&Input::new(f, 0.0))
+    }
+
+    fn brake_plan(&self, x0: &State) -> (Vec<State>, Vec<Input>) {
+        let mut xs = vec![*x0];
+        let mut us = Vec::new();
+        let mut x = *x0;
+        for _ in 0..self.s.horizon_steps {
+            let u = self.brake_input(&x);
+            x = dynamics::rk4_step(&x, &u, self.s.dt_s, &self.s.bicycle);
+            us.push(u);
+            xs.push(x);
+        }
+        (xs, us)
+    }
+
+    /// The previous solution shifted by one step (inputs), rolled out from `x0`.
+    fn shifted_previous(&self, x0: &State) -> Option<(Vec<State>, Vec<Input>)> {
+        let (_, us) = self.warm.as_ref()?;
+        let n = self.s.horizon_steps;
+        let mut shifted: Vec<Input> = us.iter().skip(1).copied().collect();
+        let last = us.last().copied().unwrap_or_else(Input::zeros);
+        while shifted.len() < n {
+            shifted.push(last);
+        }
+        let shifted: Vec<Input> = shifted
+            .iter()
+            .map(|u| self.s.bicycle.clamp_input(u))
+            .collect();
+        let xs = dynamics::rollout(x0, &shifted, self.s.dt_s, &self.s.bicycle);
+        Some((xs, shifted))
+    }
+
+    /// The warm start: the previous multiple-shooting iterate shifted by one step.
+    fn warm_start(&self, x0: &State) -> Iterate {
+        let n = self.s.horizon_steps;
+        let bp = &self.s.bicycle;
+        match &self.warm {
+            Some((xs, us)) if xs.len() == n + 1 && us.len() == n => {
+                let mut nxs = Vec::with_capacity(n + 1);
+                nxs.push(*x0);
+                nxs.extend(xs.iter().skip(2).copied());
+                let last_u = bp.clamp_input(&us[n - 1]);
+                nxs.push(dynamics::rk4_step(&xs[n], &last_u, self.s.dt_s, bp));
+                let mut nus: Vec<Input> = us.iter().skip(1).map(|u| bp.clamp_input(u)).collect();
+                nus.push(last_u);
+                let it = Iterate {
+                    xs: nxs,
+                    us: nus,
+                    slack: vec![0.0; n],
+                };
+                if all_finite(&it) {
+                    return it;
+                }
+                self.cold_start(x0)
+            }
+            _ => self.cold_start(x0),
+        }
+    }
+
+    fn cold_start(&self, x0: &State) -> Iterate {
+        let n = self.s.horizon_steps;
+        let us = vec![Input::zeros(); n];
+        let xs = dynamics::rollout(x0, &us, self.s.dt_s, &self.s.bicycle);
+        Iterate {
+            xs,
+            us,
+            slack: vec![0.0; n],
+        }
+    }
+
+    /// Violated constraints of a rolled-out plan, over every pedestrian and step.
+    fn violations(&self, prob: &Problem, xs: &[State]) -> (Vec<Violation>, f64) {
+        let mut out = Vec::new();
+        let mut wall_violation: f64 = 0.0;
+        for k in 1..=prob.n {
+            let pk = pos(&xs[k]);
+            let pkm1 = pos(&xs[k - 1]);
+            for t in &prob.tracks {
+                let r = prob.collision_row(&self.s, t, k, &pk, &pkm1);
+                if r.value < -self.s.violation_tol_m {
+                    out.push(Violation {
+                        pedestrian: t.index,
+                        step: k,
+                        amount_m: -r.value,
+                    });
+                }
+            }
+            for w in &prob.walls {
+                wall_violation = wall_violation.max(w.normal.dot(&pk) - w.offset);
+            }
+        }
+        (out, wall_violation)
+    }
+
+    fn feasible(&self, prob: &Problem, xs: &[State]) -> bool {
+        let (v, w) = self.violations(prob, xs);
+        v.is_empty() && w <= self.s.violation_tol_m
+    }
+
+    fn brake_outcome(&mut self, x0: &State, t0: Instant) -> StepOutcome {
+        let u = self.brake_input(x0);
+        let plan = if x0.iter().all(|v| v.is_finite()) {
+            self.brake_plan(x0).0
+        } else {
+            Vec::new()
+        };
+        self.warm = None;
+        self.u_prev = u;
+        StepOutcome {
+            input: u,
+            status: SolveStatus::NumericalError,
+            sqp_iterations: 0,
+            solve_time_s: t0.elapsed().as_secs_f64(),
+            qp_time_s: 0.0,
+            plan,
+            violations: Vec::new(),
+        }
+    }
+
+    fn step_impl(&mut self, req: &PlanRequest<'_>) -> StepOutcome {
+        let t0 = Instant::now();
+        let x0 = req.x0;
+        if !x0.iter().all(|v| v.is_finite()) {
+            return self.brake_outcome(&x0, t0);
+        }
+        let prob = Problem::new(req, self.u_prev, &self.s);
+        let n = prob.n;
+        let mut it = self.warm_start(&x0);
+        // keep the warm start inside the (linear) state bounds: the merit function only
+        // measures the nonlinear rows
+        for k in 1..=n {
+            let x = &mut it.xs[k];
+            x[3] = x[3].clamp(prob.vx_lo[k - 1], prob.vx_hi[k - 1]);
+            x[6] = x[6].clamp(prob.delta_lo[k - 1], prob.delta_hi[k - 1]);
+        }
+        let kslots = self.s.max_pedestrians.min(prob.tracks.len());
+        let slots = prob.select(&self.s, &it.xs, kslots);
+        let layout = self.layout_for(&prob, kslots);
+        let q = self.linear_cost(&layout, &prob);
+        let mut b = Vec::new();
+        let mut zq = Vec::new();
+        let mut yq = Vec::new();
+        let mut y: Vec<f64> = Vec::new();
+        let mut have_y = false;
+        let mut mu = 1.0;
+        let mut qp_time = 0.0;
+        let mut iterations = 0u32;
+        let mut converged = false;
+        let mut failed = false;
+        let mut kkt = KktResidual::default();
+        let rti = self.s.mode == SolverMode::Rti;
+        let max_it = if rti { 1 } else { self.s.max_sqp_iterations };
+        if self.qp.as_ref().is_some_and(|qp| qp.layout != layout) {
+            self.qp = None;
+        }
+        let nv = layout.num_vars();
+        if self.cost_p.as_ref().is_none_or(|(l, _)| *l != layout) {
+            let t = self.hessian_triplets(&layout, &prob, &it, &slots, None, None);
+            self.cost_p = Some((layout, Pattern::from_triplets(nv, nv, &t)));
+        }
+        let Some((_, cost_p)) = self.cost_p.take() else {
+            return self.brake_outcome(&x0, t0);
+        };
+        // multipliers for the first Hessian: the previous step's, shifted by one step
+        let (mut ydyn, mut ycoll) = (None::<Vec<f64>>, None::<Vec<f64>>);
+        if let Some((pd, pc)) = &self.prev_y {
+            if pd.len() == 7 * n {
+                let mut v = vec![0.0; 7 * n];
+                for k in 0..n {
+                    let src = (k + 1).min(n - 1);
+                    v[7 * k..7 * k + 7].copy_from_slice(&pd[7 * src..7 * src + 7]);
+                }
+                ydyn = Some(v);
+            }
+            let mut c = vec![0.0; n * kslots];
+            for k in 1..=n {
+                for (j, &t) in slots.iter().enumerate() {
+                    let id = prob.tracks[t].index;
+                    let kk = (k + 1).min(n);
+                    if let Some(&(_, _, yv)) = pc.iter().find(|e| e.0 == id && e.1 == kk) {
+                        c[(k - 1) * kslots + j] = yv;
+                    }
+                }
+            }
+            ycoll = Some(c);
+        }
+        let mut pz = vec![0.0; nv];
+        let mut hess_p = cost_p.clone();
+        let mut i = 0u32;
+        let mut trace = Vec::new();
+        loop {
+            let lin = self.linearize(&prob, &slots, &it);
+            self.assemble(&layout, &prob, &lin, &it, &mut b);
+            let z = self.to_z(&layout, &it);
+            if have_y && !rti {
+                let mut qp = self.qp.take();
+                if let Some(qp_ref) = qp.as_mut() {
+                    kkt = self.kkt(qp_ref, &cost_p, &q, &b, &z, &y);
+                }
+                self.qp = qp;
+                if self.kkt_ok(&kkt) {
+                    converged = true;
+                    break;
+                }
+            }
+            if i >= max_it {
+                break;
+            }
+            i += 1;
+            let p_trip = self.hessian_triplets(
+                &layout,
+                &prob,
+                &it,
+                &slots,
+                ydyn.as_deref(),
+                ycoll.as_deref(),
+            );
+            // The QP is in absolute variables: centre the curvature term at the iterate,
+            // q_qp = q - (P_qp - P_cost) z.
+            hess_p.set_values(&p_trip);
+            hess_p.mul_sym_upper(&z, &mut pz);
+            let mut q_qp = q.clone();
+            for j in 0..nv {
+                q_qp[j] -= pz[j];
+            }
+            cost_p.mul_sym_upper(&z, &mut pz);
+            for j in 0..nv {
+                q_qp[j] += pz[j];
+            }
+            let tq = Instant::now();
+            let outcome = match self.qp.as_mut() {
+                Some(qp) => qp.solve(&self.trip, &p_trip, &q_qp, &b, &mut zq, &mut yq),
+                None => match QpSolver::new(layout, &self.s, &self.trip, &p_trip, &q_qp, &b) {
+                    Ok(mut qp) => {
+                        let o = qp.solve_current(&mut zq, &mut yq);
+                        self.qp = Some(qp);
+                        o
+                    }
+                    Err(_) => QpOutcome::Failed(clarabel::solver::SolverStatus::NumericalError),
+                },
+            };
+            qp_time += tq.elapsed().as_secs_f64();
+            iterations += 1;
+            if outcome != QpOutcome::Solved {
+                failed = true;
+                break;
+            }
+            if rti {
+                it = self.from_z(&layout, &zq, &x0);
+                let nd = layout.num_dyn_rows();
+                ydyn = Some(yq[..nd].to_vec());
+                ycoll = Some(yq[nd..nd + layout.n * layout.k].to_vec());
+                converged = true;
+                break;
+            }
+            // L1 merit line search.
+            let d: Vec<f64> = zq.iter().zip(&z).map(|(a, b)| a - b).collect();
+            let ymax = yq[..layout.num_dyn_rows() + layout.n * (layout.k + layout.h)]
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            mu = f64::max(mu, 1.5 * ymax + 1.0);
+            let f0 = self.quad_value(&cost_p, &q, &z, &mut pz);
+            // pz now holds P z; grad f = P z + q
+            let gd: f64 = (0..nv).map(|j| (pz[j] + q[j]) * d[j]).sum();
+            let inf0 = self.infeasibility(&prob, &slots, &it);
+            if std::env::var("LS_DEBUG").is_ok() {
+                if let Some(qp) = self.qp.as_mut() {
+                    qp.a.set_values(&self.trip);
+                    let mut az = vec![0.0; layout.num_rows()];
+                    qp.a.mul(&z, &mut az);
+                    let mut worst = (0.0f64, 0usize);
+                    for r in layout.num_dyn_rows()..layout.num_rows() {
+                        if az[r] - b[r] > worst.0 {
+                            worst = (az[r] - b[r], r);
+                        }
+                    }
+                    let mut azq = vec![0.0; layout.num_rows()];
+                    qp.a.mul(&zq, &mut azq);
+                    let mut worstq = (0.0f64, 0usize);
+                    for r in 0..layout.num_rows() {
+                        let v = if r < layout.num_dyn_rows() {
+                            (azq[r] - b[r]).abs()
+                        } else {
+                            azq[r] - b[r]
+                        };
+                        if v > worstq.0 {
+                            worstq = (v, r);
+                        }
+                    }
+                    let mut pd = vec![0.0; nv];
+                    cost_p.mul_sym_upper(&d, &mut pd);
+                    let dpd: f64 = d.iter().zip(&pd).map(|(a, b)| a * b).sum();
+                    eprintln!(
+                        "   z infeas lin {:?} zq infeas {:?} dPd {dpd:.3e} layout {:?}",
+                        worst, worstq, layout
+                    );
+                }
+            }
+            let m0 = f0 + mu * inf0;
+            let dm = gd - mu * inf0;
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            let mut zt = vec![0.0; nv];
+            let mut tried_soc = false;
+            let mut soc_qp_time = 0.0;
+            for _ in 0..12 {
+                for j in 0..nv {
+                    zt[j] = z[j] + alpha * d[j];
+                }
+                let trial = self.from_z(&layout, &zt, &x0);
+                let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
+                let inft = self.infeasibility(&prob, &slots, &trial);
+                let mt = ft + mu * inft;
+                if std::env::var("LS_DEBUG").is_ok() {
+                    let nl = nonlinear_rows(&self.s, &layout, &prob, &slots, &trial);
+                    let dynv: f64 = nl
+                        .iter()
+                        .filter(|e| e.0 < layout.num_dyn_rows())
+                        .map(|e| e.1.abs())
+                        .sum();
+                    let colv: f64 = nl
+                        .iter()
+                        .filter(|e| e.0 >= layout.num_dyn_rows())
+                        .map(|e| e.1.max(0.0))
+                        .sum();
+                    let ddyn: f64 = (0..layout.n)
+                        .map(|k| {
+                            (0..7)
+                                .map(|i| d[layout.x(k + 1, i)].abs())
+                                .fold(0.0, f64::max)
+                        })
+                        .fold(0.0, f64::max);
+                    eprintln!(
+                        "    a {alpha:.4} df {:.3} dm {dm:.3} inf0 {inf0:.3e} dyn {dynv:.3e} coll {colv:.3e} mu {mu:.1} |dx| {ddyn:.3}",
+                        ft - f0
+                    );
+                }
+                if std::env::var("FULL").is_ok()
+                    || mt <= m0 + 1e-4 * alpha * dm.min(0.0)
+                    || dm >= 0.0 && mt <= m0
+                {
+                    accepted = Some(trial);
+                    break;
+                }
+                if alpha == 1.0 && !tried_soc && self.s.second_order_correction {
+                    // Second-order correction (against the Maratos effect): re-solve the QP with
+                    // the constraints shifted by their nonlinear error at the full step.
+                    tried_soc = true;
+                    if let Some(qp) = self.qp.as_mut() {
+                        let mut azq = vec![0.0; layout.num_rows()];
+                        qp.a.mul(&zq, &mut azq);
+                        let mut bsoc = b.clone();
+                        let nl = nonlinear_rows(&self.s, &layout, &prob, &slots, &trial);
+                        for (r, v) in nl {
+                            bsoc[r] = azq[r] - v;
+                        }
+                        let tq = Instant::now();
+                        let mut zs = Vec::new();
+                        let mut ys = Vec::new();
+                        let o = qp.solve(&self.trip, &p_trip, &q_qp, &bsoc, &mut zs, &mut ys);
+                        soc_qp_time += tq.elapsed().as_secs_f64();
+                        if o == QpOutcome::Solved {
+                            let trial_s = self.from_z(&layout, &zs, &x0);
+                            let fs = self.quad_value(&cost_p, &q, &zs, &mut pz);
+                            let ms = fs + mu * self.infeasibility(&prob, &slots, &trial_s);
+                            if ms <= m0 + 1e-4 * dm.min(0.0) {
+                                accepted = Some(trial_s);
+                                yq = ys;
+                                break;
+                            }
+                        }
+                    }
+                }
+                alpha *= 0.5;
+            }
+            qp_time += soc_qp_time;
+            trace.push((kkt, alpha));
+            it = match accepted {
+                Some(t) => t,
+                None => self.from_z(&layout, &zt, &x0),
+            };
+            if have_y && y.len() == yq.len() && alpha < 1.0 {
+                for (a, b) in y.iter_mut().zip(&yq) {
+                    *a += alpha * (b - *a);
+                }
+            } else {
+                y.clone_from(&yq);
+            }
+            have_y = true;
+            let nd = layout.num_dyn_rows();
+            ydyn = Some(y[..nd].to_vec());
+            ycoll = Some(y[nd..nd + layout.n * layout.k].to_vec());
+            if !all_finite(&it) {
+                failed = true;
+                break;
+            }
+        }
+
+        // Decide what to apply.
+        let mut status;
+        let xs_plan;
+        let us_plan;
+        let max_slack = it.slack.iter().fold(0.0f64, |m, v| m.max(*v));
+        if failed || !all_finite(&it) {
+            match self.shifted_previous(&x0) {
+                Some((xs, us)) if xs.iter().all(|x| x.iter().all(|v| v.is_finite())) => {
+                    status = SolveStatus::Fallback;
+                    xs_plan = xs;
+                    us_plan = us;
+                }
+                _ => {
+                    let (xs, us) = self.brake_plan(&x0);
+                    status = SolveStatus::NumericalError;
+                    xs_plan = xs;
+                    us_plan = us;
+                }
+            }
+            it = Iterate {
+                xs: xs_plan.clone(),
+                us: us_plan.clone(),
+                slack: vec![0.0; n],
+            };
+        } else {
+            let us: Vec<Input> = it
+                .us
+                .iter()
+                .map(|u| self.s.bicycle.clamp_input(u))
+                .collect();
+            let xs = dynamics::rollout(&x0, &us, self.s.dt_s, &self.s.bicycle);
+            status = if !converged {
+                SolveStatus::IterationLimit
+            } else if max_slack > self.s.slack_tol_m {
+                SolveStatus::SolvedWithSlack
+            } else {
+                SolveStatus::Solved
+            };
+            let needs_fallback = status == SolveStatus::SolvedWithSlack
+                || (status == SolveStatus::IterationLimit && !self.feasible(&prob, &xs));
+            let mut used_fallback = false;
+            if needs_fallback {
+                if let Some((pxs, pus)) = self.shifted_previous(&x0) {
+                    if self.feasible(&prob, &pxs) {
+                        status = SolveStatus::Fallback;
+                        it = Iterate {
+                            xs: pxs.clone(),
+                            us: pus.clone(),
+                            slack: vec![0.0; n],
+                        };
+                        xs_plan = pxs;
+                        us_plan = pus;
+                        used_fallback = true;
+                    } else {
+                        xs_plan = xs;
+                        us_plan = us;
+                    }
+                } else {
+                    xs_plan = xs;
+                    us_plan = us;
+                }
+            } else {
+                xs_plan = xs;
+                us_plan = us;
+            }
+            let _ = used_fallback;
+        }
+        let (violations, _) = self.violations(&prob, &xs_plan);
+        let input = self.s.bicycle.clamp_input(&us_plan[0]);
+        let cost = self.cost(&prob, &xs_plan, &us_plan);
+        let selected: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();
+        if let Some(rec) = self.record.as_mut() {
+            rec.push(super::export::OcpInstance::new(
+                self.step_index,
+                &self.s,
+                &prob,
+                &selected,
+                &it,
+                cost,
+                status,
+                iterations,
+                &kkt,
+            ));
+        }
+        self.last = Some(SolveReport {
+            cost,
+            max_slack_m: it.slack.iter().fold(0.0f64, |m, v| m.max(*v)),
+            kkt,
+            converged,
+            selected,
+            iterate: it.clone(),
+            trace,
+        });
+        self.cost_p = Some((layout, cost_p));
+        self.prev_y = match (&ydyn, &ycoll) {
+            (Some(d), Some(c)) if !failed => {
+                let mut m = Vec::with_capacity(c.len());
+                for k in 1..=n {
+                    for (j, &t) in slots.iter().enumerate() {
+                        m.push((prob.tracks[t].index, k, c[(k - 1) * kslots + j]));
+                    }
+                }
+                Some((d.clone(), m))
+            }
+            _ => None,
+        };
+        self.warm = Some((it.xs, it.us));
+        self.u_prev = input;
+        self.step_index += 1;
+        StepOutcome {
+            input,
+            status,
+            sqp_iterations: iterations,
+            solve_time_s: t0.elapsed().as_secs_f64(),
+            qp_time_s: qp_time,
+            plan: xs_plan,
+            violations,
+        }
+    }
+}
+
+impl Planner for Mpc {
+    fn step(&mut self, req: &PlanRequest<'_>) -> StepOutcome {
+        self.step_impl(req)
+    }
+}
