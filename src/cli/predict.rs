@@ -1,9 +1,14 @@
 //! `crowdspec data ...`, `crowdspec predict ...`, `crowdspec bench predictor`.
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
 
-use super::{CliError, CliResult, GlobalArgs};
+use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
+use crate::data::{self, ETHUCY_SPLITS, Split, WindowSettings};
+use crate::predict::baseline::{BaselinesFile, ConstantVelocity, Kalman, Oracle};
+use crate::predict::eval::{self, EvalReport, Sample};
+use crate::predict::metrics::EvalMetrics;
+use crate::predict::{PredictError, Predictor};
 
 #[derive(Debug, Subcommand)]
 pub enum DataCommand {
@@ -12,6 +17,14 @@ pub enum DataCommand {
         /// Base URL of the archive (default: the public Social-STGCNN copy).
         #[arg(long)]
         url: Option<String>,
+    },
+    /// Count the Social-GAN windows and samples of the test scenes of each split.
+    Windows {
+        #[arg(long, default_value = "all")]
+        split: String,
+        /// Which part: train, val or test.
+        #[arg(long, default_value = "test")]
+        part: String,
     },
 }
 
@@ -30,10 +43,21 @@ pub enum PredictCommand {
         predictor: String,
         #[arg(long, default_value = "all")]
         split: String,
+        /// Ensemble model directory (one split), or the folder holding `<split>/` model
+        /// directories (`--split all`). Default `models/<split>`.
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+        /// Apply the ensemble's conformal calibration.
+        #[arg(long)]
+        calibrated: bool,
+    },
+    /// Fit the constant-velocity and Kalman parameters on each split's training part (and
+    /// `all` on `ethucy/raw/train`) and write them as JSON (shipped as `models/baselines.json`).
+    FitBaselines {
+        #[arg(long, default_value = "models/baselines.json")]
+        out: PathBuf,
     },
 }
 
@@ -43,12 +67,191 @@ pub struct BenchPredictorArgs {
     pub json: bool,
 }
 
-pub fn run_data(_g: &GlobalArgs, _c: DataCommand) -> CliResult {
-    Err(CliError::internal("data: not implemented yet (issue 3)"))
+fn data_err(e: data::DataError) -> CliError {
+    match e {
+        data::DataError::Io { .. } => CliError::internal(e.to_string()),
+        _ => CliError::bad_input(e.to_string()),
+    }
 }
 
-pub fn run_predict(_g: &GlobalArgs, _c: PredictCommand) -> CliResult {
-    Err(CliError::internal("predict: not implemented yet (issue 3)"))
+fn pred_err(e: PredictError) -> CliError {
+    CliError::bad_input(e.to_string())
+}
+
+fn splits_of(split: &str) -> Result<Vec<&'static str>, CliError> {
+    if split == "all" {
+        return Ok(ETHUCY_SPLITS.to_vec());
+    }
+    ETHUCY_SPLITS
+        .iter()
+        .find(|s| **s == split)
+        .map(|s| vec![*s])
+        .ok_or_else(|| {
+            CliError::bad_input(format!(
+                "unknown split `{split}` (expected eth, hotel, univ, zara1, zara2 or all)"
+            ))
+        })
+}
+
+fn part_of(part: &str) -> Result<Split, CliError> {
+    match part {
+        "train" => Ok(Split::Train),
+        "val" => Ok(Split::Val),
+        "test" => Ok(Split::Test),
+        _ => Err(CliError::bad_input(format!(
+            "unknown part `{part}` (expected train, val or test)"
+        ))),
+    }
+}
+
+pub fn run_data(g: &GlobalArgs, c: DataCommand) -> CliResult {
+    match c {
+        DataCommand::Fetch { url: _ } => Err(CliError::internal(
+            "data fetch: not implemented yet (issue 3)",
+        )),
+        DataCommand::Windows { split, part } => {
+            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+            let part = part_of(&part)?;
+            println!("{:<8} {:>8} {:>8}", "split", "windows", "samples");
+            for s in splits_of(&split)? {
+                let w = data::load_split_windows(&dir, s, part, &WindowSettings::default())
+                    .map_err(data_err)?;
+                let n: usize = w.iter().map(|w| w.num_peds()).sum();
+                println!("{:<8} {:>8} {:>8}", s, w.len(), n);
+            }
+            Ok(EXIT_OK)
+        }
+    }
+}
+
+/// Build the predictor evaluated on `split`.
+fn eval_predictor(
+    name: &str,
+    split: &str,
+    model: Option<&Path>,
+    many: bool,
+    calibrated: bool,
+) -> Result<Box<dyn Predictor>, CliError> {
+    let _ = (model, many, calibrated);
+    match name {
+        "cv" | "kalman" => {
+            let b = BaselinesFile::shipped().map_err(pred_err)?;
+            let p = b.get(split).map_err(pred_err)?;
+            Ok(if name == "cv" {
+                Box::new(ConstantVelocity::new(p).map_err(pred_err)?)
+            } else {
+                Box::new(Kalman::new(p).map_err(pred_err)?)
+            })
+        }
+        "oracle" => Ok(Box::new(Oracle)),
+        _ => Err(CliError::bad_input(format!(
+            "unknown predictor `{name}` (expected cv, kalman, ensemble or oracle)"
+        ))),
+    }
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into())
+}
+
+/// The plain-text table of `predict eval`.
+pub fn eval_table(report_rows: &[(String, EvalMetrics)], average: Option<&EvalMetrics>) -> String {
+    let mut out = format!(
+        "{:<8} {:>6} {:>6} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6}\n",
+        "scene", "n", "ade", "fde", "nll", "cov1s", "cov2s", "cov95", "mace"
+    );
+    let mut row = |name: &str, m: &EvalMetrics| {
+        out.push_str(&format!(
+            "{:<8} {:>6} {:>6.3} {:>6.3} {:>7} {:>7.3} {:>7.3} {:>7.3} {:>6.3}\n",
+            name,
+            m.n,
+            m.ade,
+            m.fde,
+            fmt_opt(m.nll),
+            m.coverage_1sigma,
+            m.coverage_2sigma,
+            m.coverage_95,
+            m.mace
+        ));
+    };
+    for (n, m) in report_rows {
+        row(n, m);
+    }
+    if let Some(a) = average {
+        row("average", a);
+    }
+    out.push_str("nominal coverage: 1-sigma 0.393, 2-sigma 0.865, 95 % 0.950\n");
+    out
+}
+
+pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
+    match c {
+        PredictCommand::Train { split: _, out: _ } => Err(CliError::internal(
+            "predict train: not implemented yet (issue 3)",
+        )),
+        PredictCommand::Eval {
+            predictor,
+            split,
+            model,
+            json,
+            calibrated,
+        } => {
+            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+            let splits = splits_of(&split)?;
+            let many = splits.len() > 1;
+            let mut rows = Vec::new();
+            for s in splits {
+                let p = eval_predictor(&predictor, s, model.as_deref(), many, calibrated)?;
+                let samples = eval::load_samples(&dir, s, Split::Test).map_err(data_err)?;
+                let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
+                rows.push((s.to_string(), m));
+            }
+            let report = EvalReport::new(&predictor, &rows);
+            if json {
+                let text = serde_json::to_string_pretty(&report)
+                    .map_err(|e| CliError::internal(e.to_string()))?;
+                println!("{text}");
+            } else {
+                println!("predictor: {predictor}");
+                print!("{}", eval_table(&rows, report.average.as_ref()));
+            }
+            Ok(EXIT_OK)
+        }
+        PredictCommand::FitBaselines { out } => {
+            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+            let mut file = BaselinesFile {
+                command: "crowdspec predict fit-baselines --out models/baselines.json".into(),
+                splits: Default::default(),
+            };
+            for s in ETHUCY_SPLITS {
+                let samples = eval::load_samples(&dir, s, Split::Train).map_err(data_err)?;
+                let p = eval::fit_baselines(&samples, &format!("ethucy/{s}/train/*.txt"));
+                eprintln!("{s}: {} samples, kalman {:?}", samples.len(), p.kalman);
+                file.splits.insert(s.to_string(), p);
+            }
+            let raw = dir.join("ethucy").join("raw").join("train");
+            let mut all: Vec<Sample> = Vec::new();
+            let mut files: Vec<PathBuf> = std::fs::read_dir(&raw)
+                .map_err(|e| CliError::internal(format!("{}: {e}", raw.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+                .collect();
+            files.sort();
+            for f in &files {
+                let w = data::load_windows_file(f, &WindowSettings::default()).map_err(data_err)?;
+                all.extend(eval::samples(&w));
+            }
+            let p = eval::fit_baselines(&all, "ethucy/raw/train/*.txt");
+            eprintln!("all: {} samples, kalman {:?}", all.len(), p.kalman);
+            file.splits.insert("all".into(), p);
+            let text = serde_json::to_string_pretty(&file)
+                .map_err(|e| CliError::internal(e.to_string()))?;
+            std::fs::write(&out, text + "\n")
+                .map_err(|e| CliError::internal(format!("{}: {e}", out.display())))?;
+            eprintln!("wrote {}", out.display());
+            Ok(EXIT_OK)
+        }
+    }
 }
 
 pub fn run_bench_predictor(_g: &GlobalArgs, _a: BenchPredictorArgs) -> CliResult {

@@ -2,7 +2,16 @@
 //! [`Forecast`] (mean and covariance per pedestrian and future step).
 //! The planner depends on nothing else from this module.
 
+use std::path::Path;
+use std::sync::Arc;
+
 use nalgebra::{Matrix2, Vector2};
+
+pub mod baseline;
+pub mod eval;
+pub mod metrics;
+
+pub use baseline::{BaselineParams, BaselinesFile, ConstantVelocity, Kalman, Oracle};
 
 /// The observed history of one pedestrian, oldest first, one position every `dt_s`;
 /// the last entry is the current observation. Positions are metres, world frame.
@@ -76,4 +85,58 @@ pub trait Predictor: Send + Sync {
         steps: usize,
         dt_s: f64,
     ) -> Result<Forecast, PredictError>;
+}
+
+/// Wraps a predictor and zeroes its covariances (the study's deterministic setting).
+pub struct MeanOnly(pub Arc<dyn Predictor>);
+
+impl Predictor for MeanOnly {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn predict(
+        &self,
+        observations: &[Observation],
+        steps: usize,
+        dt_s: f64,
+    ) -> Result<Forecast, PredictError> {
+        Ok(self.0.predict(observations, steps, dt_s)?.deterministic())
+    }
+}
+
+/// The predictor a scenario asks for.
+///
+/// `cv`, `kalman` and `oracle` need no files: they use the shipped parameters fitted on
+/// `ethucy/raw/train` (split `all` of `models/baselines.json`). `ensemble` loads
+/// `spec.kind.model` relative to `base_dir`; `calibrated` applies the model's conformal
+/// scaling (baselines have none, so the flag does not change them); `stochastic: false`
+/// zeroes every covariance.
+pub fn from_spec(
+    spec: &crate::scenario::PredictorSpec,
+    base_dir: &Path,
+) -> Result<Arc<dyn Predictor>, PredictError> {
+    use crate::scenario::PredictorKind;
+    let inner: Arc<dyn Predictor> = match &spec.kind {
+        PredictorKind::ConstantVelocity => {
+            let b = BaselinesFile::shipped()?;
+            Arc::new(ConstantVelocity::new(b.get("all")?)?)
+        }
+        PredictorKind::Kalman => {
+            let b = BaselinesFile::shipped()?;
+            Arc::new(Kalman::new(b.get("all")?)?)
+        }
+        PredictorKind::Oracle => Arc::new(Oracle),
+        PredictorKind::Ensemble { model } => {
+            let dir = base_dir.join(model);
+            return Err(PredictError::Other(format!(
+                "ensemble {}: not available in this build yet",
+                dir.display()
+            )));
+        }
+    };
+    Ok(if spec.stochastic {
+        inner
+    } else {
+        Arc::new(MeanOnly(inner))
+    })
 }

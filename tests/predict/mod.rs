@@ -1,1 +1,3 @@
-//! Integration tests for the predict stage.
+//! Data loaders, baselines, metrics and the ensemble (issue 3).
+mod data;
+mod known_answer;

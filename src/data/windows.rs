@@ -1,0 +1,203 @@
+//! Social-GAN style 20-frame windows over the ETH/UCY split files.
+//!
+//! Per sequence file: the distinct frames are sorted; a window is 20 consecutive frames of
+//! that list (stride one frame); the pedestrians kept in a window are those present in all 20
+//! of its frames; a window counts when at least `min_peds` (default 2) pedestrians are kept.
+//! This is Social-GAN's `TrajectoryDataset` with `min_ped = 1` and its test
+//! `num_peds_considered > min_ped`, and reproduces the standard test counts
+//! (eth 181 windows ... see `book/src/data.md`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use super::{DataError, Layout, parse_rows, read_text};
+
+/// Observed steps per sample.
+pub const OBS_LEN: usize = 8;
+/// Predicted steps per sample.
+pub const PRED_LEN: usize = 12;
+/// Window length in frames.
+pub const SEQ_LEN: usize = OBS_LEN + PRED_LEN;
+
+/// The five leave-one-scene-out splits.
+pub const ETHUCY_SPLITS: [&str; 5] = ["eth", "hotel", "univ", "zara1", "zara2"];
+
+/// Which part of a split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Split {
+    Train,
+    Val,
+    Test,
+}
+
+impl Split {
+    pub fn dir_name(self) -> &'static str {
+        match self {
+            Split::Train => "train",
+            Split::Val => "val",
+            Split::Test => "test",
+        }
+    }
+}
+
+/// Window extraction settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowSettings {
+    /// A window counts when at least this many pedestrians are present in all its frames.
+    /// Default 2.
+    pub min_peds: usize,
+    /// Frames between window starts. Default 1.
+    pub stride: usize,
+}
+
+impl Default for WindowSettings {
+    fn default() -> Self {
+        WindowSettings {
+            min_peds: 2,
+            stride: 1,
+        }
+    }
+}
+
+impl WindowSettings {
+    pub fn validate(&self) -> Result<(), DataError> {
+        if self.stride == 0 {
+            return Err(DataError::Settings("stride must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
+/// One window: the pedestrians present in all of its 20 frames, sorted by id.
+/// `tracks[p][t]` is the position (metres) of pedestrian `ids[p]` at frame `t` of the window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Window {
+    /// File stem of the sequence file.
+    pub file: String,
+    /// The first frame id of the window.
+    pub start_frame: i64,
+    pub ids: Vec<u64>,
+    pub tracks: Vec<[[f64; 2]; SEQ_LEN]>,
+}
+
+impl Window {
+    pub fn num_peds(&self) -> usize {
+        self.ids.len()
+    }
+}
+
+/// All windows of one sequence file (`frame id x y`, metres).
+pub fn load_windows_file(path: &Path, settings: &WindowSettings) -> Result<Vec<Window>, DataError> {
+    settings.validate()?;
+    let text = read_text(path)?;
+    let rows = parse_rows(path, &text, Layout::FrameIdXY)?;
+    let file = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // Distinct frames, sorted (rows are sorted by frame: checked by parse_rows).
+    let mut frames: Vec<i64> = rows.iter().map(|r| r.frame).collect();
+    frames.dedup();
+    let frame_index: BTreeMap<i64, usize> =
+        frames.iter().enumerate().map(|(i, &f)| (f, i)).collect();
+    // Per pedestrian: (frame index, position), sorted by frame index.
+    let mut by_id: BTreeMap<u64, Vec<(usize, [f64; 2])>> = BTreeMap::new();
+    for r in &rows {
+        by_id
+            .entry(r.id)
+            .or_default()
+            .push((frame_index[&r.frame], [r.x, r.y]));
+    }
+    // For each window start, the pedestrians covering it completely.
+    let n_frames = frames.len();
+    let mut members: Vec<Vec<(u64, [[f64; 2]; SEQ_LEN])>> = vec![Vec::new(); n_frames];
+    for (&id, obs) in &by_id {
+        // runs of consecutive frame indices
+        let mut run_start = 0;
+        for i in 1..=obs.len() {
+            let run_ends = i == obs.len() || obs[i].0 != obs[i - 1].0 + 1;
+            if !run_ends {
+                continue;
+            }
+            let run = &obs[run_start..i];
+            if run.len() >= SEQ_LEN {
+                for off in 0..=(run.len() - SEQ_LEN) {
+                    let start = run[off].0;
+                    if start % settings.stride != 0 {
+                        continue;
+                    }
+                    let mut track = [[0.0; 2]; SEQ_LEN];
+                    for (t, slot) in track.iter_mut().enumerate() {
+                        *slot = run[off + t].1;
+                    }
+                    members[start].push((id, track));
+                }
+            }
+            run_start = i;
+        }
+    }
+    let mut windows = Vec::new();
+    for (start, mut peds) in members.into_iter().enumerate() {
+        if peds.len() < settings.min_peds.max(1) {
+            continue;
+        }
+        peds.sort_by_key(|p| p.0);
+        windows.push(Window {
+            file: file.clone(),
+            start_frame: frames[start],
+            ids: peds.iter().map(|p| p.0).collect(),
+            tracks: peds.into_iter().map(|p| p.1).collect(),
+        });
+    }
+    Ok(windows)
+}
+
+/// The `.txt` files of `ethucy/<split>/<part>/`, sorted by name.
+pub fn split_files(data_dir: &Path, split: &str, part: Split) -> Result<Vec<PathBuf>, DataError> {
+    if !ETHUCY_SPLITS.contains(&split) {
+        return Err(DataError::UnknownSplit(split.to_string()));
+    }
+    let dir = data_dir.join("ethucy").join(split).join(part.dir_name());
+    let entries = std::fs::read_dir(&dir).map_err(|source| DataError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    let mut files = Vec::new();
+    for e in entries {
+        let e = e.map_err(|source| DataError::Io {
+            path: dir.clone(),
+            source,
+        })?;
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "txt") {
+            files.push(p);
+        }
+    }
+    files.sort();
+    if files.is_empty() {
+        return Err(DataError::Empty { path: dir });
+    }
+    Ok(files)
+}
+
+/// All windows of `ethucy/<split>/<part>/*.txt`, files in name order (loaded in parallel,
+/// concatenated in order, so the result does not depend on the thread count).
+pub fn load_split_windows(
+    data_dir: &Path,
+    split: &str,
+    part: Split,
+    settings: &WindowSettings,
+) -> Result<Vec<Window>, DataError> {
+    let files = split_files(data_dir, split, part)?;
+    let per_file: Vec<Result<Vec<Window>, DataError>> = files
+        .par_iter()
+        .map(|f| load_windows_file(f, settings))
+        .collect();
+    let mut out = Vec::new();
+    for w in per_file {
+        out.extend(w?);
+    }
+    Ok(out)
+}
