@@ -958,18 +958,35 @@ impl<'a> Checker<'a> {
                 }
             }
         }
-        // geometry: a fixed goal must lie in the world and outside every obstacle
-        if let (Some(w), Some(r)) = (&world, &robot)
-            && let (Dist::Fixed { value: gx }, Dist::Fixed { value: gy }) =
-                (&r.goal_x_m, &r.goal_y_m)
-            && let Some(e) = f
-                .one("robot")
-                .and_then(|e| e.block.as_ref())
-                .and_then(|b| b.entries.iter().find(|x| x.key.name == "goal"))
-        {
-            let span = e.values.first().map(|v| v.span).unwrap_or(e.key.span);
-            if let Some(msg) = goal_problem(w, [*gx, *gy]) {
-                self.err_hint(span, msg, "move the goal into free space");
+        // geometry: a fixed start and goal must lie in the world and outside every obstacle
+        if let (Some(w), Some(r)) = (&world, &robot) {
+            let entry = |key: &str| {
+                f.one("robot")
+                    .and_then(|e| e.block.as_ref())
+                    .and_then(|b| b.entries.iter().find(|x| x.key.name == key))
+                    .map(|e| e.values.first().map(|v| v.span).unwrap_or(e.key.span))
+            };
+            let fixed = |x: &Dist, y: &Dist| match (x, y) {
+                (Dist::Fixed { value: a }, Dist::Fixed { value: b }) => Some([*a, *b]),
+                _ => None,
+            };
+            let goal = fixed(&r.goal_x_m, &r.goal_y_m);
+            let start = fixed(&r.start_x_m, &r.start_y_m);
+            for (what, p) in [("goal", goal), ("start", start)] {
+                if let (Some(p), Some(span)) = (p, entry(what))
+                    && let Some(msg) = place_problem(w, p, what)
+                {
+                    self.err_hint(span, msg, format!("move the {what} into free space"));
+                }
+            }
+            if let (Some(g), Some(s0), Some(span)) = (goal, start, entry("goal"))
+                && ((g[0] - s0[0]).powi(2) + (g[1] - s0[1]).powi(2)).sqrt() <= r.goal_tolerance_m
+            {
+                self.err_hint(
+                    span,
+                    "the goal is within `goal_tolerance` of the start",
+                    "every episode would succeed at once; move the goal",
+                );
             }
         }
         if self.reports.len() > before {
@@ -1153,6 +1170,31 @@ impl<'a> Checker<'a> {
             self.err(
                 v.span,
                 format!("{what} needs at least 3 vertices, found {}", pts.len()),
+            );
+            return None;
+        }
+        if let Some((i, j)) = self_intersection(&pts) {
+            self.err_hint(
+                v.span,
+                format!("{what} crosses itself (edges {} and {})", i + 1, j + 1),
+                "list the vertices in order around the boundary",
+            );
+            return None;
+        }
+        let area = signed_area(&pts);
+        if area.abs() < 1e-9 {
+            self.err_hint(
+                v.span,
+                format!("{what} has zero area"),
+                "its vertices lie on one line",
+            );
+            return None;
+        }
+        if what == "`room`" && area < 0.0 {
+            self.err_hint(
+                v.span,
+                "the vertices of `room` run clockwise",
+                "list them counter-clockwise (reverse the list)",
             );
             return None;
         }
@@ -2102,19 +2144,19 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     c
 }
 
-fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
+fn place_problem(w: &World, g: [f64; 2], what: &str) -> Option<String> {
     match &w.shape {
         WorldShape::Corridor { length_m, width_m } => {
             if g[0] < 0.0 || g[0] > *length_m || g[1].abs() > width_m / 2.0 {
                 return Some(format!(
-                    "the goal ({} m, {} m) lies outside the corridor",
+                    "the {what} ({} m, {} m) lies outside the corridor",
                     g[0], g[1]
                 ));
             }
         }
         WorldShape::Room { vertices } => {
             if !inside(vertices, g) {
-                return Some("the goal lies outside the room".into());
+                return Some(format!("the {what} lies outside the room"));
             }
         }
         WorldShape::Open => {}
@@ -2123,7 +2165,46 @@ fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
         if let Obstacle::Polygon { vertices } = o
             && inside(vertices, g)
         {
-            return Some("the goal lies inside an obstacle".into());
+            return Some(format!("the {what} lies inside an obstacle"));
+        }
+    }
+    None
+}
+
+fn signed_area(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// First pair of non-adjacent edges that cross (proper intersection).
+fn self_intersection(p: &[[f64; 2]]) -> Option<(usize, usize)> {
+    let n = p.len();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let hit = |a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]| {
+        let (d1, d2, d3, d4) = (
+            cross(c, d, a),
+            cross(c, d, b),
+            cross(a, b, c),
+            cross(a, b, d),
+        );
+        d1 * d2 < 0.0 && d3 * d4 < 0.0
+    };
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue;
+            }
+            if hit(p[i], p[(i + 1) % n], p[j], p[(j + 1) % n]) {
+                return Some((i, j));
+            }
         }
     }
     None

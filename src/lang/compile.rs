@@ -240,7 +240,11 @@ impl Loader {
                     let display = if dir.as_os_str().is_empty() || dir == Path::new(".") {
                         path.clone()
                     } else {
-                        format!("{}/{}", dir.to_string_lossy().replace('\\', "/"), path)
+                        lexical_normal(&format!(
+                            "{}/{}",
+                            dir.to_string_lossy().replace('\\', "/"),
+                            path
+                        ))
                     };
                     let p = dir.join(&path);
                     if let Some(m) = self.load_file(&p, display, Some(e.values[0].span)) {
@@ -681,5 +685,26 @@ fn set_path(
             Some(b) => set_path(&mut b.entries, rest, value, span),
             None => Err(format!("`{comp}` has no block to sweep into")),
         }
+    }
+}
+
+/// `a/b/../c` -> `a/c` (lexically, for display only; `..` at the start is kept).
+fn lexical_normal(p: &str) -> String {
+    let absolute = p.starts_with('/');
+    let mut parts: Vec<&str> = Vec::new();
+    for c in p.split('/') {
+        match c {
+            "" | "." => {}
+            ".." if parts.last().is_some_and(|l| *l != "..") => {
+                parts.pop();
+            }
+            other => parts.push(other),
+        }
+    }
+    let joined = parts.join("/");
+    if absolute {
+        format!("/{joined}")
+    } else {
+        joined
     }
 }

@@ -246,24 +246,156 @@ impl Diagnostics {
                         .with_message(l.message.clone()),
                 );
             }
-            let mut diag = cs::Diagnostic::error()
-                .with_message(d.message.clone())
-                .with_labels(labels);
-            if let Some(h) = &d.hint {
-                diag = diag.with_notes(vec![format!("hint: {h}")]);
+            let mut notes = Vec::new();
+            if self.sources.get(d.file_id).text.is_empty() {
+                // nothing to show: name the file instead of drawing an empty snippet
+                labels.clear();
+                notes.push(format!("in `{}`", d.file));
             }
+            if let Some(h) = &d.hint {
+                notes.push(format!("hint: {h}"));
+            }
+            let diag = cs::Diagnostic::error()
+                .with_message(d.message.clone())
+                .with_labels(labels)
+                .with_notes(notes);
+            // a very long source line is shown as a window around the span
+            let windowed = self.window(d);
+            let (files_ref, diag) = match &windowed {
+                Some((wf, shift)) => {
+                    let mut diag = shift_diagnostic(diag, d.file_id, shift, d);
+                    diag.notes.insert(
+                        0,
+                        format!(
+                            "at {}:{}:{} (a line of {} bytes, shown around the error)",
+                            d.file,
+                            d.line,
+                            d.column,
+                            shift.line_end - shift.line_start
+                        ),
+                    );
+                    (wf, diag)
+                }
+                None => (&files, diag),
+            };
             if color {
                 let mut buf = term::termcolor::Buffer::ansi();
                 let styles = term::Styles::default();
                 let mut w = term::StylesWriter::new(&mut buf, &styles);
-                if term::emit_to_write_style(&mut w, &config, &files, &diag).is_ok() {
+                if term::emit_to_write_style(&mut w, &config, files_ref, &diag).is_ok() {
                     out.push_str(&String::from_utf8_lossy(buf.as_slice()));
                 }
-            } else if let Ok(s) = term::emit_into_string(&config, &files, &diag) {
+            } else if let Ok(s) = term::emit_into_string(&config, files_ref, &diag) {
                 out.push_str(&s);
             }
         }
         out
+    }
+}
+
+/// Longest source line drawn in full; longer lines are cut to a window around the span.
+pub const MAX_SHOWN_LINE: usize = 200;
+
+/// How offsets of one file move when its long line is windowed.
+struct Shift {
+    line_start: usize,
+    line_end: usize,
+    win_start: usize,
+    win_end: usize,
+    prefix: usize,
+    new_line_len: usize,
+}
+
+impl Shift {
+    fn map(&self, off: usize) -> usize {
+        if off < self.line_start {
+            off
+        } else if off > self.line_end {
+            off - (self.line_end - self.line_start) + self.new_line_len
+        } else {
+            let o = off.clamp(self.win_start, self.win_end);
+            self.line_start + self.prefix + (o - self.win_start)
+        }
+    }
+}
+
+fn shift_diagnostic(
+    mut diag: cs::Diagnostic<usize>,
+    file: FileId,
+    shift: &Shift,
+    d: &Diagnostic,
+) -> cs::Diagnostic<usize> {
+    let mut notes = Vec::new();
+    let mut labels = Vec::new();
+    for (i, mut l) in std::mem::take(&mut diag.labels).into_iter().enumerate() {
+        if l.file_id == file.0 as usize {
+            let on_line = l.range.start >= shift.line_start && l.range.start <= shift.line_end;
+            let outside = l.range.start < shift.win_start || l.range.start > shift.win_end;
+            if i > 0 && on_line && outside {
+                // a secondary label cut off by the window: name its position instead
+                if let Some(x) = d.labels.get(i - 1) {
+                    notes.push(format!("{} (at {}:{})", x.message, x.line, x.column));
+                }
+                continue;
+            }
+            l.range = shift.map(l.range.start)..shift.map(l.range.end);
+        }
+        labels.push(l);
+    }
+    diag.labels = labels;
+    notes.append(&mut diag.notes);
+    diag.notes = notes;
+    diag
+}
+
+impl Diagnostics {
+    fn window(&self, d: &Diagnostic) -> Option<(SimpleFiles<String, String>, Shift)> {
+        let text = &self.sources.get(d.file_id).text;
+        let start = d.span.start.min(text.len());
+        let line_start = text[..start].rfind('\n').map(|i| i + 1).unwrap_or(0);
+        let line_end = text[start..]
+            .find('\n')
+            .map(|i| start + i)
+            .unwrap_or(text.len());
+        if line_end - line_start <= MAX_SHOWN_LINE {
+            return None;
+        }
+        let floor = |mut i: usize| {
+            while !text.is_char_boundary(i) {
+                i -= 1;
+            }
+            i
+        };
+        let win_start = floor(start.saturating_sub(60).max(line_start));
+        let end = d.span.end.clamp(start, start + 100);
+        let win_end = floor((end + 60).min(line_end));
+        let prefix = if win_start > line_start { "…" } else { "" };
+        let suffix = if win_end < line_end { "…" } else { "" };
+        let mut files = SimpleFiles::new();
+        let mut shift = None;
+        for (i, f) in self.sources.files.iter().enumerate() {
+            if i == d.file_id.0 as usize {
+                let mut t = String::with_capacity(text.len().min(line_start + 400) + 400);
+                t.push_str(&text[..line_start]);
+                t.push_str(prefix);
+                t.push_str(&text[win_start..win_end]);
+                t.push_str(suffix);
+                let new_line_len = t.len() - line_start;
+                t.push_str(&text[line_end..]);
+                shift = Some(Shift {
+                    line_start,
+                    line_end,
+                    win_start,
+                    win_end,
+                    prefix: prefix.len(),
+                    new_line_len,
+                });
+                files.add(f.name.clone(), t);
+            } else {
+                files.add(f.name.clone(), f.text.clone());
+            }
+        }
+        shift.map(|s| (files, s))
     }
 }
 

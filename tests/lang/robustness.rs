@@ -80,6 +80,20 @@ fn five_megabyte_line_is_linear() {
     let text = format!("crowdspec 1\n{}\n", "=@!".repeat(1_700_000));
     let d = fails_located("garbage.crowd", &text);
     assert!(d.len() <= crowdspec::lang::diagnostic::MAX_DIAGNOSTICS);
+    // rendering shows a window of the long line, not 5 MB per diagnostic
+    let shown = d.render(false);
+    assert!(shown.len() < 100_000, "{} bytes rendered", shown.len());
+    assert!(shown.contains("shown around the error"));
+    // an error at the far end of a 5 MB line is located by its true column
+    let text = format!(
+        "crowdspec 1
+x [{}1 m 2 m]
+",
+        "1 m, ".repeat(1_000_000)
+    );
+    let d = parse_str("long.crowd", &text).expect_err("missing comma");
+    assert_eq!((d.data[0].line, d.data[0].column), (2, 5_000_000 + 8));
+    assert!(d.render(false).contains(":2:5000008 (a line of"));
 }
 
 #[test]
