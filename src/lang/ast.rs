@@ -62,6 +62,8 @@ pub struct Entry {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Block {
+    /// A comment on the line of the opening `{`.
+    pub open_comment: Option<String>,
     pub entries: Vec<Entry>,
     /// Comments before the closing `}` (with a blank line before them when `closing_blank`).
     pub closing: Vec<String>,

@@ -211,7 +211,14 @@ impl<'a> Checker<'a> {
                     map[i].1.push(e);
                 }
                 None => {
-                    let hint = did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k))
+                    let special = match (schema == PEDESTRIAN, e.key.name.as_str()) {
+                        (true, "start" | "goal" | "path" | "from" | "to" | "route" | "waypoint") => Some(
+                            "a pedestrian's path is `waypoints [(x, y), ...]`; its first point is the start".to_string(),
+                        ),
+                        _ => None,
+                    };
+                    let hint = special
+                        .or_else(|| did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k)))
                         .unwrap_or_else(|| format!("{what} takes {}", keys_list(schema)));
                     self.reports.push(
                         Report::new(

@@ -656,6 +656,7 @@ fn set_path(
                     None
                 } else {
                     Some(Block {
+                        open_comment: None,
                         entries: Vec::new(),
                         closing: Vec::new(),
                         closing_blank: false,

@@ -79,7 +79,11 @@ fn entries(out: &mut String, es: &[Entry], level: usize) {
         }
         if let Some(b) = &e.block {
             out.push_str(" {");
-            if b.entries.is_empty() && b.closing.is_empty() {
+            if let Some(c) = &b.open_comment {
+                out.push_str("  ");
+                out.push_str(c);
+            }
+            if b.entries.is_empty() && b.closing.is_empty() && b.open_comment.is_none() {
                 out.push('}');
             } else {
                 out.push('\n');

@@ -72,7 +72,8 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
     let mut toks = Vec::new();
     let mut errs = Vec::new();
     let bytes = text.as_bytes();
-    let mut pos = 0usize;
+    // a UTF-8 byte-order mark at the start is not part of the text
+    let mut pos = if text.starts_with('\u{feff}') { 3 } else { 0 };
     while pos < text.len() {
         let c = bytes[pos];
         match c {

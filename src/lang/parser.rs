@@ -305,6 +305,11 @@ impl Parser {
     fn block(&mut self) -> PResult<Block> {
         let open = self.bump();
         self.enter(&open)?;
+        let mut open_comment = None;
+        if let Tok::Comment(c) = &self.peek().tok {
+            open_comment = Some(c.clone());
+            self.bump();
+        }
         let (entries, closing, closing_blank) = self.entries(Some(&open));
         self.depth -= 1;
         if self.fatal {
@@ -316,6 +321,7 @@ impl Parser {
         }
         self.bump();
         Ok(Block {
+            open_comment,
             entries,
             closing,
             closing_blank,

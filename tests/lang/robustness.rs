@@ -171,6 +171,21 @@ fn duplicated_files_are_located_errors() {
 }
 
 #[test]
+fn byte_order_mark_and_crlf_are_accepted() {
+    let text = std::fs::read_to_string("scenarios/overtaking.crowd").expect("shipped");
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::copy("scenarios/base.crowd", dir.path().join("base.crowd")).expect("copy");
+    let bom = format!("\u{feff}{}", text.replace('\n', "\r\n"));
+    let p = write_tmp(&dir, "o.crowd", bom.as_bytes());
+    let c = crowdspec::lang::compile_file(&p, &CompileOptions::default()).expect("compiles");
+    let plain = write_tmp(&dir, "p.crowd", text.as_bytes());
+    let c2 = crowdspec::lang::compile_file(&plain, &CompileOptions::default()).expect("compiles");
+    assert_eq!(c.scenarios[0].pedestrians, c2.scenarios[0].pedestrians);
+    // the canonical form drops both
+    assert_eq!(format_str(&bom).expect("formats"), text);
+}
+
+#[test]
 fn nan_and_infinity_are_rejected() {
     for v in [
         "NaN m",

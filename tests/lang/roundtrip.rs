@@ -124,26 +124,30 @@ fn entry() -> impl Strategy<Value = Entry> {
             prop::collection::vec(comment(), 0..2),
             any::<bool>(),
             trivia(),
+            prop::option::of(comment()),
         )
-            .prop_map(|(o, key, values, entries, closing, cb, trivia)| {
-                let closing_blank = cb && !entries.is_empty() && !closing.is_empty();
-                Entry {
-                    is_override: o,
-                    key: Ident {
-                        name: key,
+            .prop_map(
+                |(o, key, values, entries, closing, cb, trivia, open_comment)| {
+                    let closing_blank = cb && !entries.is_empty() && !closing.is_empty();
+                    Entry {
+                        is_override: o,
+                        key: Ident {
+                            name: key,
+                            span: sp(),
+                        },
+                        values,
+                        block: Some(Block {
+                            open_comment,
+                            entries: fix_first(entries),
+                            closing,
+                            closing_blank,
+                            span: sp(),
+                        }),
+                        trivia,
                         span: sp(),
-                    },
-                    values,
-                    block: Some(Block {
-                        entries: fix_first(entries),
-                        closing,
-                        closing_blank,
-                        span: sp(),
-                    }),
-                    trivia,
-                    span: sp(),
-                }
-            })
+                    }
+                },
+            )
     })
 }
 
@@ -206,7 +210,7 @@ fn format_keeps_comments_and_blank_lines() {
     let out = format_file(&f);
     assert_eq!(
         out,
-        "crowdspec 1\n\n# about s\n\n# more\nscenario s {\n  # trailing\n  runs 3  # r\n\n  # closing\n}\n# end\n"
+        "crowdspec 1\n\n# about s\n\n# more\nscenario s {  # trailing\n  runs 3  # r\n\n  # closing\n}\n# end\n"
     );
     let f2 = parse_str("t.crowd", &out).expect("parses");
     assert_eq!(format_file(&f2), out);
