@@ -188,7 +188,11 @@ impl Parser {
                     } else {
                         pending_blank
                     };
-                    let leading = std::mem::take(&mut pending);
+                    let mut leading = std::mem::take(&mut pending);
+                    if !leading.is_empty() && blank {
+                        // a blank line between the comments and the entry is kept
+                        leading.push(String::new());
+                    }
                     blank = false;
                     pending_blank = false;
                     newlines = 0;

@@ -20,7 +20,7 @@ impl Dim {
     /// "a length (m)", used in messages.
     pub fn describe(&self) -> String {
         let known = [
-            (NONE, "a plain number (or percent)"),
+            (NONE, "dimensionless (a plain number or percent)"),
             (LENGTH, "a length (m)"),
             (TIME, "a time (s)"),
             (SPEED, "a speed (m/s)"),

@@ -241,7 +241,7 @@ fn cli_exit_codes() {
 
 /// A valid file to mutate.
 fn sample() -> String {
-    std::fs::read_to_string("scenarios/corridor_following.crowd").expect("shipped scenario")
+    std::fs::read_to_string("tests/lang/fixtures/valid/everything.crowd").expect("fixture")
 }
 
 proptest! {

@@ -417,3 +417,113 @@ fn generic_files_resolve_relative_to_the_scenario_file() {
     std::fs::write(&p2, &text).expect("write");
     assert!(compile_file(&p2, &CompileOptions::default()).is_err());
 }
+
+/// The kitchen-sink fixture: every construct, with known compiled values.
+#[test]
+fn every_construct_compiles_to_known_values() {
+    let path = std::path::Path::new("tests/lang/fixtures/valid/everything.crowd");
+    let c = compile_file(path, &CompileOptions::default())
+        .unwrap_or_else(|d| panic!("{}", d.render(false)));
+    let names: Vec<&str> = c.scenarios.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names.len(), 5);
+    assert_eq!(names[0], "hall_cbf");
+    let s = &c.scenarios[0];
+    assert_eq!(s.world.dt_s, 0.2);
+    assert_eq!(s.world.obstacles.len(), 2);
+    assert!(matches!(s.world.shape, WorldShape::Room { ref vertices } if vertices.len() == 4));
+    assert_eq!(
+        s.robot.start_y_m,
+        Dist::Normal {
+            mean: 1.0,
+            std: 0.05
+        }
+    );
+    assert_eq!(
+        s.robot.start_heading_rad,
+        Dist::Uniform {
+            low: -10f64.to_radians(),
+            high: 10f64.to_radians()
+        }
+    );
+    assert!((s.robot.limits.max_steer_rate_rad_s - 45f64.to_radians()).abs() < 1e-15);
+    assert_eq!(s.robot.limits.max_reverse_speed_m_s, 0.2);
+    assert_eq!(s.noise.len(), 2);
+    assert_eq!(s.noise[0].heading_rad, Some(Dist::fixed(3f64.to_radians())));
+    assert_eq!(s.noise[1].missed_detection, Some(0.01));
+    let PedestrianSpec::Scripted(g) = &s.pedestrians[0] else {
+        panic!("scripted")
+    };
+    assert_eq!((g.count, g.spacing_m), (3, [0.0, 0.8]));
+    assert_eq!(
+        g.waypoints[1].wait_s,
+        Dist::Uniform {
+            low: 0.0,
+            high: 2.0
+        }
+    );
+    assert_eq!(g.noise, ["walk", "eyes"]);
+    let PedestrianSpec::Replay(r) = &s.pedestrians[1] else {
+        panic!("replay")
+    };
+    assert_eq!(r.offset_m, [2.0, 2.0]);
+    assert_eq!(r.window_duration_s, 8.0);
+    assert!(
+        matches!(&r.source, DatasetSource::Generic { path, .. } if path == "tests/lang/fixtures/valid/peds.txt")
+    );
+    assert_eq!(
+        s.predictor,
+        PredictorSpec {
+            kind: PredictorKind::Kalman,
+            stochastic: false,
+            horizon_steps: 8,
+            calibrated: false
+        }
+    );
+    // the base's chance(2 percent) is overridden inside the merged planner block
+    assert_eq!(s.planner.constraint, ConstraintSpec::Cbf { gamma: 0.5 });
+    assert_eq!(s.planner.mode, SolverMode::Rti);
+    assert_eq!(s.planner.weights.r, [0.02, 0.02]);
+    assert_eq!(s.planner.weights.terminal_scale, 5.0);
+    assert_eq!(
+        s.runs,
+        RunPlan {
+            mode: RunMode::Sequential { max: 400 },
+            master_seed: u64::MAX
+        }
+    );
+    assert_eq!(s.assumptions.len(), 3);
+    let conf: Vec<f64> = s.expectations.iter().map(|e| e.confidence).collect();
+    assert_eq!(conf, [0.99, 0.9, 0.9, 0.9]);
+    assert_eq!(
+        s.expectations[2].kind,
+        ExpectationKind::MinDistance {
+            distance_m: 0.1,
+            fraction: 0.9
+        }
+    );
+    // the sweep over a labelled entry's field
+    let f = &c.scenarios[4];
+    let PedestrianSpec::Scripted(g) = &f.pedestrians[0] else {
+        panic!("scripted")
+    };
+    assert_eq!(
+        g.speed_m_s,
+        Dist::Uniform {
+            low: 1.0,
+            high: 1.5
+        }
+    );
+    assert_eq!(f.planner.constraint, ConstraintSpec::Cbf { gamma: 1.0 });
+    assert_eq!(
+        c.scenarios[1].planner.constraint,
+        ConstraintSpec::Hard {
+            sigma_multiple: 2.0
+        }
+    );
+    assert_eq!(
+        f.description.as_deref(),
+        Some("The hall under two constraints and two pedestrian speeds.")
+    );
+    let json = serde_json::to_string_pretty(&c).expect("json");
+    insta::assert_snapshot!("everything_plan", json);
+}
