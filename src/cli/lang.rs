@@ -10,9 +10,10 @@ pub struct FmtArgs {
     /// Exit 1 (and list the files) when a file is not in canonical form; write nothing.
     #[arg(long)]
     pub check: bool,
-    /// Rewrite the files in place instead of printing them.
+    /// Rewrite the files in place instead of printing them (not for `-`, standard input).
     #[arg(long, conflicts_with = "check")]
     pub write: bool,
+    /// Scenario files; `-` reads standard input.
     pub files: Vec<PathBuf>,
 }
 
@@ -24,6 +25,7 @@ pub enum Emit {
 
 #[derive(Debug, clap::Args)]
 pub struct CompileArgs {
+    /// The scenario file; `-` reads standard input (imports then resolve against the working directory).
     pub file: PathBuf,
     #[arg(long, default_value = "json")]
     pub emit: Emit,
@@ -46,6 +48,17 @@ fn print_diags(g: &GlobalArgs, d: &Diagnostics) {
     eprintln!("error: {n} error{} found", if n == 1 { "" } else { "s" });
 }
 
+/// The bytes of a file, or of standard input for `-`.
+fn read_input(f: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    if f.as_os_str() == "-" {
+        let mut buf = Vec::new();
+        std::io::Read::read_to_end(&mut std::io::stdin(), &mut buf)?;
+        Ok(buf)
+    } else {
+        std::fs::read(f)
+    }
+}
+
 pub fn run_fmt(g: &GlobalArgs, a: FmtArgs) -> CliResult {
     if a.files.is_empty() {
         return Err(CliError::bad_input("fmt: give at least one .crowd file"));
@@ -53,9 +66,14 @@ pub fn run_fmt(g: &GlobalArgs, a: FmtArgs) -> CliResult {
     let mut code = EXIT_OK;
     let mut unformatted = Vec::new();
     for f in &a.files {
-        let name = f.to_string_lossy().into_owned();
-        let bytes = std::fs::read(f)
-            .map_err(|e| CliError::bad_input(format!("cannot read `{name}`: {e}")))?;
+        let stdin = f.as_os_str() == "-";
+        let name = if stdin {
+            "<stdin>".to_string()
+        } else {
+            f.to_string_lossy().into_owned()
+        };
+        let bytes =
+            read_input(f).map_err(|e| CliError::bad_input(format!("cannot read `{name}`: {e}")))?;
         let text = match lang::decode(&name, &bytes) {
             Ok(t) => t,
             Err(d) => {
@@ -76,7 +94,7 @@ pub fn run_fmt(g: &GlobalArgs, a: FmtArgs) -> CliResult {
             if formatted != text {
                 unformatted.push(name);
             }
-        } else if a.write {
+        } else if a.write && !stdin {
             if formatted != text {
                 std::fs::write(f, &formatted)
                     .map_err(|e| CliError::internal(format!("cannot write `{name}`: {e}")))?;
@@ -102,7 +120,17 @@ pub fn run_compile(g: &GlobalArgs, a: CompileArgs) -> CliResult {
     let opts = CompileOptions {
         data_dir: g.data_dir.clone(),
     };
-    let compiled = match lang::compile_file(&a.file, &opts) {
+    let result = if a.file.as_os_str() == "-" {
+        let bytes = read_input(&a.file)
+            .map_err(|e| CliError::bad_input(format!("cannot read stdin: {e}")))?;
+        match lang::decode("<stdin>", &bytes) {
+            Ok(text) => lang::compile_str("<stdin>", &text, &opts),
+            Err(d) => Err(d),
+        }
+    } else {
+        lang::compile_file(&a.file, &opts)
+    };
+    let compiled = match result {
         Ok(c) => c,
         Err(d) => {
             print_diags(g, &d);

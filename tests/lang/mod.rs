@@ -28,3 +28,11 @@ pub fn scenario_with(extra: &str) -> String {
         "crowdspec 1\nscenario s {{\n  world {{\n    corridor {{ length 12 m; width 3 m }}\n  }}\n  robot {{\n    start (1 m, 0 m)\n    goal (11 m, 0 m)\n  }}\n  runs 100\n  expect collision below 5 percent\n{extra}\n}}\n"
     )
 }
+
+/// Proptest case count: `default`, or `PROPTEST_CASES` when set (for long local runs).
+pub fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}

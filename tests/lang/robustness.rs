@@ -245,7 +245,7 @@ fn sample() -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::cases(128), .. ProptestConfig::default() })]
 
     #[test]
     fn random_strings_never_panic(s in "\\PC{0,300}") {

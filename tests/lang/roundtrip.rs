@@ -188,7 +188,7 @@ fn file() -> impl Strategy<Value = File> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::cases(256), .. ProptestConfig::default() })]
 
     #[test]
     fn parse_of_format_is_identity(f in file()) {
