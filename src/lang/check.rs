@@ -760,8 +760,29 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// Check one scenario's entries. `name_span` locates the scenario's name.
+    /// Check one scenario's entries. `name_span` locates the scenario's name. Never
+    /// returns None without having reported why.
     pub fn scenario(
+        &mut self,
+        name: &str,
+        source: &str,
+        sweep: Vec<SweepBinding>,
+        name_span: Span,
+        entries: &[Entry],
+    ) -> Option<ScenarioPlan> {
+        let before = self.reports.len();
+        let plan = self.scenario_inner(name, source, sweep, name_span, entries);
+        if plan.is_none() && self.reports.len() == before {
+            self.err_hint(
+                name_span,
+                format!("internal error: scenario `{name}` could not be compiled"),
+                "this is a bug in crowdspec; please report it with the file",
+            );
+        }
+        plan
+    }
+
+    fn scenario_inner(
         &mut self,
         name: &str,
         source: &str,
@@ -1089,6 +1110,9 @@ impl<'a> Checker<'a> {
                     _ => {
                         if let Some(v) = s.values.first() {
                             self.err(v.span, "`open` takes no value");
+                            None
+                        } else if let Some(b) = &s.block {
+                            self.err(b.span, "`open` takes no block");
                             None
                         } else {
                             Some(WorldShape::Open)

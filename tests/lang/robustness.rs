@@ -262,7 +262,9 @@ proptest! {
     ]), 0..80)) {
         let s: String = parts.concat();
         let _ = parse_str("t.crowd", &s);
-        let _ = compile_str("t.crowd", &format!("crowdspec 1\n{s}"), &CompileOptions::default());
+        if let Err(d) = compile_str("t.crowd", &format!("crowdspec 1\n{s}"), &CompileOptions::default()) {
+            prop_assert!(d.iter().all(|x| !x.message.starts_with("internal error")), "{}", d.render(false));
+        }
         if let Ok(f) = format_str(&s) {
             // formatting is idempotent on whatever parses
             prop_assert_eq!(format_str(&f).ok(), Some(f.clone()));
@@ -284,9 +286,78 @@ proptest! {
         match decode("m.crowd", &bytes) {
             Ok(text) => {
                 let _ = parse_str("m.crowd", &text);
-                let _ = compile_str("scenarios/m.crowd", &text, &CompileOptions::default());
+                if let Err(d) = compile_str("scenarios/m.crowd", &text, &CompileOptions::default()) {
+                    prop_assert!(!d.is_empty());
+                    prop_assert!(d.iter().all(|x| !x.message.starts_with("internal error")), "{}", d.render(false));
+                }
             }
             Err(d) => prop_assert!(d.len() == 1),
+        }
+    }
+}
+
+fn count_values(entries: &[crowdspec::lang::ast::Entry]) -> usize {
+    entries
+        .iter()
+        .map(|e| e.values.len() + e.block.as_ref().map_or(0, |b| count_values(&b.entries)))
+        .sum()
+}
+
+/// Replace the `k`-th value (depth first, in order) by `new`.
+fn replace_nth(
+    entries: &mut [crowdspec::lang::ast::Entry],
+    k: &mut usize,
+    new: &mut Option<crowdspec::lang::ast::Value>,
+) {
+    for e in entries {
+        for v in &mut e.values {
+            if *k == 0 {
+                if let Some(n) = new.take() {
+                    *v = n;
+                }
+                return;
+            }
+            *k -= 1;
+        }
+        if let Some(b) = &mut e.block {
+            replace_nth(&mut b.entries, k, new);
+            if new.is_none() {
+                return;
+            }
+        }
+    }
+}
+
+fn replace_value(
+    file: &mut crowdspec::lang::ast::File,
+    index: usize,
+    new: crowdspec::lang::ast::Value,
+) {
+    let n = count_values(&file.entries);
+    if n > 0 {
+        replace_nth(&mut file.entries, &mut (index % n), &mut Some(new));
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: super::cases(256), .. ProptestConfig::default() })]
+
+    /// Any value of a valid file replaced by any generated value: the checker reports
+    /// errors (never panics, never fails silently).
+    #[test]
+    fn any_value_anywhere_is_checked(edits in prop::collection::vec((0usize..10_000, super::roundtrip::value()), 1..4)) {
+        let text = sample();
+        let mut file = parse_str("e.crowd", &text).expect("fixture parses");
+        for (i, v) in edits {
+            replace_value(&mut file, i, v);
+        }
+        let mutated = crowdspec::lang::format::format_file(&file);
+        match compile_str("tests/lang/fixtures/valid/e.crowd", &mutated, &CompileOptions::default()) {
+            Ok(c) => prop_assert!(!c.scenarios.is_empty()),
+            Err(d) => {
+                prop_assert!(!d.is_empty());
+                prop_assert!(d.iter().all(|x| !x.message.starts_with("internal error")), "{}\n{}", mutated, d.render(false));
+            }
         }
     }
 }

@@ -47,7 +47,7 @@ fn comment() -> impl Strategy<Value = String> {
     "#[a-zA-Z0-9 .,:#(){}\\[\\]\"]{0,15}".prop_map(|s| s.trim_end().to_string())
 }
 
-fn value() -> impl Strategy<Value = Value> {
+pub fn value() -> impl Strategy<Value = Value> {
     let leaf = prop_oneof![
         (number(), prop::option::of(unit()))
             .prop_map(|(text, unit)| ValueKind::Number { text, unit }),
