@@ -152,12 +152,25 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                     Err(_) => {
                         let ch = rest.chars().next().unwrap_or('?');
                         let len = ch.len_utf8();
-                        let hint = if ch == '-' || ch == '.' {
-                            "numbers are written like `-1.5` or `0.5` (a digit before the point)"
-                        } else if ch == '=' {
-                            "write `key value` (no `=`)"
-                        } else {
-                            "expected a key, a value, a bracket or a comment"
+                        let next = rest[len..].chars().next().unwrap_or(' ');
+                        let after_name = pos > 0 && {
+                            let prev = text[..pos].chars().next_back().unwrap_or(' ');
+                            prev.is_ascii_alphanumeric() || prev == '_'
+                        };
+                        let hint = match ch {
+                            '-' if after_name && (next.is_ascii_alphabetic() || next == '_') => {
+                                "names are letters, digits and `_`: write `a_b`, not `a-b`"
+                            }
+                            '-' | '.' => {
+                                "numbers are written like `-1.5` or `0.5` (a digit before the point)"
+                            }
+                            '=' => "write `key value` (no `=`)",
+                            '<' | '>' => {
+                                "claims are words: `expect collision below 5 percent`, `at_least`, `at_most`"
+                            }
+                            '%' => "write percentages as `5 percent`",
+                            '\'' => "strings use double quotes: `\"...\"`",
+                            _ => "expected a key, a value, a bracket or a comment",
                         };
                         // merge runs of bad characters into one error
                         let mut end = pos + len;
@@ -175,7 +188,11 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                             Report::new(
                                 file,
                                 pos..end,
-                                format!("unexpected character `{}`", ch.escape_default()),
+                                if ch.is_control() || ch.is_whitespace() {
+                                    format!("unexpected character `{}`", ch.escape_unicode())
+                                } else {
+                                    format!("unexpected character `{ch}`")
+                                },
                             )
                             .hint(hint),
                         );

@@ -286,6 +286,23 @@ impl Parser {
                 self.bump();
             }
             Tok::Newline | Tok::Punct(';') | Tok::Punct('}') | Tok::Eof => {}
+            Tok::Punct(c @ (':' | ',')) => {
+                let t = self.peek().clone();
+                let hint = if c == ':' {
+                    "write `key value` (no `:` after the key)"
+                } else {
+                    "separate entries with a new line or `;` (commas separate items in `( )` and `[ ]`)"
+                };
+                self.error(
+                    Report::new(
+                        self.file,
+                        t.start..t.end,
+                        format!("unexpected `{c}` after `{}`", key.name),
+                    )
+                    .hint(hint),
+                );
+                return Err(());
+            }
             _ => {
                 let expected: &[&str] = if block.is_some() {
                     &["end of line"]
