@@ -13,6 +13,10 @@ use crate::scenario::*;
 
 /// Largest run count (fixed or sequential maximum) a plan may ask for.
 pub const MAX_RUNS: u64 = 100_000;
+/// Largest time step.
+pub const MAX_DT_S: f64 = 5.0;
+/// Longest episode.
+pub const MAX_TIME_LIMIT_S: f64 = 3600.0;
 
 pub struct Checker<'a> {
     pub reports: Vec<Report>,
@@ -394,6 +398,21 @@ impl<'a> Checker<'a> {
             );
         }
         ok
+    }
+
+    /// `x` if it is at most `max` (an upper sanity bound), else an error.
+    fn at_most(&mut self, v: &Value, x: f64, max: f64, what: &str, unit: &str) -> Option<f64> {
+        if x > max {
+            self.err(
+                v.span,
+                format!(
+                    "{what} must be at most {max} {unit}, found {}",
+                    format::value(v)
+                ),
+            );
+            return None;
+        }
+        Some(x)
     }
 
     fn scalar(&mut self, v: &Value, dim: Dim, range: Range, what: &str) -> Option<f64> {
@@ -1171,9 +1190,11 @@ impl<'a> Checker<'a> {
         }
         let dt = self.get(&f, "dt", 0.4, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`dt`")
+                .and_then(|x| c.at_most(v, x, MAX_DT_S, "`dt`", "s"))
         });
         let tl = self.get(&f, "time_limit", 30.0, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`time_limit`")
+                .and_then(|x| c.at_most(v, x, MAX_TIME_LIMIT_S, "`time_limit`", "s"))
         });
         if let (Some(d), Some(t)) = (dt, tl)
             && t < d

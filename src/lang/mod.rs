@@ -6,6 +6,38 @@
 //! ranges, references, minimum runs) -> [`ScenarioPlan`]s. [`format`] prints the
 //! canonical form. Errors are data ([`Diagnostics`]), rendered by codespan-reporting
 //! only at the edge. The language is specified in `spec/language.md`.
+//!
+//! ```
+//! use crowdspec::lang::{CompileOptions, compile_str};
+//! use crowdspec::scenario::ConstraintSpec;
+//!
+//! let text = r#"crowdspec 1
+//! scenario hallway {
+//!   world {
+//!     corridor { length 10 m; width 3 m }
+//!   }
+//!   robot {
+//!     start (1 m, 0 m)
+//!     goal (9 m, 0 m)
+//!   }
+//!   planner { constraint chance(5 percent) }
+//!   runs 100
+//!   expect collision below 5 percent
+//! }
+//! "#;
+//! let compiled = compile_str("hallway.crowd", text, &CompileOptions::default())?;
+//! let plan = &compiled.scenarios[0];
+//! assert_eq!(plan.planner.constraint, ConstraintSpec::Chance { delta: 0.05 });
+//! assert_eq!(plan.world.dt_s, 0.4); // the default
+//!
+//! // errors are data, rendered only when asked
+//! let bad = text.replace("width 3 m", "width 3");
+//! let diagnostics = compile_str("hallway.crowd", &bad, &CompileOptions::default()).unwrap_err();
+//! assert_eq!(diagnostics.data[0].message, "`width` needs a unit: it is a length (m)");
+//! assert_eq!((diagnostics.data[0].line, diagnostics.data[0].column), (4, 35));
+//! assert!(diagnostics.render(false).contains("hint: write `3 m`"));
+//! # Ok::<(), crowdspec::lang::Diagnostics>(())
+//! ```
 
 pub mod ast;
 pub mod check;
