@@ -30,6 +30,8 @@ struct Decl {
 struct Module {
     decls: Vec<Decl>,
     imports: Vec<(String, usize)>,
+    /// Import names whose file could not be loaded (already reported).
+    failed: Vec<String>,
 }
 
 struct Loader {
@@ -38,6 +40,8 @@ struct Loader {
     by_path: HashMap<PathBuf, usize>,
     stack: Vec<(PathBuf, String)>,
     reports: Vec<Report>,
+    /// The root file's language version is not ours: nothing else is checked.
+    version_error: bool,
 }
 
 pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagnostics> {
@@ -47,6 +51,7 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
         by_path: HashMap::new(),
         stack: Vec::new(),
         reports: Vec::new(),
+        version_error: false,
     };
     let (root_idx, source_name) = match root {
         Root::File(p) => {
@@ -61,10 +66,11 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
     let Some(root_idx) = root_idx else {
         return Err(Diagnostics::from_reports(l.reports, &l.map));
     };
-    if !l.reports.is_empty() {
+    if l.version_error {
         return Err(Diagnostics::from_reports(l.reports, &l.map));
     }
-    // resolve and check every scenario of the root file
+    // resolve and check every scenario of the root file (errors so far are kept: a
+    // scenario that does not depend on a broken import is still checked)
     let mut members: Vec<(String, Vec<SweepBinding>, Span, Vec<Entry>)> = Vec::new();
     for d in 0..l.modules[root_idx].decls.len() {
         if l.modules[root_idx].decls[d].is_base {
@@ -78,9 +84,7 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
         }
     }
     // bases of the root file are checked through the scenarios that extend them
-    if !l.reports.is_empty() {
-        return Err(Diagnostics::from_reports(l.reports, &l.map));
-    }
+    let mut reports = std::mem::take(&mut l.reports);
     let map = l.map;
     let mut checker = Checker::new(&map, opts);
     let mut plans = Vec::new();
@@ -89,8 +93,8 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
             plans.push(p);
         }
     }
-    if !checker.reports.is_empty() {
-        let reports = std::mem::take(&mut checker.reports);
+    reports.append(&mut checker.reports);
+    if !reports.is_empty() {
         return Err(Diagnostics::from_reports(reports, &map));
     }
     Ok(Compiled::new(plans))
@@ -202,6 +206,7 @@ impl Loader {
         let mut module = Module {
             decls: Vec::new(),
             imports: Vec::new(),
+            failed: Vec::new(),
         };
         let before = self.reports.len();
         for (i, e) in file.entries.iter().enumerate() {
@@ -247,8 +252,9 @@ impl Loader {
                         ))
                     };
                     let p = dir.join(&path);
-                    if let Some(m) = self.load_file(&p, display, Some(e.values[0].span)) {
-                        module.imports.push((ns, m));
+                    match self.load_file(&p, display, Some(e.values[0].span)) {
+                        Some(m) => module.imports.push((ns, m)),
+                        None => module.failed.push(ns),
                     }
                 }
                 "scenario" | "base" => {
@@ -311,6 +317,14 @@ impl Loader {
     }
 
     fn version(&mut self, e: &Entry) {
+        let before = self.reports.len();
+        self.version_line(e);
+        if self.reports.len() > before {
+            self.version_error = true;
+        }
+    }
+
+    fn version_line(&mut self, e: &Entry) {
         match (e.values.as_slice(), &e.block) {
             ([v], None) => match &v.kind {
                 ValueKind::Number { text, unit: None } if text.parse::<u32>() == Ok(LANGUAGE_VERSION) => {}
@@ -350,6 +364,7 @@ impl Loader {
         let decl = &self.modules[m].decls[d];
         let own = decl.entries.clone();
         let ext = decl.extends.clone();
+        let before = self.reports.len();
         let result = match ext {
             None => Some(self.merge(Vec::new(), &own, None)),
             Some((path, span)) => {
@@ -367,6 +382,11 @@ impl Loader {
             }
         };
         visiting.pop();
+        // a composition error (a missing `override`, ...) stops here: checking the
+        // half-merged scenario would only add follow-on errors
+        if self.reports.len() > before {
+            return None;
+        }
         result
     }
 
@@ -375,6 +395,7 @@ impl Loader {
             [n] => (m, n.as_str()),
             [ns, n] => match self.modules[m].imports.iter().find(|(x, _)| x == ns) {
                 Some((_, im)) => (*im, n.as_str()),
+                None if self.modules[m].failed.contains(ns) => return None,
                 None => {
                     let names: Vec<&str> = self.modules[m]
                         .imports
