@@ -120,7 +120,7 @@ impl Loader {
         let canon = match std::fs::canonicalize(path) {
             Ok(c) => c,
             Err(e) => {
-                self.unreadable(&display, from, &e.to_string());
+                self.unreadable(&display, from, &io_reason(&e));
                 return None;
             }
         };
@@ -142,7 +142,7 @@ impl Loader {
         let bytes = match std::fs::read(path) {
             Ok(b) => b,
             Err(e) => {
-                self.unreadable(&display, from, &e.to_string());
+                self.unreadable(&display, from, &io_reason(&e));
                 return None;
             }
         };
@@ -728,5 +728,15 @@ fn lexical_normal(p: &str) -> String {
         format!("/{joined}")
     } else {
         joined
+    }
+}
+
+/// A portable reason for an I/O error (no OS error numbers in messages).
+fn io_reason(e: &std::io::Error) -> String {
+    match e.kind() {
+        std::io::ErrorKind::NotFound => "no such file".into(),
+        std::io::ErrorKind::PermissionDenied => "permission denied".into(),
+        std::io::ErrorKind::IsADirectory => "it is a directory".into(),
+        _ => e.to_string(),
     }
 }
