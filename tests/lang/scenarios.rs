@@ -223,3 +223,49 @@ fn spec_and_book_examples_compile() {
         "the book's reference includes the spec"
     );
 }
+
+/// The outputs the tutorial shows are what the compiler prints today.
+#[test]
+fn tutorial_outputs_are_current() {
+    let book = std::fs::read_to_string("book/src/first-scenario.md").expect("book");
+    let first = book
+        .split("```crowd\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("first example");
+    // section 3: the broken file's diagnostics
+    let broken = first
+        .replace("width 3 m", "width 3")
+        .replace("speed 1.2 m/s", "sped 1.2 m/s");
+    let d = crowdspec::lang::compile_str("broken.crowd", &broken, &CompileOptions::default())
+        .expect_err("broken");
+    assert!(
+        book.contains(&d.render(false)),
+        "book section 3 is stale:\n{}",
+        d.render(false)
+    );
+    // section 2: the content hash of the first file
+    let c = crowdspec::lang::compile_str("hallway.crowd", first, &CompileOptions::default())
+        .expect("compiles");
+    assert!(
+        book.contains(&c.content_hash),
+        "book shows a stale content hash {}",
+        c.content_hash
+    );
+    // section 2: the messy file's canonical form
+    let messy = "crowdspec 1\nscenario hallway {\n  world { corridor { length 10 m; width 3 m } }\n  robot { start (1 m,0 m)\n          goal (9 m , 0 m) }\n}\n";
+    assert!(book.contains(messy));
+    let formatted = format_str(messy).expect("formats");
+    assert!(
+        book.contains(&format!("$ crowdspec fmt messy.crowd\n{formatted}")),
+        "book's fmt output is stale"
+    );
+    // section 3: too few runs
+    let d = crowdspec::lang::compile_str(
+        "h.crowd",
+        &first.replace("runs 100", "runs 50"),
+        &CompileOptions::default(),
+    )
+    .expect_err("too few runs");
+    assert!(book.contains(&d.data[0].message));
+}
