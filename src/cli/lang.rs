@@ -13,7 +13,7 @@ pub struct FmtArgs {
     /// Rewrite the files in place instead of printing them (not for `-`, standard input).
     #[arg(long, conflicts_with = "check")]
     pub write: bool,
-    /// Scenario files; `-` reads standard input.
+    /// Scenario files or folders (every `.crowd` file below, recursively); `-` reads standard input.
     pub files: Vec<PathBuf>,
 }
 
@@ -48,6 +48,22 @@ fn print_diags(g: &GlobalArgs, d: &Diagnostics) {
     eprintln!("error: {n} error{} found", if n == 1 { "" } else { "s" });
 }
 
+/// Every `.crowd` file under `dir`, recursively, in sorted order.
+fn crowd_files(dir: &std::path::Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            crowd_files(&p, out)?;
+        } else if p.extension().is_some_and(|x| x == "crowd") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
 /// The bytes of a file, or of standard input for `-`.
 fn read_input(f: &std::path::Path) -> std::io::Result<Vec<u8>> {
     if f.as_os_str() == "-" {
@@ -65,7 +81,16 @@ pub fn run_fmt(g: &GlobalArgs, a: FmtArgs) -> CliResult {
     }
     let mut code = EXIT_OK;
     let mut unformatted = Vec::new();
+    let mut files = Vec::new();
     for f in &a.files {
+        if f.is_dir() {
+            crowd_files(f, &mut files)
+                .map_err(|e| CliError::bad_input(format!("cannot read `{}`: {e}", f.display())))?;
+        } else {
+            files.push(f.clone());
+        }
+    }
+    for f in &files {
         let stdin = f.as_os_str() == "-";
         let name = if stdin {
             "<stdin>".to_string()

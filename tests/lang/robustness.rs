@@ -205,6 +205,16 @@ fn nan_and_infinity_are_rejected() {
 
 #[test]
 fn cli_exit_codes() {
+    // a folder: every .crowd file below it
+    assert_eq!(cli(&["fmt", "--check", "scenarios"]), EXIT_OK);
+    assert_eq!(
+        cli(&["fmt", "--check", "tests/lang/fixtures/valid"]),
+        EXIT_OK
+    );
+    assert_eq!(
+        cli(&["fmt", "--check", "tests/lang/fixtures/errors"]),
+        EXIT_BAD_INPUT
+    );
     assert_eq!(
         cli(&["fmt", "--check", "scenarios/corridor_head_on.crowd"]),
         EXIT_OK
