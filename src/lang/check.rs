@@ -13,6 +13,8 @@ use crate::scenario::*;
 
 /// Largest run count (fixed or sequential maximum) a plan may ask for.
 pub const MAX_RUNS: u64 = 100_000;
+/// Largest magnitude of any quantity in SI units (keeps the numerics finite).
+pub const MAX_MAGNITUDE: f64 = 1e9;
 /// Largest time step.
 pub const MAX_DT_S: f64 = 5.0;
 /// Longest episode.
@@ -377,7 +379,19 @@ impl<'a> Checker<'a> {
             }
             return None;
         }
-        Some(x * factor)
+        let si = x * factor;
+        if si.abs() > MAX_MAGNITUDE {
+            self.err_hint(
+                v.span,
+                format!(
+                    "{what} is out of range: {} is larger than {MAX_MAGNITUDE:e} in SI units",
+                    format::value(v)
+                ),
+                "physical values in a scenario are far smaller; check the exponent",
+            );
+            return None;
+        }
+        Some(si)
     }
 
     fn check_range(&mut self, v: &Value, x: f64, range: Range, what: &str) -> bool {

@@ -188,6 +188,8 @@ fn byte_order_mark_and_crlf_are_accepted() {
 #[test]
 fn nan_and_infinity_are_rejected() {
     for v in [
+        "1e300 m",
+        "2e9 m",
         "NaN m",
         "nan m",
         "inf m",
@@ -205,6 +207,31 @@ fn nan_and_infinity_are_rejected() {
 
 #[test]
 fn cli_exit_codes() {
+    // the robustness cases through the binary's entry point
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (name, text) in [
+        (
+            "deep.crowd",
+            format!("crowdspec 1\nx {}\n", "[".repeat(200_000)),
+        ),
+        (
+            "long.crowd",
+            format!("crowdspec 1\nx [{}1 m 2 m]\n", "1 m, ".repeat(1_000_000)),
+        ),
+        ("empty.crowd", String::new()),
+    ] {
+        let p = write_tmp(&dir, name, text.as_bytes());
+        assert_eq!(
+            cli(&["fmt", &p.to_string_lossy()]),
+            EXIT_BAD_INPUT,
+            "{name}"
+        );
+        assert_eq!(
+            cli(&["compile", &p.to_string_lossy()]),
+            EXIT_BAD_INPUT,
+            "{name}"
+        );
+    }
     // a folder: every .crowd file below it
     assert_eq!(cli(&["fmt", "--check", "scenarios"]), EXIT_OK);
     assert_eq!(
