@@ -13,6 +13,12 @@ use crate::scenario::*;
 
 /// Largest run count (fixed or sequential maximum) a plan may ask for.
 pub const MAX_RUNS: u64 = 100_000;
+/// Largest magnitude of any quantity in SI units (keeps the numerics finite).
+pub const MAX_MAGNITUDE: f64 = 1e9;
+/// Largest time step.
+pub const MAX_DT_S: f64 = 5.0;
+/// Longest episode.
+pub const MAX_TIME_LIMIT_S: f64 = 3600.0;
 
 pub struct Checker<'a> {
     pub reports: Vec<Report>,
@@ -211,7 +217,14 @@ impl<'a> Checker<'a> {
                     map[i].1.push(e);
                 }
                 None => {
-                    let hint = did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k))
+                    let special = match (schema == PEDESTRIAN, e.key.name.as_str()) {
+                        (true, "start" | "goal" | "path" | "from" | "to" | "route" | "waypoint") => Some(
+                            "a pedestrian's path is `waypoints [(x, y), ...]`; its first point is the start".to_string(),
+                        ),
+                        _ => None,
+                    };
+                    let hint = special
+                        .or_else(|| did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k)))
                         .unwrap_or_else(|| format!("{what} takes {}", keys_list(schema)));
                     self.reports.push(
                         Report::new(
@@ -366,7 +379,19 @@ impl<'a> Checker<'a> {
             }
             return None;
         }
-        Some(x * factor)
+        let si = x * factor;
+        if si.abs() > MAX_MAGNITUDE {
+            self.err_hint(
+                v.span,
+                format!(
+                    "{what} is out of range: {} is larger than {MAX_MAGNITUDE:e} in SI units",
+                    format::value(v)
+                ),
+                "physical values in a scenario are far smaller; check the exponent",
+            );
+            return None;
+        }
+        Some(si)
     }
 
     fn check_range(&mut self, v: &Value, x: f64, range: Range, what: &str) -> bool {
@@ -387,6 +412,21 @@ impl<'a> Checker<'a> {
             );
         }
         ok
+    }
+
+    /// `x` if it is at most `max` (an upper sanity bound), else an error.
+    fn at_most(&mut self, v: &Value, x: f64, max: f64, what: &str, unit: &str) -> Option<f64> {
+        if x > max {
+            self.err(
+                v.span,
+                format!(
+                    "{what} must be at most {max} {unit}, found {}",
+                    format::value(v)
+                ),
+            );
+            return None;
+        }
+        Some(x)
     }
 
     fn scalar(&mut self, v: &Value, dim: Dim, range: Range, what: &str) -> Option<f64> {
@@ -753,8 +793,29 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// Check one scenario's entries. `name_span` locates the scenario's name.
+    /// Check one scenario's entries. `name_span` locates the scenario's name. Never
+    /// returns None without having reported why.
     pub fn scenario(
+        &mut self,
+        name: &str,
+        source: &str,
+        sweep: Vec<SweepBinding>,
+        name_span: Span,
+        entries: &[Entry],
+    ) -> Option<ScenarioPlan> {
+        let before = self.reports.len();
+        let plan = self.scenario_inner(name, source, sweep, name_span, entries);
+        if plan.is_none() && self.reports.len() == before {
+            self.err_hint(
+                name_span,
+                format!("internal error: scenario `{name}` could not be compiled"),
+                "this is a bug in crowdspec; please report it with the file",
+            );
+        }
+        plan
+    }
+
+    fn scenario_inner(
         &mut self,
         name: &str,
         source: &str,
@@ -958,18 +1019,35 @@ impl<'a> Checker<'a> {
                 }
             }
         }
-        // geometry: a fixed goal must lie in the world and outside every obstacle
-        if let (Some(w), Some(r)) = (&world, &robot)
-            && let (Dist::Fixed { value: gx }, Dist::Fixed { value: gy }) =
-                (&r.goal_x_m, &r.goal_y_m)
-            && let Some(e) = f
-                .one("robot")
-                .and_then(|e| e.block.as_ref())
-                .and_then(|b| b.entries.iter().find(|x| x.key.name == "goal"))
-        {
-            let span = e.values.first().map(|v| v.span).unwrap_or(e.key.span);
-            if let Some(msg) = goal_problem(w, [*gx, *gy]) {
-                self.err_hint(span, msg, "move the goal into free space");
+        // geometry: a fixed start and goal must lie in the world and outside every obstacle
+        if let (Some(w), Some(r)) = (&world, &robot) {
+            let entry = |key: &str| {
+                f.one("robot")
+                    .and_then(|e| e.block.as_ref())
+                    .and_then(|b| b.entries.iter().find(|x| x.key.name == key))
+                    .map(|e| e.values.first().map(|v| v.span).unwrap_or(e.key.span))
+            };
+            let fixed = |x: &Dist, y: &Dist| match (x, y) {
+                (Dist::Fixed { value: a }, Dist::Fixed { value: b }) => Some([*a, *b]),
+                _ => None,
+            };
+            let goal = fixed(&r.goal_x_m, &r.goal_y_m);
+            let start = fixed(&r.start_x_m, &r.start_y_m);
+            for (what, p) in [("goal", goal), ("start", start)] {
+                if let (Some(p), Some(span)) = (p, entry(what))
+                    && let Some(msg) = place_problem(w, p, what)
+                {
+                    self.err_hint(span, msg, format!("move the {what} into free space"));
+                }
+            }
+            if let (Some(g), Some(s0), Some(span)) = (goal, start, entry("goal"))
+                && ((g[0] - s0[0]).powi(2) + (g[1] - s0[1]).powi(2)).sqrt() <= r.goal_tolerance_m
+            {
+                self.err_hint(
+                    span,
+                    "the goal is within `goal_tolerance` of the start",
+                    "every episode would succeed at once; move the goal",
+                );
             }
         }
         if self.reports.len() > before {
@@ -1066,6 +1144,9 @@ impl<'a> Checker<'a> {
                         if let Some(v) = s.values.first() {
                             self.err(v.span, "`open` takes no value");
                             None
+                        } else if let Some(b) = &s.block {
+                            self.err(b.span, "`open` takes no block");
+                            None
                         } else {
                             Some(WorldShape::Open)
                         }
@@ -1123,9 +1204,11 @@ impl<'a> Checker<'a> {
         }
         let dt = self.get(&f, "dt", 0.4, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`dt`")
+                .and_then(|x| c.at_most(v, x, MAX_DT_S, "`dt`", "s"))
         });
         let tl = self.get(&f, "time_limit", 30.0, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`time_limit`")
+                .and_then(|x| c.at_most(v, x, MAX_TIME_LIMIT_S, "`time_limit`", "s"))
         });
         if let (Some(d), Some(t)) = (dt, tl)
             && t < d
@@ -1153,6 +1236,31 @@ impl<'a> Checker<'a> {
             self.err(
                 v.span,
                 format!("{what} needs at least 3 vertices, found {}", pts.len()),
+            );
+            return None;
+        }
+        if let Some((i, j)) = self_intersection(&pts) {
+            self.err_hint(
+                v.span,
+                format!("{what} crosses itself (edges {} and {})", i + 1, j + 1),
+                "list the vertices in order around the boundary",
+            );
+            return None;
+        }
+        let area = signed_area(&pts);
+        if area.abs() < 1e-9 {
+            self.err_hint(
+                v.span,
+                format!("{what} has zero area"),
+                "its vertices lie on one line",
+            );
+            return None;
+        }
+        if what == "`room`" && area < 0.0 {
+            self.err_hint(
+                v.span,
+                "the vertices of `room` run clockwise",
+                "list them counter-clockwise (reverse the list)",
             );
             return None;
         }
@@ -2102,19 +2210,19 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     c
 }
 
-fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
+fn place_problem(w: &World, g: [f64; 2], what: &str) -> Option<String> {
     match &w.shape {
         WorldShape::Corridor { length_m, width_m } => {
             if g[0] < 0.0 || g[0] > *length_m || g[1].abs() > width_m / 2.0 {
                 return Some(format!(
-                    "the goal ({} m, {} m) lies outside the corridor",
+                    "the {what} ({} m, {} m) lies outside the corridor",
                     g[0], g[1]
                 ));
             }
         }
         WorldShape::Room { vertices } => {
             if !inside(vertices, g) {
-                return Some("the goal lies outside the room".into());
+                return Some(format!("the {what} lies outside the room"));
             }
         }
         WorldShape::Open => {}
@@ -2123,7 +2231,46 @@ fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
         if let Obstacle::Polygon { vertices } = o
             && inside(vertices, g)
         {
-            return Some("the goal lies inside an obstacle".into());
+            return Some(format!("the {what} lies inside an obstacle"));
+        }
+    }
+    None
+}
+
+fn signed_area(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// First pair of non-adjacent edges that cross (proper intersection).
+fn self_intersection(p: &[[f64; 2]]) -> Option<(usize, usize)> {
+    let n = p.len();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let hit = |a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]| {
+        let (d1, d2, d3, d4) = (
+            cross(c, d, a),
+            cross(c, d, b),
+            cross(a, b, c),
+            cross(a, b, d),
+        );
+        d1 * d2 < 0.0 && d3 * d4 < 0.0
+    };
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue;
+            }
+            if hit(p[i], p[(i + 1) % n], p[j], p[(j + 1) % n]) {
+                return Some((i, j));
+            }
         }
     }
     None

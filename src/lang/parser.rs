@@ -188,7 +188,11 @@ impl Parser {
                     } else {
                         pending_blank
                     };
-                    let leading = std::mem::take(&mut pending);
+                    let mut leading = std::mem::take(&mut pending);
+                    if !leading.is_empty() && blank {
+                        // a blank line between the comments and the entry is kept
+                        leading.push(String::new());
+                    }
                     blank = false;
                     pending_blank = false;
                     newlines = 0;
@@ -282,6 +286,23 @@ impl Parser {
                 self.bump();
             }
             Tok::Newline | Tok::Punct(';') | Tok::Punct('}') | Tok::Eof => {}
+            Tok::Punct(c @ (':' | ',')) => {
+                let t = self.peek().clone();
+                let hint = if c == ':' {
+                    "write `key value` (no `:` after the key)"
+                } else {
+                    "separate entries with a new line or `;` (commas separate items in `( )` and `[ ]`)"
+                };
+                self.error(
+                    Report::new(
+                        self.file,
+                        t.start..t.end,
+                        format!("unexpected `{c}` after `{}`", key.name),
+                    )
+                    .hint(hint),
+                );
+                return Err(());
+            }
             _ => {
                 let expected: &[&str] = if block.is_some() {
                     &["end of line"]
@@ -305,6 +326,11 @@ impl Parser {
     fn block(&mut self) -> PResult<Block> {
         let open = self.bump();
         self.enter(&open)?;
+        let mut open_comment = None;
+        if let Tok::Comment(c) = &self.peek().tok {
+            open_comment = Some(c.clone());
+            self.bump();
+        }
         let (entries, closing, closing_blank) = self.entries(Some(&open));
         self.depth -= 1;
         if self.fatal {
@@ -316,6 +342,7 @@ impl Parser {
         }
         self.bump();
         Ok(Block {
+            open_comment,
             entries,
             closing,
             closing_blank,

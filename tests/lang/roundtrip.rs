@@ -47,7 +47,7 @@ fn comment() -> impl Strategy<Value = String> {
     "#[a-zA-Z0-9 .,:#(){}\\[\\]\"]{0,15}".prop_map(|s| s.trim_end().to_string())
 }
 
-fn value() -> impl Strategy<Value = Value> {
+pub fn value() -> impl Strategy<Value = Value> {
     let leaf = prop_oneof![
         (number(), prop::option::of(unit()))
             .prop_map(|(text, unit)| ValueKind::Number { text, unit }),
@@ -124,26 +124,30 @@ fn entry() -> impl Strategy<Value = Entry> {
             prop::collection::vec(comment(), 0..2),
             any::<bool>(),
             trivia(),
+            prop::option::of(comment()),
         )
-            .prop_map(|(o, key, values, entries, closing, cb, trivia)| {
-                let closing_blank = cb && !entries.is_empty() && !closing.is_empty();
-                Entry {
-                    is_override: o,
-                    key: Ident {
-                        name: key,
+            .prop_map(
+                |(o, key, values, entries, closing, cb, trivia, open_comment)| {
+                    let closing_blank = cb && !entries.is_empty() && !closing.is_empty();
+                    Entry {
+                        is_override: o,
+                        key: Ident {
+                            name: key,
+                            span: sp(),
+                        },
+                        values,
+                        block: Some(Block {
+                            open_comment,
+                            entries: fix_first(entries),
+                            closing,
+                            closing_blank,
+                            span: sp(),
+                        }),
+                        trivia,
                         span: sp(),
-                    },
-                    values,
-                    block: Some(Block {
-                        entries: fix_first(entries),
-                        closing,
-                        closing_blank,
-                        span: sp(),
-                    }),
-                    trivia,
-                    span: sp(),
-                }
-            })
+                    }
+                },
+            )
     })
 }
 
@@ -184,7 +188,7 @@ fn file() -> impl Strategy<Value = File> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::cases(256), .. ProptestConfig::default() })]
 
     #[test]
     fn parse_of_format_is_identity(f in file()) {
@@ -206,7 +210,7 @@ fn format_keeps_comments_and_blank_lines() {
     let out = format_file(&f);
     assert_eq!(
         out,
-        "crowdspec 1\n\n# about s\n\n# more\nscenario s {\n  # trailing\n  runs 3  # r\n\n  # closing\n}\n# end\n"
+        "crowdspec 1\n\n# about s\n\n# more\nscenario s {  # trailing\n  runs 3  # r\n\n  # closing\n}\n# end\n"
     );
     let f2 = parse_str("t.crowd", &out).expect("parses");
     assert_eq!(format_file(&f2), out);
