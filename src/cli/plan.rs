@@ -1,19 +1,143 @@
 //! `crowdspec bench planner`.
 use std::path::PathBuf;
 
-use super::{CliError, CliResult, GlobalArgs};
+use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
+use crate::plan::bench::{BenchOptions, BenchReport, BenchResult, run_bench};
+use crate::plan::export::{EXPORT_SCHEMA_VERSION, OcpExport};
 
 #[derive(Debug, clap::Args)]
 pub struct BenchPlannerArgs {
+    /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
-    /// Write every OCP instance as JSON (schema in `book/`).
+    /// Write every OCP instance as JSON (schema in `book/src/ocp-export.md`).
     #[arg(long)]
     pub export: Option<PathBuf>,
+    /// Scene seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Repeats per configuration (the per-step minimum time is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Skip the scaling study.
+    #[arg(long)]
+    pub no_scaling: bool,
 }
 
-pub fn run_bench_planner(_g: &GlobalArgs, _a: BenchPlannerArgs) -> CliResult {
-    Err(CliError::internal(
-        "bench planner: not implemented yet (issue 4)",
-    ))
+/// CPU model and core count, from `/proc/cpuinfo` where there is one.
+pub fn machine_description() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    format!("{model}, {cores} cores available, {}", std::env::consts::OS)
+}
+
+fn row(r: &BenchResult) -> String {
+    format!(
+        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
+        r.constraint,
+        r.mode,
+        r.pedestrians,
+        r.horizon,
+        r.median_ms,
+        r.p95_ms,
+        r.max_ms,
+        r.iterations_mean,
+        100.0 * r.qp_share,
+        r.failures,
+        r.fallbacks,
+        r.with_slack,
+        r.steps,
+        if r.goal_reached { "yes" } else { "no" },
+        r.min_distance_m,
+    )
+}
+
+fn header() -> String {
+    format!(
+        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
+        "constr",
+        "mode",
+        "peds",
+        "N",
+        "median_ms",
+        "p95_ms",
+        "max_ms",
+        "iters",
+        "in_qp",
+        "fail",
+        "fallb",
+        "slack",
+        "steps",
+        "goal",
+        "min_d_m"
+    )
+}
+
+/// Render the report as a text table.
+pub fn render_text(r: &BenchReport) -> String {
+    let mut out = format!(
+        "machine: {}\n\ncanonical closed loop\n{}\n",
+        r.machine,
+        header()
+    );
+    for x in &r.results {
+        out.push_str(&row(x));
+        out.push('\n');
+    }
+    if !r.scaling.is_empty() {
+        out.push_str(&format!("\nscaling (cbf)\n{}\n", header()));
+        for x in &r.scaling {
+            out.push_str(&row(x));
+            out.push('\n');
+        }
+    }
+    out
+}
+
+pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
+    if a.repeats == 0 {
+        return Err(CliError::bad_input("--repeats must be at least 1"));
+    }
+    let opts = BenchOptions {
+        seed: a.seed,
+        repeats: a.repeats,
+        scaling: !a.no_scaling,
+        export: a.export.is_some(),
+        ..BenchOptions::default()
+    };
+    let report = run_bench(machine_description(), &opts)
+        .map_err(|e| CliError::internal(format!("bench planner: {e}")))?;
+    if let Some(path) = &a.export {
+        let file = OcpExport {
+            schema_version: EXPORT_SCHEMA_VERSION,
+            source: format!(
+                "crowdspec {} bench planner, canonical scene seed {}",
+                env!("CARGO_PKG_VERSION"),
+                a.seed
+            ),
+            episodes: report.export.clone(),
+        };
+        let text =
+            serde_json::to_string(&file).map_err(|e| CliError::internal(format!("export: {e}")))?;
+        std::fs::write(path, text)
+            .map_err(|e| CliError::internal(format!("cannot write {}: {e}", path.display())))?;
+    }
+    if a.json {
+        let text = serde_json::to_string_pretty(&report)
+            .map_err(|e| CliError::internal(format!("json: {e}")))?;
+        println!("{text}");
+    } else {
+        print!("{}", render_text(&report));
+    }
+    Ok(EXIT_OK)
 }

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::export::ExportEpisode;
 use super::{Mpc, MpcSettings, PlanError, PlanRequest, Planner, SolveStatus, State};
 use crate::predict::Forecast;
+use crate::scenario::{ConstraintSpec, SolverMode};
 
 /// A scripted pedestrian: constant velocity from `start`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -32,16 +33,16 @@ pub struct BenchScene {
     pub sigma_rate_across_m_s: f64,
 }
 
-/// The canonical scene: the robot drives from (0, 0) to (18, 0); `count` pedestrians cross its
-/// line (half from each side) at x in [3, 15], with speeds 0.8..1.3 m/s, timed so that they reach the
-/// line between 1 s and 14 s; seeded by `seed` (ChaCha8).
+/// The canonical scene: the robot drives from (0, 0) to (24, 0); `count` pedestrians cross its
+/// line (half from each side) at x in [3, 21], with speeds 0.8..1.3 m/s and a small drift along x,
+/// timed so that they reach the line between 1 s and 18 s; seeded by `seed` (ChaCha8).
 pub fn canonical_scene(count: usize, seed: u64) -> BenchScene {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut pedestrians = Vec::with_capacity(count);
     for i in 0..count {
-        let x = rng.random_range(3.0..15.0);
+        let x = rng.random_range(3.0..21.0);
         let speed = rng.random_range(0.8..1.3);
-        let t_cross = rng.random_range(1.0..14.0);
+        let t_cross = rng.random_range(1.0..18.0);
         let side = if i % 2 == 0 { 1.0 } else { -1.0 };
         let drift = rng.random_range(-0.2..0.2);
         let vy = -side * speed;
@@ -55,7 +56,7 @@ pub fn canonical_scene(count: usize, seed: u64) -> BenchScene {
     }
     BenchScene {
         robot_start: [0.0, 0.0, 0.0],
-        goal: [18.0, 0.0],
+        goal: [24.0, 0.0],
         pedestrians,
         sigma0_m: 0.05,
         sigma_rate_along_m_s: 0.12,
@@ -278,5 +279,136 @@ pub fn summarize(
     }
 }
 
-/// Keep the type used by the CLI reachable.
-pub type ExportEpisodes = Vec<ExportEpisode>;
+/// The constraint families of the benchmark with their default parameters.
+pub fn bench_constraints() -> Vec<(&'static str, ConstraintSpec)> {
+    vec![
+        (
+            "hard",
+            ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            },
+        ),
+        ("chance", ConstraintSpec::Chance { delta: 0.05 }),
+        ("cbf", ConstraintSpec::Cbf { gamma: 0.3 }),
+    ]
+}
+
+fn mode_name(m: SolverMode) -> &'static str {
+    match m {
+        SolverMode::Sqp => "sqp",
+        SolverMode::Rti => "rti",
+    }
+}
+
+/// Options of [`run_bench`].
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// Scene seed. Default 1.
+    pub seed: u64,
+    /// Repeats per configuration (per-step minimum time is reported). Default 3.
+    pub repeats: usize,
+    /// Episode cap in steps. Default 75 (30 s).
+    pub max_steps: usize,
+    /// Also run the scaling study. Default true.
+    pub scaling: bool,
+    /// Record every OCP instance of the canonical runs.
+    pub export: bool,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions {
+            seed: 1,
+            repeats: 3,
+            max_steps: 75,
+            scaling: true,
+            export: false,
+        }
+    }
+}
+
+/// Everything `crowdspec bench planner` reports.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BenchReport {
+    pub machine: String,
+    /// Canonical closed loop: 20 pedestrians, N = 12, every constraint and mode.
+    pub results: Vec<BenchResult>,
+    /// Scaling: CBF, both modes, pedestrians 5/20/50/100 at N = 12 and N = 4/8/12/20 at 20
+    /// pedestrians.
+    pub scaling: Vec<BenchResult>,
+    #[serde(skip)]
+    pub export: Vec<ExportEpisode>,
+}
+
+fn run_config(
+    settings: &MpcSettings,
+    scene: &BenchScene,
+    opts: &BenchOptions,
+    export: Option<&mut Vec<ExportEpisode>>,
+    name: String,
+) -> Result<Vec<Episode>, PlanError> {
+    let mut repeats = Vec::with_capacity(opts.repeats.max(1));
+    let mut recorded = Vec::new();
+    for r in 0..opts.repeats.max(1) {
+        let rec = if r == 0 && export.is_some() {
+            Some(&mut recorded)
+        } else {
+            None
+        };
+        repeats.push(run_episode(settings, scene, opts.max_steps, 0.6, rec)?);
+    }
+    if let Some(e) = export {
+        e.push(ExportEpisode {
+            name,
+            instances: recorded,
+        });
+    }
+    Ok(repeats)
+}
+
+/// Run the canonical benchmark (and the scaling study).
+pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, PlanError> {
+    let mut results = Vec::new();
+    let mut export = Vec::new();
+    let scene = canonical_scene(20, opts.seed);
+    for (name, c) in bench_constraints() {
+        for mode in [SolverMode::Sqp, SolverMode::Rti] {
+            let s = MpcSettings {
+                constraint: c.clone(),
+                mode,
+                ..MpcSettings::default()
+            };
+            let ep = run_config(
+                &s,
+                &scene,
+                opts,
+                if opts.export { Some(&mut export) } else { None },
+                format!("canonical/{name}/{}", mode_name(mode)),
+            )?;
+            results.push(summarize(name, mode_name(mode), 20, 12, &ep));
+        }
+    }
+    let mut scaling = Vec::new();
+    if opts.scaling {
+        let mut configs: Vec<(usize, usize)> = [5, 20, 50, 100].iter().map(|&p| (p, 12)).collect();
+        configs.extend([4, 8, 20].iter().map(|&n| (20, n)));
+        for (peds, n) in configs {
+            let scene = canonical_scene(peds, opts.seed);
+            for mode in [SolverMode::Sqp, SolverMode::Rti] {
+                let s = MpcSettings {
+                    horizon_steps: n,
+                    mode,
+                    ..MpcSettings::default()
+                };
+                let ep = run_config(&s, &scene, opts, None, String::new())?;
+                scaling.push(summarize("cbf", mode_name(mode), peds, n, &ep));
+            }
+        }
+    }
+    Ok(BenchReport {
+        machine,
+        results,
+        scaling,
+        export,
+    })
+}

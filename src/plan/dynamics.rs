@@ -26,6 +26,23 @@ pub type StateJacobian = SMatrix<f64, 7, 7>;
 /// 7x2 input Jacobian.
 pub type InputJacobian = SMatrix<f64, 7, 2>;
 
+/// Structural non-zeros of the RK4 step's Jacobian `[dx+/dx, dx+/du]` (rows: state; columns:
+/// the 7 states then the 2 inputs). The QP keeps exactly these entries, so its sparsity pattern
+/// is fixed; a test checks that every other entry is zero at random points.
+pub const JACOBIAN_PATTERN: [[bool; 9]; 7] = {
+    const O: bool = false;
+    const I: bool = true;
+    [
+        [I, O, I, I, I, I, I, I, I],
+        [O, I, I, I, I, I, I, I, I],
+        [O, O, I, I, O, I, I, I, I],
+        [O, O, O, I, O, O, O, I, O],
+        [O, O, O, I, I, O, I, I, I],
+        [O, O, O, I, O, I, I, I, I],
+        [O, O, O, O, O, O, I, O, I],
+    ]
+};
+
 /// Physical parameters and bounds of the bicycle (SI units). Built from
 /// [`RobotLimits`], whose `Default` holds the documented values.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -118,6 +118,26 @@ fn nonlinear_rows(
     out
 }
 
+macro_rules! psd_projection_fn {
+    ($name:ident, $d:literal) => {
+        /// Projection of a symmetric matrix onto the PSD cone (negative eigenvalues set to 0).
+        fn $name(m: &SMatrix<f64, $d, $d>) -> SMatrix<f64, $d, $d> {
+            let mut e = SymmetricEigen::new(*m);
+            for v in e.eigenvalues.iter_mut() {
+                *v = v.max(0.0);
+            }
+            let r = e.recompose();
+            if r.iter().all(|v| v.is_finite()) {
+                r
+            } else {
+                SMatrix::<f64, $d, $d>::zeros()
+            }
+        }
+    };
+}
+psd_projection_fn!(psd_projection2, 2);
+psd_projection_fn!(psd_projection7, 7);
+
 /// `[A B]^T y`.
 fn jt_y(
     a: &StateJacobian,
@@ -163,6 +183,14 @@ impl Mpc {
         self.last = None;
         self.step_index = 0;
         self.prev_y = None;
+    }
+
+    /// `(QP solves, interior-point iterations)` of this instance's current clarabel solver.
+    pub fn qp_counters(&self) -> (u64, u64) {
+        self.qp
+            .as_ref()
+            .map(|q| (q.solves, q.ipm_iterations))
+            .unwrap_or((0, 0))
     }
 
     /// Details of the last step.
@@ -259,11 +287,15 @@ impl Mpc {
                 trip.push((row, l.x(k + 1, i), 1.0));
                 if k > 0 {
                     for j in 0..7 {
-                        trip.push((row, l.x(k, j), -a[(i, j)]));
+                        if dynamics::JACOBIAN_PATTERN[i][j] {
+                            trip.push((row, l.x(k, j), -a[(i, j)]));
+                        }
                     }
                 }
                 for j in 0..2 {
-                    trip.push((row, l.u(k, j), -bm[(i, j)]));
+                    if dynamics::JACOBIAN_PATTERN[i][7 + j] {
+                        trip.push((row, l.u(k, j), -bm[(i, j)]));
+                    }
                 }
                 b[row] = c[i];
             }
@@ -361,7 +393,7 @@ impl Mpc {
                     blk[(7 + i, 7 + i)] = 2.0 * w.r[i];
                 }
             }
-            if let (Some(yd), true, false) = (ydyn, k < n, std::env::var("NO_DYN").is_ok()) {
+            if let (Some(yd), true) = (ydyn, k < n) {
                 let y = nalgebra::SVector::<f64, 7>::from_fn(|i, _| yd[7 * k + i]);
                 if y.iter().any(|v| *v != 0.0) {
                     let (_, a0, b0) =
@@ -392,7 +424,7 @@ impl Mpc {
                     curved = true;
                 }
             }
-            if let (Some(yc), true, false) = (ycoll, k >= 1, std::env::var("NO_COLL").is_ok()) {
+            if let (Some(yc), true) = (ycoll, k >= 1) {
                 for (j, &tr) in slots.iter().enumerate() {
                     let yv = yc[(k - 1) * l.k + j];
                     if yv <= 0.0 {
@@ -449,37 +481,15 @@ impl Mpc {
                     }
                 }
             }
-            if curved && std::env::var("DIAG").is_ok() {
-                let mut d = SMatrix::<f64, 9, 9>::zeros();
-                for i in 0..9 {
-                    d[(i, i)] = blk[(i, i)].max(0.0);
-                }
-                blk = d;
-            } else if curved {
+            if curved {
                 let sym = (blk + blk.transpose()) * 0.5;
                 if sym.iter().all(|v| v.is_finite()) {
-                    let mut e = SymmetricEigen::new(sym);
-                    if std::env::var("EIG_DEBUG").is_ok() {
-                        let mn = e.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
-                        let mx = e
-                            .eigenvalues
-                            .iter()
-                            .cloned()
-                            .fold(f64::NEG_INFINITY, f64::max);
-                        eprintln!(
-                            "      block {k} eig min {mn:.3e} max {mx:.3e} diag phi {:.3e}",
-                            sym[(2, 2)]
-                        );
-                    }
-                    let mirror = std::env::var("MIRROR").is_ok();
-                    for v in e.eigenvalues.iter_mut() {
-                        let floor: f64 = std::env::var("FLOOR")
-                            .ok()
-                            .and_then(|v| v.parse().ok())
-                            .unwrap_or(0.0);
-                        *v = if mirror { v.abs() } else { v.max(floor) };
-                    }
-                    blk = e.recompose();
+                    // positions and the rest are decoupled blocks: project each onto the PSD cone
+                    let pos_blk = psd_projection2(&sym.fixed_view::<2, 2>(0, 0).into_owned());
+                    let rest = psd_projection7(&sym.fixed_view::<7, 7>(2, 2).into_owned());
+                    blk = SMatrix::<f64, 9, 9>::zeros();
+                    blk.fixed_view_mut::<2, 2>(0, 0).copy_from(&pos_blk);
+                    blk.fixed_view_mut::<7, 7>(2, 2).copy_from(&rest);
                 } else {
                     blk = SMatrix::<f64, 9, 9>::zeros();
                     for i in 0..7 {
@@ -489,15 +499,6 @@ impl Mpc {
                     for i in 0..2 {
                         blk[(7 + i, 7 + i)] = if k < n { 2.0 * w.r[i] } else { 0.0 };
                     }
-                }
-            }
-            let lm: f64 = std::env::var("LM")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.0);
-            if ydyn.is_some() || ycoll.is_some() {
-                for i in 0..9 {
-                    blk[(i, i)] += lm;
                 }
             }
             if k < n {
@@ -512,6 +513,11 @@ impl Mpc {
             let hi = if k == n { 7 } else { 9 };
             for c in lo..hi {
                 for r in lo..=c {
+                    // positions couple only with each other (their curvature comes from the
+                    // collision rows; the dynamics are linear in px, py)
+                    if (r < 2) != (c < 2) {
+                        continue;
+                    }
                     t.push((col(r), col(c), blk[(r, c)]));
                 }
             }
@@ -617,23 +623,9 @@ impl Mpc {
         qp.a.mul_t(y, &mut aty);
         let mut stat: f64 = 0.0;
         let mut gnorm: f64 = 0.0;
-        let mut arg = 0;
         for i in 0..(9 * l.n) {
-            if (grad[i] + aty[i]).abs() > stat {
-                arg = i;
-            }
             stat = stat.max((grad[i] + aty[i]).abs());
             gnorm = gnorm.max(grad[i].abs());
-        }
-        if std::env::var("KKT_DEBUG").is_ok() {
-            eprintln!(
-                "      kkt argmax col {arg} (stage {}, comp {}) r {:.3e} grad {:.3e} aty {:.3e}",
-                arg / 9,
-                arg % 9,
-                grad[arg] + aty[arg],
-                grad[arg],
-                aty[arg]
-            );
         }
         let mut az = vec![0.0; l.num_rows()];
         qp.a.mul(z, &mut az);
@@ -933,39 +925,6 @@ impl Mpc {
             // pz now holds P z; grad f = P z + q
             let gd: f64 = (0..nv).map(|j| (pz[j] + q[j]) * d[j]).sum();
             let inf0 = self.infeasibility(&prob, &slots, &it);
-            if std::env::var("LS_DEBUG").is_ok() {
-                if let Some(qp) = self.qp.as_mut() {
-                    qp.a.set_values(&self.trip);
-                    let mut az = vec![0.0; layout.num_rows()];
-                    qp.a.mul(&z, &mut az);
-                    let mut worst = (0.0f64, 0usize);
-                    for r in layout.num_dyn_rows()..layout.num_rows() {
-                        if az[r] - b[r] > worst.0 {
-                            worst = (az[r] - b[r], r);
-                        }
-                    }
-                    let mut azq = vec![0.0; layout.num_rows()];
-                    qp.a.mul(&zq, &mut azq);
-                    let mut worstq = (0.0f64, 0usize);
-                    for r in 0..layout.num_rows() {
-                        let v = if r < layout.num_dyn_rows() {
-                            (azq[r] - b[r]).abs()
-                        } else {
-                            azq[r] - b[r]
-                        };
-                        if v > worstq.0 {
-                            worstq = (v, r);
-                        }
-                    }
-                    let mut pd = vec![0.0; nv];
-                    cost_p.mul_sym_upper(&d, &mut pd);
-                    let dpd: f64 = d.iter().zip(&pd).map(|(a, b)| a * b).sum();
-                    eprintln!(
-                        "   z infeas lin {:?} zq infeas {:?} dPd {dpd:.3e} layout {:?}",
-                        worst, worstq, layout
-                    );
-                }
-            }
             let m0 = f0 + mu * inf0;
             let dm = gd - mu * inf0;
             let mut alpha = 1.0;
@@ -981,34 +940,7 @@ impl Mpc {
                 let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
                 let inft = self.infeasibility(&prob, &slots, &trial);
                 let mt = ft + mu * inft;
-                if std::env::var("LS_DEBUG").is_ok() {
-                    let nl = nonlinear_rows(&self.s, &layout, &prob, &slots, &trial);
-                    let dynv: f64 = nl
-                        .iter()
-                        .filter(|e| e.0 < layout.num_dyn_rows())
-                        .map(|e| e.1.abs())
-                        .sum();
-                    let colv: f64 = nl
-                        .iter()
-                        .filter(|e| e.0 >= layout.num_dyn_rows())
-                        .map(|e| e.1.max(0.0))
-                        .sum();
-                    let ddyn: f64 = (0..layout.n)
-                        .map(|k| {
-                            (0..7)
-                                .map(|i| d[layout.x(k + 1, i)].abs())
-                                .fold(0.0, f64::max)
-                        })
-                        .fold(0.0, f64::max);
-                    eprintln!(
-                        "    a {alpha:.4} df {:.3} dm {dm:.3} inf0 {inf0:.3e} dyn {dynv:.3e} coll {colv:.3e} mu {mu:.1} |dx| {ddyn:.3}",
-                        ft - f0
-                    );
-                }
-                if std::env::var("FULL").is_ok()
-                    || mt <= m0 + 1e-4 * alpha * dm.min(0.0)
-                    || dm >= 0.0 && mt <= m0
-                {
+                if mt <= m0 + 1e-4 * alpha * dm.min(0.0) || dm >= 0.0 && mt <= m0 {
                     accepted = Some(trial);
                     break;
                 }
@@ -1045,11 +977,14 @@ impl Mpc {
             }
             qp_time += soc_qp_time;
             trace.push((kkt, alpha));
+            let ls_ok = accepted.is_some();
             it = match accepted {
                 Some(t) => t,
                 None => self.from_z(&layout, &zt, &x0),
             };
-            if have_y && y.len() == yq.len() && alpha < 1.0 {
+            // multipliers follow the step; after a failed line search (no progress in z) the QP's
+            // multipliers are the best estimate at the unchanged iterate
+            if have_y && y.len() == yq.len() && alpha < 1.0 && ls_ok {
                 for (a, b) in y.iter_mut().zip(&yq) {
                     *a += alpha * (b - *a);
                 }

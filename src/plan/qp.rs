@@ -175,6 +175,10 @@ pub struct QpSolver {
     solver: DefaultSolver<f64>,
     qbuf: Vec<f64>,
     bbuf: Vec<f64>,
+    /// Interior-point iterations over all solves.
+    pub ipm_iterations: u64,
+    /// Number of solves.
+    pub solves: u64,
 }
 
 impl std::fmt::Debug for QpSolver {
@@ -240,6 +244,8 @@ impl QpSolver {
             solver,
             qbuf: q.to_vec(),
             bbuf: b.to_vec(),
+            ipm_iterations: 0,
+            solves: 0,
         })
     }
 
@@ -276,6 +282,8 @@ impl QpSolver {
     pub fn solve_current(&mut self, z: &mut Vec<f64>, y: &mut Vec<f64>) -> QpOutcome {
         self.solver.solve();
         let sol = &self.solver.solution;
+        self.ipm_iterations += u64::from(sol.iterations);
+        self.solves += 1;
         let ok = matches!(
             sol.status,
             SolverStatus::Solved | SolverStatus::AlmostSolved

@@ -42,7 +42,8 @@ pub struct MpcSettings {
     pub slack_penalty: f64,
     /// SQP iteration cap (QPs per control step). Default 20.
     pub max_sqp_iterations: u32,
-    /// Stationarity tolerance of the KKT stopping test, relative to `1 + |grad f|_inf`. Default 1e-4.
+    /// Stationarity tolerance of the KKT stopping test, relative to `1 + |grad f|_inf`. Default 1e-3
+    /// (the residual left by a QP solved to 1e-6 times the Lagrangian curvature sits near 1e-4).
     pub kkt_stationarity_tol: f64,
     /// Primal tolerance (dynamics defects, constraint violation; m). Default 1e-5.
     pub kkt_primal_tol: f64,
@@ -78,7 +79,7 @@ impl Default for MpcSettings {
             bicycle: BicycleParams::default(),
             slack_penalty: 1e4,
             max_sqp_iterations: 20,
-            kkt_stationarity_tol: 1e-4,
+            kkt_stationarity_tol: 1e-3,
             kkt_primal_tol: 1e-5,
             kkt_complementarity_tol: 1e-5,
             slack_tol_m: 1e-5,

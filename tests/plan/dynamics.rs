@@ -65,3 +65,23 @@ fn corrected_bicycle_rows() {
     assert!((x1[4] - x1[6] * x1[3] * p.l_rear_m / l).abs() < 1e-3);
     assert!((x1[5] - x1[6] * x1[3] / l).abs() < 1e-3);
 }
+
+proptest! {
+    #[test]
+    fn jacobian_is_zero_outside_its_pattern(
+        phi in -7.0..7.0f64, vx in -1.0..2.0f64, vy in -0.5..0.5f64, r in -2.0..2.0f64,
+        delta in -0.6..0.6f64, f in -4.0..4.0f64, dd in -1.0..1.0f64,
+    ) {
+        let p = BicycleParams::default();
+        let x = State::from([1.0, -2.0, phi, vx, vy, r, delta]);
+        let (_, jx, ju) = rk4_step_with_jacobians(&x, &Input::new(f, dd), 0.4, &p);
+        for i in 0..7 {
+            for j in 0..9 {
+                let v = if j < 7 { jx[(i, j)] } else { ju[(i, j - 7)] };
+                if !crowdspec::plan::dynamics::JACOBIAN_PATTERN[i][j] {
+                    prop_assert_eq!(v, 0.0, "entry ({}, {})", i, j);
+                }
+            }
+        }
+    }
+}

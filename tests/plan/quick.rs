@@ -91,3 +91,95 @@ fn quick_loop() {
         }
     }
 }
+
+#[test]
+fn quick_ipm() {
+    use crowdspec::plan::dynamics::rk4_step_with_jacobians;
+    let p = crowdspec::plan::BicycleParams::default();
+    let mut mask = [[false; 9]; 7];
+    for (i, x) in [
+        [0.3, -1.0, 0.7, 1.1, 0.2, 0.3, 0.1],
+        [1.0, 2.0, -2.1, 0.4, -0.1, -0.5, -0.3],
+    ]
+    .iter()
+    .enumerate()
+    {
+        let u = if i == 0 {
+            crowdspec::plan::Input::new(1.3, 0.2)
+        } else {
+            crowdspec::plan::Input::new(-2.0, -0.7)
+        };
+        let (_, a, b) = rk4_step_with_jacobians(&State::from(*x), &u, 0.4, &p);
+        for r in 0..7 {
+            for c in 0..9 {
+                let v = if c < 7 { a[(r, c)] } else { b[(r, c - 7)] };
+                if v != 0.0 {
+                    mask[r][c] = true;
+                }
+            }
+        }
+    }
+    for r in mask {
+        println!("{:?}", r.iter().map(|&b| b as u8).collect::<Vec<_>>());
+    }
+    let s = MpcSettings::default();
+    let scene = canonical_scene(20, 1);
+    let mut mpc = Mpc::new(s.clone()).unwrap();
+    let mut x = State::zeros();
+    let radii = vec![0.15; 20];
+    for step in 0..30 {
+        let f = scene.forecast(step as f64 * 0.4, 12, 0.4);
+        let req = PlanRequest {
+            x0: x,
+            goal: Vector2::new(24.0, 0.0),
+            forecast: &f,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+        };
+        let out = mpc.step(&req);
+        x = crowdspec::plan::dynamics::rk4_step(&x, &out.input, 0.4, &s.bicycle);
+    }
+    let (n, it) = mpc.qp_counters();
+    println!(
+        "qp solves {n} ipm iterations {it} mean {:.2}",
+        it as f64 / n as f64
+    );
+}
+
+#[test]
+fn quick_iters() {
+    let s = MpcSettings::default();
+    let scene = canonical_scene(20, 1);
+    let mut mpc = Mpc::new(s.clone()).unwrap();
+    let mut x = State::zeros();
+    let radii = vec![0.15; 20];
+    for step in 0..56 {
+        let f = scene.forecast(step as f64 * 0.4, 12, 0.4);
+        let req = PlanRequest {
+            x0: x,
+            goal: Vector2::new(24.0, 0.0),
+            forecast: &f,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+        };
+        let out = mpc.step(&req);
+        let r = mpc.last_report().unwrap();
+        if out.sqp_iterations > 3 {
+            println!(
+                "step {step} {:?} it {} kkt {:.1e} {:.1e} {:.1e} alphas {:?}",
+                out.status,
+                out.sqp_iterations,
+                r.kkt.stationarity,
+                r.kkt.primal,
+                r.kkt.complementarity,
+                r.trace
+                    .iter()
+                    .map(|t| (t.1 * 100.0).round() / 100.0)
+                    .collect::<Vec<_>>()
+            );
+        } else {
+            println!("step {step} it {}", out.sqp_iterations);
+        }
+        x = crowdspec::plan::dynamics::rk4_step(&x, &out.input, 0.4, &s.bicycle);
+    }
+}
