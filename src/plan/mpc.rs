@@ -69,7 +69,7 @@ pub struct Mpc {
     cost_p: Option<(Layout, Pattern)>,
     /// Final multipliers of the previous step: dynamics rows, and collision rows keyed by
     /// (forecast index, step).
-    prev_y: Option<(Vec<f64>, Vec<(usize, usize, f64)>)>,
+    prev_y: Option<PrevMultipliers>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -80,6 +80,9 @@ impl std::fmt::Debug for Mpc {
     }
 }
 
+/// Dynamics multipliers (`7N`) and collision multipliers keyed by (forecast index, step).
+type PrevMultipliers = (Vec<f64>, Vec<(usize, usize, f64)>);
+
 struct Lin {
     next: Vec<State>,
     ax: Vec<StateJacobian>,
@@ -89,6 +92,45 @@ struct Lin {
 
 fn pos(x: &State) -> Vector2<f64> {
     Vector2::new(x[0], x[1])
+}
+
+/// Initial-guess symmetry breaking: a warm-start position inside a pedestrian's inflated disc
+/// with the pedestrian (almost) straight ahead on the way to the goal is moved to the disc's
+/// boundary on the right-hand side (the initial guess only; the NLP is unchanged). Without it a
+/// pedestrian exactly on the straight line is a symmetric saddle at which SQP stops the robot.
+fn nudge_warm_start(s: &MpcSettings, prob: &Problem, slots: &[usize], it: &mut Iterate) {
+    let p0 = pos(&prob.x0);
+    let to_goal = prob.goal - p0;
+    let dist = to_goal.norm();
+    if !(dist.is_finite() && dist > 1e-9) {
+        return;
+    }
+    let d = to_goal / dist;
+    let right = Vector2::new(d[1], -d[0]);
+    for k in 1..=prob.n {
+        for &t in slots {
+            let track = &prob.tracks[t];
+            let mu = track.mean_at(k);
+            let r = super::constraints::hard_radius(
+                s.robot_radius_m,
+                track.radius_m,
+                &track.cov_at(k),
+                1.0,
+            );
+            let p = pos(&it.xs[k]);
+            let rel = p - mu;
+            if rel.norm() >= r {
+                continue;
+            }
+            // pedestrian ahead of the robot and (almost) on the line: |lateral offset| small
+            let lateral = rel.dot(&right);
+            if lateral.abs() < 0.05 * r && (mu - p0).dot(&d) > 0.0 {
+                let np = mu + right * (r + 1e-3) + d * rel.dot(&d);
+                it.xs[k][0] = np[0];
+                it.xs[k][1] = np[1];
+            }
+        }
+    }
 }
 
 /// Nonlinear values, in the QP's `A z - b` form, of the dynamics rows
@@ -230,7 +272,7 @@ impl Mpc {
         z
     }
 
-    fn from_z(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
+    fn iterate_of(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
         let mut xs = Vec::with_capacity(l.n + 1);
         xs.push(*x0);
         let mut us = Vec::with_capacity(l.n);
@@ -443,11 +485,8 @@ impl Mpc {
                         }
                     }
                     curved = true;
-                    if l.cbf && k + 1 <= n {
-                        // row k+1 has + (1 - gamma) y h_k(p_k) with positive curvature: handled when
-                        // the row of step k+1 is visited below.
-                    }
                 }
+                // CBF: row k+1 holds -(1 - gamma) h_k(p_k), whose curvature on p_k is positive
                 if l.cbf && k < n {
                     let gamma = match self.s.constraint {
                         ConstraintSpec::Cbf { gamma } => gamma,
@@ -797,6 +836,7 @@ impl Mpc {
         }
         let kslots = self.s.max_pedestrians.min(prob.tracks.len());
         let slots = prob.select(&self.s, &it.xs, kslots);
+        nudge_warm_start(&self.s, &prob, &slots, &mut it);
         let layout = self.layout_for(&prob, kslots);
         let q = self.linear_cost(&layout, &prob);
         let mut b = Vec::new();
@@ -908,7 +948,7 @@ impl Mpc {
                 break;
             }
             if rti {
-                it = self.from_z(&layout, &zq, &x0);
+                it = self.iterate_of(&layout, &zq, &x0);
                 let nd = layout.num_dyn_rows();
                 ydyn = Some(yq[..nd].to_vec());
                 ycoll = Some(yq[nd..nd + layout.n * layout.k].to_vec());
@@ -936,7 +976,7 @@ impl Mpc {
                 for j in 0..nv {
                     zt[j] = z[j] + alpha * d[j];
                 }
-                let trial = self.from_z(&layout, &zt, &x0);
+                let trial = self.iterate_of(&layout, &zt, &x0);
                 let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
                 let inft = self.infeasibility(&prob, &slots, &trial);
                 let mt = ft + mu * inft;
@@ -962,7 +1002,7 @@ impl Mpc {
                         let o = qp.solve(&self.trip, &p_trip, &q_qp, &bsoc, &mut zs, &mut ys);
                         soc_qp_time += tq.elapsed().as_secs_f64();
                         if o == QpOutcome::Solved {
-                            let trial_s = self.from_z(&layout, &zs, &x0);
+                            let trial_s = self.iterate_of(&layout, &zs, &x0);
                             let fs = self.quad_value(&cost_p, &q, &zs, &mut pz);
                             let ms = fs + mu * self.infeasibility(&prob, &slots, &trial_s);
                             if ms <= m0 + 1e-4 * dm.min(0.0) {
@@ -980,7 +1020,7 @@ impl Mpc {
             let ls_ok = accepted.is_some();
             it = match accepted {
                 Some(t) => t,
-                None => self.from_z(&layout, &zt, &x0),
+                None => self.iterate_of(&layout, &zt, &x0),
             };
             // multipliers follow the step; after a failed line search (no progress in z) the QP's
             // multipliers are the best estimate at the unchanged iterate

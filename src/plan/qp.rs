@@ -124,6 +124,7 @@ impl Pattern {
     }
 
     /// `y = M x`.
+    #[allow(clippy::needless_range_loop)]
     pub fn mul(&self, x: &[f64], y: &mut [f64]) {
         y.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..self.cols {
@@ -134,6 +135,7 @@ impl Pattern {
     }
 
     /// `y = M^T x`.
+    #[allow(clippy::needless_range_loop)]
     pub fn mul_t(&self, x: &[f64], y: &mut [f64]) {
         for c in 0..self.cols {
             let mut acc = 0.0;
@@ -145,6 +147,7 @@ impl Pattern {
     }
 
     /// `y = M x` for `M` symmetric stored as its upper triangle.
+    #[allow(clippy::needless_range_loop)]
     pub fn mul_sym_upper(&self, x: &[f64], y: &mut [f64]) {
         y.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..self.cols {
@@ -190,13 +193,17 @@ impl std::fmt::Debug for QpSolver {
 }
 
 fn clarabel_settings(s: &MpcSettings) -> Result<DefaultSettings<f64>, PlanError> {
+    let tol = match s.mode {
+        crate::scenario::SolverMode::Sqp => s.qp_tol,
+        crate::scenario::SolverMode::Rti => s.rti_qp_tol,
+    };
     DefaultSettingsBuilder::default()
         .verbose(false)
         .max_iter(s.qp_max_iterations)
-        .tol_gap_abs(s.qp_tol)
-        .tol_gap_rel(s.qp_tol)
-        .tol_feas(s.qp_tol)
-        .tol_ktratio(s.qp_tol)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .tol_ktratio(tol)
         .iterative_refinement_enable(false)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)

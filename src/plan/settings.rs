@@ -55,8 +55,11 @@ pub struct MpcSettings {
     pub violation_tol_m: f64,
     /// Try a second-order correction when the full SQP step is rejected. Default true.
     pub second_order_correction: bool,
-    /// Clarabel gap and feasibility tolerances. Default 1e-6.
+    /// Clarabel gap and feasibility tolerances in SQP mode. Default 1e-8 (the line search and the
+    /// KKT test near convergence need QP solutions more accurate than 1e-6).
     pub qp_tol: f64,
+    /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-6.
+    pub rti_qp_tol: f64,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
     /// Weight (m/s) of the time of closest approach in the relevance score. Default 0.25.
@@ -85,7 +88,8 @@ impl Default for MpcSettings {
             slack_tol_m: 1e-5,
             violation_tol_m: 1e-4,
             second_order_correction: true,
-            qp_tol: 1e-6,
+            qp_tol: 1e-8,
+            rti_qp_tol: 1e-6,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,
@@ -201,6 +205,7 @@ impl MpcSettings {
         positive("slack_tol_m", self.slack_tol_m)?;
         positive("violation_tol_m", self.violation_tol_m)?;
         positive("qp_tol", self.qp_tol)?;
+        positive("rti_qp_tol", self.rti_qp_tol)?;
         if self.qp_max_iterations == 0 {
             return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));
         }

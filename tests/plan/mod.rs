@@ -1,3 +1,6 @@
 //! Integration tests for the plan stage.
+mod closed_loop;
+mod constraints;
 mod dynamics;
-mod quick;
+mod reference;
+mod robustness;

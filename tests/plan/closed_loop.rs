@@ -1,0 +1,178 @@
+//! Closed-loop known answers: goal without pedestrians, a static pedestrian passed at the margin,
+//! a head-on encounter under the CBF, zero slack whenever a feasible plan exists.
+use crowdspec::plan::bench::{BenchPedestrian, BenchScene};
+use crowdspec::plan::dynamics::rk4_step;
+use crowdspec::plan::{Mpc, MpcSettings, PlanRequest, Planner, SolveStatus, State};
+use crowdspec::scenario::{ConstraintSpec, SolverMode};
+use nalgebra::Vector2;
+
+struct Trace {
+    positions: Vec<Vector2<f64>>,
+    statuses: Vec<SolveStatus>,
+    max_slack: f64,
+    kkt_ok: bool,
+}
+
+fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
+    let mut mpc = Mpc::new(settings.clone()).expect("valid settings");
+    let mut x = State::zeros();
+    x[0] = scene.robot_start[0];
+    x[1] = scene.robot_start[1];
+    x[2] = scene.robot_start[2];
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let mut t = Trace {
+        positions: vec![Vector2::new(x[0], x[1])],
+        statuses: Vec::new(),
+        max_slack: 0.0,
+        kkt_ok: true,
+    };
+    for step in 0..steps {
+        let f = scene.forecast(
+            step as f64 * settings.dt_s,
+            settings.horizon_steps,
+            settings.dt_s,
+        );
+        let req = PlanRequest {
+            x0: x,
+            goal,
+            forecast: &f,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+        };
+        let out = mpc.step(&req);
+        let r = mpc.last_report().expect("report");
+        t.max_slack = t.max_slack.max(r.max_slack_m);
+        if settings.mode == SolverMode::Sqp {
+            t.kkt_ok &= r.kkt.stationarity <= settings.kkt_stationarity_tol
+                && r.kkt.primal <= settings.kkt_primal_tol
+                && r.kkt.complementarity <= settings.kkt_complementarity_tol;
+        }
+        t.statuses.push(out.status);
+        x = rk4_step(&x, &out.input, settings.dt_s, &settings.bicycle);
+        t.positions.push(Vector2::new(x[0], x[1]));
+    }
+    t
+}
+
+fn scene(goal: [f64; 2], peds: Vec<BenchPedestrian>, sigma: f64) -> BenchScene {
+    BenchScene {
+        robot_start: [0.0, 0.0, 0.0],
+        goal,
+        pedestrians: peds,
+        sigma0_m: sigma,
+        sigma_rate_along_m_s: sigma,
+        sigma_rate_across_m_s: sigma,
+    }
+}
+
+#[test]
+fn no_pedestrians_goal_reached_with_small_kkt_residual() {
+    let s = MpcSettings::default();
+    let sc = scene([6.0, 2.0], vec![], 0.0);
+    let t = run(&s, &sc, 30);
+    let last = t.positions.last().copied().unwrap_or_default();
+    assert!(
+        (last - Vector2::new(6.0, 2.0)).norm() < 0.6,
+        "ended at {last:?}"
+    );
+    assert!(
+        t.statuses.iter().all(|s| *s == SolveStatus::Solved),
+        "{:?}",
+        t.statuses
+    );
+    assert!(t.kkt_ok, "KKT residual above tolerance at some step");
+    assert!(t.max_slack <= s.slack_tol_m);
+}
+
+#[test]
+fn static_pedestrian_on_the_line_is_passed_at_the_margin() {
+    for mode in [SolverMode::Sqp, SolverMode::Rti] {
+        let s = MpcSettings {
+            constraint: ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            },
+            mode,
+            ..MpcSettings::default()
+        };
+        let ped = BenchPedestrian {
+            start: [4.0, 0.0],
+            velocity: [0.0, 0.0],
+            radius_m: 0.15,
+        };
+        // forecast std 0.05 + 0.05 t: one step ahead (where the robot actually arrives) it is 0.07
+        let sc = scene([8.0, 0.0], vec![ped], 0.05);
+        let margin = 0.3 + 0.15 + 0.07;
+        let t = run(&s, &sc, 30);
+        let last = *t.positions.last().unwrap_or(&Vector2::zeros());
+        assert!(
+            (last - Vector2::new(8.0, 0.0)).norm() < 0.6,
+            "{mode:?}: ended at {last:?}"
+        );
+        // the robot moves to step 1 of each plan, which respects r_robot + a0 + sqrt(lambda_max)
+        let min_center = t
+            .positions
+            .iter()
+            .map(|p| (p - Vector2::new(4.0, 0.0)).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            min_center >= margin - 1e-3,
+            "{mode:?}: closest approach {min_center}"
+        );
+        assert!(
+            t.max_slack <= s.slack_tol_m,
+            "{mode:?}: slack {}",
+            t.max_slack
+        );
+        assert!(!t.statuses.contains(&SolveStatus::SolvedWithSlack));
+    }
+}
+
+#[test]
+fn cbf_keeps_h_nonnegative_head_on() {
+    let s = MpcSettings {
+        constraint: ConstraintSpec::Cbf { gamma: 0.3 },
+        ..MpcSettings::default()
+    };
+    let ped = BenchPedestrian {
+        start: [10.0, 0.05],
+        velocity: [-1.0, 0.0],
+        radius_m: 0.15,
+    };
+    let sc = scene([10.0, 0.0], vec![ped.clone()], 0.02);
+    let t = run(&s, &sc, 35);
+    for (k, p) in t.positions.iter().enumerate() {
+        let mu = sc.position(0, k as f64 * s.dt_s);
+        let h = (p - mu).norm() - (s.robot_radius_m + ped.radius_m);
+        assert!(h >= -1e-3, "step {k}: h = {h}");
+    }
+    let last = *t.positions.last().unwrap_or(&Vector2::zeros());
+    assert!(
+        (last - Vector2::new(10.0, 0.0)).norm() < 0.6,
+        "ended at {last:?}"
+    );
+    assert!(t.max_slack <= s.slack_tol_m, "slack {}", t.max_slack);
+}
+
+#[test]
+fn chance_constraint_passes_crossing_pedestrian_without_slack() {
+    let s = MpcSettings {
+        constraint: ConstraintSpec::Chance { delta: 0.05 },
+        ..MpcSettings::default()
+    };
+    let ped = BenchPedestrian {
+        start: [4.0, -4.0],
+        velocity: [0.0, 1.0],
+        radius_m: 0.15,
+    };
+    let sc = scene([8.0, 0.0], vec![ped], 0.05);
+    let t = run(&s, &sc, 30);
+    let mind = t
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(k, p)| (p - sc.position(0, k as f64 * s.dt_s)).norm() - 0.45)
+        .fold(f64::INFINITY, f64::min);
+    assert!(mind >= -1e-3, "overlap {mind}");
+    assert!(t.max_slack <= s.slack_tol_m);
+}

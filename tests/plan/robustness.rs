@@ -1,0 +1,344 @@
+//! Never a panic, never a NaN: random scenes (robot inside discs, degenerate covariances,
+//! short or long forecasts, odd half-planes), bad settings rejected, fallbacks, the bench report
+//! and the OCP export.
+use crowdspec::plan::bench::{BenchOptions, run_bench};
+use crowdspec::plan::export::OcpInstance;
+use crowdspec::plan::{
+    HalfPlane, Mpc, MpcSettings, PlanError, PlanRequest, Planner, SolveStatus, State,
+};
+use crowdspec::predict::Forecast;
+use crowdspec::scenario::{ConstraintSpec, SolverMode};
+use nalgebra::{Matrix2, Vector2};
+use proptest::prelude::*;
+
+/// Start, velocity, covariance entries `[s_xx, s_xy, s_yy]`, radius.
+type Ped = ([f64; 2], [f64; 2], [f64; 3], f64);
+
+#[derive(Debug, Clone)]
+struct Scene {
+    x0: [f64; 7],
+    goal: [f64; 2],
+    steps: usize,
+    peds: Vec<Ped>,
+    walls: Vec<[f64; 3]>,
+    constraint: u8,
+    rti: bool,
+    on_robot: bool,
+}
+
+fn scene() -> impl Strategy<Value = Scene> {
+    (
+        (
+            -20.0..20.0f64,
+            -20.0..20.0f64,
+            -10.0..10.0f64,
+            -0.5..2.5f64,
+            -1.0..1.0f64,
+            -2.0..2.0f64,
+            -0.8..0.8f64,
+        ),
+        (-25.0..25.0f64, -25.0..25.0f64),
+        1usize..16,
+        prop::collection::vec(
+            (
+                (-20.0..20.0f64, -20.0..20.0f64),
+                (-2.0..2.0f64, -2.0..2.0f64),
+                (-0.5..2.0f64, -1.0..1.0f64, -0.5..2.0f64),
+                -0.2..1.0f64,
+            ),
+            0..12,
+        ),
+        prop::collection::vec((-1.0..1.0f64, -1.0..1.0f64, -30.0..30.0f64), 0..3),
+        0u8..3,
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_map(
+            |(x, g, steps, peds, walls, constraint, rti, on_robot)| Scene {
+                x0: [x.0, x.1, x.2, x.3, x.4, x.5, x.6],
+                goal: [g.0, g.1],
+                steps,
+                peds: peds
+                    .into_iter()
+                    .map(|(p, v, c, r)| ([p.0, p.1], [v.0, v.1], [c.0, c.1, c.2], r))
+                    .collect(),
+                walls: walls.into_iter().map(|w| [w.0, w.1, w.2]).collect(),
+                constraint,
+                rti,
+                on_robot,
+            },
+        )
+}
+
+fn forecast_of(s: &Scene) -> Forecast {
+    let mut mean = Vec::new();
+    let mut cov = Vec::new();
+    for (i, (p, v, c, _)) in s.peds.iter().enumerate() {
+        let start = if s.on_robot && i == 0 {
+            [s.x0[0], s.x0[1]]
+        } else {
+            *p
+        };
+        for k in 1..=s.steps {
+            let t = k as f64 * 0.4;
+            mean.push(Vector2::new(start[0] + v[0] * t, start[1] + v[1] * t));
+            // not necessarily PSD: the planner must cope
+            cov.push(Matrix2::new(c[0], c[1], c[1], c[2]) * (t * 0.1));
+        }
+    }
+    Forecast {
+        dt_s: 0.4,
+        steps: s.steps,
+        ids: (0..s.peds.len() as u64).collect(),
+        mean,
+        cov,
+        aleatoric: None,
+        epistemic: None,
+    }
+}
+
+fn settings_of(s: &Scene) -> MpcSettings {
+    MpcSettings {
+        constraint: match s.constraint {
+            0 => ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            },
+            1 => ConstraintSpec::Chance { delta: 0.05 },
+            _ => ConstraintSpec::Cbf { gamma: 0.3 },
+        },
+        mode: if s.rti {
+            SolverMode::Rti
+        } else {
+            SolverMode::Sqp
+        },
+        max_sqp_iterations: 6,
+        ..MpcSettings::default()
+    }
+}
+
+fn check_outcome(
+    st: &MpcSettings,
+    out: &crowdspec::plan::StepOutcome,
+) -> Result<(), TestCaseError> {
+    let b = &st.bicycle;
+    prop_assert!(out.input.iter().all(|v| v.is_finite()));
+    prop_assert!(out.input[0].abs() <= b.max_force_n + 1e-9);
+    prop_assert!(out.input[1].abs() <= b.max_steer_rate_rad_s + 1e-9);
+    prop_assert!(out.plan.iter().all(|x| x.iter().all(|v| v.is_finite())));
+    prop_assert!(out.solve_time_s.is_finite() && out.qp_time_s.is_finite());
+    for v in &out.violations {
+        prop_assert!(v.amount_m.is_finite() && v.amount_m > 0.0);
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 40, .. ProptestConfig::default() })]
+    #[test]
+    fn planner_never_panics_or_returns_nan(s in scene()) {
+        let st = settings_of(&s);
+        let mut mpc = Mpc::new(st.clone()).expect("settings");
+        let f = forecast_of(&s);
+        let radii: Vec<f64> = s.peds.iter().map(|p| p.3).collect();
+        let walls: Vec<HalfPlane> = s
+            .walls
+            .iter()
+            .map(|w| HalfPlane { normal: Vector2::new(w[0], w[1]), offset: w[2] })
+            .collect();
+        let mut x = State::from(s.x0);
+        for _ in 0..2 {
+            let req = PlanRequest {
+                x0: x,
+                goal: Vector2::new(s.goal[0], s.goal[1]),
+                forecast: &f,
+                pedestrian_radius_m: &radii,
+                half_planes: &walls,
+            };
+            let out = mpc.step(&req);
+            check_outcome(&st, &out)?;
+            x = crowdspec::plan::dynamics::rk4_step(&x, &out.input, 0.4, &st.bicycle);
+        }
+    }
+}
+
+#[test]
+fn non_finite_input_gives_braking_not_nan() {
+    let st = MpcSettings::default();
+    let mut mpc = Mpc::new(st.clone()).expect("settings");
+    let f = Forecast {
+        dt_s: 0.4,
+        steps: 2,
+        ids: vec![0, 1],
+        mean: vec![
+            Vector2::new(f64::NAN, 0.0),
+            Vector2::new(1.0, 0.0),
+            Vector2::new(1.0, 1.0),
+            Vector2::new(1.0, 1.0),
+        ],
+        cov: vec![Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0); 4],
+        aleatoric: None,
+        epistemic: None,
+    };
+    let mut x = State::zeros();
+    x[3] = 1.0;
+    let req = PlanRequest {
+        x0: x,
+        goal: Vector2::new(f64::NAN, 3.0),
+        forecast: &f,
+        pedestrian_radius_m: &[f64::NAN],
+        half_planes: &[HalfPlane {
+            normal: Vector2::zeros(),
+            offset: 1.0,
+        }],
+    };
+    let out = mpc.step(&req);
+    assert!(out.input.iter().all(|v| v.is_finite()));
+    x[0] = f64::NAN;
+    let out = mpc.step(&PlanRequest {
+        x0: x,
+        ..req.clone()
+    });
+    assert_eq!(out.status, SolveStatus::NumericalError);
+    assert!(out.input.iter().all(|v| v.is_finite()));
+    // maximum braking: F = -min(F_max, m vx / dt) with vx = 1 -> -4 N here (m vx / dt = 12.5)
+    assert_eq!(out.input[0], -st.bicycle.max_force_n);
+}
+
+#[test]
+fn robot_inside_a_disc_is_reported_and_escapes() {
+    let st = MpcSettings {
+        constraint: ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        ..MpcSettings::default()
+    };
+    let mut mpc = Mpc::new(st).expect("settings");
+    let f = Forecast {
+        dt_s: 0.4,
+        steps: 12,
+        ids: vec![3],
+        mean: vec![Vector2::new(0.05, 0.0); 12],
+        cov: vec![Matrix2::identity() * 0.01; 12],
+        aleatoric: None,
+        epistemic: None,
+    };
+    let req = PlanRequest {
+        x0: State::zeros(),
+        goal: Vector2::new(5.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[0.15],
+        half_planes: &[],
+    };
+    let out = mpc.step(&req);
+    assert_eq!(out.status, SolveStatus::SolvedWithSlack);
+    assert!(!out.violations.is_empty());
+    assert!(
+        out.violations
+            .iter()
+            .all(|v| v.pedestrian == 0 && v.step >= 1 && v.amount_m > 0.0)
+    );
+    assert!(out.input.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn bad_settings_are_rejected_once() {
+    let cases = [
+        MpcSettings {
+            horizon_steps: 0,
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            dt_s: -0.4,
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            constraint: ConstraintSpec::Chance { delta: 1.5 },
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            constraint: ConstraintSpec::Cbf { gamma: 0.0 },
+            ..MpcSettings::default()
+        },
+        MpcSettings {
+            slack_penalty: f64::NAN,
+            ..MpcSettings::default()
+        },
+    ];
+    for s in cases {
+        match Mpc::new(s) {
+            Err(PlanError::InvalidSetting { .. }) => {}
+            other => panic!("expected InvalidSetting, got {:?}", other.map(|_| ())),
+        }
+    }
+    let robot = crowdspec::scenario::Robot {
+        start_x_m: crowdspec::scenario::Dist::fixed(0.0),
+        start_y_m: crowdspec::scenario::Dist::fixed(0.0),
+        start_heading_rad: crowdspec::scenario::Dist::fixed(0.0),
+        goal_x_m: crowdspec::scenario::Dist::fixed(1.0),
+        goal_y_m: crowdspec::scenario::Dist::fixed(0.0),
+        goal_tolerance_m: 0.6,
+        radius_m: 0.3,
+        limits: Default::default(),
+    };
+    let spec = crowdspec::scenario::PlannerSpec {
+        constraint: ConstraintSpec::Cbf { gamma: 0.3 },
+        horizon_steps: 8,
+        mode: SolverMode::Rti,
+        max_pedestrians: 4,
+        weights: Default::default(),
+    };
+    let s = MpcSettings::from_scenario(&spec, &robot, 0.4).expect("valid");
+    assert_eq!(
+        (s.horizon_steps, s.max_pedestrians, s.mode),
+        (8, 4, SolverMode::Rti)
+    );
+    assert!(MpcSettings::from_scenario(&spec, &robot, 0.0).is_err());
+}
+
+#[test]
+fn bench_report_and_export_have_the_documented_shape() {
+    let opts = BenchOptions {
+        repeats: 1,
+        max_steps: 3,
+        scaling: false,
+        export: true,
+        ..BenchOptions::default()
+    };
+    let r = run_bench("test machine".into(), &opts).expect("bench");
+    assert_eq!(r.results.len(), 6);
+    let v = serde_json::to_value(&r).expect("json");
+    assert_eq!(v["machine"], "test machine");
+    let first = &v["results"][0];
+    for key in [
+        "constraint",
+        "mode",
+        "median_ms",
+        "p95_ms",
+        "max_ms",
+        "iterations_mean",
+        "failures",
+        "fallbacks",
+        "steps",
+        "goal_reached",
+    ] {
+        assert!(first.get(key).is_some(), "missing {key}");
+    }
+    let names: Vec<(String, String)> = r
+        .results
+        .iter()
+        .map(|x| (x.constraint.clone(), x.mode.clone()))
+        .collect();
+    assert!(names.contains(&("chance".into(), "rti".into())));
+    // export: one episode per configuration, instances round-trip through JSON
+    assert_eq!(r.export.len(), 6);
+    let inst = &r.export[0].instances[0];
+    assert_eq!(inst.solution.states.len(), inst.settings.horizon_steps + 1);
+    assert_eq!(
+        inst.pedestrians[0].mean.len(),
+        inst.settings.horizon_steps + 1
+    );
+    let text = serde_json::to_string(inst).expect("json");
+    let back: OcpInstance = serde_json::from_str(&text).expect("parse");
+    assert_eq!(back.solution.inputs.len(), inst.solution.inputs.len());
+    assert_eq!(back.selected, inst.selected);
+}
