@@ -40,7 +40,7 @@ pub struct MpcSettings {
     pub bicycle: BicycleParams,
     /// Exact-penalty weight on the per-step slack of the collision and wall rows. Default 1e4.
     pub slack_penalty: f64,
-    /// SQP iteration cap (QPs per control step). Default 20.
+    /// SQP iteration cap (QPs per control step). Default 40.
     pub max_sqp_iterations: u32,
     /// Stationarity tolerance of the KKT stopping test, relative to `1 + |grad f|_inf`. Default 1e-3
     /// (the residual left by a QP solved to 1e-6 times the Lagrangian curvature sits near 1e-4).
@@ -81,7 +81,7 @@ impl Default for MpcSettings {
             default_pedestrian_radius_m: 0.15,
             bicycle: BicycleParams::default(),
             slack_penalty: 1e4,
-            max_sqp_iterations: 20,
+            max_sqp_iterations: 40,
             kkt_stationarity_tol: 1e-3,
             kkt_primal_tol: 1e-5,
             kkt_complementarity_tol: 1e-5,
