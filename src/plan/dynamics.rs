@@ -214,3 +214,39 @@ pub fn rollout(x0: &State, inputs: &[Input], dt_s: f64, p: &BicycleParams) -> Ve
     }
     out
 }
+
+/// Vector-Jacobian product `[dx+/dx, dx+/du]^T y` of [`rk4_step`] by one reverse sweep through
+/// the four stages (cheaper than forming the Jacobians; used for the Lagrangian Hessian).
+pub fn rk4_vjp(x: &State, u: &Input, dt_s: f64, p: &BicycleParams, y: &State) -> (State, Input) {
+    let h = dt_s;
+    let k1 = continuous(x, u, p);
+    let x2 = x + k1 * (0.5 * h);
+    let k2 = continuous(&x2, u, p);
+    let x3 = x + k2 * (0.5 * h);
+    let k3 = continuous(&x3, u, p);
+    let x4 = x + k3 * h;
+    let (a4, b4) = continuous_jacobians(&x4, u, p);
+    let (a3, b3) = continuous_jacobians(&x3, u, p);
+    let (a2, b2) = continuous_jacobians(&x2, u, p);
+    let (a1, b1) = continuous_jacobians(x, u, p);
+    let mut xb = *y;
+    let k4b = y * (h / 6.0);
+    let mut k3b = y * (h / 3.0);
+    let mut k2b = y * (h / 3.0);
+    let mut k1b = y * (h / 6.0);
+    let x4b = a4.transpose() * k4b;
+    let mut ub = b4.transpose() * k4b;
+    xb += x4b;
+    k3b += x4b * h;
+    let x3b = a3.transpose() * k3b;
+    ub += b3.transpose() * k3b;
+    xb += x3b;
+    k2b += x3b * (0.5 * h);
+    let x2b = a2.transpose() * k2b;
+    ub += b2.transpose() * k2b;
+    xb += x2b;
+    k1b += x2b * (0.5 * h);
+    xb += a1.transpose() * k1b;
+    ub += b1.transpose() * k1b;
+    (xb, ub)
+}

@@ -180,15 +180,16 @@ macro_rules! psd_projection_fn {
 psd_projection_fn!(psd_projection2, 2);
 psd_projection_fn!(psd_projection7, 7);
 
-/// `[A B]^T y`.
-fn jt_y(
-    a: &StateJacobian,
-    b: &InputJacobian,
+/// `[A B]^T y` by the RK4 reverse sweep, as one 9-vector.
+fn vjp9(
+    x: &State,
+    u: &Input,
+    dt_s: f64,
+    p: &super::dynamics::BicycleParams,
     y: &nalgebra::SVector<f64, 7>,
 ) -> nalgebra::SVector<f64, 9> {
-    let ga = a.transpose() * y;
-    let gb = b.transpose() * y;
-    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { ga[i] } else { gb[i - 7] })
+    let (xb, ub) = dynamics::rk4_vjp(x, u, dt_s, p, y);
+    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { xb[i] } else { ub[i - 7] })
 }
 
 fn all_finite(it: &Iterate) -> bool {
@@ -438,9 +439,7 @@ impl Mpc {
             if let (Some(yd), true) = (ydyn, k < n) {
                 let y = nalgebra::SVector::<f64, 7>::from_fn(|i, _| yd[7 * k + i]);
                 if y.iter().any(|v| *v != 0.0) {
-                    let (_, a0, b0) =
-                        dynamics::rk4_step_with_jacobians(&it.xs[k], &it.us[k], prob.dt_s, bp);
-                    let g0 = jt_y(&a0, &b0, &y);
+                    let g0 = vjp9(&it.xs[k], &it.us[k], prob.dt_s, bp, &y);
                     // F is linear in px, py: skip those directions.
                     for j in 2..9 {
                         if k == 0 && j < 7 {
@@ -455,8 +454,7 @@ impl Mpc {
                         } else {
                             u[j - 7] += h;
                         }
-                        let (_, a1, b1) = dynamics::rk4_step_with_jacobians(&x, &u, prob.dt_s, bp);
-                        let g1 = jt_y(&a1, &b1, &y);
+                        let g1 = vjp9(&x, &u, prob.dt_s, bp, &y);
                         for i in 0..9 {
                             let v = -(g1[i] - g0[i]) / h;
                             blk[(i, j)] += 0.5 * v;

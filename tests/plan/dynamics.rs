@@ -85,3 +85,20 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #[test]
+    fn reverse_sweep_equals_jacobian_transpose_product(
+        phi in -7.0..7.0f64, vx in -1.0..2.0f64, delta in -0.6..0.6f64,
+        f in -4.0..4.0f64, dd in -1.0..1.0f64, y0 in -5.0..5.0f64, y3 in -5.0..5.0f64,
+    ) {
+        let p = BicycleParams::default();
+        let x = State::from([0.5, -1.0, phi, vx, 0.1, -0.2, delta]);
+        let u = Input::new(f, dd);
+        let y = State::from([y0, 1.0, -2.0, y3, 0.5, 3.0, -1.5]);
+        let (_, jx, ju) = rk4_step_with_jacobians(&x, &u, 0.4, &p);
+        let (xb, ub) = crowdspec::plan::dynamics::rk4_vjp(&x, &u, 0.4, &p, &y);
+        prop_assert!((jx.transpose() * y - xb).norm() < 1e-10 * (1.0 + xb.norm()));
+        prop_assert!((ju.transpose() * y - ub).norm() < 1e-10 * (1.0 + ub.norm()));
+    }
+}
