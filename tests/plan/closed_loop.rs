@@ -176,3 +176,51 @@ fn chance_constraint_passes_crossing_pedestrian_without_slack() {
     assert!(mind >= -1e-3, "overlap {mind}");
     assert!(t.max_slack <= s.slack_tol_m);
 }
+
+#[test]
+fn corridor_walls_are_respected_while_passing_a_pedestrian() {
+    use crowdspec::plan::HalfPlane;
+    let s = MpcSettings {
+        constraint: ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        ..MpcSettings::default()
+    };
+    // corridor |y| <= 1 m, robot radius included: |y| <= 0.7
+    let walls = [
+        HalfPlane {
+            normal: Vector2::new(0.0, 1.0),
+            offset: 0.7,
+        },
+        HalfPlane {
+            normal: Vector2::new(0.0, -1.0),
+            offset: 0.7,
+        },
+    ];
+    let ped = BenchPedestrian {
+        start: [4.0, 0.0],
+        velocity: [0.0, 0.0],
+        radius_m: 0.15,
+    };
+    let sc = scene([8.0, 0.0], vec![ped], 0.02);
+    let mut mpc = Mpc::new(s.clone()).expect("settings");
+    let mut x = State::zeros();
+    let mut closest = f64::INFINITY;
+    for step in 0..30 {
+        let f = sc.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
+        let req = PlanRequest {
+            x0: x,
+            goal: Vector2::new(8.0, 0.0),
+            forecast: &f,
+            pedestrian_radius_m: &[0.15],
+            half_planes: &walls,
+        };
+        let out = mpc.step(&req);
+        assert_ne!(out.status, SolveStatus::SolvedWithSlack, "step {step}");
+        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        assert!(x[1].abs() <= 0.7 + 1e-4, "step {step}: y = {}", x[1]);
+        closest = closest.min((Vector2::new(x[0], x[1]) - Vector2::new(4.0, 0.0)).norm());
+    }
+    assert!(closest >= 0.45 - 1e-3, "closest approach {closest}");
+    assert!((Vector2::new(x[0], x[1]) - Vector2::new(8.0, 0.0)).norm() < 0.6);
+}

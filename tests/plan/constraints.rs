@@ -115,3 +115,35 @@ fn cbf_row_is_decay_condition() {
     assert!((row.value - (0.5 - 0.7 * 1.0)).abs() < 1e-12);
     assert!((row.grad_prev - Vector2::new(0.0, -0.7)).norm() < 1e-12);
 }
+
+#[test]
+fn forecast_resampling_extrapolates_a_straight_line_exactly() {
+    use crowdspec::plan::problem::forecast_at;
+    use crowdspec::predict::Forecast;
+    // 3 forecast steps of a pedestrian at 1 m/s along x, dt 0.4 s, starting from x = 0 at t = 0
+    let f = Forecast {
+        dt_s: 0.4,
+        steps: 3,
+        ids: vec![0],
+        mean: (1..=3).map(|k| Vector2::new(0.4 * k as f64, 2.0)).collect(),
+        cov: vec![Matrix2::identity() * 0.1; 3],
+        aleatoric: None,
+        epistemic: None,
+    };
+    for &t in &[0.0, 0.2, 0.4, 1.0, 1.2, 2.0, 4.8] {
+        let (m, c) = forecast_at(&f, 0, t);
+        assert!((m - Vector2::new(t, 2.0)).norm() < 1e-12, "t = {t}: {m:?}");
+        let expected_scale = if t < 0.4 { t / 0.4 } else { 1.0 };
+        assert!((c[(0, 0)] - 0.1 * expected_scale).abs() < 1e-12, "t = {t}");
+    }
+    // a forecast at another dt is interpolated onto the planner grid
+    let f2 = Forecast {
+        dt_s: 0.2,
+        steps: 6,
+        mean: (1..=6).map(|k| Vector2::new(0.2 * k as f64, 0.0)).collect(),
+        cov: vec![Matrix2::zeros(); 6],
+        ..f
+    };
+    let (m, _) = forecast_at(&f2, 0, 0.9);
+    assert!((m[0] - 0.9).abs() < 1e-12);
+}
