@@ -1079,32 +1079,28 @@ impl Mpc {
             };
             let needs_fallback = status == SolveStatus::SolvedWithSlack
                 || (status == SolveStatus::IterationLimit && !self.feasible(&prob, &xs));
-            let mut used_fallback = false;
-            if needs_fallback {
-                if let Some((pxs, pus)) = self.shifted_previous(&x0) {
-                    if self.feasible(&prob, &pxs) {
-                        status = SolveStatus::Fallback;
-                        it = Iterate {
-                            xs: pxs.clone(),
-                            us: pus.clone(),
-                            slack: vec![0.0; n],
-                        };
-                        xs_plan = pxs;
-                        us_plan = pus;
-                        used_fallback = true;
-                    } else {
-                        xs_plan = xs;
-                        us_plan = us;
-                    }
-                } else {
+            let fallback = if needs_fallback {
+                self.shifted_previous(&x0)
+                    .filter(|(pxs, _)| self.feasible(&prob, pxs))
+            } else {
+                None
+            };
+            match fallback {
+                Some((pxs, pus)) => {
+                    status = SolveStatus::Fallback;
+                    it = Iterate {
+                        xs: pxs.clone(),
+                        us: pus.clone(),
+                        slack: vec![0.0; n],
+                    };
+                    xs_plan = pxs;
+                    us_plan = pus;
+                }
+                None => {
                     xs_plan = xs;
                     us_plan = us;
                 }
-            } else {
-                xs_plan = xs;
-                us_plan = us;
             }
-            let _ = used_fallback;
         }
         let (violations, _) = self.violations(&prob, &xs_plan);
         let input = self.s.bicycle.clamp_input(&us_plan[0]);
