@@ -350,11 +350,36 @@ fn extreme_finite_inputs_stay_finite() {
         ..MpcSettings::default()
     };
     let cases: [([f64; 7], [f64; 2], [f64; 2], f64); 5] = [
-        ([1e8, -1e8, 1e10, 1e5, -1e3, 1e4, 10.0], [1e9, 1e9], [1e8, -1e8], 1e6),
-        ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [1e12, 0.0], [0.0, 0.0], 0.0),
-        ([1e-300, 1e-300, 0.0, 1e-300, 0.0, 0.0, 0.0], [1e-300, 0.0], [1e-300, 1e-300], 1e-300),
-        ([5.0, 5.0, -3.0, -50.0, 0.0, 0.0, -2.0], [5.0, 5.0], [5.0, 5.0], 1e3),
-        ([0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0], [3.0, 0.0], [1e15, -1e15], 1e12),
+        (
+            [1e8, -1e8, 1e10, 1e5, -1e3, 1e4, 10.0],
+            [1e9, 1e9],
+            [1e8, -1e8],
+            1e6,
+        ),
+        (
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1e12, 0.0],
+            [0.0, 0.0],
+            0.0,
+        ),
+        (
+            [1e-300, 1e-300, 0.0, 1e-300, 0.0, 0.0, 0.0],
+            [1e-300, 0.0],
+            [1e-300, 1e-300],
+            1e-300,
+        ),
+        (
+            [5.0, 5.0, -3.0, -50.0, 0.0, 0.0, -2.0],
+            [5.0, 5.0],
+            [5.0, 5.0],
+            1e3,
+        ),
+        (
+            [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0],
+            [3.0, 0.0],
+            [1e15, -1e15],
+            1e12,
+        ),
     ];
     for (x0, goal, ped, cov) in cases {
         for mode in [SolverMode::Sqp, SolverMode::Rti] {
@@ -374,13 +399,23 @@ fn extreme_finite_inputs_stay_finite() {
                 goal: Vector2::new(goal[0], goal[1]),
                 forecast: &f,
                 pedestrian_radius_m: &[1e9],
-                half_planes: &[HalfPlane { normal: Vector2::new(1e-300, 1e300), offset: 1e300 }],
+                half_planes: &[HalfPlane {
+                    normal: Vector2::new(1e-300, 1e300),
+                    offset: 1e300,
+                }],
             };
             for _ in 0..2 {
                 let out = mpc.step(&req);
-                assert!(out.input.iter().all(|v| v.is_finite()), "{x0:?}: {:?}", out.input);
+                assert!(
+                    out.input.iter().all(|v| v.is_finite()),
+                    "{x0:?}: {:?}",
+                    out.input
+                );
                 assert!(out.input[0].abs() <= s.bicycle.max_force_n);
-                assert!(out.plan.iter().all(|x| x.iter().all(|v| v.is_finite())), "{x0:?} {mode:?}");
+                assert!(
+                    out.plan.iter().all(|x| x.iter().all(|v| v.is_finite())),
+                    "{x0:?} {mode:?}"
+                );
                 assert!(out.violations.iter().all(|v| v.amount_m.is_finite()));
             }
         }
