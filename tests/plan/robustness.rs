@@ -349,7 +349,9 @@ fn extreme_finite_inputs_stay_finite() {
         max_sqp_iterations: 5,
         ..MpcSettings::default()
     };
-    let cases: [([f64; 7], [f64; 2], [f64; 2], f64); 5] = [
+    /// Robot state, goal, pedestrian mean, covariance scale.
+    type Case = ([f64; 7], [f64; 2], [f64; 2], f64);
+    let cases: [Case; 5] = [
         (
             [1e8, -1e8, 1e10, 1e5, -1e3, 1e4, 10.0],
             [1e9, 1e9],
