@@ -69,7 +69,7 @@ pub struct Mpc {
     cost_p: Option<(Layout, Pattern)>,
     /// Final multipliers of the previous step: dynamics rows, and collision rows keyed by
     /// (forecast index, step).
-    prev_y: Option<(Vec<f64>, Vec<(usize, usize, f64)>)>,
+    prev_y: Option<PrevMultipliers>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -80,6 +80,9 @@ impl std::fmt::Debug for Mpc {
     }
 }
 
+/// Dynamics multipliers (`7N`) and collision multipliers keyed by (forecast index, step).
+type PrevMultipliers = (Vec<f64>, Vec<(usize, usize, f64)>);
+
 struct Lin {
     next: Vec<State>,
     ax: Vec<StateJacobian>,
@@ -89,6 +92,45 @@ struct Lin {
 
 fn pos(x: &State) -> Vector2<f64> {
     Vector2::new(x[0], x[1])
+}
+
+/// Initial-guess symmetry breaking: a warm-start position inside a pedestrian's inflated disc
+/// with the pedestrian (almost) straight ahead on the way to the goal is moved to the disc's
+/// boundary on the right-hand side (the initial guess only; the NLP is unchanged). Without it a
+/// pedestrian exactly on the straight line is a symmetric saddle at which SQP stops the robot.
+fn nudge_warm_start(s: &MpcSettings, prob: &Problem, slots: &[usize], it: &mut Iterate) {
+    let p0 = pos(&prob.x0);
+    let to_goal = prob.goal - p0;
+    let dist = to_goal.norm();
+    if !(dist.is_finite() && dist > 1e-9) {
+        return;
+    }
+    let d = to_goal / dist;
+    let right = Vector2::new(d[1], -d[0]);
+    for k in 1..=prob.n {
+        for &t in slots {
+            let track = &prob.tracks[t];
+            let mu = track.mean_at(k);
+            let r = super::constraints::hard_radius(
+                s.robot_radius_m,
+                track.radius_m,
+                &track.cov_at(k),
+                1.0,
+            );
+            let p = pos(&it.xs[k]);
+            let rel = p - mu;
+            if rel.norm() >= r {
+                continue;
+            }
+            // pedestrian ahead of the robot and (almost) on the line: |lateral offset| small
+            let lateral = rel.dot(&right);
+            if lateral.abs() < 0.05 * r && (mu - p0).dot(&d) > 0.0 {
+                let np = mu + right * (r + 1e-3) + d * rel.dot(&d);
+                it.xs[k][0] = np[0];
+                it.xs[k][1] = np[1];
+            }
+        }
+    }
 }
 
 /// Nonlinear values, in the QP's `A z - b` form, of the dynamics rows
@@ -118,15 +160,36 @@ fn nonlinear_rows(
     out
 }
 
-/// `[A B]^T y`.
-fn jt_y(
-    a: &StateJacobian,
-    b: &InputJacobian,
+macro_rules! psd_projection_fn {
+    ($name:ident, $d:literal) => {
+        /// Projection of a symmetric matrix onto the PSD cone (negative eigenvalues set to 0).
+        fn $name(m: &SMatrix<f64, $d, $d>) -> SMatrix<f64, $d, $d> {
+            let mut e = SymmetricEigen::new(*m);
+            for v in e.eigenvalues.iter_mut() {
+                *v = v.max(0.0);
+            }
+            let r = e.recompose();
+            if r.iter().all(|v| v.is_finite()) {
+                r
+            } else {
+                SMatrix::<f64, $d, $d>::zeros()
+            }
+        }
+    };
+}
+psd_projection_fn!(psd_projection2, 2);
+psd_projection_fn!(psd_projection7, 7);
+
+/// `[A B]^T y` by the RK4 reverse sweep, as one 9-vector.
+fn vjp9(
+    x: &State,
+    u: &Input,
+    dt_s: f64,
+    p: &super::dynamics::BicycleParams,
     y: &nalgebra::SVector<f64, 7>,
 ) -> nalgebra::SVector<f64, 9> {
-    let ga = a.transpose() * y;
-    let gb = b.transpose() * y;
-    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { ga[i] } else { gb[i - 7] })
+    let (xb, ub) = dynamics::rk4_vjp(x, u, dt_s, p, y);
+    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { xb[i] } else { ub[i - 7] })
 }
 
 fn all_finite(it: &Iterate) -> bool {
@@ -163,6 +226,14 @@ impl Mpc {
         self.last = None;
         self.step_index = 0;
         self.prev_y = None;
+    }
+
+    /// `(QP solves, interior-point iterations)` of this instance's current clarabel solver.
+    pub fn qp_counters(&self) -> (u64, u64) {
+        self.qp
+            .as_ref()
+            .map(|q| (q.solves, q.ipm_iterations))
+            .unwrap_or((0, 0))
     }
 
     /// Details of the last step.
@@ -202,7 +273,7 @@ impl Mpc {
         z
     }
 
-    fn from_z(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
+    fn iterate_of(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
         let mut xs = Vec::with_capacity(l.n + 1);
         xs.push(*x0);
         let mut us = Vec::with_capacity(l.n);
@@ -259,11 +330,15 @@ impl Mpc {
                 trip.push((row, l.x(k + 1, i), 1.0));
                 if k > 0 {
                     for j in 0..7 {
-                        trip.push((row, l.x(k, j), -a[(i, j)]));
+                        if dynamics::JACOBIAN_PATTERN[i][j] {
+                            trip.push((row, l.x(k, j), -a[(i, j)]));
+                        }
                     }
                 }
                 for j in 0..2 {
-                    trip.push((row, l.u(k, j), -bm[(i, j)]));
+                    if dynamics::JACOBIAN_PATTERN[i][7 + j] {
+                        trip.push((row, l.u(k, j), -bm[(i, j)]));
+                    }
                 }
                 b[row] = c[i];
             }
@@ -361,12 +436,10 @@ impl Mpc {
                     blk[(7 + i, 7 + i)] = 2.0 * w.r[i];
                 }
             }
-            if let (Some(yd), true, false) = (ydyn, k < n, std::env::var("NO_DYN").is_ok()) {
+            if let (Some(yd), true) = (ydyn, k < n) {
                 let y = nalgebra::SVector::<f64, 7>::from_fn(|i, _| yd[7 * k + i]);
                 if y.iter().any(|v| *v != 0.0) {
-                    let (_, a0, b0) =
-                        dynamics::rk4_step_with_jacobians(&it.xs[k], &it.us[k], prob.dt_s, bp);
-                    let g0 = jt_y(&a0, &b0, &y);
+                    let g0 = vjp9(&it.xs[k], &it.us[k], prob.dt_s, bp, &y);
                     // F is linear in px, py: skip those directions.
                     for j in 2..9 {
                         if k == 0 && j < 7 {
@@ -381,8 +454,7 @@ impl Mpc {
                         } else {
                             u[j - 7] += h;
                         }
-                        let (_, a1, b1) = dynamics::rk4_step_with_jacobians(&x, &u, prob.dt_s, bp);
-                        let g1 = jt_y(&a1, &b1, &y);
+                        let g1 = vjp9(&x, &u, prob.dt_s, bp, &y);
                         for i in 0..9 {
                             let v = -(g1[i] - g0[i]) / h;
                             blk[(i, j)] += 0.5 * v;
@@ -392,7 +464,7 @@ impl Mpc {
                     curved = true;
                 }
             }
-            if let (Some(yc), true, false) = (ycoll, k >= 1, std::env::var("NO_COLL").is_ok()) {
+            if let (Some(yc), true) = (ycoll, k >= 1) {
                 for (j, &tr) in slots.iter().enumerate() {
                     let yv = yc[(k - 1) * l.k + j];
                     if yv <= 0.0 {
@@ -411,11 +483,8 @@ impl Mpc {
                         }
                     }
                     curved = true;
-                    if l.cbf && k + 1 <= n {
-                        // row k+1 has + (1 - gamma) y h_k(p_k) with positive curvature: handled when
-                        // the row of step k+1 is visited below.
-                    }
                 }
+                // CBF: row k+1 holds -(1 - gamma) h_k(p_k), whose curvature on p_k is positive
                 if l.cbf && k < n {
                     let gamma = match self.s.constraint {
                         ConstraintSpec::Cbf { gamma } => gamma,
@@ -449,37 +518,15 @@ impl Mpc {
                     }
                 }
             }
-            if curved && std::env::var("DIAG").is_ok() {
-                let mut d = SMatrix::<f64, 9, 9>::zeros();
-                for i in 0..9 {
-                    d[(i, i)] = blk[(i, i)].max(0.0);
-                }
-                blk = d;
-            } else if curved {
+            if curved {
                 let sym = (blk + blk.transpose()) * 0.5;
                 if sym.iter().all(|v| v.is_finite()) {
-                    let mut e = SymmetricEigen::new(sym);
-                    if std::env::var("EIG_DEBUG").is_ok() {
-                        let mn = e.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
-                        let mx = e
-                            .eigenvalues
-                            .iter()
-                            .cloned()
-                            .fold(f64::NEG_INFINITY, f64::max);
-                        eprintln!(
-                            "      block {k} eig min {mn:.3e} max {mx:.3e} diag phi {:.3e}",
-                            sym[(2, 2)]
-                        );
-                    }
-                    let mirror = std::env::var("MIRROR").is_ok();
-                    for v in e.eigenvalues.iter_mut() {
-                        let floor: f64 = std::env::var("FLOOR")
-                            .ok()
-                            .and_then(|v| v.parse().ok())
-                            .unwrap_or(0.0);
-                        *v = if mirror { v.abs() } else { v.max(floor) };
-                    }
-                    blk = e.recompose();
+                    // positions and the rest are decoupled blocks: project each onto the PSD cone
+                    let pos_blk = psd_projection2(&sym.fixed_view::<2, 2>(0, 0).into_owned());
+                    let rest = psd_projection7(&sym.fixed_view::<7, 7>(2, 2).into_owned());
+                    blk = SMatrix::<f64, 9, 9>::zeros();
+                    blk.fixed_view_mut::<2, 2>(0, 0).copy_from(&pos_blk);
+                    blk.fixed_view_mut::<7, 7>(2, 2).copy_from(&rest);
                 } else {
                     blk = SMatrix::<f64, 9, 9>::zeros();
                     for i in 0..7 {
@@ -489,15 +536,6 @@ impl Mpc {
                     for i in 0..2 {
                         blk[(7 + i, 7 + i)] = if k < n { 2.0 * w.r[i] } else { 0.0 };
                     }
-                }
-            }
-            let lm: f64 = std::env::var("LM")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.0);
-            if ydyn.is_some() || ycoll.is_some() {
-                for i in 0..9 {
-                    blk[(i, i)] += lm;
                 }
             }
             if k < n {
@@ -512,6 +550,11 @@ impl Mpc {
             let hi = if k == n { 7 } else { 9 };
             for c in lo..hi {
                 for r in lo..=c {
+                    // positions couple only with each other (their curvature comes from the
+                    // collision rows; the dynamics are linear in px, py)
+                    if (r < 2) != (c < 2) {
+                        continue;
+                    }
                     t.push((col(r), col(c), blk[(r, c)]));
                 }
             }
@@ -617,23 +660,9 @@ impl Mpc {
         qp.a.mul_t(y, &mut aty);
         let mut stat: f64 = 0.0;
         let mut gnorm: f64 = 0.0;
-        let mut arg = 0;
         for i in 0..(9 * l.n) {
-            if (grad[i] + aty[i]).abs() > stat {
-                arg = i;
-            }
             stat = stat.max((grad[i] + aty[i]).abs());
             gnorm = gnorm.max(grad[i].abs());
-        }
-        if std::env::var("KKT_DEBUG").is_ok() {
-            eprintln!(
-                "      kkt argmax col {arg} (stage {}, comp {}) r {:.3e} grad {:.3e} aty {:.3e}",
-                arg / 9,
-                arg % 9,
-                grad[arg] + aty[arg],
-                grad[arg],
-                aty[arg]
-            );
         }
         let mut az = vec![0.0; l.num_rows()];
         qp.a.mul(z, &mut az);
@@ -805,6 +834,7 @@ impl Mpc {
         }
         let kslots = self.s.max_pedestrians.min(prob.tracks.len());
         let slots = prob.select(&self.s, &it.xs, kslots);
+        nudge_warm_start(&self.s, &prob, &slots, &mut it);
         let layout = self.layout_for(&prob, kslots);
         let q = self.linear_cost(&layout, &prob);
         let mut b = Vec::new();
@@ -916,7 +946,7 @@ impl Mpc {
                 break;
             }
             if rti {
-                it = self.from_z(&layout, &zq, &x0);
+                it = self.iterate_of(&layout, &zq, &x0);
                 let nd = layout.num_dyn_rows();
                 ydyn = Some(yq[..nd].to_vec());
                 ycoll = Some(yq[nd..nd + layout.n * layout.k].to_vec());
@@ -933,39 +963,6 @@ impl Mpc {
             // pz now holds P z; grad f = P z + q
             let gd: f64 = (0..nv).map(|j| (pz[j] + q[j]) * d[j]).sum();
             let inf0 = self.infeasibility(&prob, &slots, &it);
-            if std::env::var("LS_DEBUG").is_ok() {
-                if let Some(qp) = self.qp.as_mut() {
-                    qp.a.set_values(&self.trip);
-                    let mut az = vec![0.0; layout.num_rows()];
-                    qp.a.mul(&z, &mut az);
-                    let mut worst = (0.0f64, 0usize);
-                    for r in layout.num_dyn_rows()..layout.num_rows() {
-                        if az[r] - b[r] > worst.0 {
-                            worst = (az[r] - b[r], r);
-                        }
-                    }
-                    let mut azq = vec![0.0; layout.num_rows()];
-                    qp.a.mul(&zq, &mut azq);
-                    let mut worstq = (0.0f64, 0usize);
-                    for r in 0..layout.num_rows() {
-                        let v = if r < layout.num_dyn_rows() {
-                            (azq[r] - b[r]).abs()
-                        } else {
-                            azq[r] - b[r]
-                        };
-                        if v > worstq.0 {
-                            worstq = (v, r);
-                        }
-                    }
-                    let mut pd = vec![0.0; nv];
-                    cost_p.mul_sym_upper(&d, &mut pd);
-                    let dpd: f64 = d.iter().zip(&pd).map(|(a, b)| a * b).sum();
-                    eprintln!(
-                        "   z infeas lin {:?} zq infeas {:?} dPd {dpd:.3e} layout {:?}",
-                        worst, worstq, layout
-                    );
-                }
-            }
             let m0 = f0 + mu * inf0;
             let dm = gd - mu * inf0;
             let mut alpha = 1.0;
@@ -977,38 +974,11 @@ impl Mpc {
                 for j in 0..nv {
                     zt[j] = z[j] + alpha * d[j];
                 }
-                let trial = self.from_z(&layout, &zt, &x0);
+                let trial = self.iterate_of(&layout, &zt, &x0);
                 let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
                 let inft = self.infeasibility(&prob, &slots, &trial);
                 let mt = ft + mu * inft;
-                if std::env::var("LS_DEBUG").is_ok() {
-                    let nl = nonlinear_rows(&self.s, &layout, &prob, &slots, &trial);
-                    let dynv: f64 = nl
-                        .iter()
-                        .filter(|e| e.0 < layout.num_dyn_rows())
-                        .map(|e| e.1.abs())
-                        .sum();
-                    let colv: f64 = nl
-                        .iter()
-                        .filter(|e| e.0 >= layout.num_dyn_rows())
-                        .map(|e| e.1.max(0.0))
-                        .sum();
-                    let ddyn: f64 = (0..layout.n)
-                        .map(|k| {
-                            (0..7)
-                                .map(|i| d[layout.x(k + 1, i)].abs())
-                                .fold(0.0, f64::max)
-                        })
-                        .fold(0.0, f64::max);
-                    eprintln!(
-                        "    a {alpha:.4} df {:.3} dm {dm:.3} inf0 {inf0:.3e} dyn {dynv:.3e} coll {colv:.3e} mu {mu:.1} |dx| {ddyn:.3}",
-                        ft - f0
-                    );
-                }
-                if std::env::var("FULL").is_ok()
-                    || mt <= m0 + 1e-4 * alpha * dm.min(0.0)
-                    || dm >= 0.0 && mt <= m0
-                {
+                if mt <= m0 + 1e-4 * alpha * dm.min(0.0) || dm >= 0.0 && mt <= m0 {
                     accepted = Some(trial);
                     break;
                 }
@@ -1030,7 +1000,7 @@ impl Mpc {
                         let o = qp.solve(&self.trip, &p_trip, &q_qp, &bsoc, &mut zs, &mut ys);
                         soc_qp_time += tq.elapsed().as_secs_f64();
                         if o == QpOutcome::Solved {
-                            let trial_s = self.from_z(&layout, &zs, &x0);
+                            let trial_s = self.iterate_of(&layout, &zs, &x0);
                             let fs = self.quad_value(&cost_p, &q, &zs, &mut pz);
                             let ms = fs + mu * self.infeasibility(&prob, &slots, &trial_s);
                             if ms <= m0 + 1e-4 * dm.min(0.0) {
@@ -1045,11 +1015,14 @@ impl Mpc {
             }
             qp_time += soc_qp_time;
             trace.push((kkt, alpha));
+            let ls_ok = accepted.is_some();
             it = match accepted {
                 Some(t) => t,
-                None => self.from_z(&layout, &zt, &x0),
+                None => self.iterate_of(&layout, &zt, &x0),
             };
-            if have_y && y.len() == yq.len() && alpha < 1.0 {
+            // multipliers follow the step; after a failed line search (no progress in z) the QP's
+            // multipliers are the best estimate at the unchanged iterate
+            if have_y && y.len() == yq.len() && alpha < 1.0 && ls_ok {
                 for (a, b) in y.iter_mut().zip(&yq) {
                     *a += alpha * (b - *a);
                 }
@@ -1106,32 +1079,28 @@ impl Mpc {
             };
             let needs_fallback = status == SolveStatus::SolvedWithSlack
                 || (status == SolveStatus::IterationLimit && !self.feasible(&prob, &xs));
-            let mut used_fallback = false;
-            if needs_fallback {
-                if let Some((pxs, pus)) = self.shifted_previous(&x0) {
-                    if self.feasible(&prob, &pxs) {
-                        status = SolveStatus::Fallback;
-                        it = Iterate {
-                            xs: pxs.clone(),
-                            us: pus.clone(),
-                            slack: vec![0.0; n],
-                        };
-                        xs_plan = pxs;
-                        us_plan = pus;
-                        used_fallback = true;
-                    } else {
-                        xs_plan = xs;
-                        us_plan = us;
-                    }
-                } else {
+            let fallback = if needs_fallback {
+                self.shifted_previous(&x0)
+                    .filter(|(pxs, _)| self.feasible(&prob, pxs))
+            } else {
+                None
+            };
+            match fallback {
+                Some((pxs, pus)) => {
+                    status = SolveStatus::Fallback;
+                    it = Iterate {
+                        xs: pxs.clone(),
+                        us: pus.clone(),
+                        slack: vec![0.0; n],
+                    };
+                    xs_plan = pxs;
+                    us_plan = pus;
+                }
+                None => {
                     xs_plan = xs;
                     us_plan = us;
                 }
-            } else {
-                xs_plan = xs;
-                us_plan = us;
             }
-            let _ = used_fallback;
         }
         let (violations, _) = self.violations(&prob, &xs_plan);
         let input = self.s.bicycle.clamp_input(&us_plan[0]);
