@@ -1,3 +1,420 @@
-//! Verification: seeded Monte Carlo, statistical verdicts, golden outputs.
+//! Verification: seeded Monte Carlo over scenario plans, statistical verdicts per
+//! expectation (Holm over the whole check), sequential (SPRT) mode, per-run result files
+//! with resume, sharding and merge, and golden outputs.
+//!
+//! Determinism: every run is a pure function of (plan, run index) (see
+//! [`crate::sim::seed`]); runs are collected per run and reduced in run order, so thread
+//! count, sharding and resuming never change a result. Wall-clock figures are the only
+//! exception and are kept apart ([`result::TimingSummary`]).
 
+pub mod result;
+pub mod runner;
+pub mod stack;
 pub mod stats;
+pub mod store;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+pub use result::{CheckResult, ExpectationResult, ScenarioResult, Verdict};
+pub use runner::{RunOutcome, RunRecord, Shard, run_many, run_one};
+pub use stack::{PrepareError, Prepared, prepare};
+
+use crate::scenario::{ExpectationKind, RunMode, ScenarioPlan};
+use result::{Pending, SequentialInfo};
+use stats::{Sprt, SprtSettings, SprtState};
+use store::{Manifest, ManifestScenario, OutDir, plan_hash};
+
+/// SPRT settings used in sequential mode besides delta and alpha (documented in the book).
+pub const SPRT_RATIO: f64 = 0.5;
+pub const SPRT_BETA: f64 = 0.1;
+/// Runs computed per parallel batch in sequential mode (does not change any result).
+pub const SEQUENTIAL_BATCH: u32 = 32;
+
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    #[error(transparent)]
+    Store(#[from] store::StoreError),
+    #[error("statistics: {0}")]
+    Stats(#[from] stats::StatsError),
+    #[error("{0}")]
+    Input(String),
+}
+
+/// How to run a check.
+#[derive(Debug, Clone, Default)]
+pub struct CheckOptions {
+    pub shard: Option<Shard>,
+    pub out: Option<PathBuf>,
+    pub resume: bool,
+    /// Run at most this many runs per scenario (a quick profile; verdicts then need not pass).
+    pub max_runs: Option<u32>,
+    /// Print a line per finished scenario to stderr.
+    pub progress: bool,
+}
+
+/// Runs a scenario is asked for (all shards together).
+pub fn planned_runs(plan: &ScenarioPlan, max_runs: Option<u32>) -> u32 {
+    let n = match plan.runs.mode {
+        RunMode::Fixed { count } => count,
+        RunMode::Sequential { max } => max,
+    };
+    max_runs.map_or(n, |m| n.min(m))
+}
+
+fn is_sequential(plan: &ScenarioPlan) -> bool {
+    matches!(plan.runs.mode, RunMode::Sequential { .. })
+}
+
+/// The manifest of a check.
+pub fn manifest(prepared: &[Prepared], opts: &CheckOptions) -> Manifest {
+    Manifest {
+        crowdspec_version: env!("CARGO_PKG_VERSION").to_string(),
+        shard: opts.shard,
+        scenarios: prepared
+            .iter()
+            .map(|p| ManifestScenario {
+                name: p.plan.name.clone(),
+                source: p.plan.source.clone(),
+                plan_hash: plan_hash(&p.plan),
+                runs_planned: planned_runs(&p.plan, opts.max_runs),
+                sequential: is_sequential(&p.plan),
+                plan: p.plan.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// What a check produced: the verdicts, or (for one shard) only the records.
+pub enum CheckOutput {
+    Complete(CheckResult),
+    Shard {
+        shard: Shard,
+        runs: u64,
+        errors: u64,
+    },
+}
+
+/// Run every scenario's runs and decide its expectations (Holm over all of them).
+pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, VerifyError> {
+    if opts.shard.is_some()
+        && let Some(p) = prepared.iter().find(|p| is_sequential(&p.plan))
+    {
+        return Err(VerifyError::Input(format!(
+            "scenario `{}` runs sequentially (SPRT): its stopping point depends on every earlier run, so it cannot be sharded; run it unsharded",
+            p.plan.name
+        )));
+    }
+    let out = match &opts.out {
+        Some(dir) => Some(OutDir::open(dir, &manifest(prepared, opts), opts.resume)?),
+        None => None,
+    };
+    let family_size: usize = prepared.iter().map(|p| p.plan.expectations.len()).sum();
+    let family_alpha = family_alpha(prepared.iter().map(|p| &p.plan));
+    let mut per_scenario = Vec::with_capacity(prepared.len());
+    let (mut shard_runs, mut shard_errors) = (0u64, 0u64);
+    for p in prepared {
+        let t0 = Instant::now();
+        let planned = planned_runs(&p.plan, opts.max_runs);
+        let done: BTreeMap<u32, RunRecord> = match (&out, opts.resume) {
+            (Some(o), true) => store::read_records(&o.root, &p.plan.name)?,
+            _ => BTreeMap::new(),
+        };
+        let writer = match &out {
+            Some(o) => Some(Mutex::new(o.writer(&p.plan.name)?)),
+            None => None,
+        };
+        let write_err: Mutex<Option<store::StoreError>> = Mutex::new(None);
+        let sink_fn = |rec: &RunRecord| {
+            if let Some(w) = &writer {
+                let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
+                if let Err(e) = w.append(rec) {
+                    let mut slot = write_err.lock().unwrap_or_else(|e| e.into_inner());
+                    slot.get_or_insert(e);
+                }
+            }
+        };
+        let sink: &(dyn Fn(&RunRecord) + Sync) = &sink_fn;
+        let records_and_seq = if is_sequential(&p.plan) {
+            let alpha_each = family_alpha / family_size.max(1) as f64;
+            run_sequential(p, planned, alpha_each, &done, sink)?
+        } else {
+            let wanted: Vec<u32> = (0..planned)
+                .filter(|r| opts.shard.is_none_or(|s| s.contains(*r)))
+                .collect();
+            let todo: Vec<u32> = wanted
+                .iter()
+                .copied()
+                .filter(|r| !done.contains_key(r))
+                .collect();
+            let fresh = run_many(&p.plan, &p.replay, &p.stack, &todo, Some(sink));
+            let mut all: BTreeMap<u32, RunRecord> = done
+                .into_iter()
+                .filter(|(r, _)| wanted.contains(r))
+                .collect();
+            for rec in fresh {
+                all.insert(rec.run, rec);
+            }
+            (all.into_values().collect::<Vec<_>>(), None)
+        };
+        if let Some(e) = write_err.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            return Err(e.into());
+        }
+        let (records, seq) = records_and_seq;
+        shard_runs += records.len() as u64;
+        shard_errors += records.iter().filter(|r| r.metrics().is_none()).count() as u64;
+        if opts.progress {
+            eprintln!(
+                "  {}: {} runs in {:.1} s",
+                p.plan.name,
+                records.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+        if opts.shard.is_none() {
+            let (mut s, mut pending) = result::scenario_pending(&p.plan, planned, &records)?;
+            s.timing.wall_s = t0.elapsed().as_secs_f64();
+            if let Some(seq) = seq {
+                for (pe, info) in pending.iter_mut().zip(seq) {
+                    pe.result.sequential = Some(info);
+                }
+            }
+            per_scenario.push((s, pending));
+        }
+    }
+    match opts.shard {
+        Some(shard) => Ok(CheckOutput::Shard {
+            shard,
+            runs: shard_runs,
+            errors: shard_errors,
+        }),
+        None => {
+            let result = result::finish(per_scenario)?;
+            if let Some(o) = &out {
+                o.write_result(
+                    &(serde_json::to_string_pretty(&result).unwrap_or_default() + "\n"),
+                )?;
+            }
+            Ok(CheckOutput::Complete(result))
+        }
+    }
+}
+
+/// The family-wise level: the strictest `1 - confidence` among the expectations.
+pub fn family_alpha<'a>(plans: impl Iterator<Item = &'a ScenarioPlan>) -> f64 {
+    let a = plans
+        .flat_map(|p| p.expectations.iter().map(|e| 1.0 - e.confidence))
+        .fold(f64::INFINITY, f64::min);
+    if a.is_finite() && a > 0.0 { a } else { 0.05 }
+}
+
+/// The bad-event rate bound `delta` an expectation amounts to, and whether run `m` had the
+/// bad event: every expectation is a claim "P(bad event) < delta" on an episode indicator.
+/// Whether one episode had an expectation's bad event.
+pub type EventFn = Box<dyn Fn(&crate::sim::EpisodeMetrics) -> bool>;
+
+pub fn bad_event(kind: &ExpectationKind) -> (f64, EventFn) {
+    match *kind {
+        ExpectationKind::CollisionProbability { below } => (below, Box::new(|m| m.collision)),
+        ExpectationKind::GoalReached { at_least } => {
+            (1.0 - at_least, Box::new(|m| !m.goal_reached))
+        }
+        ExpectationKind::MinDistance {
+            distance_m,
+            fraction,
+        } => (
+            1.0 - fraction,
+            Box::new(move |m| m.min_distance_m.is_some_and(|d| d < distance_m)),
+        ),
+        ExpectationKind::TimeToGoalQuantile {
+            quantile,
+            at_most_s,
+        } => (
+            1.0 - quantile,
+            Box::new(move |m| m.time_to_goal_s.is_none_or(|t| t > at_most_s)),
+        ),
+    }
+}
+
+type SeqOut = (Vec<RunRecord>, Option<Vec<SequentialInfo>>);
+
+/// Sequential mode: one SPRT per expectation (H0: bad-event rate >= delta against
+/// H1: rate <= delta/2, each at `alpha_each` = family alpha / family size, Bonferroni, and
+/// beta = 0.1), updated in run order; the scenario stops at the first run after which
+/// every SPRT has stopped, or at `max`. Runs are computed in batches in parallel, but
+/// runs after the stopping point are discarded, so the result does not depend on the
+/// batch size or thread count.
+fn run_sequential(
+    p: &Prepared,
+    max: u32,
+    alpha_each: f64,
+    done: &BTreeMap<u32, RunRecord>,
+    sink: &(dyn Fn(&RunRecord) + Sync),
+) -> Result<SeqOut, VerifyError> {
+    let mut tests = Vec::new();
+    let mut events = Vec::new();
+    for e in &p.plan.expectations {
+        let (delta, ev) = bad_event(&e.kind);
+        tests.push(Sprt::new(SprtSettings {
+            delta,
+            ratio: SPRT_RATIO,
+            alpha: alpha_each,
+            beta: SPRT_BETA,
+            max_runs: u64::from(max.max(1)),
+        })?);
+        events.push(ev);
+    }
+    let mut decided_at: Vec<Option<u32>> = vec![None; tests.len()];
+    let mut records = Vec::new();
+    let mut next = 0u32;
+    let mut stopped = tests.is_empty();
+    while !stopped && next < max {
+        let end = (next + SEQUENTIAL_BATCH).min(max);
+        let todo: Vec<u32> = (next..end).filter(|r| !done.contains_key(r)).collect();
+        let fresh = run_many(&p.plan, &p.replay, &p.stack, &todo, Some(sink));
+        let mut batch: BTreeMap<u32, RunRecord> = (next..end)
+            .filter_map(|r| done.get(&r).cloned().map(|x| (r, x)))
+            .collect();
+        for rec in fresh {
+            batch.insert(rec.run, rec);
+        }
+        for (run, rec) in batch {
+            records.push(rec.clone());
+            // An errored run stops nothing: it makes the verdict ERROR at the end.
+            if let Some(m) = rec.metrics() {
+                for (i, t) in tests.iter_mut().enumerate() {
+                    if t.state() == SprtState::Continue {
+                        let s = t.update(events[i](m));
+                        if s != SprtState::Continue {
+                            decided_at[i] = Some(run + 1);
+                        }
+                    }
+                }
+            }
+            if tests.iter().all(|t| t.state() != SprtState::Continue) {
+                stopped = true;
+                break;
+            }
+        }
+        next = end;
+    }
+    let info = tests
+        .iter()
+        .zip(decided_at)
+        .map(|(t, at)| SequentialInfo {
+            state: match t.state() {
+                SprtState::AcceptH1 => "AcceptH1",
+                SprtState::AcceptH0 => "AcceptH0",
+                SprtState::Truncated => "Truncated",
+                // Ran out of runs (errored runs do not count) before max_runs updates.
+                SprtState::Continue => "Truncated",
+            }
+            .to_string(),
+            decided_at: at,
+            p0: t.settings().delta,
+            p1: t.p1(),
+        })
+        .collect();
+    Ok((records, Some(info)))
+}
+
+/// Merge the records of shard folders into the unsharded result.
+pub fn merge(dirs: &[PathBuf]) -> Result<CheckResult, VerifyError> {
+    let mut manifests = Vec::new();
+    for d in dirs {
+        manifests.push((d.clone(), store::read_manifest(d)?));
+    }
+    let Some((first_dir, first)) = manifests.first() else {
+        return Err(VerifyError::Input("merge: no result folders given".into()));
+    };
+    let names: Vec<&str> = first.scenarios.iter().map(|s| s.name.as_str()).collect();
+    for (d, m) in &manifests[1..] {
+        let other: Vec<&str> = m.scenarios.iter().map(|s| s.name.as_str()).collect();
+        if other != names
+            || m.scenarios
+                .iter()
+                .zip(&first.scenarios)
+                .any(|(a, b)| a.plan_hash != b.plan_hash || a.runs_planned != b.runs_planned)
+        {
+            return Err(VerifyError::Input(format!(
+                "merge: {} and {} hold different checks (scenarios, plans or run counts differ)",
+                first_dir.display(),
+                d.display()
+            )));
+        }
+    }
+    let mut per_scenario = Vec::new();
+    for s in &first.scenarios {
+        let mut all: BTreeMap<u32, RunRecord> = BTreeMap::new();
+        for (d, _) in &manifests {
+            for (run, rec) in store::read_records(d, &s.name)? {
+                all.entry(run).or_insert(rec);
+            }
+        }
+        let missing: Vec<u32> = (0..s.runs_planned)
+            .filter(|r| !all.contains_key(r))
+            .collect();
+        if !missing.is_empty() && !s.sequential {
+            let shown: Vec<String> = missing.iter().take(10).map(|r| r.to_string()).collect();
+            return Err(VerifyError::Input(format!(
+                "merge: scenario `{}` lacks {} of {} runs (e.g. runs {}): a shard is missing or unfinished (finish it with --resume)",
+                s.name,
+                missing.len(),
+                s.runs_planned,
+                shown.join(", ")
+            )));
+        }
+        let records: Vec<RunRecord> = all
+            .into_values()
+            .filter(|r| r.run < s.runs_planned)
+            .collect();
+        per_scenario.push(result::scenario_pending(&s.plan, s.runs_planned, &records)?);
+    }
+    Ok(result::finish(per_scenario)?)
+}
+
+/// Pending results of one scenario from given records (used by `golden` and tests).
+pub fn result_from_records(
+    plans_and_records: &[(ScenarioPlan, u32, Vec<RunRecord>)],
+) -> Result<CheckResult, VerifyError> {
+    let mut v: Vec<(ScenarioResult, Vec<Pending>)> = Vec::new();
+    for (plan, planned, recs) in plans_and_records {
+        v.push(result::scenario_pending(plan, *planned, recs)?);
+    }
+    Ok(result::finish(v)?)
+}
+
+/// Expand `paths` into scenario files: a file as given; a folder's `*.crowd` files at its
+/// top level only, sorted by name.
+pub fn scenario_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, VerifyError> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| VerifyError::Input(format!("{}: {e}", p.display())))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.is_file() && f.extension().is_some_and(|x| x == "crowd"))
+                .collect();
+            files.sort();
+            out.extend(files);
+        } else if p.is_file() {
+            out.push(p.clone());
+        } else {
+            return Err(VerifyError::Input(format!(
+                "{}: no such file or folder",
+                p.display()
+            )));
+        }
+    }
+    Ok(out)
+}
+
+/// A folder's path relative to the current directory when possible (for messages).
+pub fn display_path(p: &Path) -> String {
+    std::env::current_dir()
+        .ok()
+        .and_then(|c| p.strip_prefix(c).ok().map(|r| r.display().to_string()))
+        .unwrap_or_else(|| p.display().to_string())
+}

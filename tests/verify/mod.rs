@@ -1,1 +1,3 @@
 //! Integration tests for the verify stage.
+mod doubles;
+mod mc;

@@ -1,0 +1,526 @@
+//! The result of a check: per scenario, per expectation, reduced from the per-run records
+//! in run order (so it does not depend on threads or shards).
+
+use serde::{Deserialize, Serialize};
+
+use super::runner::{RunOutcome, RunRecord};
+use super::stats::{self, Claim, Decision, QuantileSide};
+use crate::scenario::{Expectation, ExpectationKind, ScenarioPlan};
+use crate::sim::Timing;
+
+/// The verdict of one expectation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
+#[serde(rename_all = "UPPERCASE")]
+pub enum Verdict {
+    Pass,
+    Inconclusive,
+    Fail,
+    /// At least one run errored or crashed (the runs that did finish are still counted).
+    Error,
+}
+
+impl From<Decision> for Verdict {
+    fn from(d: Decision) -> Self {
+        match d {
+            Decision::Pass => Verdict::Pass,
+            Decision::Fail => Verdict::Fail,
+            Decision::Inconclusive => Verdict::Inconclusive,
+        }
+    }
+}
+
+impl std::fmt::Display for Verdict {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Verdict::Pass => "PASS",
+            Verdict::Fail => "FAIL",
+            Verdict::Inconclusive => "INCONCLUSIVE",
+            Verdict::Error => "ERROR",
+        })
+    }
+}
+
+/// The order-statistic margin of a quantile claim.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct QuantileMargin {
+    pub q: f64,
+    /// 1-based rank of the order statistic used as the bound (`None`: too few runs).
+    pub rank: Option<u64>,
+    /// Its value in seconds (`None`: too few runs, or the run behind it missed the goal).
+    pub bound_s: Option<f64>,
+    /// `threshold - bound` (positive iff the claim passes), when finite.
+    pub margin_s: Option<f64>,
+    /// The empirical quantile (`None` when it is a run that missed the goal).
+    pub empirical_s: Option<f64>,
+}
+
+/// The SPRT record of an expectation decided sequentially.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequentialInfo {
+    /// `AcceptH0`, `AcceptH1` or `Truncated`.
+    pub state: String,
+    /// Run count at which this expectation was decided.
+    pub decided_at: Option<u32>,
+    pub p0: f64,
+    pub p1: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExpectationResult {
+    pub id: String,
+    /// The claim in words, e.g. `P(collision) < 0.05`.
+    pub claim: String,
+    /// The event counted per episode, e.g. `collision`.
+    pub event: String,
+    pub confidence: f64,
+    /// Runs that finished (errored runs are not counted here; they make the verdict ERROR).
+    pub n: u64,
+    /// Episodes with the counted event.
+    pub k: u64,
+    pub estimate: f64,
+    /// The exact one-sided bound that decides PASS, and which side it is.
+    pub bound: f64,
+    pub bound_side: BoundSide,
+    /// The opposite one-sided bound, which decides FAIL.
+    pub opposite_bound: f64,
+    pub p_pass: f64,
+    pub p_fail: f64,
+    pub adjusted_p_pass: f64,
+    pub adjusted_p_fail: f64,
+    /// Verdict of this expectation alone at its confidence.
+    pub verdict_alone: Verdict,
+    /// Verdict after Holm's correction over the whole check (the one that counts).
+    pub verdict: Verdict,
+    /// Runs whose outcome counts against the claim, with their seed ids.
+    pub failing_runs: Vec<u32>,
+    pub failing_seeds: Vec<String>,
+    /// Fewest runs for which the best outcome passes this claim alone.
+    pub min_runs: u64,
+    pub quantile: Option<QuantileMargin>,
+    pub sequential: Option<SequentialInfo>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundSide {
+    Upper,
+    Lower,
+}
+
+/// Means over the runs that finished (deterministic).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct MetricSummary {
+    pub goal_rate: f64,
+    pub collision_rate: f64,
+    pub success_rate: f64,
+    pub path_length_m_mean: f64,
+    /// Over the runs that reached the goal.
+    pub time_to_goal_s_mean: Option<f64>,
+    /// Over the runs with a pedestrian present.
+    pub min_distance_m_mean: Option<f64>,
+    pub min_distance_m_min: Option<f64>,
+    pub time_below_safety_s_mean: f64,
+    pub time_intimate_s_mean: f64,
+    pub time_personal_s_mean: f64,
+    pub fallbacks: u64,
+    pub control_steps: u64,
+    pub unsolved_steps: u64,
+    /// Accepted scenes / scene draws (1 = the assumptions never rejected a draw).
+    pub acceptance_rate: f64,
+}
+
+/// Wall-clock summary (not deterministic; excluded from golden files and comparisons).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TimingSummary {
+    /// Mean over runs of each run's mean solve time.
+    pub solve_ms_mean: f64,
+    /// Median over runs of each run's median solve time.
+    pub solve_ms_median: f64,
+    /// Largest per-run 95th percentile.
+    pub solve_ms_p95_max: f64,
+    pub step_ms_median: f64,
+    /// Wall time of the scenario's runs in this process (seconds).
+    pub wall_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunError {
+    pub run: u32,
+    pub seed: String,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioResult {
+    pub name: String,
+    pub source: String,
+    pub master_seed: u64,
+    /// Runs asked for (for sequential mode: the maximum).
+    pub runs_planned: u32,
+    /// Runs done (finished + errored).
+    pub runs_done: u32,
+    pub errors: Vec<RunError>,
+    pub expectations: Vec<ExpectationResult>,
+    pub metrics: MetricSummary,
+    pub timing: TimingSummary,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Tally {
+    pub pass: u32,
+    pub fail: u32,
+    pub inconclusive: u32,
+    pub error: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckResult {
+    pub crowdspec_version: String,
+    /// Family-wise error level of the Holm correction (the strictest `1 - confidence`).
+    pub family_alpha: f64,
+    /// Number of expectations corrected together.
+    pub family_size: usize,
+    pub scenarios: Vec<ScenarioResult>,
+    pub tally: Tally,
+}
+
+impl CheckResult {
+    /// The overall verdict: ERROR over FAIL over INCONCLUSIVE over PASS.
+    pub fn overall(&self) -> Verdict {
+        self.scenarios
+            .iter()
+            .flat_map(|s| s.expectations.iter().map(|e| e.verdict))
+            .max()
+            .unwrap_or(Verdict::Pass)
+    }
+    /// The same result with every wall-clock figure zeroed (for comparisons and golden files).
+    pub fn without_timing(&self) -> CheckResult {
+        let mut c = self.clone();
+        for s in &mut c.scenarios {
+            s.timing = TimingSummary::default();
+        }
+        c
+    }
+}
+
+/// The per-episode event an expectation counts, and whether the event is favourable.
+fn event_of(kind: &ExpectationKind) -> (&'static str, String) {
+    match kind {
+        ExpectationKind::CollisionProbability { below } => {
+            ("collision", format!("P(collision) < {below}"))
+        }
+        ExpectationKind::GoalReached { at_least } => {
+            ("goal reached", format!("P(goal reached) >= {at_least}"))
+        }
+        ExpectationKind::MinDistance {
+            distance_m,
+            fraction,
+        } => (
+            "min distance >= threshold",
+            format!("P(min distance >= {distance_m} m) >= {fraction}"),
+        ),
+        ExpectationKind::TimeToGoalQuantile {
+            quantile,
+            at_most_s,
+        } => (
+            "time to goal <= threshold",
+            format!("q{} of time to goal <= {at_most_s} s", fmt_q(*quantile)),
+        ),
+    }
+}
+
+fn fmt_q(q: f64) -> String {
+    let pct = q * 100.0;
+    if (pct - pct.round()).abs() < 1e-9 {
+        format!("{}", pct.round() as i64)
+    } else {
+        format!("{pct}")
+    }
+}
+
+/// A first-pass outcome of one expectation before the family correction.
+pub(crate) struct Pending {
+    pub result: ExpectationResult,
+    pub outcome: stats::ClaimOutcome,
+    pub errored: bool,
+}
+
+fn not_nan(v: f64) -> f64 {
+    if v.is_nan() { 0.0 } else { v }
+}
+
+/// Evaluate one expectation on a scenario's records (in run order).
+pub(crate) fn evaluate(
+    exp: &Expectation,
+    records: &[RunRecord],
+) -> Result<Pending, stats::StatsError> {
+    let ok: Vec<(&RunRecord, &crate::sim::EpisodeMetrics)> = records
+        .iter()
+        .filter_map(|r| r.metrics().map(|m| (r, m)))
+        .collect();
+    let errored = ok.len() < records.len();
+    let n = ok.len() as u64;
+    let (event, claim_text) = event_of(&exp.kind);
+    let mut quantile = None;
+    // `bad(m)` = this run counts against the claim.
+    let (outcome, failing): (stats::ClaimOutcome, Vec<&RunRecord>) = match &exp.kind {
+        ExpectationKind::CollisionProbability { below } => {
+            let bad: Vec<_> = ok
+                .iter()
+                .filter(|(_, m)| m.collision)
+                .map(|(r, _)| *r)
+                .collect();
+            let o = stats::decide(
+                Claim::RateBelow { delta: *below },
+                bad.len() as u64,
+                n,
+                exp.confidence,
+            )?;
+            (o, bad)
+        }
+        ExpectationKind::GoalReached { at_least } => {
+            let bad: Vec<_> = ok
+                .iter()
+                .filter(|(_, m)| !m.goal_reached)
+                .map(|(r, _)| *r)
+                .collect();
+            let o = stats::decide(
+                Claim::RateAtLeast { p0: *at_least },
+                n - bad.len() as u64,
+                n,
+                exp.confidence,
+            )?;
+            (o, bad)
+        }
+        ExpectationKind::MinDistance {
+            distance_m,
+            fraction,
+        } => {
+            let bad: Vec<_> = ok
+                .iter()
+                .filter(|(_, m)| m.min_distance_m.is_some_and(|d| d < *distance_m))
+                .map(|(r, _)| *r)
+                .collect();
+            let o = stats::decide(
+                Claim::RateAtLeast { p0: *fraction },
+                n - bad.len() as u64,
+                n,
+                exp.confidence,
+            )?;
+            (o, bad)
+        }
+        ExpectationKind::TimeToGoalQuantile {
+            quantile: q,
+            at_most_s,
+        } => {
+            let sample: Vec<f64> = ok
+                .iter()
+                .map(|(_, m)| m.time_to_goal_s.unwrap_or(f64::INFINITY))
+                .collect();
+            let bad: Vec<_> = ok
+                .iter()
+                .filter(|(_, m)| m.time_to_goal_s.is_none_or(|t| t > *at_most_s))
+                .map(|(r, _)| *r)
+                .collect();
+            let qo = stats::decide_quantile(
+                &sample,
+                QuantileSide::AtMost,
+                *q,
+                *at_most_s,
+                exp.confidence,
+            )?;
+            let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+            quantile = Some(QuantileMargin {
+                q: *q,
+                rank: qo.bound.rank,
+                bound_s: finite(qo.bound.value),
+                margin_s: finite(qo.margin),
+                empirical_s: finite(qo.empirical),
+            });
+            (qo.outcome, bad)
+        }
+    };
+    let min_runs = outcome.claim.min_runs(exp.confidence)?;
+    let alone = Verdict::from(outcome.decision);
+    Ok(Pending {
+        result: ExpectationResult {
+            id: exp.id.clone(),
+            claim: claim_text,
+            event: event.to_string(),
+            confidence: exp.confidence,
+            n,
+            k: outcome.k,
+            estimate: not_nan(outcome.estimate),
+            bound: not_nan(outcome.bound),
+            bound_side: match outcome.claim {
+                Claim::RateBelow { .. } => BoundSide::Upper,
+                Claim::RateAtLeast { .. } => BoundSide::Lower,
+            },
+            opposite_bound: not_nan(outcome.opposite_bound),
+            p_pass: not_nan(outcome.p_pass),
+            p_fail: not_nan(outcome.p_fail),
+            adjusted_p_pass: 1.0,
+            adjusted_p_fail: 1.0,
+            verdict_alone: if errored { Verdict::Error } else { alone },
+            verdict: Verdict::Inconclusive,
+            failing_runs: failing.iter().map(|r| r.run).collect(),
+            failing_seeds: failing.iter().map(|r| r.seed.clone()).collect(),
+            min_runs,
+            quantile,
+            sequential: None,
+        },
+        outcome,
+        errored,
+    })
+}
+
+/// Means of the per-run metrics, in run order.
+pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary) {
+    let ok: Vec<&crate::sim::EpisodeMetrics> = records.iter().filter_map(|r| r.metrics()).collect();
+    let n = ok.len() as f64;
+    let mut s = MetricSummary::default();
+    let mut t = TimingSummary::default();
+    if ok.is_empty() {
+        return (s, t);
+    }
+    let mean =
+        |f: &dyn Fn(&crate::sim::EpisodeMetrics) -> f64| ok.iter().map(|m| f(m)).sum::<f64>() / n;
+    let opt_mean = |v: Vec<f64>| {
+        if v.is_empty() {
+            None
+        } else {
+            Some(v.iter().sum::<f64>() / v.len() as f64)
+        }
+    };
+    s.goal_rate = mean(&|m| f64::from(u8::from(m.goal_reached)));
+    s.collision_rate = mean(&|m| f64::from(u8::from(m.collision)));
+    s.success_rate = mean(&|m| f64::from(u8::from(m.success)));
+    s.path_length_m_mean = mean(&|m| m.path_length_m);
+    s.time_to_goal_s_mean = opt_mean(ok.iter().filter_map(|m| m.time_to_goal_s).collect());
+    let dists: Vec<f64> = ok.iter().filter_map(|m| m.min_distance_m).collect();
+    s.min_distance_m_min = dists.iter().copied().reduce(f64::min);
+    s.min_distance_m_mean = opt_mean(dists);
+    s.time_below_safety_s_mean = mean(&|m| m.time_below_safety_s);
+    s.time_intimate_s_mean = mean(&|m| m.time_intimate_s);
+    s.time_personal_s_mean = mean(&|m| m.time_personal_s);
+    s.fallbacks = ok.iter().map(|m| u64::from(m.fallbacks)).sum();
+    s.control_steps = ok.iter().map(|m| u64::from(m.steps)).sum();
+    s.unsolved_steps = ok.iter().map(|m| u64::from(m.unsolved_steps)).sum();
+    let attempts: u64 = ok.iter().map(|m| u64::from(m.scene_attempts)).sum();
+    s.acceptance_rate = n / attempts.max(1) as f64;
+    let timing: Vec<&Timing> = ok.iter().map(|m| &m.timing).collect();
+    t.solve_ms_mean = timing.iter().map(|x| x.solve_ms_mean).sum::<f64>() / n;
+    let mut med: Vec<f64> = timing.iter().map(|x| x.solve_ms_median).collect();
+    med.sort_by(f64::total_cmp);
+    t.solve_ms_median = med[med.len() / 2];
+    t.solve_ms_p95_max = timing.iter().map(|x| x.solve_ms_p95).fold(0.0, f64::max);
+    let mut st: Vec<f64> = timing.iter().map(|x| x.step_ms_median).collect();
+    st.sort_by(f64::total_cmp);
+    t.step_ms_median = st[st.len() / 2];
+    (s, t)
+}
+
+/// Everything of a scenario except the family-corrected verdicts.
+pub(crate) fn scenario_pending(
+    plan: &ScenarioPlan,
+    runs_planned: u32,
+    records: &[RunRecord],
+) -> Result<(ScenarioResult, Vec<Pending>), stats::StatsError> {
+    let pending = plan
+        .expectations
+        .iter()
+        .map(|e| evaluate(e, records))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (metrics, timing) = summarize(records);
+    let errors = records
+        .iter()
+        .filter_map(|r| match &r.outcome {
+            RunOutcome::Error { message } => Some(RunError {
+                run: r.run,
+                seed: r.seed.clone(),
+                message: message.clone(),
+            }),
+            RunOutcome::Ok { .. } => None,
+        })
+        .collect();
+    Ok((
+        ScenarioResult {
+            name: plan.name.clone(),
+            source: plan.source.clone(),
+            master_seed: plan.runs.master_seed,
+            runs_planned,
+            runs_done: records.len() as u32,
+            errors,
+            expectations: vec![],
+            metrics,
+            timing,
+        },
+        pending,
+    ))
+}
+
+/// Holm over every expectation of the check, then the final verdicts.
+pub(crate) fn finish(
+    mut scenarios: Vec<(ScenarioResult, Vec<Pending>)>,
+) -> Result<CheckResult, stats::StatsError> {
+    let all: Vec<&Pending> = scenarios.iter().flat_map(|(_, p)| p.iter()).collect();
+    let family_alpha = all
+        .iter()
+        .map(|p| 1.0 - p.result.confidence)
+        .fold(f64::INFINITY, f64::min);
+    let family_alpha = if family_alpha.is_finite() {
+        family_alpha
+    } else {
+        0.05
+    };
+    let outcomes: Vec<stats::ClaimOutcome> = all.iter().map(|p| p.outcome).collect();
+    let family = if outcomes.is_empty() {
+        vec![]
+    } else {
+        stats::decide_family(&outcomes, family_alpha)?
+    };
+    let family_size = outcomes.len();
+    let mut i = 0;
+    let mut tally = Tally::default();
+    let mut out = Vec::with_capacity(scenarios.len());
+    for (mut s, pending) in scenarios.drain(..) {
+        for p in pending {
+            let mut r = p.result;
+            let f = &family[i];
+            i += 1;
+            r.adjusted_p_pass = not_nan(f.adjusted_p_pass);
+            r.adjusted_p_fail = not_nan(f.adjusted_p_fail);
+            r.verdict = if p.errored {
+                Verdict::Error
+            } else if let Some(seq) = &r.sequential {
+                // Sequential expectations are decided by their SPRT (see `sequential`).
+                sequential_verdict(seq)
+            } else {
+                Verdict::from(f.decision)
+            };
+            match r.verdict {
+                Verdict::Pass => tally.pass += 1,
+                Verdict::Fail => tally.fail += 1,
+                Verdict::Inconclusive => tally.inconclusive += 1,
+                Verdict::Error => tally.error += 1,
+            }
+            s.expectations.push(r);
+        }
+        out.push(s);
+    }
+    Ok(CheckResult {
+        crowdspec_version: env!("CARGO_PKG_VERSION").to_string(),
+        family_alpha,
+        family_size,
+        scenarios: out,
+        tally,
+    })
+}
+
+fn sequential_verdict(seq: &SequentialInfo) -> Verdict {
+    match seq.state.as_str() {
+        "AcceptH1" => Verdict::Pass,
+        "AcceptH0" => Verdict::Fail,
+        _ => Verdict::Inconclusive,
+    }
+}

@@ -1,1 +1,0 @@
-//! Exact statistics for verdicts (issue 5).
