@@ -7,6 +7,7 @@
 //! count, sharding and resuming never change a result. Wall-clock figures are the only
 //! exception and are kept apart ([`result::TimingSummary`]).
 
+pub mod golden;
 pub mod result;
 pub mod runner;
 pub mod stack;

@@ -160,6 +160,9 @@ pub struct ScenarioResult {
     /// Runs done (finished + errored).
     pub runs_done: u32,
     pub errors: Vec<RunError>,
+    /// Runs with a collision, and runs that missed the goal (for paired comparisons).
+    pub collision_runs: Vec<u32>,
+    pub goal_missed_runs: Vec<u32>,
     pub expectations: Vec<ExpectationResult>,
     pub metrics: MetricSummary,
     pub timing: TimingSummary,
@@ -451,6 +454,16 @@ pub(crate) fn scenario_pending(
             runs_planned,
             runs_done: records.len() as u32,
             errors,
+            collision_runs: records
+                .iter()
+                .filter(|r| r.metrics().is_some_and(|m| m.collision))
+                .map(|r| r.run)
+                .collect(),
+            goal_missed_runs: records
+                .iter()
+                .filter(|r| r.metrics().is_some_and(|m| !m.goal_reached))
+                .map(|r| r.run)
+                .collect(),
             expectations: vec![],
             metrics,
             timing,

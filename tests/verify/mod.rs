@@ -1,3 +1,4 @@
 //! Integration tests for the verify stage.
 mod doubles;
+mod golden;
 mod mc;

@@ -1,0 +1,127 @@
+//! JUnit XML for CI systems: one `<testsuite>` per scenario, one `<testcase>` per
+//! expectation. FAIL is a `<failure>`, ERROR an `<error>`, and INCONCLUSIVE a `<failure>`
+//! unless [`JunitOptions::inconclusive_passes`] (then it is a passing case with a
+//! `<system-out>` note).
+
+use std::fmt::Write;
+
+use super::escape_xml;
+use crate::verify::result::{CheckResult, Verdict};
+
+#[derive(Debug, Clone, Copy, Default)]
+pub struct JunitOptions {
+    /// Report INCONCLUSIVE as passing (default: as a failure).
+    pub inconclusive_passes: bool,
+}
+
+pub fn junit(r: &CheckResult, opts: JunitOptions) -> String {
+    let mut o = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let counts = |pred: &dyn Fn(Verdict) -> bool| {
+        r.scenarios
+            .iter()
+            .flat_map(|s| s.expectations.iter())
+            .filter(|e| pred(e.verdict))
+            .count()
+    };
+    let is_failure = |v: Verdict| {
+        v == Verdict::Fail || (v == Verdict::Inconclusive && !opts.inconclusive_passes)
+    };
+    let _ = writeln!(
+        o,
+        "<testsuites name=\"crowdspec check\" tests=\"{}\" failures=\"{}\" errors=\"{}\">",
+        r.family_size,
+        counts(&is_failure),
+        counts(&|v| v == Verdict::Error)
+    );
+    for s in &r.scenarios {
+        let fails = s
+            .expectations
+            .iter()
+            .filter(|e| is_failure(e.verdict))
+            .count();
+        let errors = s
+            .expectations
+            .iter()
+            .filter(|e| e.verdict == Verdict::Error)
+            .count();
+        let _ = writeln!(
+            o,
+            "  <testsuite name=\"{}\" tests=\"{}\" failures=\"{fails}\" errors=\"{errors}\" time=\"{:.3}\">",
+            escape_xml(&s.name),
+            s.expectations.len(),
+            s.timing.wall_s
+        );
+        let _ = writeln!(
+            o,
+            "    <properties><property name=\"source\" value=\"{}\"/><property name=\"runs\" value=\"{}\"/><property name=\"master_seed\" value=\"{}\"/><property name=\"family_alpha\" value=\"{}\"/></properties>",
+            escape_xml(&s.source),
+            s.runs_done,
+            s.master_seed,
+            r.family_alpha
+        );
+        for e in &s.expectations {
+            let detail = format!(
+                "{}: {} with n = {}, k = {}, bound {:.4}, Holm-adjusted p = {:.3e}; failing runs: {}",
+                e.verdict,
+                e.claim,
+                e.n,
+                e.k,
+                e.bound,
+                e.adjusted_p_pass,
+                if e.failing_runs.is_empty() {
+                    "none".to_string()
+                } else {
+                    e.failing_runs
+                        .iter()
+                        .zip(&e.failing_seeds)
+                        .map(|(r, s)| format!("#{r} ({s})"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }
+            );
+            let _ = write!(
+                o,
+                "    <testcase classname=\"{}\" name=\"{}\"",
+                escape_xml(&s.name),
+                escape_xml(&e.id)
+            );
+            match e.verdict {
+                Verdict::Pass => {
+                    let _ = writeln!(o, "/>");
+                }
+                Verdict::Inconclusive if opts.inconclusive_passes => {
+                    let _ = writeln!(
+                        o,
+                        "><system-out>{}</system-out></testcase>",
+                        escape_xml(&detail)
+                    );
+                }
+                Verdict::Fail | Verdict::Inconclusive => {
+                    let _ = writeln!(
+                        o,
+                        "><failure message=\"{}\" type=\"{}\">{}</failure></testcase>",
+                        escape_xml(&format!("{}: {}", e.verdict, e.claim)),
+                        e.verdict,
+                        escape_xml(&detail)
+                    );
+                }
+                Verdict::Error => {
+                    let msgs: Vec<String> = s
+                        .errors
+                        .iter()
+                        .map(|x| format!("run #{} ({}): {}", x.run, x.seed, x.message))
+                        .collect();
+                    let _ = writeln!(
+                        o,
+                        "><error message=\"{}\" type=\"ERROR\">{}</error></testcase>",
+                        escape_xml(&format!("{} run(s) errored", s.errors.len())),
+                        escape_xml(&msgs.join("\n"))
+                    );
+                }
+            }
+        }
+        let _ = writeln!(o, "  </testsuite>");
+    }
+    o.push_str("</testsuites>\n");
+    o
+}

@@ -1,0 +1,193 @@
+//! The `check` table: per scenario, per expectation n, k, the deciding bound, the verdict
+//! and the seeds of the runs that count against the claim.
+
+use std::fmt::Write;
+
+use super::fmt_opt;
+use crate::verify::result::{BoundSide, CheckResult, ExpectationResult, ScenarioResult};
+
+/// How many failing runs to list per expectation before "+N more".
+pub const FAILING_SHOWN: usize = 5;
+
+fn failing(e: &ExpectationResult) -> String {
+    if e.failing_runs.is_empty() {
+        return String::new();
+    }
+    let mut parts: Vec<String> = e
+        .failing_runs
+        .iter()
+        .zip(&e.failing_seeds)
+        .take(FAILING_SHOWN)
+        .map(|(r, s)| format!("#{r} ({s})"))
+        .collect();
+    if e.failing_runs.len() > FAILING_SHOWN {
+        parts.push(format!("+{} more", e.failing_runs.len() - FAILING_SHOWN));
+    }
+    parts.join(", ")
+}
+
+fn pad(s: &str, w: usize) -> String {
+    format!("{s:<w$}")
+}
+
+/// One scenario's table (without timings when `timing` is false, e.g. for snapshots).
+pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "{}  ({})  {} runs{}, master seed {}",
+        s.name,
+        s.source,
+        s.runs_done,
+        if s.runs_done != s.runs_planned {
+            format!(" of {}", s.runs_planned)
+        } else {
+            String::new()
+        },
+        s.master_seed
+    );
+    let headers = [
+        "expectation",
+        "claim",
+        "n",
+        "k",
+        "rate",
+        "bound",
+        "p (Holm)",
+        "verdict",
+        "failing runs (seed)",
+    ];
+    let rows: Vec<[String; 9]> = s
+        .expectations
+        .iter()
+        .map(|e| {
+            let side = match e.bound_side {
+                BoundSide::Upper => "<=",
+                BoundSide::Lower => ">=",
+            };
+            let mut claim = e.claim.clone();
+            if let Some(q) = &e.quantile {
+                let _ = write!(
+                    claim,
+                    " [bound {} s, margin {} s]",
+                    fmt_opt(q.bound_s, 2),
+                    fmt_opt(q.margin_s, 2)
+                );
+            }
+            let verdict = match &e.sequential {
+                Some(seq) => format!(
+                    "{} (SPRT {}{})",
+                    e.verdict,
+                    seq.state,
+                    seq.decided_at
+                        .map(|n| format!(" at {n}"))
+                        .unwrap_or_default()
+                ),
+                None => e.verdict.to_string(),
+            };
+            [
+                e.id.clone(),
+                claim,
+                e.n.to_string(),
+                e.k.to_string(),
+                format!("{:.3}", e.estimate),
+                format!("{side} {:.4}", e.bound),
+                format!("{:.2e}", e.adjusted_p_pass),
+                verdict,
+                failing(e),
+            ]
+        })
+        .collect();
+    let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
+    for r in &rows {
+        for (w, c) in widths.iter_mut().zip(r.iter()) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    let line = |cells: Vec<String>| {
+        let mut l = String::from("  ");
+        for (i, c) in cells.iter().enumerate() {
+            if i + 1 == cells.len() {
+                l.push_str(c);
+            } else {
+                l.push_str(&pad(c, widths[i]));
+                l.push_str("  ");
+            }
+        }
+        l.trim_end().to_string()
+    };
+    let _ = writeln!(
+        o,
+        "{}",
+        line(headers.iter().map(|h| h.to_string()).collect())
+    );
+    for r in rows {
+        let _ = writeln!(o, "{}", line(r.to_vec()));
+    }
+    let m = &s.metrics;
+    let _ = writeln!(
+        o,
+        "  episodes: goal {:.3}, collision {:.3}, success {:.3}; path {:.2} m, time to goal {} s, min distance mean {} m (lowest {} m)",
+        m.goal_rate,
+        m.collision_rate,
+        m.success_rate,
+        m.path_length_m_mean,
+        fmt_opt(m.time_to_goal_s_mean, 2),
+        fmt_opt(m.min_distance_m_mean, 2),
+        fmt_opt(m.min_distance_m_min, 2),
+    );
+    let _ = writeln!(
+        o,
+        "  per episode: {:.2} s below 0.2 m, {:.2} s intimate (<0.45 m), {:.2} s personal (<1.2 m); {} fallbacks, {} of {} steps not fully solved; scene acceptance {:.3}",
+        m.time_below_safety_s_mean,
+        m.time_intimate_s_mean,
+        m.time_personal_s_mean,
+        m.fallbacks,
+        m.unsolved_steps,
+        m.control_steps,
+        m.acceptance_rate
+    );
+    if timing {
+        let t = &s.timing;
+        let _ = writeln!(
+            o,
+            "  wall clock: solve {:.2} ms mean, {:.2} ms median, {:.2} ms worst p95; step {:.2} ms median; {:.1} s",
+            t.solve_ms_mean, t.solve_ms_median, t.solve_ms_p95_max, t.step_ms_median, t.wall_s
+        );
+    }
+    for e in &s.errors {
+        let _ = writeln!(o, "  ERROR run #{} ({}): {}", e.run, e.seed, e.message);
+    }
+    o
+}
+
+/// The whole check report.
+pub fn check_text(r: &CheckResult, timing: bool) -> String {
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        "crowdspec check: {} scenario(s), {} expectation(s); Holm over all of them at family alpha {}",
+        r.scenarios.len(),
+        r.family_size,
+        r.family_alpha
+    );
+    let _ = writeln!(
+        o,
+        "(bound = exact one-sided Clopper-Pearson bound at each expectation's confidence; p (Holm) = adjusted p-value of \"the claim is false\")"
+    );
+    for s in &r.scenarios {
+        o.push('\n');
+        o.push_str(&scenario_text(s, timing));
+    }
+    let t = &r.tally;
+    let _ = writeln!(
+        o,
+        "\nsummary: {} PASS, {} FAIL, {} INCONCLUSIVE, {} ERROR  ->  {}",
+        t.pass,
+        t.fail,
+        t.inconclusive,
+        t.error,
+        r.overall()
+    );
+    o
+}
