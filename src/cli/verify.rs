@@ -1,9 +1,18 @@
 //! `crowdspec check`, `merge`, `replay`, `golden`, `bench mc`.
-use std::path::PathBuf;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
 
-use super::{CliError, CliResult, GlobalArgs};
+use super::{
+    CliError, CliResult, ColorChoice, EXIT_ERROR, EXIT_FAILED, EXIT_INCONCLUSIVE, EXIT_OK,
+    GlobalArgs,
+};
+use crate::report::{JunitOptions, check_text, junit};
+use crate::verify::golden::{self, DEFAULT_DIFF_ALPHA};
+use crate::verify::{
+    CheckOptions, CheckOutput, CheckResult, DataCache, Prepared, Shard, Verdict, VerifyError,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
@@ -16,61 +25,428 @@ pub enum Format {
 pub struct CheckArgs {
     /// Scenario files or folders (default: `scenarios/`, top level only).
     pub paths: Vec<PathBuf>,
+    /// Worker threads (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
     #[arg(long, default_value = "text")]
     pub format: Format,
+    /// Write per-run results as they finish (JSON lines), the manifest and the result here.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// `K/N`: run only shard K (1-based) of N.
+    /// `K/N`: run only shard K (1-based) of N (runs r with r mod N = K-1); needs --out.
     #[arg(long)]
     pub shard: Option<String>,
+    /// Continue an interrupted check in --out DIR (finished runs are kept, not rerun).
     #[arg(long)]
     pub resume: bool,
+    /// JUnit: report INCONCLUSIVE as passing (default: as a failure).
+    #[arg(long)]
+    pub inconclusive_ok: bool,
+    /// Run at most this many runs per scenario (a quick look; verdicts then rarely pass).
+    #[arg(long)]
+    pub max_runs: Option<u32>,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct MergeArgs {
+    /// Result folders written by `check --shard K/N --out DIR`.
     pub dirs: Vec<PathBuf>,
     #[arg(long, default_value = "text")]
     pub format: Format,
+    /// JUnit: report INCONCLUSIVE as passing.
+    #[arg(long)]
+    pub inconclusive_ok: bool,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
+    /// A scenario file.
     pub file: PathBuf,
+    /// Run index (as listed next to failing runs in `check`).
     #[arg(long)]
     pub run: u32,
+    /// Output folder (default: `replay/`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Which scenario of the file (a sweep member's full name); default: the only / first one.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Times (seconds) at which the still picture shows robot, pedestrians and forecasts
+    /// (default: start, 1/3, 2/3 and end of the episode).
+    #[arg(long, value_delimiter = ',')]
+    pub times: Vec<f64>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct GoldenArgs {
+    /// Scenario files or folders (default: `scenarios/`, top level only).
+    pub paths: Vec<PathBuf>,
+    /// Use the result of `check --out DIR` (its result.json) instead of running the check.
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// Folder of the golden results.
+    #[arg(long, default_value = "golden/results")]
+    pub golden: PathBuf,
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DiffFormat {
+    Text,
+    Markdown,
+    Json,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum GoldenCommand {
-    Diff { paths: Vec<PathBuf> },
-    Accept { paths: Vec<PathBuf> },
+    /// List every change against the golden results; exit 1 when anything differs.
+    Diff {
+        #[command(flatten)]
+        args: GoldenArgs,
+        #[arg(long, default_value = "text")]
+        format: DiffFormat,
+        /// Also write an HTML page with the plots.
+        #[arg(long)]
+        html: Option<PathBuf>,
+        /// Level at which a rate change counts as exceeding Monte Carlo noise.
+        #[arg(long, default_value_t = DEFAULT_DIFF_ALPHA)]
+        alpha: f64,
+    },
+    /// Write the new results as the golden ones.
+    Accept {
+        #[command(flatten)]
+        args: GoldenArgs,
+    },
 }
 
 #[derive(Debug, clap::Args)]
 pub struct BenchMcArgs {
     #[arg(long)]
     pub json: bool,
+    /// Runs per thread setting for the throughput figure.
+    #[arg(long, default_value_t = 24)]
+    pub runs: u32,
+    /// Closed-loop steps timed for the step median.
+    #[arg(long, default_value_t = 200)]
+    pub steps: usize,
+    /// Ensemble model folder for the closed-loop step figure (default: the shipped one).
+    #[arg(long)]
+    pub model: Option<String>,
 }
 
-pub fn run_check(_g: &GlobalArgs, _a: CheckArgs) -> CliResult {
-    Err(CliError::internal("check: not implemented yet (issue 5)"))
+fn verify_err(e: VerifyError) -> CliError {
+    match e {
+        VerifyError::Input(m) => CliError::bad_input(m),
+        VerifyError::Store(s @ crate::verify::store::StoreError::Mismatch(_)) => {
+            CliError::bad_input(s.to_string())
+        }
+        e => CliError::internal(e.to_string()),
+    }
 }
-pub fn run_merge(_g: &GlobalArgs, _a: MergeArgs) -> CliResult {
-    Err(CliError::internal("merge: not implemented yet (issue 5)"))
+
+fn use_color(g: &GlobalArgs) -> bool {
+    match g.color {
+        ColorChoice::Always => true,
+        ColorChoice::Never => false,
+        ColorChoice::Auto => std::io::stderr().is_terminal(),
+    }
 }
-pub fn run_replay(_g: &GlobalArgs, _a: ReplayArgs) -> CliResult {
-    Err(CliError::internal("replay: not implemented yet (issue 5)"))
+
+/// Compile and prepare every scenario of `paths` (default `scenarios/`).
+pub fn load(g: &GlobalArgs, paths: &[PathBuf]) -> Result<Vec<Prepared>, CliError> {
+    let paths = if paths.is_empty() {
+        vec![PathBuf::from("scenarios")]
+    } else {
+        paths.to_vec()
+    };
+    let files = crate::verify::scenario_files(&paths).map_err(verify_err)?;
+    if files.is_empty() {
+        return Err(CliError::bad_input(format!(
+            "no scenario files (*.crowd) in {}",
+            paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    let opts = crate::lang::CompileOptions {
+        data_dir: g.data_dir.clone(),
+    };
+    let mut failed = false;
+    let mut plans = Vec::new();
+    for f in &files {
+        match crate::lang::compile_file(f, &opts) {
+            Ok(c) => {
+                let base = f.parent().map(Path::to_path_buf).unwrap_or_default();
+                plans.extend(c.scenarios.into_iter().map(|s| (s, base.clone())));
+            }
+            Err(d) => {
+                eprint!("{}", d.render(use_color(g)));
+                failed = true;
+            }
+        }
+    }
+    if failed {
+        return Err(CliError::bad_input(
+            "scenario files have errors (see above)",
+        ));
+    }
+    let mut cache = DataCache::default();
+    let mut out = Vec::with_capacity(plans.len());
+    for (plan, base) in &plans {
+        let p = crate::verify::prepare(plan, base, g.data_dir.as_ref(), &mut cache)
+            .map_err(|e| CliError::bad_input(e.to_string()))?;
+        out.push(p);
+    }
+    Ok(out)
 }
-pub fn run_golden(_g: &GlobalArgs, _c: GoldenCommand) -> CliResult {
-    Err(CliError::internal("golden: not implemented yet (issue 5)"))
+
+fn pool<T: Send>(jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T, CliError> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(j) = jobs {
+        if j == 0 {
+            return Err(CliError::bad_input("--jobs must be at least 1"));
+        }
+        b = b.num_threads(j);
+    }
+    let p = b
+        .build()
+        .map_err(|e| CliError::internal(format!("thread pool: {e}")))?;
+    Ok(p.install(f))
 }
-pub fn run_bench_mc(_g: &GlobalArgs, _a: BenchMcArgs) -> CliResult {
-    Err(CliError::internal(
-        "bench mc: not implemented yet (issue 5)",
-    ))
+
+/// Exit code of a complete result.
+pub fn exit_code(r: &CheckResult) -> i32 {
+    match r.overall() {
+        Verdict::Pass => EXIT_OK,
+        Verdict::Inconclusive => EXIT_INCONCLUSIVE,
+        Verdict::Fail => EXIT_FAILED,
+        Verdict::Error => EXIT_ERROR,
+    }
+}
+
+fn print_result(r: &CheckResult, format: Format, inconclusive_ok: bool) {
+    match format {
+        Format::Text => print!("{}", check_text(r, true)),
+        Format::Json => println!("{}", serde_json::to_string_pretty(r).unwrap_or_default()),
+        Format::Junit => print!(
+            "{}",
+            junit(
+                r,
+                JunitOptions {
+                    inconclusive_passes: inconclusive_ok
+                }
+            )
+        ),
+    }
+}
+
+pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
+    let shard = match &a.shard {
+        Some(s) => Some(Shard::parse(s).map_err(CliError::bad_input)?),
+        None => None,
+    };
+    if shard.is_some() && a.out.is_none() {
+        return Err(CliError::bad_input(
+            "--shard needs --out DIR: a shard's runs are merged later with `crowdspec merge`",
+        ));
+    }
+    if a.resume && a.out.is_none() {
+        return Err(CliError::bad_input("--resume needs --out DIR"));
+    }
+    let prepared = load(g, &a.paths)?;
+    let opts = CheckOptions {
+        shard,
+        out: a.out.clone(),
+        resume: a.resume,
+        max_runs: a.max_runs,
+        progress: a.format == Format::Text && std::io::stderr().is_terminal(),
+    };
+    let out = pool(a.jobs, || crate::verify::check(&prepared, &opts))?.map_err(verify_err)?;
+    match out {
+        CheckOutput::Complete(r) => {
+            print_result(&r, a.format, a.inconclusive_ok);
+            Ok(exit_code(&r))
+        }
+        CheckOutput::Shard {
+            shard,
+            runs,
+            errors,
+        } => {
+            let dir = a.out.as_deref().unwrap_or(Path::new("."));
+            println!(
+                "shard {shard}: {runs} runs ({errors} errored) written to {}; combine the shards with `crowdspec merge DIR...`",
+                dir.display()
+            );
+            Ok(EXIT_OK)
+        }
+    }
+}
+
+pub fn run_merge(_g: &GlobalArgs, a: MergeArgs) -> CliResult {
+    if a.dirs.is_empty() {
+        return Err(CliError::bad_input("merge: give the shard result folders"));
+    }
+    let r = crate::verify::merge(&a.dirs).map_err(verify_err)?;
+    print_result(&r, a.format, a.inconclusive_ok);
+    Ok(exit_code(&r))
+}
+
+fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
+    match &a.results {
+        Some(dir) => {
+            let path = dir.join("result.json");
+            let text = std::fs::read_to_string(&path).map_err(|e| {
+                CliError::bad_input(format!(
+                    "{}: {e} (a finished `check --out DIR`, or `merge`d shards, write it)",
+                    path.display()
+                ))
+            })?;
+            serde_json::from_str(&text)
+                .map_err(|e| CliError::bad_input(format!("{}: {e}", path.display())))
+        }
+        None => {
+            let prepared = load(g, &a.paths)?;
+            let out = pool(a.jobs, || {
+                crate::verify::check(&prepared, &CheckOptions::default())
+            })?
+            .map_err(verify_err)?;
+            match out {
+                CheckOutput::Complete(r) => Ok(r),
+                CheckOutput::Shard { .. } => Err(CliError::internal("unexpected shard output")),
+            }
+        }
+    }
+}
+
+pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
+    match c {
+        GoldenCommand::Accept { args } => {
+            let r = results_of(g, &args)?;
+            for gr in golden::golden_of(&r) {
+                let path = golden::write_golden(&args.golden, &gr)
+                    .map_err(|e| CliError::internal(e.to_string()))?;
+                println!("wrote {}", path.display());
+            }
+            Ok(EXIT_OK)
+        }
+        GoldenCommand::Diff {
+            args,
+            format,
+            html,
+            alpha,
+        } => {
+            if !(alpha > 0.0 && alpha < 1.0) {
+                return Err(CliError::bad_input(format!(
+                    "--alpha {alpha}: must lie strictly between 0 and 1"
+                )));
+            }
+            let r = results_of(g, &args)?;
+            let d = golden::diff(&args.golden, &golden::golden_of(&r), alpha)
+                .map_err(|e| CliError::internal(e.to_string()))?;
+            match format {
+                DiffFormat::Text => print!("{}", crate::report::diff::diff_text(&d)),
+                DiffFormat::Markdown => print!("{}", crate::report::diff::diff_markdown(&d)),
+                DiffFormat::Json => {
+                    println!("{}", serde_json::to_string_pretty(&d).unwrap_or_default())
+                }
+            }
+            if let Some(path) = html {
+                std::fs::write(&path, crate::report::diff::diff_html(&d))
+                    .map_err(|e| CliError::internal(format!("{}: {e}", path.display())))?;
+                eprintln!("wrote {}", path.display());
+            }
+            Ok(if d.is_empty() { EXIT_OK } else { EXIT_FAILED })
+        }
+    }
+}
+
+pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
+    let prepared = load(g, std::slice::from_ref(&a.file))?;
+    let p = match &a.scenario {
+        Some(name) => prepared
+            .iter()
+            .find(|p| &p.plan.name == name)
+            .ok_or_else(|| {
+                CliError::bad_input(format!(
+                    "{}: no scenario `{name}`; it has: {}",
+                    a.file.display(),
+                    prepared
+                        .iter()
+                        .map(|p| p.plan.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })?,
+        None => prepared
+            .first()
+            .ok_or_else(|| CliError::bad_input("no scenario in the file"))?,
+    };
+    let mut trace = crate::sim::Trace::default();
+    let m = crate::sim::run_episode(&p.plan, &p.replay, &p.stack, a.run, Some(&mut trace))
+        .map_err(|e| CliError {
+            code: EXIT_ERROR,
+            message: format!("run {}: {e}", a.run),
+        })?;
+    let last = trace.robot.len().saturating_sub(1);
+    let steps: Vec<usize> = if a.times.is_empty() {
+        let mut v = vec![0, last / 3, 2 * last / 3, last];
+        v.dedup();
+        v
+    } else {
+        a.times
+            .iter()
+            .map(|t| ((t / p.plan.world.dt_s).round().max(0.0) as usize).min(last))
+            .collect()
+    };
+    let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("replay"));
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| CliError::internal(format!("{}: {e}", dir.display())))?;
+    let stem = crate::verify::store::records_file(&p.plan.name).replace(".jsonl", "");
+    let title = format!(
+        "{} run {} (seed {}): {:?}, min distance {} m",
+        p.plan.name,
+        a.run,
+        crate::sim::seed::run_seed_hex(p.plan.runs.master_seed, &p.plan.name, a.run),
+        m.end,
+        crate::report::fmt_opt(m.min_distance_m, 2)
+    );
+    let still = dir.join(format!("{stem}-run{}.svg", a.run));
+    let anim = dir.join(format!("{stem}-run{}-anim.svg", a.run));
+    let write = |path: &Path, text: String| {
+        std::fs::write(path, text)
+            .map_err(|e| CliError::internal(format!("{}: {e}", path.display())))
+    };
+    write(
+        &still,
+        crate::report::svg::replay_svg(&p.plan.world, &trace, &title, &steps),
+    )?;
+    write(
+        &anim,
+        crate::report::svg::replay_animation_svg(&p.plan.world, &trace, &title),
+    )?;
+    println!("{}", serde_json::to_string_pretty(&m).unwrap_or_default());
+    println!("wrote {} and {}", still.display(), anim.display());
+    Ok(EXIT_OK)
+}
+
+pub fn run_bench_mc(g: &GlobalArgs, a: BenchMcArgs) -> CliResult {
+    let report = crate::verify::bench::bench_mc(&crate::verify::bench::BenchMcSettings {
+        runs: a.runs,
+        steps: a.steps,
+        model: a.model.clone(),
+        data_dir: g.data_dir.clone(),
+    })
+    .map_err(CliError::internal)?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).unwrap_or_default()
+        );
+    } else {
+        print!("{}", report.text());
+    }
+    Ok(EXIT_OK)
 }

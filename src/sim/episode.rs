@@ -28,8 +28,9 @@ pub const PERSONAL_M: f64 = 1.2;
 
 /// Robot dynamics `x' = f(x, u, dt)` (the real stack uses `plan::dynamics::rk4_step`).
 pub type Dynamics = dyn Fn(&State, &Input, f64) -> State + Send + Sync;
-/// Makes a fresh planner for one episode (a planner keeps its warm start).
-pub type PlannerFactory = dyn Fn() -> Box<dyn Planner> + Send + Sync;
+/// Makes a fresh planner for one episode (a planner keeps its warm start); an error is a
+/// planner that cannot be set up (reported as a run error).
+pub type PlannerFactory = dyn Fn() -> Result<Box<dyn Planner>, String> + Send + Sync;
 
 /// The prediction + planning stack an episode runs.
 #[derive(Clone)]
@@ -99,6 +100,8 @@ pub enum EpisodeError {
     NonFinite { step: usize },
     #[error("non-finite planner input at step {step}")]
     NonFiniteInput { step: usize },
+    #[error("planner set-up: {0}")]
+    Planner(String),
 }
 
 /// What [`run_episode`] records for pictures (only when asked).
@@ -115,6 +118,8 @@ pub struct Trace {
     pub forecasts: Vec<Forecast>,
     /// Planned robot states at each control step.
     pub plans: Vec<Vec<State>>,
+    /// Wall time of each control step (predict + plan + simulate), milliseconds.
+    pub step_ms: Vec<f64>,
 }
 
 fn empty_forecast(steps: usize, dt_s: f64) -> Forecast {
@@ -176,7 +181,7 @@ pub fn simulate(
             )
         })
         .collect();
-    let mut planner = (stack.planner)();
+    let mut planner = (stack.planner)().map_err(EpisodeError::Planner)?;
     let [sx, sy, sh] = scene.robot_start;
     let mut x = State::from_column_slice(&[sx, sy, sh, 0.0, 0.0, 0.0, 0.0]);
     // Observed positions per pedestrian per step since it entered (None = missed).
@@ -344,7 +349,11 @@ pub fn simulate(
         step += 1;
         collided = measure(step, &x, &mut m, trace.as_deref_mut());
         reached = (Vector2::new(x[0], x[1]) - goal).norm() <= plan.robot.goal_tolerance_m;
-        step_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        step_ms.push(ms);
+        if let Some(t) = trace.as_deref_mut() {
+            t.step_ms.push(ms);
+        }
     }
     m.steps = step as u32;
     m.collision = collided;

@@ -7,6 +7,7 @@
 //! count, sharding and resuming never change a result. Wall-clock figures are the only
 //! exception and are kept apart ([`result::TimingSummary`]).
 
+pub mod bench;
 pub mod golden;
 pub mod result;
 pub mod runner;
@@ -21,7 +22,7 @@ use std::time::Instant;
 
 pub use result::{CheckResult, ExpectationResult, ScenarioResult, Verdict};
 pub use runner::{RunOutcome, RunRecord, Shard, run_many, run_one};
-pub use stack::{PrepareError, Prepared, prepare};
+pub use stack::{DataCache, PrepareError, Prepared, prepare};
 
 use crate::scenario::{ExpectationKind, RunMode, ScenarioPlan};
 use result::{Pending, SequentialInfo};
@@ -208,7 +209,11 @@ pub fn family_alpha<'a>(plans: impl Iterator<Item = &'a ScenarioPlan>) -> f64 {
     let a = plans
         .flat_map(|p| p.expectations.iter().map(|e| 1.0 - e.confidence))
         .fold(f64::INFINITY, f64::min);
-    if a.is_finite() && a > 0.0 { a } else { 0.05 }
+    if a.is_finite() && a > 0.0 {
+        result::clean_alpha(a)
+    } else {
+        0.05
+    }
 }
 
 /// The bad-event rate bound `delta` an expectation amounts to, and whether run `m` had the

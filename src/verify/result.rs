@@ -482,7 +482,7 @@ pub(crate) fn finish(
         .map(|p| 1.0 - p.result.confidence)
         .fold(f64::INFINITY, f64::min);
     let family_alpha = if family_alpha.is_finite() {
-        family_alpha
+        clean_alpha(family_alpha)
     } else {
         0.05
     };
@@ -536,4 +536,10 @@ fn sequential_verdict(seq: &SequentialInfo) -> Verdict {
         "AcceptH0" => Verdict::Fail,
         _ => Verdict::Inconclusive,
     }
+}
+
+/// `1 - confidence` without the binary noise (`1 - 0.95` is `0.04999999999999993`): rounded
+/// to 12 decimals, far below any level a user writes.
+pub fn clean_alpha(a: f64) -> f64 {
+    (a * 1e12).round() / 1e12
 }

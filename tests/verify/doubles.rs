@@ -111,7 +111,7 @@ pub fn unicycle(x: &State, u: &Input, dt: f64) -> State {
 pub fn stack(caution_m: f64) -> Stack {
     Stack {
         predictor: Arc::new(Cv),
-        planner: Arc::new(move || Box::new(SteerToGoal { caution_m }) as Box<dyn Planner>),
+        planner: Arc::new(move || Ok(Box::new(SteerToGoal { caution_m }) as Box<dyn Planner>)),
         dynamics: Arc::new(unicycle),
     }
 }

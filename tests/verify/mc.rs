@@ -142,7 +142,7 @@ fn a_crashing_run_makes_every_verdict_error() {
     let m = made.clone();
     p.stack.planner = Arc::new(move || {
         if m.fetch_add(1, std::sync::atomic::Ordering::SeqCst) == 3 {
-            Box::new(Panicky) as Box<dyn Planner>
+            Ok(Box::new(Panicky) as Box<dyn Planner>)
         } else {
             inner()
         }
