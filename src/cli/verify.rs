@@ -404,7 +404,7 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
     let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("replay"));
     std::fs::create_dir_all(&dir)
         .map_err(|e| CliError::internal(format!("{}: {e}", dir.display())))?;
-    let stem = crate::verify::store::records_file(&p.plan.name).replace(".jsonl", "");
+    let stem = crate::verify::store::file_stem(&p.plan.name);
     let title = format!(
         "{} run {} (seed {}): {:?}, min distance {} m",
         p.plan.name,

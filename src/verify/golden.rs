@@ -158,16 +158,7 @@ pub fn golden_of(result: &CheckResult) -> Vec<GoldenResult> {
 
 /// The file of a scenario's golden result under `dir`.
 pub fn golden_path(dir: &Path, scenario: &str) -> PathBuf {
-    let file = super::store::records_file(scenario);
-    // Plain names keep a readable file name; the hash suffix is only for odd characters.
-    let plain = scenario
-        .chars()
-        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
-    if plain {
-        dir.join(format!("{scenario}.yaml"))
-    } else {
-        dir.join(file.replace(".jsonl", ".yaml"))
-    }
+    dir.join(format!("{}.yaml", super::store::file_stem(scenario)))
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -330,7 +330,13 @@ fn run_sequential(
 pub fn merge(dirs: &[PathBuf]) -> Result<CheckResult, VerifyError> {
     let mut manifests = Vec::new();
     for d in dirs {
-        manifests.push((d.clone(), store::read_manifest(d)?));
+        let m = store::read_manifest(d).map_err(|e| {
+            VerifyError::Input(format!(
+                "{}: not a check result folder (written by `check --out DIR`): {e}",
+                d.display()
+            ))
+        })?;
+        manifests.push((d.clone(), m));
     }
     let Some((first_dir, first)) = manifests.first() else {
         return Err(VerifyError::Input("merge: no result folders given".into()));

@@ -350,7 +350,7 @@ pub(crate) fn evaluate(
             id: exp.id.clone(),
             claim: claim_text,
             event: event.to_string(),
-            confidence: exp.confidence,
+            confidence: clean_alpha(exp.confidence),
             n,
             k: outcome.k,
             estimate: not_nan(outcome.estimate),

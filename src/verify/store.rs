@@ -82,6 +82,20 @@ pub fn records_file(name: &str) -> String {
     format!("{clean}-{h}.jsonl")
 }
 
+/// A file-name stem for a scenario: the name itself when it is made of `[A-Za-z0-9._-]`
+/// only, else [`records_file`]'s sanitised name with its hash.
+pub fn file_stem(name: &str) -> String {
+    if !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+    {
+        name.to_string()
+    } else {
+        records_file(name).trim_end_matches(".jsonl").to_string()
+    }
+}
+
 /// An output directory opened for writing.
 pub struct OutDir {
     pub root: PathBuf,

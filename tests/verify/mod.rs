@@ -2,3 +2,5 @@
 mod doubles;
 mod golden;
 mod mc;
+mod quick;
+mod reports;

@@ -1,0 +1,120 @@
+//! The quick profile of every shipped top-level scenario (its first runs, the real stack)
+//! against its snapshot in `golden/quick/`, and against the full golden result in
+//! `golden/results/`: runs are independent, so the first runs of the full result must
+//! have exactly the outcomes the quick profile finds.
+
+use std::path::{Path, PathBuf};
+
+use crowdspec::lang::{CompileOptions, compile_file};
+use crowdspec::verify::golden::{golden_of, read_golden};
+use crowdspec::verify::{CheckOptions, CheckOutput, DataCache, Prepared, check, prepare};
+
+/// Runs per scenario in the quick profile.
+pub const QUICK_RUNS: u32 = 2;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn top_level() -> Vec<Prepared> {
+    // Relative to the package root (cargo runs tests there), so `source` stays portable.
+    let files =
+        crowdspec::verify::scenario_files(&[PathBuf::from("scenarios")]).expect("scenarios/");
+    let mut cache = DataCache::default();
+    let mut out = Vec::new();
+    for f in files {
+        let c = compile_file(&f, &CompileOptions::default())
+            .unwrap_or_else(|d| panic!("{}: {}", f.display(), d.render(false)));
+        for plan in c.scenarios {
+            assert!(!plan.needs_data, "top-level scenarios are data-free");
+            out.push(
+                prepare(
+                    &plan,
+                    f.parent().unwrap_or(Path::new(".")),
+                    None,
+                    &mut cache,
+                )
+                .unwrap(),
+            );
+        }
+    }
+    out
+}
+
+#[test]
+fn quick_profile_matches_golden() {
+    let prepared = top_level();
+    assert!(prepared.len() >= 4, "the shipped top-level scenarios");
+    let opts = CheckOptions {
+        max_runs: Some(QUICK_RUNS),
+        ..Default::default()
+    };
+    let r = match check(&prepared, &opts).unwrap() {
+        CheckOutput::Complete(r) => r,
+        CheckOutput::Shard { .. } => unreachable!(),
+    };
+    let golden_dir = root().join("golden/results");
+    for g in golden_of(&r) {
+        insta::with_settings!({
+            snapshot_path => root().join("golden/quick"),
+            prepend_module_to_snapshot => false,
+            omit_expression => true,
+        }, {
+            insta::assert_yaml_snapshot!(g.scenario.clone(), g);
+        });
+        let Some(full) = read_golden(&golden_dir, &g.scenario).unwrap() else {
+            panic!(
+                "{}: no golden result; run `crowdspec golden accept`",
+                g.scenario
+            );
+        };
+        let prefix = |v: &[u32]| {
+            v.iter()
+                .copied()
+                .filter(|r| *r < QUICK_RUNS)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(full.master_seed, g.master_seed, "{}", g.scenario);
+        assert_eq!(
+            prefix(&full.collision_runs),
+            g.collision_runs,
+            "{}",
+            g.scenario
+        );
+        assert_eq!(
+            prefix(&full.goal_missed_runs),
+            g.goal_missed_runs,
+            "{}",
+            g.scenario
+        );
+        for (fe, qe) in full.expectations.iter().zip(&g.expectations) {
+            assert_eq!(
+                prefix(&fe.failing_runs),
+                qe.failing_runs,
+                "{} {}",
+                g.scenario,
+                qe.id
+            );
+        }
+    }
+}
+
+#[test]
+fn real_stack_thread_count_never_changes_the_result() {
+    let prepared: Vec<Prepared> = top_level().into_iter().take(1).collect();
+    let opts = CheckOptions {
+        max_runs: Some(2),
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| match check(&prepared, &opts).unwrap() {
+                CheckOutput::Complete(r) => serde_json::to_string(&r.without_timing()).unwrap(),
+                CheckOutput::Shard { .. } => unreachable!(),
+            })
+    };
+    assert_eq!(run(1), run(2));
+}

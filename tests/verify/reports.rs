@@ -1,0 +1,96 @@
+//! Report snapshots (text without wall-clock figures, JUnit, golden YAML) on the test-double
+//! scenario, the replay pictures, and the CLI's exit codes for bad input.
+
+use crowdspec::report::{JunitOptions, check_text, junit};
+use crowdspec::verify::golden::golden_of;
+use crowdspec::verify::{CheckOptions, CheckOutput, CheckResult, Verdict, check};
+
+use super::doubles::prepared;
+
+fn result() -> CheckResult {
+    let p = vec![
+        prepared("doubles_a", 30, 5, 0.8),
+        prepared("doubles_b", 30, 6, 0.0),
+    ];
+    match check(&p, &CheckOptions::default()).unwrap() {
+        CheckOutput::Complete(r) => r.without_timing(),
+        CheckOutput::Shard { .. } => unreachable!(),
+    }
+}
+
+#[test]
+fn text_junit_and_golden_snapshots() {
+    let r = result();
+    insta::assert_snapshot!("check_text", check_text(&r, false));
+    insta::assert_snapshot!("check_junit", junit(&r, JunitOptions::default()));
+    insta::assert_yaml_snapshot!("golden_doubles_b", golden_of(&r)[1]);
+    // JUnit: inconclusive counts as a failure unless asked otherwise.
+    let inconclusive = r
+        .scenarios
+        .iter()
+        .flat_map(|s| &s.expectations)
+        .filter(|e| e.verdict == Verdict::Inconclusive)
+        .count();
+    let failed = r
+        .scenarios
+        .iter()
+        .flat_map(|s| &s.expectations)
+        .filter(|e| e.verdict == Verdict::Fail)
+        .count();
+    let strict = junit(&r, JunitOptions::default());
+    let lenient = junit(
+        &r,
+        JunitOptions {
+            inconclusive_passes: true,
+        },
+    );
+    assert!(strict.contains(&format!("failures=\"{}\"", failed + inconclusive)));
+    assert!(lenient.contains(&format!("failures=\"{failed}\"")));
+}
+
+#[test]
+fn replay_pictures_show_robot_pedestrians_and_forecasts() {
+    let p = prepared("pic", 1, 5, 0.8);
+    let mut trace = crowdspec::sim::Trace::default();
+    let m = crowdspec::sim::run_episode(&p.plan, &p.replay, &p.stack, 0, Some(&mut trace)).unwrap();
+    assert_eq!(trace.robot.len(), m.steps as usize + 1);
+    assert_eq!(trace.forecasts.len(), m.steps as usize);
+    let still = crowdspec::report::svg::replay_svg(&p.plan.world, &trace, "pic", &[0, 5]);
+    assert!(still.starts_with("<svg") && still.trim_end().ends_with("</svg>"));
+    assert!(still.contains("<ellipse"), "forecast ellipses drawn");
+    assert!(still.contains("t=2.0s"));
+    let anim = crowdspec::report::svg::replay_animation_svg(&p.plan.world, &trace, "pic");
+    assert!(anim.contains("<animate attributeName=\"cx\""));
+    assert!(anim.contains("repeatCount=\"indefinite\""));
+}
+
+fn cli(args: &[&str]) -> i32 {
+    let mut v = vec!["crowdspec"];
+    v.extend_from_slice(args);
+    crowdspec::cli::main_with_args(v)
+}
+
+#[test]
+fn cli_bad_input_exit_codes() {
+    use crowdspec::cli::EXIT_BAD_INPUT;
+    assert_eq!(cli(&["check", "no/such/path.crowd"]), EXIT_BAD_INPUT);
+    assert_eq!(cli(&["check", "--shard", "1/2", "x.crowd"]), EXIT_BAD_INPUT);
+    assert_eq!(
+        cli(&["check", "--shard", "3/2", "--out", "/tmp/x", "x.crowd"]),
+        EXIT_BAD_INPUT
+    );
+    assert_eq!(cli(&["check", "--resume", "x.crowd"]), EXIT_BAD_INPUT);
+    assert_eq!(cli(&["merge"]), EXIT_BAD_INPUT);
+    let tmp = tempfile::tempdir().unwrap();
+    let empty = tmp.path().to_str().unwrap();
+    assert_eq!(
+        cli(&["check", empty]),
+        EXIT_BAD_INPUT,
+        "a folder without scenarios"
+    );
+    assert_eq!(
+        cli(&["merge", empty]),
+        EXIT_BAD_INPUT,
+        "not a result folder"
+    );
+}
