@@ -6,6 +6,7 @@ use clap::Subcommand;
 use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
 use crate::data::{self, ETHUCY_SPLITS, Split, WindowSettings};
 use crate::predict::baseline::{BaselinesFile, ConstantVelocity, Kalman, Oracle};
+use crate::predict::ensemble::{Ensemble, TrainConfig, calibrate};
 use crate::predict::eval::{self, EvalReport, Sample};
 use crate::predict::metrics::EvalMetrics;
 use crate::predict::{PredictError, Predictor};
@@ -36,6 +37,31 @@ pub enum PredictCommand {
         split: String,
         #[arg(long)]
         out: PathBuf,
+        /// Ensemble size.
+        #[arg(long, default_value_t = 3)]
+        members: usize,
+        #[arg(long, default_value_t = 100)]
+        max_epochs: usize,
+        #[arg(long, default_value_t = 5)]
+        patience: usize,
+        /// Wall-clock cap per member, minutes (0: none).
+        #[arg(long, default_value_t = 0.0)]
+        max_minutes: f64,
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        #[arg(long, default_value_t = 8e-3)]
+        lr: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Fit (or refit) the split-conformal calibration of a trained ensemble on the split's
+    /// val part and record raw and calibrated test metrics in its model.json.
+    Calibrate {
+        #[arg(long)]
+        model: PathBuf,
+        /// Nominal coverage level.
+        #[arg(long, default_value_t = 0.95)]
+        level: f64,
     },
     /// Evaluate a predictor on the test scenes.
     Eval {
@@ -132,7 +158,6 @@ fn eval_predictor(
     many: bool,
     calibrated: bool,
 ) -> Result<Box<dyn Predictor>, CliError> {
-    let _ = (model, many, calibrated);
     match name {
         "cv" | "kalman" => {
             let b = BaselinesFile::shipped().map_err(pred_err)?;
@@ -144,10 +169,69 @@ fn eval_predictor(
             })
         }
         "oracle" => Ok(Box::new(Oracle)),
+        "ensemble" => {
+            let dir = match model {
+                Some(m) if many => m.join(split),
+                Some(m) => m.to_path_buf(),
+                None => PathBuf::from("models").join(split),
+            };
+            Ok(Box::new(
+                Ensemble::load(&dir, calibrated).map_err(pred_err)?,
+            ))
+        }
         _ => Err(CliError::bad_input(format!(
             "unknown predictor `{name}` (expected cv, kalman, ensemble or oracle)"
         ))),
     }
+}
+
+#[cfg(feature = "train")]
+fn train_cli(
+    dir: &Path,
+    split: &str,
+    out: &Path,
+    cfg: &TrainConfig,
+    command: &str,
+) -> Result<(), CliError> {
+    crate::predict::ensemble::train::train_ensemble(dir, split, out, cfg, command)
+        .map_err(|e| CliError::internal(e.to_string()))?;
+    Ok(())
+}
+
+#[cfg(not(feature = "train"))]
+fn train_cli(
+    _dir: &Path,
+    _split: &str,
+    _out: &Path,
+    _cfg: &TrainConfig,
+    _command: &str,
+) -> Result<(), CliError> {
+    Err(CliError::bad_input(
+        "training needs the `train` feature: cargo build --release --features train",
+    ))
+}
+
+/// Calibrate `model` on its split's val part; record raw and calibrated test metrics.
+fn calibrate_cli(dir: &Path, model: &Path, level: f64) -> Result<(), CliError> {
+    let mut ens = Ensemble::load(model, false).map_err(pred_err)?;
+    let split = ens.meta.split.clone();
+    let val = eval::load_samples(dir, &split, Split::Val).map_err(data_err)?;
+    let cal = calibrate::calibrate(&ens, &val, level, &format!("ethucy/{split}/val/*.txt"))
+        .map_err(pred_err)?;
+    ens.meta.calibration = Some(cal);
+    let test = eval::load_samples(dir, &split, Split::Test).map_err(data_err)?;
+    let raw = eval::evaluate(&ens, &test).map_err(pred_err)?;
+    ens.calibrated = true;
+    let calibrated = eval::evaluate(&ens, &test).map_err(pred_err)?;
+    eprintln!("{split} test, raw:        {raw:?}");
+    eprintln!("{split} test, calibrated: {calibrated:?}");
+    ens.meta.metrics =
+        Some(serde_json::json!({ "test": { "raw": raw, "calibrated": calibrated } }));
+    let text =
+        serde_json::to_string_pretty(&ens.meta).map_err(|e| CliError::internal(e.to_string()))?;
+    std::fs::write(model.join("model.json"), text + "\n")
+        .map_err(|e| CliError::internal(format!("{}: {e}", model.display())))?;
+    Ok(())
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -186,9 +270,44 @@ pub fn eval_table(report_rows: &[(String, EvalMetrics)], average: Option<&EvalMe
 
 pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
     match c {
-        PredictCommand::Train { split: _, out: _ } => Err(CliError::internal(
-            "predict train: not implemented yet (issue 3)",
-        )),
+        PredictCommand::Train {
+            split,
+            out,
+            members,
+            max_epochs,
+            patience,
+            max_minutes,
+            batch,
+            lr,
+            seed,
+        } => {
+            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+            splits_of(&split)?;
+            let cfg = TrainConfig {
+                batch,
+                learning_rate: lr,
+                max_epochs,
+                patience,
+                max_seconds_per_member: max_minutes * 60.0,
+                members,
+                seed,
+                ..TrainConfig::default()
+            };
+            let command = format!(
+                "crowdspec predict train --split {split} --out {} --members {members} \
+                 --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
+                 --batch {batch} --lr {lr} --seed {seed}",
+                out.display()
+            );
+            train_cli(&dir, &split, &out, &cfg, &command)?;
+            calibrate_cli(&dir, &out, 0.95)?;
+            Ok(EXIT_OK)
+        }
+        PredictCommand::Calibrate { model, level } => {
+            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+            calibrate_cli(&dir, &model, level)?;
+            Ok(EXIT_OK)
+        }
         PredictCommand::Eval {
             predictor,
             split,

@@ -8,10 +8,13 @@ use std::sync::Arc;
 use nalgebra::{Matrix2, Vector2};
 
 pub mod baseline;
+pub mod ensemble;
 pub mod eval;
 pub mod metrics;
 
 pub use baseline::{BaselineParams, BaselinesFile, ConstantVelocity, Kalman, Oracle};
+pub use ensemble::{Ensemble, combine};
+pub use metrics::{EvalMetrics, gaussian_nll, mahalanobis2};
 
 /// The observed history of one pedestrian, oldest first, one position every `dt_s`;
 /// the last entry is the current observation. Positions are metres, world frame.
@@ -128,10 +131,7 @@ pub fn from_spec(
         PredictorKind::Oracle => Arc::new(Oracle),
         PredictorKind::Ensemble { model } => {
             let dir = base_dir.join(model);
-            return Err(PredictError::Other(format!(
-                "ensemble {}: not available in this build yet",
-                dir.display()
-            )));
+            Arc::new(ensemble::Ensemble::load(&dir, spec.calibrated)?)
         }
     };
     Ok(if spec.stochastic {

@@ -1,3 +1,6 @@
 //! Data loaders, baselines, metrics and the ensemble (issue 3).
+mod baselines;
 mod data;
+mod ensemble;
 mod known_answer;
+mod metrics;

@@ -1,0 +1,497 @@
+//! Training the ensemble members with candle (feature `train`).
+//!
+//! Deterministic for a seed: weights are initialised from `ChaCha8Rng(seed)` (PyTorch's
+//! uniform `+-1/sqrt(fan_in)`, the output layer scaled by 0.1 so that training starts near the
+//! constant-velocity prior), batches are shuffled by the same generator, and candle's CPU
+//! kernels are run single-threaded-deterministic (fixed reduction order for a fixed thread
+//! count). Adam (no weight decay) at the configured rate, decayed per epoch, with global
+//! gradient-norm clipping (the study's 8e-3 without clipping gave occasional NLL spikes);
+//! early stopping on the validation NLL, keeping the best epoch's weights.
+
+use std::time::Instant;
+
+use candle_core::{D, DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Vector2;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use super::features::{IN_DIM, canonicalise};
+use super::net::{self, DEC_IN, MIN_DIAG, MemberWeights, OUT_DIM};
+use super::{MemberMeta, Normalisation, TrainConfig};
+use crate::data::{OBS_LEN, PRED_LEN};
+use crate::predict::PredictError;
+use crate::predict::eval::Sample;
+
+fn ce(e: candle_core::Error) -> PredictError {
+    PredictError::Other(format!("candle: {e}"))
+}
+
+/// Training samples in the canonical frame.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub features: Vec<[f32; OBS_LEN * IN_DIM]>,
+    pub cv_step_m: Vec<f32>,
+    /// Canonical-frame targets, `PRED_LEN` per sample.
+    pub targets: Vec<[[f32; 2]; PRED_LEN]>,
+}
+
+impl Prepared {
+    pub fn len(&self) -> usize {
+        self.features.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.features.is_empty()
+    }
+}
+
+/// Fit the normalisation on training samples: RMS of canonical observed positions and of
+/// observed speeds.
+pub fn fit_normalisation(samples: &[Sample], dt_s: f64) -> Normalisation {
+    let (mut sp, mut sv, mut n) = (0.0, 0.0, 0usize);
+    for s in samples {
+        let c = canonicalise(&s.obs, dt_s, 1.0, 1.0);
+        for t in 0..OBS_LEN {
+            let f = &c.features[t * IN_DIM..(t + 1) * IN_DIM];
+            sp += (f[0] * f[0] + f[1] * f[1]) as f64;
+            sv += (f[2] * f[2] + f[3] * f[3]) as f64;
+            n += 1;
+        }
+    }
+    let n = n.max(1) as f64;
+    Normalisation {
+        dt_s,
+        pos_scale_m: (sp / n).sqrt().max(0.1),
+        vel_scale_mps: (sv / n).sqrt().max(0.1),
+    }
+}
+
+pub fn prepare(samples: &[Sample], norm: &Normalisation) -> Prepared {
+    let mut p = Prepared {
+        features: Vec::with_capacity(samples.len()),
+        cv_step_m: Vec::with_capacity(samples.len()),
+        targets: Vec::with_capacity(samples.len()),
+    };
+    for s in samples {
+        let c = canonicalise(&s.obs, norm.dt_s, norm.pos_scale_m, norm.vel_scale_mps);
+        let inv = c.rot.transpose();
+        let t: [[f32; 2]; PRED_LEN] = std::array::from_fn(|k| {
+            let q: Vector2<f64> = inv * (s.fut[k] - c.origin);
+            [q.x as f32, q.y as f32]
+        });
+        p.features.push(c.features);
+        p.cv_step_m.push((c.speed_mps * norm.dt_s) as f32);
+        p.targets.push(t);
+    }
+    p
+}
+
+/// Weights initialised as described in the module documentation.
+pub fn init_weights(hidden: usize, seed: u64) -> MemberWeights {
+    MemberWeights::random(hidden, seed)
+}
+
+/// The member as candle variables, in [`net::param_shapes`] order.
+pub struct CandleMember {
+    pub hidden: usize,
+    pub vars: Vec<Var>,
+}
+
+impl CandleMember {
+    pub fn from_weights(w: &MemberWeights, dev: &Device) -> Result<Self, PredictError> {
+        let vars = w
+            .named()
+            .into_iter()
+            .map(|(_, shape, data)| {
+                Tensor::from_slice(data, shape.as_slice(), dev)
+                    .and_then(|t| Var::from_tensor(&t))
+                    .map_err(ce)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(CandleMember {
+            hidden: w.hidden,
+            vars,
+        })
+    }
+
+    pub fn to_weights(&self) -> Result<MemberWeights, PredictError> {
+        let mut it = self.vars.iter();
+        MemberWeights::from_named(self.hidden, |_, _| {
+            let v = it.next().ok_or("missing var")?;
+            v.as_tensor()
+                .flatten_all()
+                .and_then(|t| t.to_vec1::<f32>())
+                .map_err(|e| e.to_string())
+        })
+        .map_err(PredictError::Other)
+    }
+
+    fn v(&self, i: usize) -> &Tensor {
+        self.vars[i].as_tensor()
+    }
+
+    fn gru_step(&self, base: usize, x: &Tensor, h: &Tensor) -> candle_core::Result<Tensor> {
+        let hd = self.hidden;
+        let gi = x
+            .matmul(&self.v(base).t()?)?
+            .broadcast_add(self.v(base + 2))?;
+        let gh = h
+            .matmul(&self.v(base + 1).t()?)?
+            .broadcast_add(self.v(base + 3))?;
+        let sig = |t: Tensor| -> candle_core::Result<Tensor> { (t.neg()?.exp()? + 1.0)?.recip() };
+        let r = sig((gi.narrow(1, 0, hd)? + gh.narrow(1, 0, hd)?)?)?;
+        let z = sig((gi.narrow(1, hd, hd)? + gh.narrow(1, hd, hd)?)?)?;
+        let n = (gi.narrow(1, 2 * hd, hd)? + (r * gh.narrow(1, 2 * hd, hd)?)?)?.tanh()?;
+        // (1 - z) n + z h = n + z (h - n)
+        &n + (z * (h - &n)?)?
+    }
+
+    /// Forward pass: features `(B, 8, 4)`, cv `(B, 1)`; returns per step `(mean (B, 2),
+    /// chol (B, 3))`.
+    pub fn forward(
+        &self,
+        feats: &Tensor,
+        cv: &Tensor,
+        pos_scale_m: f64,
+    ) -> candle_core::Result<Vec<(Tensor, Tensor)>> {
+        let b = feats.dim(0)?;
+        let dev = feats.device();
+        let mut h = Tensor::zeros((b, self.hidden), DType::F32, dev)?;
+        let mut enc = Vec::with_capacity(OBS_LEN);
+        for t in 0..OBS_LEN {
+            let x = feats.narrow(1, t, 1)?.squeeze(1)?;
+            h = self.gru_step(0, &x, &h)?;
+            enc.push(h.clone());
+        }
+        let e = Tensor::stack(&enc, 1)?; // (B, 8, H)
+        let ew = e.broadcast_matmul(&self.v(8).t()?)?; // (B, 8, H)
+        let mut prev = Tensor::zeros((b, DEC_IN), DType::F32, dev)?;
+        let mut out = Vec::with_capacity(PRED_LEN);
+        for k in 0..PRED_LEN {
+            h = self.gru_step(4, &prev, &h)?;
+            let score = ew.matmul(&h.unsqueeze(2)?)?.squeeze(2)?; // (B, 8)
+            let mx = score.max_keepdim(1)?.detach();
+            let ex = score.broadcast_sub(&mx)?.exp()?;
+            let alpha = ex.broadcast_div(&ex.sum_keepdim(1)?)?;
+            let ctx = e.broadcast_mul(&alpha.unsqueeze(2)?)?.sum(1)?; // (B, H)
+            let cat = Tensor::cat(&[&h, &ctx], 1)?;
+            let a = cat
+                .matmul(&self.v(9).t()?)?
+                .broadcast_add(self.v(10))?
+                .tanh()?;
+            let o = a.matmul(&self.v(11).t()?)?.broadcast_add(self.v(12))?; // (B, 5)
+            let cvk = (cv * (k + 1) as f64)?;
+            let m0 = (cvk + (o.narrow(1, 0, 1)? * pos_scale_m)?)?;
+            let m1 = (o.narrow(1, 1, 1)? * pos_scale_m)?;
+            let mean = Tensor::cat(&[&m0, &m1], 1)?;
+            let softplus = |x: Tensor| -> candle_core::Result<Tensor> {
+                x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
+            };
+            let l11 = ((softplus(o.narrow(1, 2, 1)?)? + MIN_DIAG as f64)? * pos_scale_m)?;
+            let l21 = (o.narrow(1, 3, 1)? * pos_scale_m)?;
+            let l22 = ((softplus(o.narrow(1, 4, 1)?)? + MIN_DIAG as f64)? * pos_scale_m)?;
+            let chol = Tensor::cat(&[&l11, &l21, &l22], 1)?;
+            prev = (&mean / pos_scale_m)?;
+            out.push((mean, chol));
+        }
+        let _ = OUT_DIM;
+        Ok(out)
+    }
+}
+
+/// Mean Gaussian NLL (nats) of per-step outputs against targets `(B, 12, 2)`.
+pub fn nll_loss(out: &[(Tensor, Tensor)], targets: &Tensor) -> candle_core::Result<Tensor> {
+    let mut total: Option<Tensor> = None;
+    for (k, (mean, chol)) in out.iter().enumerate() {
+        let y = targets.narrow(1, k, 1)?.squeeze(1)?;
+        let e = (y - mean)?;
+        let e1 = e.narrow(1, 0, 1)?;
+        let e2 = e.narrow(1, 1, 1)?;
+        let l11 = chol.narrow(1, 0, 1)?;
+        let l21 = chol.narrow(1, 1, 1)?;
+        let l22 = chol.narrow(1, 2, 1)?;
+        let z1 = (&e1 / &l11)?;
+        let z2 = ((e2 - (&l21 * &z1)?)? / &l22)?;
+        let nll = ((l11.log()? + l22.log()?)? + ((z1.sqr()? + z2.sqr()?)? * 0.5)?)?;
+        let m = nll.mean_all()?;
+        total = Some(match total {
+            None => m,
+            Some(t) => (t + m)?,
+        });
+    }
+    let t = total.ok_or_else(|| candle_core::Error::Msg("no steps".into()))?;
+    (t / PRED_LEN as f64)? + (2.0 * std::f64::consts::PI).ln()
+}
+
+/// Mean NLL (nats) of the plain-Rust forward pass on prepared samples.
+pub fn eval_nll(w: &MemberWeights, data: &Prepared, pos_scale_m: f64) -> f64 {
+    let mut total = 0.0f64;
+    let chunk = 2048;
+    for start in (0..data.len()).step_by(chunk) {
+        let end = (start + chunk).min(data.len());
+        let out = net::forward(
+            w,
+            &data.features[start..end],
+            &data.cv_step_m[start..end],
+            pos_scale_m as f32,
+        );
+        for (o, t) in out.iter().zip(&data.targets[start..end]) {
+            for k in 0..PRED_LEN {
+                let s = o[k];
+                let (l11, l21, l22) = (s.chol[0] as f64, s.chol[1] as f64, s.chol[2] as f64);
+                let e1 = t[k][0] as f64 - s.mean[0] as f64;
+                let e2 = t[k][1] as f64 - s.mean[1] as f64;
+                let z1 = e1 / l11;
+                let z2 = (e2 - l21 * z1) / l22;
+                total += l11.ln() + l22.ln() + 0.5 * (z1 * z1 + z2 * z2);
+            }
+        }
+    }
+    total / (data.len().max(1) * PRED_LEN) as f64 + (2.0 * std::f64::consts::PI).ln()
+}
+
+fn batch_tensors(
+    data: &Prepared,
+    idx: &[usize],
+    dev: &Device,
+) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+    let mut f = Vec::with_capacity(idx.len() * OBS_LEN * IN_DIM);
+    let mut c = Vec::with_capacity(idx.len());
+    let mut t = Vec::with_capacity(idx.len() * PRED_LEN * 2);
+    for &i in idx {
+        f.extend_from_slice(&data.features[i]);
+        c.push(data.cv_step_m[i]);
+        for p in &data.targets[i] {
+            t.extend_from_slice(p);
+        }
+    }
+    let b = idx.len();
+    Ok((
+        Tensor::from_vec(f, (b, OBS_LEN, IN_DIM), dev)?,
+        Tensor::from_vec(c, (b, 1), dev)?,
+        Tensor::from_vec(t, (b, PRED_LEN, 2), dev)?,
+    ))
+}
+
+/// Train one member; returns the best weights and the training record.
+pub fn train_member(
+    cfg: &TrainConfig,
+    norm: &Normalisation,
+    train: &Prepared,
+    val: &Prepared,
+    seed: u64,
+    label: &str,
+) -> Result<(MemberWeights, MemberMeta), PredictError> {
+    let dev = Device::Cpu;
+    let start = Instant::now();
+    let init = init_weights(cfg.hidden, seed);
+    let member = CandleMember::from_weights(&init, &dev)?;
+    let params = ParamsAdamW {
+        lr: cfg.learning_rate,
+        weight_decay: 0.0,
+        ..Default::default()
+    };
+    let mut opt = AdamW::new(member.vars.clone(), params).map_err(ce)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05ee_d0fb_a7c4);
+    let mut order: Vec<usize> = (0..train.len()).collect();
+    let mut best = (f64::INFINITY, init.clone(), 0usize);
+    let mut since_best = 0;
+    let mut epochs_run = 0;
+    let mut stopped = "max_epochs";
+    let batches = train.len().div_ceil(cfg.batch);
+    for epoch in 1..=cfg.max_epochs {
+        order.shuffle(&mut rng);
+        let pb = ProgressBar::new(batches as u64);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} batches {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb.set_prefix(format!("{label} epoch {epoch}"));
+        let mut sum_loss = 0.0;
+        for (bi, idx) in order.chunks(cfg.batch).enumerate() {
+            let (f, c, t) = batch_tensors(train, idx, &dev).map_err(ce)?;
+            let out = member.forward(&f, &c, norm.pos_scale_m).map_err(ce)?;
+            let loss = nll_loss(&out, &t).map_err(ce)?;
+            let mut grads = loss.backward().map_err(ce)?;
+            // global norm clipping
+            let mut sq = 0.0f64;
+            for v in &member.vars {
+                if let Some(g) = grads.get(v.as_tensor()) {
+                    sq += g
+                        .sqr()
+                        .and_then(|s| s.sum_all())
+                        .and_then(|s| s.to_scalar::<f32>())
+                        .map_err(ce)? as f64;
+                }
+            }
+            let norm_g = sq.sqrt();
+            if norm_g.is_finite() && norm_g > cfg.grad_clip {
+                let s = cfg.grad_clip / norm_g;
+                for v in &member.vars {
+                    if let Some(g) = grads.remove(v.as_tensor()) {
+                        grads.insert(v.as_tensor(), (g * s).map_err(ce)?);
+                    }
+                }
+            }
+            if norm_g.is_finite() {
+                opt.step(&grads).map_err(ce)?;
+            }
+            let l = loss.to_scalar::<f32>().map_err(ce)? as f64;
+            sum_loss += l;
+            pb.inc(1);
+            if bi % 20 == 0 {
+                pb.set_message(format!("loss {:.3}", sum_loss / (bi + 1) as f64));
+            }
+        }
+        pb.finish_and_clear();
+        epochs_run = epoch;
+        let w = member.to_weights()?;
+        let v = eval_nll(&w, val, norm.pos_scale_m);
+        eprintln!(
+            "{label} epoch {epoch}: train NLL {:.4}, val NLL {:.4}, lr {:.2e}, {:.0} s",
+            sum_loss / batches.max(1) as f64,
+            v,
+            opt.learning_rate(),
+            start.elapsed().as_secs_f64()
+        );
+        if v < best.0 {
+            best = (v, w, epoch);
+            since_best = 0;
+        } else {
+            since_best += 1;
+            if since_best >= cfg.patience {
+                stopped = "early_stopping";
+                break;
+            }
+        }
+        opt.set_learning_rate(opt.learning_rate() * cfg.lr_decay_per_epoch);
+        if cfg.max_seconds_per_member > 0.0
+            && start.elapsed().as_secs_f64() >= cfg.max_seconds_per_member
+        {
+            stopped = "time_cap";
+            break;
+        }
+    }
+    let (best_nll, weights, best_epoch) = best;
+    let meta = MemberMeta {
+        file: String::new(),
+        sha256: String::new(),
+        seed,
+        epochs_run,
+        best_epoch,
+        best_val_nll: best_nll,
+        train_time_s: start.elapsed().as_secs_f64(),
+        stopped: stopped.to_string(),
+    };
+    Ok((weights, meta))
+}
+
+/// Candle forward of `w` on prepared samples (for the equivalence test).
+pub fn candle_forward(
+    w: &MemberWeights,
+    data: &Prepared,
+    pos_scale_m: f64,
+) -> Result<Vec<[net::StepOut; PRED_LEN]>, PredictError> {
+    let dev = Device::Cpu;
+    let m = CandleMember::from_weights(w, &dev)?;
+    let idx: Vec<usize> = (0..data.len()).collect();
+    let (f, c, _) = batch_tensors(data, &idx, &dev).map_err(ce)?;
+    let out = m.forward(&f, &c, pos_scale_m).map_err(ce)?;
+    let mut res = vec![[net::StepOut::default(); PRED_LEN]; data.len()];
+    for (k, (mean, chol)) in out.iter().enumerate() {
+        let mv = mean.to_vec2::<f32>().map_err(ce)?;
+        let cv = chol.to_vec2::<f32>().map_err(ce)?;
+        for p in 0..data.len() {
+            res[p][k] = net::StepOut {
+                mean: [mv[p][0], mv[p][1]],
+                chol: [cv[p][0], cv[p][1], cv[p][2]],
+            };
+        }
+    }
+    let _ = D::Minus1;
+    Ok(res)
+}
+
+/// Train an ensemble on `split` (train part; early stopping and calibration on the val part),
+/// write `out/member<i>.safetensors` and `out/model.json`, and return the metadata.
+/// Members are written as soon as each is trained (and `model.json` rewritten), so an
+/// interrupted run keeps what is done.
+pub fn train_ensemble(
+    data_dir: &std::path::Path,
+    split: &str,
+    out: &std::path::Path,
+    cfg: &TrainConfig,
+    command: &str,
+) -> Result<super::ModelMeta, PredictError> {
+    use crate::data::{Split, windows::split_files};
+    use crate::predict::eval::load_samples;
+    cfg.validate()?;
+    let de = |e: crate::data::DataError| PredictError::Other(e.to_string());
+    let train_s = load_samples(data_dir, split, Split::Train).map_err(de)?;
+    let val_s = load_samples(data_dir, split, Split::Val).map_err(de)?;
+    let mut checksums = std::collections::BTreeMap::new();
+    for part in [Split::Train, Split::Val] {
+        for f in split_files(data_dir, split, part).map_err(de)? {
+            let bytes = std::fs::read(&f)
+                .map_err(|e| PredictError::Other(format!("{}: {e}", f.display())))?;
+            let rel = f
+                .strip_prefix(data_dir)
+                .unwrap_or(&f)
+                .to_string_lossy()
+                .into_owned();
+            checksums.insert(rel, super::sha256_hex(&bytes));
+        }
+    }
+    let norm = fit_normalisation(&train_s, crate::data::ETHUCY_DT_S);
+    let train = prepare(&train_s, &norm);
+    let val = prepare(&val_s, &norm);
+    eprintln!(
+        "{split}: {} training and {} validation samples; pos scale {:.3} m, vel scale {:.3} m/s",
+        train.len(),
+        val.len(),
+        norm.pos_scale_m,
+        norm.vel_scale_mps
+    );
+    std::fs::create_dir_all(out)
+        .map_err(|e| PredictError::Other(format!("{}: {e}", out.display())))?;
+    let mut meta = super::ModelMeta {
+        format: super::MODEL_FORMAT.to_string(),
+        split: split.to_string(),
+        obs_len: OBS_LEN,
+        pred_len: PRED_LEN,
+        config: cfg.clone(),
+        normalisation: norm,
+        members: Vec::new(),
+        data_checksums: checksums,
+        command: command.to_string(),
+        calibration: None,
+        metrics: None,
+    };
+    let write_meta = |meta: &super::ModelMeta| -> Result<(), PredictError> {
+        let text =
+            serde_json::to_string_pretty(meta).map_err(|e| PredictError::Other(e.to_string()))?;
+        std::fs::write(out.join("model.json"), text + "\n")
+            .map_err(|e| PredictError::Other(format!("{}: {e}", out.display())))
+    };
+    for i in 0..cfg.members {
+        let seed = cfg.seed + i as u64;
+        let label = format!("{split} member {}/{}", i + 1, cfg.members);
+        let (w, mut m) = train_member(cfg, &norm, &train, &val, seed, &label)?;
+        let bytes = super::member_to_safetensors(&w).map_err(PredictError::Other)?;
+        m.file = format!("member{i}.safetensors");
+        m.sha256 = super::sha256_hex(&bytes);
+        std::fs::write(out.join(&m.file), &bytes)
+            .map_err(|e| PredictError::Other(format!("{}: {e}", out.display())))?;
+        eprintln!(
+            "{label}: best val NLL {:.4} at epoch {} of {} ({}), {:.0} s",
+            m.best_val_nll, m.best_epoch, m.epochs_run, m.stopped, m.train_time_s
+        );
+        meta.members.push(m);
+        write_meta(&meta)?;
+    }
+    Ok(meta)
+}

@@ -1,0 +1,199 @@
+//! The deep ensemble: combination, file format checks, forward-pass equivalence, invariants.
+use std::collections::BTreeMap;
+
+use crowdspec::predict::ensemble::{
+    Calibration, Ensemble, MODEL_FORMAT, MemberMeta, MemberWeights, ModelMeta, Normalisation,
+    TrainConfig, combine, write_model,
+};
+use crowdspec::predict::{Observation, Predictor};
+use nalgebra::{Matrix2, Vector2};
+use proptest::prelude::*;
+
+fn meta(members: usize) -> ModelMeta {
+    ModelMeta {
+        format: MODEL_FORMAT.into(),
+        split: "zara1".into(),
+        obs_len: 8,
+        pred_len: 12,
+        config: TrainConfig {
+            hidden: 16,
+            ..TrainConfig::default()
+        },
+        normalisation: Normalisation {
+            dt_s: 0.4,
+            pos_scale_m: 1.2,
+            vel_scale_mps: 0.7,
+        },
+        members: (0..members)
+            .map(|i| MemberMeta {
+                file: String::new(),
+                sha256: String::new(),
+                seed: i as u64,
+                epochs_run: 0,
+                best_epoch: 0,
+                best_val_nll: 0.0,
+                train_time_s: 0.0,
+                stopped: "test".into(),
+            })
+            .collect(),
+        data_checksums: BTreeMap::new(),
+        command: "test fixture".into(),
+        calibration: Some(Calibration {
+            level: 0.95,
+            n_samples: 1,
+            source: "test".into(),
+            step_scale: vec![2.0; 12],
+        }),
+        metrics: None,
+    }
+}
+
+fn fixture_model() -> (tempfile::TempDir, Vec<MemberWeights>) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let members: Vec<MemberWeights> = (0..3).map(|i| MemberWeights::random(16, 10 + i)).collect();
+    write_model(dir.path(), meta(3), &members).expect("writes");
+    (dir, members)
+}
+
+fn walk(id: u64, v: Vector2<f64>, n: usize) -> Observation {
+    Observation {
+        id,
+        positions: (0..n)
+            .map(|i| Vector2::new(1.0, 2.0) + v * (i as f64 * 0.4))
+            .collect(),
+        future: None,
+    }
+}
+
+#[test]
+fn combination_matches_hand_computed_moments() {
+    let members = [
+        (Vector2::new(0.0, 0.0), Matrix2::new(1.0, 0.0, 0.0, 1.0)),
+        (Vector2::new(2.0, 0.0), Matrix2::new(3.0, 1.0, 1.0, 2.0)),
+        (Vector2::new(1.0, 3.0), Matrix2::new(2.0, -1.0, -1.0, 3.0)),
+    ];
+    let (mu, cov, alea, epi) = combine(&members);
+    assert!((mu - Vector2::new(1.0, 1.0)).norm() < 1e-12);
+    // aleatoric: mean of covariances
+    assert!((alea - Matrix2::new(2.0, 0.0, 0.0, 2.0)).norm() < 1e-12);
+    // epistemic: deviations (-1,-1), (1,-1), (0,2): sum of outer products / 3
+    let epi_hand = Matrix2::new(2.0, 0.0, 0.0, 6.0) / 3.0;
+    assert!((epi - epi_hand).norm() < 1e-12);
+    assert!((cov - (alea + epi_hand)).norm() < 1e-12);
+    // equals the 1-D mixture formula per axis: mean(sigma^2 + mu^2) - mu*^2
+    let var_x = (1.0 + 3.0 + 2.0 + 0.0 + 4.0 + 1.0) / 3.0 - 1.0;
+    assert!((cov[(0, 0)] - var_x).abs() < 1e-12);
+}
+
+#[test]
+fn ensemble_forecast_parts_add_up_and_calibration_scales() {
+    let (dir, _) = fixture_model();
+    let raw = Ensemble::load(dir.path(), false).expect("loads");
+    let cal = Ensemble::load(dir.path(), true).expect("loads calibrated");
+    let obs = [
+        walk(1, Vector2::new(1.0, 0.2), 8),
+        walk(2, Vector2::zeros(), 1),
+    ];
+    let f = raw.predict(&obs, 14, 0.4).expect("predicts");
+    let g = cal.predict(&obs, 14, 0.4).expect("predicts");
+    let (a, e) = (f.aleatoric.as_ref().unwrap(), f.epistemic.as_ref().unwrap());
+    for i in 0..f.cov.len() {
+        assert!((f.cov[i] - (a[i] + e[i])).norm() < 1e-12);
+        assert!((g.cov[i] - f.cov[i] * 2.0).norm() < 1e-9 * (1.0 + f.cov[i].norm()));
+        assert_eq!(f.mean[i], g.mean[i]);
+    }
+    assert_eq!(f.mean.len(), 2 * 14);
+    assert!(raw.predict(&obs, 12, 0.5).is_err(), "trained at 0.4 s only");
+}
+
+#[test]
+fn loading_rejects_mismatched_files() {
+    let (dir, members) = fixture_model();
+    // metadata says hidden 32: every shape mismatches
+    let mut m = meta(3);
+    m.config.hidden = 32;
+    let other = tempfile::tempdir().expect("temp dir");
+    write_model(other.path(), m, &members).expect("writes");
+    let msg = Ensemble::load(other.path(), false).unwrap_err().to_string();
+    assert!(msg.contains("shape"), "{msg}");
+    // a changed file fails its checksum
+    std::fs::write(dir.path().join("member1.safetensors"), b"garbage").expect("write");
+    let msg = Ensemble::load(dir.path(), false).unwrap_err().to_string();
+    assert!(msg.contains("SHA-256"), "{msg}");
+    // wrong format string
+    let mut m = meta(3);
+    m.format = "something-else".into();
+    let third = tempfile::tempdir().expect("temp dir");
+    write_model(third.path(), m, &members).expect("writes");
+    let msg = Ensemble::load(third.path(), false).unwrap_err().to_string();
+    assert!(msg.contains("format"), "{msg}");
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn hand_written_forward_equals_candle() {
+    use crowdspec::predict::ensemble::net::forward;
+    use crowdspec::predict::ensemble::train::{candle_forward, prepare};
+    use crowdspec::predict::eval::Sample;
+    let w = MemberWeights::random(64, 3);
+    let norm = meta(1).normalisation;
+    let samples: Vec<Sample> = (0..37)
+        .map(|i| {
+            let a = i as f64 * 0.37;
+            let v = Vector2::new(a.cos(), a.sin()) * (0.2 + 0.05 * i as f64);
+            let t: [[f64; 2]; 20] = std::array::from_fn(|k| {
+                let p = v * (k as f64 * 0.4) + Vector2::new(0.1 * (k as f64 * a).sin(), 0.0);
+                [p.x, p.y]
+            });
+            Sample::from_track(&t)
+        })
+        .collect();
+    let data = prepare(&samples, &norm);
+    let plain = forward(&w, &data.features, &data.cv_step_m, norm.pos_scale_m as f32);
+    let cand = candle_forward(&w, &data, norm.pos_scale_m).expect("candle runs");
+    let mut max_diff = 0f32;
+    for (a, b) in plain.iter().zip(&cand) {
+        for k in 0..12 {
+            for j in 0..2 {
+                max_diff = max_diff.max((a[k].mean[j] - b[k].mean[j]).abs());
+            }
+            for j in 0..3 {
+                max_diff = max_diff.max((a[k].chol[j] - b[k].chol[j]).abs());
+            }
+        }
+    }
+    assert!(max_diff < 1e-4, "max difference {max_diff}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    #[test]
+    fn outputs_finite_and_covariances_pd(
+        seed in 0u64..1000,
+        pts in prop::collection::vec((-50.0f64..50.0, -50.0f64..50.0), 1..12),
+        jitter in 0.0f64..3.0,
+    ) {
+        let members: Vec<MemberWeights> =
+            (0..2).map(|i| MemberWeights::random(16, seed + i)).collect();
+        let dir = tempfile::tempdir().expect("temp dir");
+        write_model(dir.path(), meta(2), &members).expect("writes");
+        let ens = Ensemble::load(dir.path(), true).expect("loads");
+        // a bounded walk: start anywhere in the box, steps of at most `jitter` metres
+        let start = Vector2::new(pts[0].0, pts[0].1);
+        let positions: Vec<Vector2<f64>> = pts
+            .iter()
+            .scan(start, |p, (x, y)| {
+                *p += Vector2::new(*x, *y) * (jitter / 50.0);
+                Some(*p)
+            })
+            .collect();
+        let obs = Observation { id: 0, positions, future: None };
+        let f = ens.predict(&[obs], 12, 0.4).expect("predicts");
+        for (m, c) in f.mean.iter().zip(&f.cov) {
+            prop_assert!(m.iter().all(|v| v.is_finite()));
+            prop_assert!(c.iter().all(|v| v.is_finite()));
+            prop_assert!((c[(0, 1)] - c[(1, 0)]).abs() <= 1e-9 * c.norm());
+            prop_assert!(c[(0, 0)] > 0.0 && c.determinant() > 0.0, "{c}");
+        }
+    }
+}
