@@ -211,7 +211,14 @@ impl<'a> Checker<'a> {
                     map[i].1.push(e);
                 }
                 None => {
-                    let hint = did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k))
+                    let special = match (schema == PEDESTRIAN, e.key.name.as_str()) {
+                        (true, "start" | "goal" | "path" | "from" | "to" | "route" | "waypoint") => Some(
+                            "a pedestrian's path is `waypoints [(x, y), ...]`; its first point is the start".to_string(),
+                        ),
+                        _ => None,
+                    };
+                    let hint = special
+                        .or_else(|| did_you_mean(&e.key.name, schema.iter().map(|(k, _)| *k)))
                         .unwrap_or_else(|| format!("{what} takes {}", keys_list(schema)));
                     self.reports.push(
                         Report::new(
@@ -257,12 +264,16 @@ impl<'a> Checker<'a> {
             }
             _ => {
                 let extra = e.values[1].span.to(e.values[e.values.len() - 1].span);
-                let mut hint = format!("`{}` takes one value", e.key.name);
-                if let Some(w) = e.values[1].as_ident()
-                    && let Some(h) = did_you_mean(w, units::UNIT_HINTS.iter().copied())
-                {
-                    hint = format!("unknown unit `{w}`: {h}");
+                let after_number = matches!(e.values[0].kind, ValueKind::Number { .. });
+                if after_number && let Some(w) = e.values[1].as_ident() {
+                    let hint = units::conversion_hint(w)
+                        .map(str::to_string)
+                        .or_else(|| did_you_mean(w, units::UNIT_HINTS.iter().copied()))
+                        .unwrap_or_else(|| format!("units: {}", units::UNIT_HINTS.join(", ")));
+                    self.err_hint(e.values[1].span, format!("unknown unit `{w}`"), hint);
+                    return None;
                 }
+                let hint = format!("`{}` takes one value", e.key.name);
                 self.err_hint(
                     extra,
                     format!("unexpected value after `{}`", e.key.name),
@@ -791,17 +802,27 @@ impl<'a> Checker<'a> {
         };
         // noise models first (pedestrians refer to them)
         let mut noise = Vec::new();
-        let mut noise_spans = Vec::new();
         for e in f.all("noise") {
             if let Some((label, b)) = self.labelled(e, "noise")
                 && let Some(m) = self.noise(label, b)
             {
                 noise.push(m);
-                noise_spans.push(e.values[0].span);
             }
         }
-        let noise_names: Vec<String> = noise.iter().map(|m| m.name.clone()).collect();
-        let mut used = vec![false; noise.len()];
+        // every declared name resolves, even when its block has errors (no follow-on errors)
+        let noise_names: Vec<String> = f
+            .all("noise")
+            .iter()
+            .filter_map(|e| e.label().map(str::to_string))
+            .collect();
+        let declared_spans: Vec<Span> = f
+            .all("noise")
+            .iter()
+            .filter(|e| e.label().is_some())
+            .map(|e| e.values[0].span)
+            .collect();
+        let noise_spans = declared_spans;
+        let mut used = vec![false; noise_names.len()];
         let mut pedestrians = Vec::new();
         let mut names: Vec<(String, Span)> = Vec::new();
         let mut needs_data = false;
@@ -845,8 +866,13 @@ impl<'a> Checker<'a> {
                 pedestrians.push(s);
             }
         }
+        let refs_ok = self
+            .reports
+            .iter()
+            .skip(before)
+            .all(|r| !r.message.starts_with("unknown noise model"));
         for (i, u) in used.iter().enumerate() {
-            if !u {
+            if !u && refs_ok {
                 self.err_hint(
                     noise_spans[i],
                     format!("noise model `{}` is never used", noise_names[i]),
@@ -917,28 +943,57 @@ impl<'a> Checker<'a> {
             };
             for (x, e) in expectations.iter().zip(&exp_entries) {
                 let need = min_runs(x);
-                if n < need {
+                if n < need && need > MAX_RUNS {
+                    self.reports.push(
+                        Report::new(
+                            e.span.file,
+                            e.span.range(),
+                            format!(
+                                "expectation `{}` is too tight to ever pass within {MAX_RUNS} runs",
+                                x.id
+                            ),
+                        )
+                        .hint("loosen the threshold or lower the confidence"),
+                    );
+                } else if n < need {
                     let span = re.values.first().map(|v| v.span).unwrap_or(re.key.span);
                     self.reports.push(
                         Report::new(span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
                             .label(e.span.file, e.span.range(), format!("needs {need} runs at {} confidence", pct(x.confidence)))
-                            .hint(format!("with zero failures, {n} runs cannot push the one-sided Clopper-Pearson bound past the threshold; use `runs {need}` or more (Holm correction over several claims may need more)")),
+                            .hint(format!("even with {}, {n} runs cannot push the one-sided Clopper-Pearson bound past the threshold; use `runs {need}` or more (Holm correction over several claims may need more)", if matches!(x.kind, ExpectationKind::CollisionProbability { .. }) { "no collision at all" } else { "every run succeeding" })),
                     );
                 }
             }
         }
-        // geometry: a fixed goal must lie in the world and outside every obstacle
-        if let (Some(w), Some(r)) = (&world, &robot)
-            && let (Dist::Fixed { value: gx }, Dist::Fixed { value: gy }) =
-                (&r.goal_x_m, &r.goal_y_m)
-            && let Some(e) = f
-                .one("robot")
-                .and_then(|e| e.block.as_ref())
-                .and_then(|b| b.entries.iter().find(|x| x.key.name == "goal"))
-        {
-            let span = e.values.first().map(|v| v.span).unwrap_or(e.key.span);
-            if let Some(msg) = goal_problem(w, [*gx, *gy]) {
-                self.err_hint(span, msg, "move the goal into free space");
+        // geometry: a fixed start and goal must lie in the world and outside every obstacle
+        if let (Some(w), Some(r)) = (&world, &robot) {
+            let entry = |key: &str| {
+                f.one("robot")
+                    .and_then(|e| e.block.as_ref())
+                    .and_then(|b| b.entries.iter().find(|x| x.key.name == key))
+                    .map(|e| e.values.first().map(|v| v.span).unwrap_or(e.key.span))
+            };
+            let fixed = |x: &Dist, y: &Dist| match (x, y) {
+                (Dist::Fixed { value: a }, Dist::Fixed { value: b }) => Some([*a, *b]),
+                _ => None,
+            };
+            let goal = fixed(&r.goal_x_m, &r.goal_y_m);
+            let start = fixed(&r.start_x_m, &r.start_y_m);
+            for (what, p) in [("goal", goal), ("start", start)] {
+                if let (Some(p), Some(span)) = (p, entry(what))
+                    && let Some(msg) = place_problem(w, p, what)
+                {
+                    self.err_hint(span, msg, format!("move the {what} into free space"));
+                }
+            }
+            if let (Some(g), Some(s0), Some(span)) = (goal, start, entry("goal"))
+                && ((g[0] - s0[0]).powi(2) + (g[1] - s0[1]).powi(2)).sqrt() <= r.goal_tolerance_m
+            {
+                self.err_hint(
+                    span,
+                    "the goal is within `goal_tolerance` of the start",
+                    "every episode would succeed at once; move the goal",
+                );
             }
         }
         if self.reports.len() > before {
@@ -1122,6 +1177,31 @@ impl<'a> Checker<'a> {
             self.err(
                 v.span,
                 format!("{what} needs at least 3 vertices, found {}", pts.len()),
+            );
+            return None;
+        }
+        if let Some((i, j)) = self_intersection(&pts) {
+            self.err_hint(
+                v.span,
+                format!("{what} crosses itself (edges {} and {})", i + 1, j + 1),
+                "list the vertices in order around the boundary",
+            );
+            return None;
+        }
+        let area = signed_area(&pts);
+        if area.abs() < 1e-9 {
+            self.err_hint(
+                v.span,
+                format!("{what} has zero area"),
+                "its vertices lie on one line",
+            );
+            return None;
+        }
+        if what == "`room`" && area < 0.0 {
+            self.err_hint(
+                v.span,
+                "the vertices of `room` run clockwise",
+                "list them counter-clockwise (reverse the list)",
             );
             return None;
         }
@@ -2002,26 +2082,39 @@ fn pct(c: f64) -> String {
 }
 
 /// The fewest runs with which an expectation can pass at all (most favourable outcome:
-/// zero events for an upper claim, all successes for a lower claim), exact
-/// Clopper-Pearson one-sided bound.
+/// zero events for an upper claim, all successes for a lower claim), by the exact
+/// Clopper-Pearson one-sided bound and the strict verdict rule of `spec/language.md`:
+/// an upper claim `p < P` needs `1 - alpha^(1/n) < P`, a lower claim `p >= Q` needs
+/// `alpha^(1/n) > Q`. Starts from the closed form `floor(ln alpha / ln(1 - P)) + 1` and
+/// steps to the exact smallest `n` in floating point (the same search as
+/// `verify::stats::min_runs_zero_failures` / `min_runs_all_success`).
 pub fn min_runs(x: &Expectation) -> u64 {
     let alpha = 1.0 - x.confidence;
-    let n = match x.kind {
-        // upper bound with k = 0 is 1 - alpha^(1/n); need < below
-        ExpectationKind::CollisionProbability { below } => alpha.ln() / (1.0 - below).ln(),
-        // lower bound with k = n is alpha^(1/n); need >= p
+    let la = alpha.ln();
+    // alpha^(1/n) computed as exp(ln alpha / n)
+    let root = |n: u64| (la / n as f64).exp();
+    let (ratio, passes): (f64, Box<dyn Fn(u64) -> bool>) = match x.kind {
+        ExpectationKind::CollisionProbability { below } => (
+            la / (-below).ln_1p(),
+            Box::new(move |n| -(la / n as f64).exp_m1() < below),
+        ),
         ExpectationKind::GoalReached { at_least: p }
         | ExpectationKind::MinDistance { fraction: p, .. }
-        | ExpectationKind::TimeToGoalQuantile { quantile: p, .. } => alpha.ln() / p.ln(),
+        | ExpectationKind::TimeToGoalQuantile { quantile: p, .. } => {
+            (la / p.ln(), Box::new(move |n| root(n) > p))
+        }
     };
-    // guard against n landing exactly on an integer through rounding
-    let c = n.ceil();
-    let c = if (n - (c - 1.0)).abs() < 1e-9 {
-        c - 1.0
-    } else {
-        c
-    };
-    c.max(1.0) as u64
+    if !ratio.is_finite() || ratio >= MAX_RUNS as f64 * 10.0 {
+        return u64::MAX;
+    }
+    let mut n = (ratio.max(0.0).floor() as u64 + 1).max(1);
+    while n > 1 && passes(n - 1) {
+        n -= 1;
+    }
+    while !passes(n) {
+        n += 1;
+    }
+    n
 }
 
 pub fn default_predictor() -> PredictorSpec {
@@ -2058,19 +2151,19 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     c
 }
 
-fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
+fn place_problem(w: &World, g: [f64; 2], what: &str) -> Option<String> {
     match &w.shape {
         WorldShape::Corridor { length_m, width_m } => {
             if g[0] < 0.0 || g[0] > *length_m || g[1].abs() > width_m / 2.0 {
                 return Some(format!(
-                    "the goal ({} m, {} m) lies outside the corridor",
+                    "the {what} ({} m, {} m) lies outside the corridor",
                     g[0], g[1]
                 ));
             }
         }
         WorldShape::Room { vertices } => {
             if !inside(vertices, g) {
-                return Some("the goal lies outside the room".into());
+                return Some(format!("the {what} lies outside the room"));
             }
         }
         WorldShape::Open => {}
@@ -2079,7 +2172,46 @@ fn goal_problem(w: &World, g: [f64; 2]) -> Option<String> {
         if let Obstacle::Polygon { vertices } = o
             && inside(vertices, g)
         {
-            return Some("the goal lies inside an obstacle".into());
+            return Some(format!("the {what} lies inside an obstacle"));
+        }
+    }
+    None
+}
+
+fn signed_area(p: &[[f64; 2]]) -> f64 {
+    let n = p.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
+}
+
+/// First pair of non-adjacent edges that cross (proper intersection).
+fn self_intersection(p: &[[f64; 2]]) -> Option<(usize, usize)> {
+    let n = p.len();
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let hit = |a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]| {
+        let (d1, d2, d3, d4) = (
+            cross(c, d, a),
+            cross(c, d, b),
+            cross(a, b, c),
+            cross(a, b, d),
+        );
+        d1 * d2 < 0.0 && d3 * d4 < 0.0
+    };
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue;
+            }
+            if hit(p[i], p[(i + 1) % n], p[j], p[(j + 1) % n]) {
+                return Some((i, j));
+            }
         }
     }
     None

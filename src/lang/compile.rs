@@ -240,7 +240,11 @@ impl Loader {
                     let display = if dir.as_os_str().is_empty() || dir == Path::new(".") {
                         path.clone()
                     } else {
-                        format!("{}/{}", dir.to_string_lossy().replace('\\', "/"), path)
+                        lexical_normal(&format!(
+                            "{}/{}",
+                            dir.to_string_lossy().replace('\\', "/"),
+                            path
+                        ))
                     };
                     let p = dir.join(&path);
                     if let Some(m) = self.load_file(&p, display, Some(e.values[0].span)) {
@@ -438,6 +442,15 @@ impl Loader {
                 continue;
             }
             let id = identity(c);
+            if c.is_override && base_name.is_none() {
+                self.report(
+                    c.key.span,
+                    format!("`override {}` in a scenario that extends nothing", id.0),
+                    "remove `override`",
+                );
+                out.push(c2);
+                continue;
+            }
             match out.iter().position(|e| identity(e) == id) {
                 Some(j) => {
                     if c.is_override {
@@ -643,6 +656,7 @@ fn set_path(
                     None
                 } else {
                     Some(Block {
+                        open_comment: None,
                         entries: Vec::new(),
                         closing: Vec::new(),
                         closing_blank: false,
@@ -672,5 +686,26 @@ fn set_path(
             Some(b) => set_path(&mut b.entries, rest, value, span),
             None => Err(format!("`{comp}` has no block to sweep into")),
         }
+    }
+}
+
+/// `a/b/../c` -> `a/c` (lexically, for display only; `..` at the start is kept).
+fn lexical_normal(p: &str) -> String {
+    let absolute = p.starts_with('/');
+    let mut parts: Vec<&str> = Vec::new();
+    for c in p.split('/') {
+        match c {
+            "" | "." => {}
+            ".." if parts.last().is_some_and(|l| *l != "..") => {
+                parts.pop();
+            }
+            other => parts.push(other),
+        }
+    }
+    let joined = parts.join("/");
+    if absolute {
+        format!("/{joined}")
+    } else {
+        joined
     }
 }

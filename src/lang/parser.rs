@@ -31,7 +31,7 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
     if errs.is_empty() {
         match f.entries.first() {
             None => errs.push(
-                Report::new(file, 0..text.len().min(1), "empty scenario file")
+                Report::new(file, 0..0, "empty scenario file")
                     .hint("a file starts with the language-version line `crowdspec 1`"),
             ),
             Some(e) if e.key.name != "crowdspec" => errs.push(
@@ -305,6 +305,11 @@ impl Parser {
     fn block(&mut self) -> PResult<Block> {
         let open = self.bump();
         self.enter(&open)?;
+        let mut open_comment = None;
+        if let Tok::Comment(c) = &self.peek().tok {
+            open_comment = Some(c.clone());
+            self.bump();
+        }
         let (entries, closing, closing_blank) = self.entries(Some(&open));
         self.depth -= 1;
         if self.fatal {
@@ -316,6 +321,7 @@ impl Parser {
         }
         self.bump();
         Ok(Block {
+            open_comment,
             entries,
             closing,
             closing_blank,
@@ -434,6 +440,19 @@ impl Parser {
 
     fn unclosed(&mut self, open: &Token, close: char) {
         let t = self.peek().clone();
+        let prev_number = self.pos > 0 && matches!(self.toks[self.pos - 1].tok, Tok::Number(_));
+        if let (Tok::Ident(w), true) = (&t.tok, prev_number) {
+            let hint = super::units::conversion_hint(w)
+                .map(str::to_string)
+                .or_else(|| {
+                    super::diagnostic::did_you_mean(w, super::units::UNIT_HINTS.iter().copied())
+                })
+                .unwrap_or_else(|| format!("units: {}", super::units::UNIT_HINTS.join(", ")));
+            self.error(
+                Report::new(self.file, t.start..t.end, format!("unknown unit `{w}`")).hint(hint),
+            );
+            return;
+        }
         let what = if t.tok == Tok::Eof {
             "unexpected end of file".to_string()
         } else {

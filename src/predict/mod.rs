@@ -2,7 +2,19 @@
 //! [`Forecast`] (mean and covariance per pedestrian and future step).
 //! The planner depends on nothing else from this module.
 
+use std::path::Path;
+use std::sync::Arc;
+
 use nalgebra::{Matrix2, Vector2};
+
+pub mod baseline;
+pub mod ensemble;
+pub mod eval;
+pub mod metrics;
+
+pub use baseline::{BaselineParams, BaselinesFile, ConstantVelocity, Kalman, Oracle};
+pub use ensemble::{Ensemble, combine};
+pub use metrics::{EvalMetrics, gaussian_nll, mahalanobis2};
 
 /// The observed history of one pedestrian, oldest first, one position every `dt_s`;
 /// the last entry is the current observation. Positions are metres, world frame.
@@ -76,4 +88,55 @@ pub trait Predictor: Send + Sync {
         steps: usize,
         dt_s: f64,
     ) -> Result<Forecast, PredictError>;
+}
+
+/// Wraps a predictor and zeroes its covariances (the study's deterministic setting).
+pub struct MeanOnly(pub Arc<dyn Predictor>);
+
+impl Predictor for MeanOnly {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn predict(
+        &self,
+        observations: &[Observation],
+        steps: usize,
+        dt_s: f64,
+    ) -> Result<Forecast, PredictError> {
+        Ok(self.0.predict(observations, steps, dt_s)?.deterministic())
+    }
+}
+
+/// The predictor a scenario asks for.
+///
+/// `cv`, `kalman` and `oracle` need no files: they use the shipped parameters fitted on
+/// `ethucy/raw/train` (split `all` of `models/baselines.json`). `ensemble` loads
+/// `spec.kind.model` relative to `base_dir`; `calibrated` applies the model's conformal
+/// scaling (baselines have none, so the flag does not change them); `stochastic: false`
+/// zeroes every covariance.
+pub fn from_spec(
+    spec: &crate::scenario::PredictorSpec,
+    base_dir: &Path,
+) -> Result<Arc<dyn Predictor>, PredictError> {
+    use crate::scenario::PredictorKind;
+    let inner: Arc<dyn Predictor> = match &spec.kind {
+        PredictorKind::ConstantVelocity => {
+            let b = BaselinesFile::shipped()?;
+            Arc::new(ConstantVelocity::new(b.get("all")?)?)
+        }
+        PredictorKind::Kalman => {
+            let b = BaselinesFile::shipped()?;
+            Arc::new(Kalman::new(b.get("all")?)?)
+        }
+        PredictorKind::Oracle => Arc::new(Oracle),
+        PredictorKind::Ensemble { model } => {
+            let dir = base_dir.join(model);
+            Arc::new(ensemble::Ensemble::load(&dir, spec.calibrated)?)
+        }
+    };
+    Ok(if spec.stochastic {
+        inner
+    } else {
+        Arc::new(MeanOnly(inner))
+    })
 }

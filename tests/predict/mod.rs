@@ -1,1 +1,6 @@
-//! Integration tests for the predict stage.
+//! Data loaders, baselines, metrics and the ensemble (issue 3).
+mod baselines;
+mod data;
+mod ensemble;
+mod known_answer;
+mod metrics;
