@@ -4,3 +4,4 @@ mod golden;
 mod mc;
 mod quick;
 mod reports;
+mod sim;
