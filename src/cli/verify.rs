@@ -19,6 +19,8 @@ pub enum Format {
     Text,
     Json,
     Junit,
+    /// Episode metrics with 95 % intervals and the verdicts, as Markdown tables.
+    Markdown,
 }
 
 #[derive(Debug, clap::Args)]
@@ -231,6 +233,7 @@ fn print_result(r: &CheckResult, format: Format, inconclusive_ok: bool) {
     match format {
         Format::Text => print!("{}", check_text(r, true)),
         Format::Json => println!("{}", serde_json::to_string_pretty(r).unwrap_or_default()),
+        Format::Markdown => print!("{}", crate::report::text::check_markdown(r)),
         Format::Junit => print!(
             "{}",
             junit(

@@ -191,3 +191,69 @@ pub fn check_text(r: &CheckResult, timing: bool) -> String {
     );
     o
 }
+
+/// `mean ± half-width` of a normal-approximation 95 % interval of a mean.
+fn mean_ci(mean: Option<f64>, sd: Option<f64>, n: u64) -> String {
+    match (mean, sd) {
+        (Some(m), Some(sd)) if n >= 2 => format!("{m:.2} ± {:.2}", 1.96 * sd / (n as f64).sqrt()),
+        (Some(m), _) => format!("{m:.2}"),
+        _ => "-".into(),
+    }
+}
+
+/// A rate with its exact two-sided 95 % Clopper-Pearson interval.
+fn rate_ci(rate: f64, n: u64) -> String {
+    let k = (rate * n as f64).round() as u64;
+    match crate::verify::stats::two_sided(k, n, 0.95) {
+        Ok(ci) => format!("{rate:.3} [{:.3}, {:.3}]", ci.lower, ci.upper),
+        Err(_) => format!("{rate:.3}"),
+    }
+}
+
+/// The check as Markdown: one row of episode metrics per scenario (rates with exact 95 %
+/// intervals, means with normal-approximation 95 % intervals, solve time in wall-clock ms),
+/// then the verdicts.
+pub fn check_markdown(r: &CheckResult) -> String {
+    let mut o = String::new();
+    o.push_str("| scenario | n | success | collision | goal | length m | time to goal s | min dist m | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|\n");
+    for s in &r.scenarios {
+        let m = &s.metrics;
+        let n = s.runs_done as u64 - s.errors.len() as u64;
+        let _ = writeln!(
+            o,
+            "| `{}` | {n} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            s.name,
+            rate_ci(m.success_rate, n),
+            rate_ci(m.collision_rate, n),
+            rate_ci(m.goal_rate, n),
+            mean_ci(Some(m.path_length_m_mean), Some(m.path_length_m_sd), n),
+            mean_ci(m.time_to_goal_s_mean, m.time_to_goal_s_sd, m.goal_runs),
+            mean_ci(m.min_distance_m_mean, m.min_distance_m_sd, m.distance_runs),
+            s.timing.solve_ms_mean
+        );
+    }
+    let _ = writeln!(
+        o,
+        "\n| scenario | expectation | claim | n | k | bound | verdict |\n|---|---|---|---|---|---|---|"
+    );
+    for s in &r.scenarios {
+        for e in &s.expectations {
+            let _ = writeln!(
+                o,
+                "| `{}` | {} | {} | {} | {} | {:.4} | {} |",
+                s.name, e.id, e.claim, e.n, e.k, e.bound, e.verdict
+            );
+        }
+    }
+    let _ = writeln!(
+        o,
+        "\nHolm over {} expectations at family alpha {}: {} PASS, {} FAIL, {} INCONCLUSIVE, {} ERROR.",
+        r.family_size,
+        r.family_alpha,
+        r.tally.pass,
+        r.tally.fail,
+        r.tally.inconclusive,
+        r.tally.error
+    );
+    o
+}

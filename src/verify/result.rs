@@ -122,6 +122,13 @@ pub struct MetricSummary {
     pub time_below_safety_s_mean: f64,
     pub time_intimate_s_mean: f64,
     pub time_personal_s_mean: f64,
+    /// Sample standard deviations (n - 1) of the per-run values behind the means above.
+    pub path_length_m_sd: f64,
+    pub time_to_goal_s_sd: Option<f64>,
+    pub min_distance_m_sd: Option<f64>,
+    /// Runs behind `time_to_goal_s_*` (goal reached) and `min_distance_m_*` (a pedestrian present).
+    pub goal_runs: u64,
+    pub distance_runs: u64,
     pub fallbacks: u64,
     pub control_steps: u64,
     pub unsolved_steps: u64,
@@ -377,6 +384,16 @@ pub(crate) fn evaluate(
     })
 }
 
+/// Sample standard deviation (`n - 1`), summed in order; `None` below two values.
+fn sample_sd(v: &[f64]) -> Option<f64> {
+    if v.len() < 2 {
+        return None;
+    }
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    let ss: f64 = v.iter().map(|x| (x - mean) * (x - mean)).sum();
+    Some((ss / (v.len() - 1) as f64).sqrt())
+}
+
 /// Means of the per-run metrics, in run order.
 pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary) {
     let ok: Vec<&crate::sim::EpisodeMetrics> = records.iter().filter_map(|r| r.metrics()).collect();
@@ -399,10 +416,17 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     s.collision_rate = mean(&|m| f64::from(u8::from(m.collision)));
     s.success_rate = mean(&|m| f64::from(u8::from(m.success)));
     s.path_length_m_mean = mean(&|m| m.path_length_m);
-    s.time_to_goal_s_mean = opt_mean(ok.iter().filter_map(|m| m.time_to_goal_s).collect());
+    let times: Vec<f64> = ok.iter().filter_map(|m| m.time_to_goal_s).collect();
+    s.goal_runs = times.len() as u64;
+    s.time_to_goal_s_sd = sample_sd(&times);
+    s.time_to_goal_s_mean = opt_mean(times);
     let dists: Vec<f64> = ok.iter().filter_map(|m| m.min_distance_m).collect();
+    s.distance_runs = dists.len() as u64;
+    s.min_distance_m_sd = sample_sd(&dists);
     s.min_distance_m_min = dists.iter().copied().reduce(f64::min);
     s.min_distance_m_mean = opt_mean(dists);
+    let lengths: Vec<f64> = ok.iter().map(|m| m.path_length_m).collect();
+    s.path_length_m_sd = sample_sd(&lengths).unwrap_or(0.0);
     s.time_below_safety_s_mean = mean(&|m| m.time_below_safety_s);
     s.time_intimate_s_mean = mean(&|m| m.time_intimate_s);
     s.time_personal_s_mean = mean(&|m| m.time_personal_s);

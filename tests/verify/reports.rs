@@ -23,6 +23,10 @@ fn text_junit_and_golden_snapshots() {
     let r = result();
     insta::assert_snapshot!("check_text", check_text(&r, false));
     insta::assert_snapshot!("check_junit", junit(&r, JunitOptions::default()));
+    insta::assert_snapshot!(
+        "check_markdown",
+        crowdspec::report::text::check_markdown(&r)
+    );
     insta::assert_yaml_snapshot!("golden_doubles_b", golden_of(&r)[1]);
     // JUnit: inconclusive counts as a failure unless asked otherwise.
     let inconclusive = r
