@@ -132,7 +132,7 @@ pub struct BenchMcArgs {
     /// Closed-loop steps timed for the step median.
     #[arg(long, default_value_t = 200)]
     pub steps: usize,
-    /// Ensemble model folder for the closed-loop step figure (default: the shipped one).
+    /// Ensemble model folder for the closed-loop step figure (default: the first of models/{zara1,eth,hotel,univ,zara2} present).
     #[arg(long)]
     pub model: Option<String>,
 }

@@ -11,13 +11,23 @@ use super::stack::{DataCache, prepare};
 use super::{Prepared, run_many};
 use crate::scenario::*;
 
+/// Ensemble folders tried in order when `--model` is not given (the leave-one-out splits).
+pub const DEFAULT_MODELS: [&str; 5] = [
+    "models/zara1",
+    "models/eth",
+    "models/hotel",
+    "models/univ",
+    "models/zara2",
+];
+
 #[derive(Debug, Clone)]
 pub struct BenchMcSettings {
     /// Runs per thread setting.
     pub runs: u32,
     /// Closed-loop steps to time (whole episodes, until at least this many).
     pub steps: usize,
-    /// Ensemble model folder (relative to the working directory); `None`: `models/ensemble`.
+    /// Ensemble model folder (relative to the working directory); `None`: the first of
+    /// [`DEFAULT_MODELS`] that exists.
     pub model: Option<String>,
     pub data_dir: Option<PathBuf>,
 }
@@ -157,7 +167,13 @@ fn prepared(kind: PredictorKind, data_dir: Option<&PathBuf>) -> Result<Prepared,
 }
 
 pub fn bench_mc(s: &BenchMcSettings) -> Result<BenchMcReport, String> {
-    let model = s.model.clone().unwrap_or_else(|| "models/ensemble".into());
+    let model = s.model.clone().unwrap_or_else(|| {
+        DEFAULT_MODELS
+            .iter()
+            .find(|m| std::path::Path::new(m).is_dir())
+            .unwrap_or(&DEFAULT_MODELS[0])
+            .to_string()
+    });
     let (p, predictor) = match prepared(
         PredictorKind::Ensemble {
             model: model.clone(),
