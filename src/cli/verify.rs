@@ -180,10 +180,9 @@ pub fn load(g: &GlobalArgs, paths: &[PathBuf]) -> Result<Vec<Prepared>, CliError
     let mut plans = Vec::new();
     for f in &files {
         match crate::lang::compile_file(f, &opts) {
-            Ok(c) => {
-                let base = f.parent().map(Path::to_path_buf).unwrap_or_default();
-                plans.extend(c.scenarios.into_iter().map(|s| (s, base.clone())));
-            }
+            // The compiler resolves model and data-file paths (relative to the scenario file
+            // or its parents) into paths relative to the working directory.
+            Ok(c) => plans.extend(c.scenarios.into_iter().map(|s| (s, PathBuf::from(".")))),
             Err(d) => {
                 eprint!("{}", d.render(use_color(g)));
                 failed = true;

@@ -73,7 +73,8 @@ pub fn mpc_stack_parts(
 
 /// Prepare a plan with the crate's real stack: the predictor from
 /// [`crate::predict::from_spec`], the MPC planner, the bicycle dynamics (RK4), and the
-/// replay data from `data_dir`. `base_dir` is the scenario file's folder.
+/// replay data from `data_dir`. Model and generic-data paths in a compiled plan are relative
+/// to the working directory (the compiler resolves them), so `base_dir` is usually `.`.
 pub fn prepare(
     plan: &ScenarioPlan,
     base_dir: &Path,
