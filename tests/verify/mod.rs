@@ -1,1 +1,7 @@
 //! Integration tests for the verify stage.
+mod doubles;
+mod golden;
+mod mc;
+mod quick;
+mod reports;
+mod sim;
