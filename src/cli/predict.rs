@@ -18,6 +18,10 @@ pub enum DataCommand {
         /// Base URL of the archive (default: the public Social-STGCNN copy).
         #[arg(long)]
         url: Option<String>,
+        /// Folder to create `ethucy/` in (default: the data directory flag / variable, else
+        /// `./data`).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Count the Social-GAN windows and samples of the test scenes of each split.
     Windows {
@@ -91,6 +95,16 @@ pub enum PredictCommand {
 pub struct BenchPredictorArgs {
     #[arg(long)]
     pub json: bool,
+    /// Ensemble model directory (default `models/zara1`; random weights of the default
+    /// size when it does not exist, which times the same arithmetic).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Pedestrians per forecast.
+    #[arg(long, default_value_t = 20)]
+    pub peds: usize,
+    /// Timed repetitions.
+    #[arg(long, default_value_t = 2000)]
+    pub iters: usize,
 }
 
 fn data_err(e: data::DataError) -> CliError {
@@ -132,9 +146,22 @@ fn part_of(part: &str) -> Result<Split, CliError> {
 
 pub fn run_data(g: &GlobalArgs, c: DataCommand) -> CliResult {
     match c {
-        DataCommand::Fetch { url: _ } => Err(CliError::internal(
-            "data fetch: not implemented yet (issue 3)",
-        )),
+        DataCommand::Fetch { url, out } => {
+            let out = out
+                .or_else(|| g.data_dir.clone())
+                .unwrap_or_else(|| PathBuf::from("data"));
+            let r = data::fetch::fetch(url.as_deref(), &out).map_err(|e| match e {
+                data::DataError::Fetch(_) => CliError::internal(e.to_string()),
+                other => data_err(other),
+            })?;
+            println!(
+                "wrote {} verified files to {}; use --data-dir {} or CROWDSPEC_DATA",
+                r.files,
+                r.out_dir.join("ethucy").display(),
+                r.out_dir.display()
+            );
+            Ok(EXIT_OK)
+        }
         DataCommand::Windows { split, part } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
             let part = part_of(&part)?;
@@ -373,8 +400,141 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
     }
 }
 
-pub fn run_bench_predictor(_g: &GlobalArgs, _a: BenchPredictorArgs) -> CliResult {
-    Err(CliError::internal(
-        "bench predictor: not implemented yet (issue 3)",
-    ))
+/// Median wall, p95 wall and mean CPU time per call, ms.
+type Timing = (f64, f64, Option<f64>);
+
+/// CPU time of this thread in ns (Linux `/proc/thread-self/schedstat`), if available.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// Median and 95th-percentile wall time (ms) of `f` over `iters` calls after a warm-up, and
+/// the mean CPU time per call (ms) of this thread, which is what counts on a shared machine.
+fn time_ms(iters: usize, mut f: impl FnMut()) -> Timing {
+    for _ in 0..iters.clamp(1, 50) {
+        f();
+    }
+    let cpu0 = thread_cpu_ns();
+    let mut t: Vec<f64> = (0..iters.max(1))
+        .map(|_| {
+            let s = std::time::Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    let cpu = match (cpu0, thread_cpu_ns()) {
+        (Some(a), Some(b)) => Some((b.saturating_sub(a)) as f64 / 1e6 / iters.max(1) as f64),
+        _ => None,
+    };
+    t.sort_by(f64::total_cmp);
+    let q = |p: f64| t[((t.len() - 1) as f64 * p).round() as usize];
+    (q(0.5), q(0.95), cpu)
+}
+
+pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult {
+    use crate::predict::Observation;
+    use crate::predict::ensemble::{MemberWeights, ModelMeta, Normalisation};
+    use nalgebra::Vector2;
+    let dir = a
+        .model
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("models/zara1"));
+    let (ens, source) = if dir.join("model.json").exists() {
+        (
+            Ensemble::load(&dir, false).map_err(pred_err)?,
+            dir.display().to_string(),
+        )
+    } else {
+        let cfg = TrainConfig::default();
+        let members: Vec<MemberWeights> = (0..cfg.members as u64)
+            .map(|i| MemberWeights::random(cfg.hidden, i))
+            .collect();
+        let meta = ModelMeta {
+            format: crate::predict::ensemble::MODEL_FORMAT.into(),
+            split: "bench".into(),
+            obs_len: data::OBS_LEN,
+            pred_len: data::PRED_LEN,
+            config: cfg,
+            normalisation: Normalisation {
+                dt_s: 0.4,
+                pos_scale_m: 1.0,
+                vel_scale_mps: 1.0,
+            },
+            members: Vec::new(),
+            data_checksums: Default::default(),
+            command: String::new(),
+            calibration: None,
+            metrics: None,
+        };
+        (
+            Ensemble::new(meta, members, false, &dir),
+            "random weights (no model directory)".to_string(),
+        )
+    };
+    let obs: Vec<Observation> = (0..a.peds)
+        .map(|i| {
+            let ang = i as f64 * 0.7;
+            let v = Vector2::new(ang.cos(), ang.sin()) * 1.2;
+            Observation {
+                id: i as u64,
+                positions: (0..8)
+                    .map(|t| Vector2::new(i as f64, 0.0) + v * (t as f64 * 0.4))
+                    .collect(),
+                future: None,
+            }
+        })
+        .collect();
+    let b = BaselinesFile::shipped().map_err(pred_err)?;
+    let p = b.get("all").map_err(pred_err)?;
+    let cv = ConstantVelocity::new(p).map_err(pred_err)?;
+    let kf = Kalman::new(p).map_err(pred_err)?;
+    let mut rows: Vec<(String, Timing)> = Vec::new();
+    let mut sink = 0.0;
+    let mut bench = |name: String, pred: &dyn Predictor| -> Result<(), CliError> {
+        pred.predict(&obs, 12, 0.4).map_err(pred_err)?;
+        let r = time_ms(a.iters, || {
+            if let Ok(f) = pred.predict(&obs, 12, 0.4) {
+                sink += f.mean[0].x;
+            }
+        });
+        rows.push((name, r));
+        Ok(())
+    };
+    bench(format!("ensemble (M = {})", ens.members.len()), &ens)?;
+    bench("cv".into(), &cv)?;
+    bench("kalman".into(), &kf)?;
+    std::hint::black_box(sink);
+    if a.json {
+        let v = serde_json::json!({
+            "pedestrians": a.peds,
+            "steps": 12,
+            "iters": a.iters,
+            "threads": 1,
+            "model": source,
+            "results": rows.iter().map(|(n, (m, p, c))| serde_json::json!({
+                "predictor": n, "median_wall_ms": m, "p95_wall_ms": p, "mean_cpu_ms": c
+            })).collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    } else {
+        println!(
+            "predictor inference, {} pedestrians x 12 steps, one thread, {} iterations",
+            a.peds, a.iters
+        );
+        println!("model: {source}");
+        println!(
+            "{:<16} {:>14} {:>12} {:>12}",
+            "predictor", "median wall ms", "p95 wall ms", "mean CPU ms"
+        );
+        for (n, (m, p, c)) in &rows {
+            let c = c.map_or("-".to_string(), |c| format!("{c:.4}"));
+            println!("{n:<16} {m:>14.4} {p:>12.4} {c:>12}");
+        }
+    }
+    Ok(EXIT_OK)
 }

@@ -12,6 +12,7 @@ use std::collections::{BTreeMap, HashSet};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+pub mod fetch;
 pub mod windows;
 
 pub use windows::{

@@ -2,5 +2,6 @@
 mod baselines;
 mod data;
 mod ensemble;
+mod fetch;
 mod known_answer;
 mod metrics;

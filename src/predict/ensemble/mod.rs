@@ -150,6 +150,8 @@ pub struct ModelMeta {
 pub struct Ensemble {
     pub meta: ModelMeta,
     pub members: Vec<MemberWeights>,
+    /// The members in inference layout (built by [`Ensemble::new`]).
+    pub fast: Vec<net::FastWeights>,
     /// Apply `meta.calibration`.
     pub calibrated: bool,
     pub dir: PathBuf,
@@ -274,12 +276,19 @@ impl Ensemble {
                 .map_err(|e| model_err(dir, format!("{}: {e}", m.file)))?;
             members.push(w);
         }
-        Ok(Ensemble {
+        Ok(Ensemble::new(meta, members, calibrated, dir))
+    }
+
+    /// Assemble from already checked parts.
+    pub fn new(meta: ModelMeta, members: Vec<MemberWeights>, calibrated: bool, dir: &Path) -> Self {
+        let fast = members.iter().map(net::FastWeights::new).collect();
+        Ensemble {
             meta,
             members,
+            fast,
             calibrated,
             dir: dir.to_path_buf(),
-        })
+        }
     }
 
     /// Per-member forecasts in the world frame: `out[i][p * PRED_LEN + k]` (mean, cov).
@@ -298,10 +307,10 @@ impl Ensemble {
             .iter()
             .map(|c| (c.speed_mps * n.dt_s) as f32)
             .collect();
-        self.members
+        self.fast
             .iter()
             .map(|w| {
-                let out = net::forward(w, &feats, &cv, n.pos_scale_m as f32);
+                let out = net::forward_fast(w, &feats, &cv, n.pos_scale_m as f32);
                 let mut v = Vec::with_capacity(out.len() * PRED_LEN);
                 for (c, steps) in canon.iter().zip(&out) {
                     for s in steps {

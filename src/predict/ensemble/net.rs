@@ -162,18 +162,28 @@ pub struct StepOut {
     pub chol: [f32; 3],
 }
 
-#[inline]
+/// Dot product with 32 independent accumulator lanes (vectorises to 4 AVX registers; the
+/// summation order is fixed, so every instruction set gives the same bits).
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0f32; 8];
-    let ca = a.chunks_exact(8);
-    let cb = b.chunks_exact(8);
+    const L: usize = 32;
+    let mut acc = [0f32; L];
+    let ca = a.chunks_exact(L);
+    let cb = b.chunks_exact(L);
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
+        for l in 0..L {
             acc[l] += x[l] * y[l];
         }
     }
-    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    let mut w = L;
+    while w > 1 {
+        w /= 2;
+        for l in 0..w {
+            acc[l] += acc[l + w];
+        }
+    }
+    let mut s = acc[0];
     for (x, y) in ra.iter().zip(rb) {
         s += x * y;
     }
@@ -181,7 +191,7 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// `y = W x + b` for `W` of shape `(y.len(), x.len())`.
-#[inline]
+#[inline(always)]
 fn matvec(w: &[f32], b: Option<&[f32]>, x: &[f32], y: &mut [f32]) {
     let n = x.len();
     for (o, yo) in y.iter_mut().enumerate() {
@@ -189,9 +199,94 @@ fn matvec(w: &[f32], b: Option<&[f32]>, x: &[f32], y: &mut [f32]) {
     }
 }
 
-#[inline]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+/// `y = W x + b` with `wt = W^T` stored `(x.len(), y.len())` row-major: an axpy per input,
+/// which vectorises over the outputs without horizontal sums.
+#[inline(always)]
+fn matvec_t(wt: &[f32], b: Option<&[f32]>, x: &[f32], y: &mut [f32]) {
+    let m = y.len();
+    match b {
+        Some(b) => y.copy_from_slice(&b[..m]),
+        None => y.iter_mut().for_each(|v| *v = 0.0),
+    }
+    for (i, &xi) in x.iter().enumerate() {
+        let row = &wt[i * m..(i + 1) * m];
+        for (yo, wo) in y.iter_mut().zip(row) {
+            *yo += xi * wo;
+        }
+    }
+}
+
+/// Transpose a row-major `(rows, cols)` matrix.
+pub fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0f32; w.len()];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = w[r * cols + c];
+        }
+    }
+    t
+}
+
+/// Inference layout of one member: the weight matrices transposed (see [`matvec_t`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FastWeights {
+    pub hidden: usize,
+    enc_wt_ih: Vec<f32>,
+    enc_wt_hh: Vec<f32>,
+    dec_wt_ih: Vec<f32>,
+    dec_wt_hh: Vec<f32>,
+    att_wt: Vec<f32>,
+    comb_wt: Vec<f32>,
+    out_wt: Vec<f32>,
+    w: MemberWeights,
+}
+
+impl FastWeights {
+    pub fn new(w: &MemberWeights) -> Self {
+        let h = w.hidden;
+        FastWeights {
+            hidden: h,
+            enc_wt_ih: transpose(&w.enc_w_ih, 3 * h, IN_DIM),
+            enc_wt_hh: transpose(&w.enc_w_hh, 3 * h, h),
+            dec_wt_ih: transpose(&w.dec_w_ih, 3 * h, DEC_IN),
+            dec_wt_hh: transpose(&w.dec_w_hh, 3 * h, h),
+            att_wt: transpose(&w.att_w, h, h),
+            comb_wt: transpose(&w.comb_w, h, 2 * h),
+            out_wt: transpose(&w.out_w, OUT_DIM, h),
+            w: w.clone(),
+        }
+    }
+}
+
+/// `exp(x)` for `x` in f32 range, relative error below 2e-7, written with basic arithmetic
+/// only so that loops over it vectorise (`2^n * 2^f`, degree-6 polynomial for `2^f`).
+#[inline(always)]
+pub fn exp_approx(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let t = x * std::f32::consts::LOG2_E;
+    // round to nearest with the 1.5 * 2^23 trick (no SSE4.1 needed)
+    let n = (t + 12_582_912.0) - 12_582_912.0;
+    let f = (t - n) * std::f32::consts::LN_2; // |f| <= ln2 / 2
+    let p = 1.0
+        + f * (1.0
+            + f * (0.5
+                + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f * (1.0 / 720.0))))));
+    let bits = ((n as i32 + 127) as u32) << 23;
+    p * f32::from_bits(bits)
+}
+
+#[inline(always)]
+fn sigmoid_inplace(v: &mut [f32]) {
+    for x in v {
+        *x = 1.0 / (1.0 + exp_approx(-*x));
+    }
+}
+
+#[inline(always)]
+fn tanh_inplace(v: &mut [f32]) {
+    for x in v {
+        *x = 1.0 - 2.0 / (exp_approx(2.0 * *x) + 1.0);
+    }
 }
 
 /// `log(1 + exp(x))`, stable.
@@ -208,15 +303,25 @@ struct Gru<'a> {
 }
 
 impl Gru<'_> {
+    /// One step; `w_ih` / `w_hh` are transposed.
+    #[inline(always)]
     fn step(&self, x: &[f32], h: &mut [f32], gi: &mut [f32], gh: &mut [f32]) {
         let hd = h.len();
-        matvec(self.w_ih, Some(self.b_ih), x, gi);
-        matvec(self.w_hh, Some(self.b_hh), h, gh);
+        matvec_t(self.w_ih, Some(self.b_ih), x, gi);
+        matvec_t(self.w_hh, Some(self.b_hh), h, gh);
+        // gi[..2hd] <- sigmoid(gi + gh) = [r; z]
+        for j in 0..2 * hd {
+            gi[j] += gh[j];
+        }
+        sigmoid_inplace(&mut gi[..2 * hd]);
+        let (rz, n) = gi.split_at_mut(2 * hd);
         for j in 0..hd {
-            let r = sigmoid(gi[j] + gh[j]);
-            let z = sigmoid(gi[hd + j] + gh[hd + j]);
-            let n = (gi[2 * hd + j] + r * gh[2 * hd + j]).tanh();
-            h[j] = (1.0 - z) * n + z * h[j];
+            n[j] += rz[j] * gh[2 * hd + j];
+        }
+        tanh_inplace(n);
+        for j in 0..hd {
+            let z = rz[hd + j];
+            h[j] = (1.0 - z) * n[j] + z * h[j];
         }
     }
 }
@@ -230,16 +335,54 @@ pub fn forward(
     cv_step_m: &[f32],
     pos_scale_m: f32,
 ) -> Vec<[StepOut; PRED_LEN]> {
+    forward_fast(&FastWeights::new(w), features, cv_step_m, pos_scale_m)
+}
+
+/// [`forward`] with pre-transposed weights (what the ensemble keeps after loading).
+pub fn forward_fast(
+    w: &FastWeights,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    cv_step_m: &[f32],
+    pos_scale_m: f32,
+) -> Vec<[StepOut; PRED_LEN]> {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports the features `forward_avx2` is compiled for (checked above).
+        return unsafe { forward_avx2(w, features, cv_step_m, pos_scale_m) };
+    }
+    forward_generic(w, features, cv_step_m, pos_scale_m)
+}
+
+/// [`forward_generic`] compiled for AVX2 (same arithmetic, same bits: no FMA contraction).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_avx2(
+    w: &FastWeights,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    cv_step_m: &[f32],
+    pos_scale_m: f32,
+) -> Vec<[StepOut; PRED_LEN]> {
+    forward_generic(w, features, cv_step_m, pos_scale_m)
+}
+
+#[inline(always)]
+fn forward_generic(
+    f: &FastWeights,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    cv_step_m: &[f32],
+    pos_scale_m: f32,
+) -> Vec<[StepOut; PRED_LEN]> {
+    let w = &f.w;
     let hd = w.hidden;
     let enc = Gru {
-        w_ih: &w.enc_w_ih,
-        w_hh: &w.enc_w_hh,
+        w_ih: &f.enc_wt_ih,
+        w_hh: &f.enc_wt_hh,
         b_ih: &w.enc_b_ih,
         b_hh: &w.enc_b_hh,
     };
     let dec = Gru {
-        w_ih: &w.dec_w_ih,
-        w_hh: &w.dec_w_hh,
+        w_ih: &f.dec_wt_ih,
+        w_hh: &f.dec_wt_hh,
         b_ih: &w.dec_b_ih,
         b_hh: &w.dec_b_hh,
     };
@@ -295,9 +438,9 @@ pub fn forward(
                     *c += al * ev;
                 }
             }
-            matvec(&w.comb_w, Some(&w.comb_b), &cat, &mut a);
-            a.iter_mut().for_each(|x| *x = x.tanh());
-            matvec(&w.out_w, Some(&w.out_b), &a, &mut o);
+            matvec_t(&f.comb_wt, Some(&w.comb_b), &cat, &mut a);
+            tanh_inplace(&mut a);
+            matvec_t(&f.out_wt, Some(&w.out_b), &a, &mut o);
             let mean = [cv * (k + 1) as f32 + pos_scale_m * o[0], pos_scale_m * o[1]];
             *step = StepOut {
                 mean,
