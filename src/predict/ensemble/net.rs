@@ -190,32 +190,6 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     s
 }
 
-/// `y = W x + b` for `W` of shape `(y.len(), x.len())`.
-#[inline(always)]
-fn matvec(w: &[f32], b: Option<&[f32]>, x: &[f32], y: &mut [f32]) {
-    let n = x.len();
-    for (o, yo) in y.iter_mut().enumerate() {
-        *yo = dot(&w[o * n..(o + 1) * n], x) + b.map_or(0.0, |b| b[o]);
-    }
-}
-
-/// `y = W x + b` with `wt = W^T` stored `(x.len(), y.len())` row-major: an axpy per input,
-/// which vectorises over the outputs without horizontal sums.
-#[inline(always)]
-fn matvec_t(wt: &[f32], b: Option<&[f32]>, x: &[f32], y: &mut [f32]) {
-    let m = y.len();
-    match b {
-        Some(b) => y.copy_from_slice(&b[..m]),
-        None => y.iter_mut().for_each(|v| *v = 0.0),
-    }
-    for (i, &xi) in x.iter().enumerate() {
-        let row = &wt[i * m..(i + 1) * m];
-        for (yo, wo) in y.iter_mut().zip(row) {
-            *yo += xi * wo;
-        }
-    }
-}
-
 /// Transpose a row-major `(rows, cols)` matrix.
 pub fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     let mut t = vec![0f32; w.len()];
@@ -302,30 +276,6 @@ struct Gru<'a> {
     b_hh: &'a [f32],
 }
 
-impl Gru<'_> {
-    /// One step; `w_ih` / `w_hh` are transposed.
-    #[inline(always)]
-    fn step(&self, x: &[f32], h: &mut [f32], gi: &mut [f32], gh: &mut [f32]) {
-        let hd = h.len();
-        matvec_t(self.w_ih, Some(self.b_ih), x, gi);
-        matvec_t(self.w_hh, Some(self.b_hh), h, gh);
-        // gi[..2hd] <- sigmoid(gi + gh) = [r; z]
-        for j in 0..2 * hd {
-            gi[j] += gh[j];
-        }
-        sigmoid_inplace(&mut gi[..2 * hd]);
-        let (rz, n) = gi.split_at_mut(2 * hd);
-        for j in 0..hd {
-            n[j] += rz[j] * gh[2 * hd + j];
-        }
-        tanh_inplace(n);
-        for j in 0..hd {
-            let z = rz[hd + j];
-            h[j] = (1.0 - z) * n[j] + z * h[j];
-        }
-    }
-}
-
 /// Forward pass of one member for a batch of pedestrians: `features[p]` are the network
 /// inputs, `cv_step_m[p]` the constant-velocity displacement per step (`speed * dt`),
 /// `pos_scale_m` the position scale. Returns `PRED_LEN` outputs per pedestrian.
@@ -350,10 +300,11 @@ pub fn forward_fast(
         // SAFETY: the CPU supports the features `forward_avx2` is compiled for (checked above).
         return unsafe { forward_avx2(w, features, cv_step_m, pos_scale_m) };
     }
-    forward_generic(w, features, cv_step_m, pos_scale_m)
+    forward_generic::<false>(w, features, cv_step_m, pos_scale_m)
 }
 
-/// [`forward_generic`] compiled for AVX2 (same arithmetic, same bits: no FMA contraction).
+/// [`forward_generic`] compiled for AVX2 + FMA: the matrix products use fused multiply-adds,
+/// so results differ from the portable path in the last bits (each path is deterministic).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn forward_avx2(
@@ -362,11 +313,99 @@ unsafe fn forward_avx2(
     cv_step_m: &[f32],
     pos_scale_m: f32,
 ) -> Vec<[StepOut; PRED_LEN]> {
-    forward_generic(w, features, cv_step_m, pos_scale_m)
+    forward_generic::<true>(w, features, cv_step_m, pos_scale_m)
+}
+
+/// Pedestrians processed in lockstep (register blocking of the matrix products).
+const BLOCK: usize = 4;
+/// Output width of one register block.
+const LANES: usize = 16;
+
+/// `y[p] = W x[p] + b` for the `BLOCK` inputs `x[p] = x[p * n..(p + 1) * n]`, `wt = W^T`
+/// stored `(n, m)`. Each output starts at the bias and adds `x_i * w_i` in input order, so
+/// the result does not depend on the block or vector width.
+#[inline(always)]
+fn matmul_t<const FMA: bool>(
+    wt: &[f32],
+    b: Option<&[f32]>,
+    x: &[f32],
+    n: usize,
+    y: &mut [f32],
+    m: usize,
+) {
+    let mut ob = 0;
+    while ob + LANES <= m {
+        let mut acc = [[0f32; LANES]; BLOCK];
+        if let Some(b) = b {
+            for a in acc.iter_mut() {
+                a.copy_from_slice(&b[ob..ob + LANES]);
+            }
+        }
+        for i in 0..n {
+            let w = &wt[i * m + ob..i * m + ob + LANES];
+            for (p, a) in acc.iter_mut().enumerate() {
+                let xv = x[p * n + i];
+                for l in 0..LANES {
+                    a[l] = if FMA {
+                        xv.mul_add(w[l], a[l])
+                    } else {
+                        a[l] + xv * w[l]
+                    };
+                }
+            }
+        }
+        for (p, a) in acc.iter().enumerate() {
+            y[p * m + ob..p * m + ob + LANES].copy_from_slice(a);
+        }
+        ob += LANES;
+    }
+    for o in ob..m {
+        for p in 0..BLOCK {
+            let mut v = b.map_or(0.0, |b| b[o]);
+            for i in 0..n {
+                v += x[p * n + i] * wt[i * m + o];
+            }
+            y[p * m + o] = v;
+        }
+    }
+}
+
+/// One GRU step for a block: `x` is `(BLOCK, n)`, `h` `(BLOCK, hd)`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gru_block<const FMA: bool>(
+    g: &Gru<'_>,
+    x: &[f32],
+    n: usize,
+    h: &mut [f32],
+    hd: usize,
+    gi: &mut [f32],
+    gh: &mut [f32],
+) {
+    matmul_t::<FMA>(g.w_ih, Some(g.b_ih), x, n, gi, 3 * hd);
+    matmul_t::<FMA>(g.w_hh, Some(g.b_hh), h, hd, gh, 3 * hd);
+    for p in 0..BLOCK {
+        let gi = &mut gi[p * 3 * hd..(p + 1) * 3 * hd];
+        let gh = &gh[p * 3 * hd..(p + 1) * 3 * hd];
+        let h = &mut h[p * hd..(p + 1) * hd];
+        for j in 0..2 * hd {
+            gi[j] += gh[j];
+        }
+        sigmoid_inplace(&mut gi[..2 * hd]);
+        let (rz, nn) = gi.split_at_mut(2 * hd);
+        for j in 0..hd {
+            nn[j] += rz[j] * gh[2 * hd + j];
+        }
+        tanh_inplace(nn);
+        for j in 0..hd {
+            let z = rz[hd + j];
+            h[j] = (1.0 - z) * nn[j] + z * h[j];
+        }
+    }
 }
 
 #[inline(always)]
-fn forward_generic(
+fn forward_generic<const FMA: bool>(
     f: &FastWeights,
     features: &[[f32; OBS_LEN * IN_DIM]],
     cv_step_m: &[f32],
@@ -386,73 +425,96 @@ fn forward_generic(
         b_ih: &w.dec_b_ih,
         b_hh: &w.dec_b_hh,
     };
-    let mut gi = vec![0f32; 3 * hd];
-    let mut gh = vec![0f32; 3 * hd];
-    let mut e = vec![0f32; OBS_LEN * hd];
-    let mut ew = vec![0f32; OBS_LEN * hd];
-    let mut h = vec![0f32; hd];
-    let mut cat = vec![0f32; 2 * hd];
-    let mut a = vec![0f32; hd];
-    let mut o = [0f32; OUT_DIM];
+    let mut gi = vec![0f32; BLOCK * 3 * hd];
+    let mut gh = vec![0f32; BLOCK * 3 * hd];
+    // e[(p * OBS_LEN + t) * hd ..]: encoder state t of pedestrian p
+    let mut e = vec![0f32; BLOCK * OBS_LEN * hd];
+    let mut ew = vec![0f32; BLOCK * OBS_LEN * hd];
+    let mut h = vec![0f32; BLOCK * hd];
+    let mut x = vec![0f32; BLOCK * IN_DIM];
+    let mut cat = vec![0f32; BLOCK * 2 * hd];
+    let mut a = vec![0f32; BLOCK * hd];
+    let mut o = vec![0f32; BLOCK * OUT_DIM];
+    let mut prev = [0f32; BLOCK * DEC_IN];
     let mut out = Vec::with_capacity(features.len());
-    for (feat, &cv) in features.iter().zip(cv_step_m) {
-        h.iter_mut().for_each(|x| *x = 0.0);
+    for start in (0..features.len()).step_by(BLOCK) {
+        let np = BLOCK.min(features.len() - start);
+        // pad a short block by repeating its last pedestrian
+        let idx: [usize; BLOCK] = std::array::from_fn(|p| start + p.min(np - 1));
+        h.iter_mut().for_each(|v| *v = 0.0);
         for t in 0..OBS_LEN {
-            enc.step(
-                &feat[t * IN_DIM..(t + 1) * IN_DIM],
-                &mut h,
-                &mut gi,
-                &mut gh,
-            );
-            e[t * hd..(t + 1) * hd].copy_from_slice(&h);
+            for (p, &i) in idx.iter().enumerate() {
+                x[p * IN_DIM..(p + 1) * IN_DIM]
+                    .copy_from_slice(&features[i][t * IN_DIM..(t + 1) * IN_DIM]);
+            }
+            gru_block::<FMA>(&enc, &x, IN_DIM, &mut h, hd, &mut gi, &mut gh);
+            for p in 0..BLOCK {
+                let dst = (p * OBS_LEN + t) * hd;
+                e[dst..dst + hd].copy_from_slice(&h[p * hd..(p + 1) * hd]);
+            }
         }
+        // W_a E_t for all (p, t): BLOCK rows at a time
         for t in 0..OBS_LEN {
-            matvec(
-                &w.att_w,
-                None,
-                &e[t * hd..(t + 1) * hd],
-                &mut ew[t * hd..(t + 1) * hd],
-            );
+            for p in 0..BLOCK {
+                let src = (p * OBS_LEN + t) * hd;
+                cat[p * hd..(p + 1) * hd].copy_from_slice(&e[src..src + hd]);
+            }
+            matmul_t::<FMA>(&f.att_wt, None, &cat[..BLOCK * hd], hd, &mut a, hd);
+            for p in 0..BLOCK {
+                let dst = (p * OBS_LEN + t) * hd;
+                ew[dst..dst + hd].copy_from_slice(&a[p * hd..(p + 1) * hd]);
+            }
         }
-        let mut prev = [0f32; DEC_IN];
-        let mut steps = [StepOut::default(); PRED_LEN];
-        for (k, step) in steps.iter_mut().enumerate() {
-            dec.step(&prev, &mut h, &mut gi, &mut gh);
-            let mut score = [0f32; OBS_LEN];
-            let mut mx = f32::NEG_INFINITY;
-            for t in 0..OBS_LEN {
-                score[t] = dot(&h, &ew[t * hd..(t + 1) * hd]);
-                mx = mx.max(score[t]);
-            }
-            let mut z = 0.0;
-            for s in &mut score {
-                *s = (*s - mx).exp();
-                z += *s;
-            }
-            cat[..hd].copy_from_slice(&h);
-            let ctx = &mut cat[hd..];
-            ctx.iter_mut().for_each(|x| *x = 0.0);
-            for t in 0..OBS_LEN {
-                let al = score[t] / z;
-                for (c, ev) in ctx.iter_mut().zip(&e[t * hd..(t + 1) * hd]) {
-                    *c += al * ev;
+        prev.iter_mut().for_each(|v| *v = 0.0);
+        let mut steps = [[StepOut::default(); PRED_LEN]; BLOCK];
+        for k in 0..PRED_LEN {
+            gru_block::<FMA>(&dec, &prev, DEC_IN, &mut h, hd, &mut gi, &mut gh);
+            for p in 0..BLOCK {
+                let hp = &h[p * hd..(p + 1) * hd];
+                let mut score = [0f32; OBS_LEN];
+                let mut mx = f32::NEG_INFINITY;
+                for (t, sc) in score.iter_mut().enumerate() {
+                    let src = (p * OBS_LEN + t) * hd;
+                    *sc = dot(hp, &ew[src..src + hd]);
+                    mx = mx.max(*sc);
+                }
+                let mut z = 0.0;
+                for sc in &mut score {
+                    *sc = (*sc - mx).exp();
+                    z += *sc;
+                }
+                let c = &mut cat[p * 2 * hd..(p + 1) * 2 * hd];
+                c[..hd].copy_from_slice(hp);
+                let ctx = &mut c[hd..];
+                ctx.iter_mut().for_each(|v| *v = 0.0);
+                for (t, sc) in score.iter().enumerate() {
+                    let al = sc / z;
+                    let src = (p * OBS_LEN + t) * hd;
+                    for (cv, ev) in ctx.iter_mut().zip(&e[src..src + hd]) {
+                        *cv += al * ev;
+                    }
                 }
             }
-            matvec_t(&f.comb_wt, Some(&w.comb_b), &cat, &mut a);
+            matmul_t::<FMA>(&f.comb_wt, Some(&w.comb_b), &cat, 2 * hd, &mut a, hd);
             tanh_inplace(&mut a);
-            matvec_t(&f.out_wt, Some(&w.out_b), &a, &mut o);
-            let mean = [cv * (k + 1) as f32 + pos_scale_m * o[0], pos_scale_m * o[1]];
-            *step = StepOut {
-                mean,
-                chol: [
-                    pos_scale_m * (softplus(o[2]) + MIN_DIAG),
-                    pos_scale_m * o[3],
-                    pos_scale_m * (softplus(o[4]) + MIN_DIAG),
-                ],
-            };
-            prev = [mean[0] / pos_scale_m, mean[1] / pos_scale_m];
+            matmul_t::<FMA>(&f.out_wt, Some(&w.out_b), &a, hd, &mut o, OUT_DIM);
+            for p in 0..BLOCK {
+                let o = &o[p * OUT_DIM..(p + 1) * OUT_DIM];
+                let cv = cv_step_m[idx[p]];
+                let mean = [cv * (k + 1) as f32 + pos_scale_m * o[0], pos_scale_m * o[1]];
+                steps[p][k] = StepOut {
+                    mean,
+                    chol: [
+                        pos_scale_m * (softplus(o[2]) + MIN_DIAG),
+                        pos_scale_m * o[3],
+                        pos_scale_m * (softplus(o[4]) + MIN_DIAG),
+                    ],
+                };
+                prev[p * DEC_IN] = mean[0] / pos_scale_m;
+                prev[p * DEC_IN + 1] = mean[1] / pos_scale_m;
+            }
         }
-        out.push(steps);
+        out.extend_from_slice(&steps[..np]);
     }
     out
 }
