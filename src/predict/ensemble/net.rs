@@ -467,6 +467,7 @@ fn forward_generic<const FMA: bool>(
         }
         prev.iter_mut().for_each(|v| *v = 0.0);
         let mut steps = [[StepOut::default(); PRED_LEN]; BLOCK];
+        #[allow(clippy::needless_range_loop)] // k indexes the second dimension of `steps`
         for k in 0..PRED_LEN {
             gru_block::<FMA>(&dec, &prev, DEC_IN, &mut h, hd, &mut gi, &mut gh);
             for p in 0..BLOCK {
