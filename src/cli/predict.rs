@@ -55,6 +55,9 @@ pub enum PredictCommand {
         batch: usize,
         #[arg(long, default_value_t = 8e-3)]
         lr: f64,
+        /// Learning-rate factor applied after each epoch.
+        #[arg(long, default_value_t = 0.95)]
+        lr_decay: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -306,6 +309,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             max_minutes,
             batch,
             lr,
+            lr_decay,
             seed,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
@@ -313,6 +317,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             let cfg = TrainConfig {
                 batch,
                 learning_rate: lr,
+                lr_decay_per_epoch: lr_decay,
                 max_epochs,
                 patience,
                 max_seconds_per_member: max_minutes * 60.0,
@@ -323,7 +328,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             let command = format!(
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
-                 --batch {batch} --lr {lr} --seed {seed}",
+                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --seed {seed}",
                 out.display()
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;

@@ -5,3 +5,4 @@ mod ensemble;
 mod fetch;
 mod known_answer;
 mod metrics;
+mod shipped;

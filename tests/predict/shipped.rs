@@ -1,0 +1,107 @@
+//! The shipped models and the `predict eval --json` shape.
+use std::path::PathBuf;
+
+use crowdspec::data::{ETHUCY_SPLITS, Split};
+use crowdspec::predict::baseline::{BaselinesFile, ConstantVelocity};
+use crowdspec::predict::ensemble::Ensemble;
+use crowdspec::predict::eval::{EvalReport, evaluate, load_samples};
+use crowdspec::predict::{Observation, Predictor};
+use nalgebra::Vector2;
+
+fn model_dir(split: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("models")
+        .join(split)
+}
+
+fn shipped() -> Vec<(&'static str, Ensemble)> {
+    ETHUCY_SPLITS
+        .iter()
+        .filter(|s| model_dir(s).join("model.json").exists())
+        .map(|s| {
+            (
+                *s,
+                Ensemble::load(&model_dir(s), true).expect("shipped model loads"),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn shipped_ensembles_load_and_forecast() {
+    let models = shipped();
+    assert!(!models.is_empty(), "no shipped ensemble in models/");
+    for (split, ens) in &models {
+        assert_eq!(ens.meta.split, *split);
+        assert!(ens.meta.calibration.is_some(), "{split}: calibrated");
+        let obs = Observation {
+            id: 1,
+            positions: (0..8)
+                .map(|t| Vector2::new(0.5 * t as f64, 0.1 * t as f64))
+                .collect(),
+            future: None,
+        };
+        let f = ens.predict(&[obs], 12, 0.4).expect("predicts");
+        // a steady walk at 1.27 m/s continues forwards
+        assert!(f.mean_at(0, 11).x > 4.0, "{split}: {}", f.mean_at(0, 11));
+        assert!(f.cov.iter().all(|c| c.determinant() > 0.0));
+    }
+}
+
+#[test]
+fn shipped_ensembles_beat_the_cv_gaussian_nll() {
+    let Some(dir) = super::known_answer::data_dir() else {
+        return;
+    };
+    let b = BaselinesFile::shipped().expect("baselines");
+    for (split, ens) in shipped() {
+        let test = load_samples(&dir, split, Split::Test).expect("test samples");
+        let cv = ConstantVelocity::new(b.get(split).expect("params")).expect("cv");
+        let m_cv = evaluate(&cv, &test).expect("cv");
+        let m = evaluate(&ens, &test).expect("ensemble");
+        assert_eq!(m.n, m_cv.n);
+        let (a, c) = (m.nll.expect("nll"), m_cv.nll.expect("nll"));
+        assert!(a < c, "{split}: ensemble NLL {a} vs cv {c}");
+    }
+}
+
+#[test]
+fn eval_json_has_the_documented_shape() {
+    let Some(dir) = super::known_answer::data_dir() else {
+        return;
+    };
+    let b = BaselinesFile::shipped().expect("baselines");
+    let rows: Vec<(String, _)> = ["hotel", "zara1"]
+        .iter()
+        .map(|s| {
+            let cv = ConstantVelocity::new(b.get(s).expect("params")).expect("cv");
+            let test = load_samples(&dir, s, Split::Test).expect("test");
+            (s.to_string(), evaluate(&cv, &test).expect("cv"))
+        })
+        .collect();
+    let v = serde_json::to_value(EvalReport::new("cv", &rows)).expect("json");
+    assert_eq!(v["predictor"], "cv");
+    let keys = [
+        "n",
+        "ade",
+        "fde",
+        "nll",
+        "coverage_1sigma",
+        "coverage_2sigma",
+        "coverage_95",
+        "mace",
+    ];
+    for scene in ["hotel", "zara1"] {
+        let obj = v["scenes"][scene].as_object().expect("scene object");
+        assert_eq!(
+            obj.keys().collect::<Vec<_>>(),
+            keys.iter().collect::<Vec<_>>()
+        );
+    }
+    let avg = v["average"].as_object().expect("average");
+    assert_eq!(avg["n"], 1053 + 2253);
+    let mean_ade = (v["scenes"]["hotel"]["ade"].as_f64().unwrap()
+        + v["scenes"]["zara1"]["ade"].as_f64().unwrap())
+        / 2.0;
+    assert!((avg["ade"].as_f64().unwrap() - mean_ade).abs() < 1e-12);
+}
