@@ -98,3 +98,52 @@ fn cli_bad_input_exit_codes() {
         "not a result folder"
     );
 }
+
+#[test]
+fn cli_golden_accept_diff_and_merge_on_stored_results() {
+    use crowdspec::cli::{EXIT_FAILED, EXIT_OK};
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("res");
+    let golden = tmp.path().join("golden");
+    let write = |dir: &std::path::Path, caution: f64| {
+        let opts = CheckOptions {
+            out: Some(dir.to_path_buf()),
+            ..Default::default()
+        };
+        check(&[prepared("cli", 40, 2, caution)], &opts).unwrap()
+    };
+    let CheckOutput::Complete(r) = write(&out, 0.8) else {
+        unreachable!()
+    };
+    let (o, g) = (out.to_str().unwrap(), golden.to_str().unwrap());
+    assert_eq!(
+        cli(&["golden", "accept", "--results", o, "--golden", g]),
+        EXIT_OK
+    );
+    assert!(golden.join("cli.yaml").is_file());
+    assert_eq!(
+        cli(&["golden", "diff", "--results", o, "--golden", g]),
+        EXIT_OK
+    );
+    // `merge` of the one unsharded folder reproduces the check, exit code included.
+    let expected = crowdspec::cli::verify::exit_code(&r);
+    assert_eq!(cli(&["merge", o]), expected);
+    // A regressed planner: the diff exits 1 and writes its HTML page.
+    let bad = tmp.path().join("bad");
+    write(&bad, 0.0);
+    let html = tmp.path().join("diff.html");
+    let code = cli(&[
+        "golden",
+        "diff",
+        "--results",
+        bad.to_str().unwrap(),
+        "--golden",
+        g,
+        "--format",
+        "markdown",
+        "--html",
+        html.to_str().unwrap(),
+    ]);
+    assert_eq!(code, EXIT_FAILED);
+    assert!(std::fs::read_to_string(&html).unwrap().contains("<svg"));
+}
