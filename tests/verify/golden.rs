@@ -73,3 +73,32 @@ fn planted_regression_is_significant_and_a_seed_change_is_not() {
     assert_eq!(seed_changes, 4);
     assert_eq!(flagged, 0, "a seed change alone flagged the collision rate");
 }
+
+/// The same with the real stack: the head-on corridor scene, and a planner that no longer
+/// considers any pedestrian (`max_pedestrians 0`) as the planted regression.
+#[test]
+fn real_planner_regression_is_significant() {
+    use crowdspec::lang::{CompileOptions, compile_file};
+    use crowdspec::verify::{DataCache, prepare};
+    let c = compile_file(
+        std::path::Path::new("scenarios/corridor_head_on.crowd"),
+        &CompileOptions::default(),
+    )
+    .unwrap_or_else(|d| panic!("{}", d.render(false)));
+    let mut plan = c.scenarios[0].clone();
+    plan.runs.mode = crowdspec::scenario::RunMode::Fixed { count: 24 };
+    let mut cache = DataCache::default();
+    let good = prepare(&plan, std::path::Path::new("."), None, &mut cache).unwrap();
+    plan.planner.max_pedestrians = 0;
+    let bad = prepare(&plan, std::path::Path::new("."), None, &mut cache).unwrap();
+    let g = &golden_of(&run(good))[0];
+    let b = &golden_of(&run(bad))[0];
+    let d = diff_scenario(Some(g), b, 0.05).unwrap();
+    let coll = d.rates.iter().find(|r| r.rate == "collision").unwrap();
+    assert!(d.paired);
+    assert!(
+        coll.comparison.significant,
+        "collisions {} -> {} of 24: {coll:?}",
+        coll.golden_k, coll.new_k
+    );
+}
