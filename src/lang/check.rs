@@ -13,6 +13,12 @@ use crate::scenario::*;
 
 /// Largest run count (fixed or sequential maximum) a plan may ask for.
 pub const MAX_RUNS: u64 = 100_000;
+/// Largest magnitude of any quantity in SI units (keeps the numerics finite).
+pub const MAX_MAGNITUDE: f64 = 1e9;
+/// Largest time step.
+pub const MAX_DT_S: f64 = 5.0;
+/// Longest episode.
+pub const MAX_TIME_LIMIT_S: f64 = 3600.0;
 
 pub struct Checker<'a> {
     pub reports: Vec<Report>,
@@ -373,7 +379,19 @@ impl<'a> Checker<'a> {
             }
             return None;
         }
-        Some(x * factor)
+        let si = x * factor;
+        if si.abs() > MAX_MAGNITUDE {
+            self.err_hint(
+                v.span,
+                format!(
+                    "{what} is out of range: {} is larger than {MAX_MAGNITUDE:e} in SI units",
+                    format::value(v)
+                ),
+                "physical values in a scenario are far smaller; check the exponent",
+            );
+            return None;
+        }
+        Some(si)
     }
 
     fn check_range(&mut self, v: &Value, x: f64, range: Range, what: &str) -> bool {
@@ -394,6 +412,21 @@ impl<'a> Checker<'a> {
             );
         }
         ok
+    }
+
+    /// `x` if it is at most `max` (an upper sanity bound), else an error.
+    fn at_most(&mut self, v: &Value, x: f64, max: f64, what: &str, unit: &str) -> Option<f64> {
+        if x > max {
+            self.err(
+                v.span,
+                format!(
+                    "{what} must be at most {max} {unit}, found {}",
+                    format::value(v)
+                ),
+            );
+            return None;
+        }
+        Some(x)
     }
 
     fn scalar(&mut self, v: &Value, dim: Dim, range: Range, what: &str) -> Option<f64> {
@@ -760,8 +793,29 @@ impl<'a> Checker<'a> {
         }
     }
 
-    /// Check one scenario's entries. `name_span` locates the scenario's name.
+    /// Check one scenario's entries. `name_span` locates the scenario's name. Never
+    /// returns None without having reported why.
     pub fn scenario(
+        &mut self,
+        name: &str,
+        source: &str,
+        sweep: Vec<SweepBinding>,
+        name_span: Span,
+        entries: &[Entry],
+    ) -> Option<ScenarioPlan> {
+        let before = self.reports.len();
+        let plan = self.scenario_inner(name, source, sweep, name_span, entries);
+        if plan.is_none() && self.reports.len() == before {
+            self.err_hint(
+                name_span,
+                format!("internal error: scenario `{name}` could not be compiled"),
+                "this is a bug in crowdspec; please report it with the file",
+            );
+        }
+        plan
+    }
+
+    fn scenario_inner(
         &mut self,
         name: &str,
         source: &str,
@@ -1090,6 +1144,9 @@ impl<'a> Checker<'a> {
                         if let Some(v) = s.values.first() {
                             self.err(v.span, "`open` takes no value");
                             None
+                        } else if let Some(b) = &s.block {
+                            self.err(b.span, "`open` takes no block");
+                            None
                         } else {
                             Some(WorldShape::Open)
                         }
@@ -1147,9 +1204,11 @@ impl<'a> Checker<'a> {
         }
         let dt = self.get(&f, "dt", 0.4, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`dt`")
+                .and_then(|x| c.at_most(v, x, MAX_DT_S, "`dt`", "s"))
         });
         let tl = self.get(&f, "time_limit", 30.0, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`time_limit`")
+                .and_then(|x| c.at_most(v, x, MAX_TIME_LIMIT_S, "`time_limit`", "s"))
         });
         if let (Some(d), Some(t)) = (dt, tl)
             && t < d

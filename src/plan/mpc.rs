@@ -69,7 +69,7 @@ pub struct Mpc {
     cost_p: Option<(Layout, Pattern)>,
     /// Final multipliers of the previous step: dynamics rows, and collision rows keyed by
     /// (forecast index, step).
-    prev_y: Option<(Vec<f64>, Vec<(usize, usize, f64)>)>,
+    prev_y: Option<PrevMultipliers>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -80,6 +80,9 @@ impl std::fmt::Debug for Mpc {
     }
 }
 
+/// Dynamics multipliers (`7N`) and collision multipliers keyed by (forecast index, step).
+type PrevMultipliers = (Vec<f64>, Vec<(usize, usize, f64)>);
+
 struct Lin {
     next: Vec<State>,
     ax: Vec<StateJacobian>,
@@ -89,6 +92,45 @@ struct Lin {
 
 fn pos(x: &State) -> Vector2<f64> {
     Vector2::new(x[0], x[1])
+}
+
+/// Initial-guess symmetry breaking: a warm-start position inside a pedestrian's inflated disc
+/// with the pedestrian (almost) straight ahead on the way to the goal is moved to the disc's
+/// boundary on the right-hand side (the initial guess only; the NLP is unchanged). Without it a
+/// pedestrian exactly on the straight line is a symmetric saddle at which SQP stops the robot.
+fn nudge_warm_start(s: &MpcSettings, prob: &Problem, slots: &[usize], it: &mut Iterate) {
+    let p0 = pos(&prob.x0);
+    let to_goal = prob.goal - p0;
+    let dist = to_goal.norm();
+    if !(dist.is_finite() && dist > 1e-9) {
+        return;
+    }
+    let d = to_goal / dist;
+    let right = Vector2::new(d[1], -d[0]);
+    for k in 1..=prob.n {
+        for &t in slots {
+            let track = &prob.tracks[t];
+            let mu = track.mean_at(k);
+            let r = super::constraints::hard_radius(
+                s.robot_radius_m,
+                track.radius_m,
+                &track.cov_at(k),
+                1.0,
+            );
+            let p = pos(&it.xs[k]);
+            let rel = p - mu;
+            if rel.norm() >= r {
+                continue;
+            }
+            // pedestrian ahead of the robot and (almost) on the line: |lateral offset| small
+            let lateral = rel.dot(&right);
+            if lateral.abs() < 0.05 * r && (mu - p0).dot(&d) > 0.0 {
+                let np = mu + right * (r + 1e-3) + d * rel.dot(&d);
+                it.xs[k][0] = np[0];
+                it.xs[k][1] = np[1];
+            }
+        }
+    }
 }
 
 /// Nonlinear values, in the QP's `A z - b` form, of the dynamics rows
@@ -138,15 +180,16 @@ macro_rules! psd_projection_fn {
 psd_projection_fn!(psd_projection2, 2);
 psd_projection_fn!(psd_projection7, 7);
 
-/// `[A B]^T y`.
-fn jt_y(
-    a: &StateJacobian,
-    b: &InputJacobian,
+/// `[A B]^T y` by the RK4 reverse sweep, as one 9-vector.
+fn vjp9(
+    x: &State,
+    u: &Input,
+    dt_s: f64,
+    p: &super::dynamics::BicycleParams,
     y: &nalgebra::SVector<f64, 7>,
 ) -> nalgebra::SVector<f64, 9> {
-    let ga = a.transpose() * y;
-    let gb = b.transpose() * y;
-    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { ga[i] } else { gb[i - 7] })
+    let (xb, ub) = dynamics::rk4_vjp(x, u, dt_s, p, y);
+    nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { xb[i] } else { ub[i - 7] })
 }
 
 fn all_finite(it: &Iterate) -> bool {
@@ -230,7 +273,7 @@ impl Mpc {
         z
     }
 
-    fn from_z(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
+    fn iterate_of(&self, l: &Layout, z: &[f64], x0: &State) -> Iterate {
         let mut xs = Vec::with_capacity(l.n + 1);
         xs.push(*x0);
         let mut us = Vec::with_capacity(l.n);
@@ -396,9 +439,7 @@ impl Mpc {
             if let (Some(yd), true) = (ydyn, k < n) {
                 let y = nalgebra::SVector::<f64, 7>::from_fn(|i, _| yd[7 * k + i]);
                 if y.iter().any(|v| *v != 0.0) {
-                    let (_, a0, b0) =
-                        dynamics::rk4_step_with_jacobians(&it.xs[k], &it.us[k], prob.dt_s, bp);
-                    let g0 = jt_y(&a0, &b0, &y);
+                    let g0 = vjp9(&it.xs[k], &it.us[k], prob.dt_s, bp, &y);
                     // F is linear in px, py: skip those directions.
                     for j in 2..9 {
                         if k == 0 && j < 7 {
@@ -413,8 +454,7 @@ impl Mpc {
                         } else {
                             u[j - 7] += h;
                         }
-                        let (_, a1, b1) = dynamics::rk4_step_with_jacobians(&x, &u, prob.dt_s, bp);
-                        let g1 = jt_y(&a1, &b1, &y);
+                        let g1 = vjp9(&x, &u, prob.dt_s, bp, &y);
                         for i in 0..9 {
                             let v = -(g1[i] - g0[i]) / h;
                             blk[(i, j)] += 0.5 * v;
@@ -443,11 +483,8 @@ impl Mpc {
                         }
                     }
                     curved = true;
-                    if l.cbf && k + 1 <= n {
-                        // row k+1 has + (1 - gamma) y h_k(p_k) with positive curvature: handled when
-                        // the row of step k+1 is visited below.
-                    }
                 }
+                // CBF: row k+1 holds -(1 - gamma) h_k(p_k), whose curvature on p_k is positive
                 if l.cbf && k < n {
                     let gamma = match self.s.constraint {
                         ConstraintSpec::Cbf { gamma } => gamma,
@@ -797,6 +834,7 @@ impl Mpc {
         }
         let kslots = self.s.max_pedestrians.min(prob.tracks.len());
         let slots = prob.select(&self.s, &it.xs, kslots);
+        nudge_warm_start(&self.s, &prob, &slots, &mut it);
         let layout = self.layout_for(&prob, kslots);
         let q = self.linear_cost(&layout, &prob);
         let mut b = Vec::new();
@@ -908,7 +946,7 @@ impl Mpc {
                 break;
             }
             if rti {
-                it = self.from_z(&layout, &zq, &x0);
+                it = self.iterate_of(&layout, &zq, &x0);
                 let nd = layout.num_dyn_rows();
                 ydyn = Some(yq[..nd].to_vec());
                 ycoll = Some(yq[nd..nd + layout.n * layout.k].to_vec());
@@ -936,7 +974,7 @@ impl Mpc {
                 for j in 0..nv {
                     zt[j] = z[j] + alpha * d[j];
                 }
-                let trial = self.from_z(&layout, &zt, &x0);
+                let trial = self.iterate_of(&layout, &zt, &x0);
                 let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
                 let inft = self.infeasibility(&prob, &slots, &trial);
                 let mt = ft + mu * inft;
@@ -962,7 +1000,7 @@ impl Mpc {
                         let o = qp.solve(&self.trip, &p_trip, &q_qp, &bsoc, &mut zs, &mut ys);
                         soc_qp_time += tq.elapsed().as_secs_f64();
                         if o == QpOutcome::Solved {
-                            let trial_s = self.from_z(&layout, &zs, &x0);
+                            let trial_s = self.iterate_of(&layout, &zs, &x0);
                             let fs = self.quad_value(&cost_p, &q, &zs, &mut pz);
                             let ms = fs + mu * self.infeasibility(&prob, &slots, &trial_s);
                             if ms <= m0 + 1e-4 * dm.min(0.0) {
@@ -980,7 +1018,7 @@ impl Mpc {
             let ls_ok = accepted.is_some();
             it = match accepted {
                 Some(t) => t,
-                None => self.from_z(&layout, &zt, &x0),
+                None => self.iterate_of(&layout, &zt, &x0),
             };
             // multipliers follow the step; after a failed line search (no progress in z) the QP's
             // multipliers are the best estimate at the unchanged iterate
@@ -1041,32 +1079,28 @@ impl Mpc {
             };
             let needs_fallback = status == SolveStatus::SolvedWithSlack
                 || (status == SolveStatus::IterationLimit && !self.feasible(&prob, &xs));
-            let mut used_fallback = false;
-            if needs_fallback {
-                if let Some((pxs, pus)) = self.shifted_previous(&x0) {
-                    if self.feasible(&prob, &pxs) {
-                        status = SolveStatus::Fallback;
-                        it = Iterate {
-                            xs: pxs.clone(),
-                            us: pus.clone(),
-                            slack: vec![0.0; n],
-                        };
-                        xs_plan = pxs;
-                        us_plan = pus;
-                        used_fallback = true;
-                    } else {
-                        xs_plan = xs;
-                        us_plan = us;
-                    }
-                } else {
+            let fallback = if needs_fallback {
+                self.shifted_previous(&x0)
+                    .filter(|(pxs, _)| self.feasible(&prob, pxs))
+            } else {
+                None
+            };
+            match fallback {
+                Some((pxs, pus)) => {
+                    status = SolveStatus::Fallback;
+                    it = Iterate {
+                        xs: pxs.clone(),
+                        us: pus.clone(),
+                        slack: vec![0.0; n],
+                    };
+                    xs_plan = pxs;
+                    us_plan = pus;
+                }
+                None => {
                     xs_plan = xs;
                     us_plan = us;
                 }
-            } else {
-                xs_plan = xs;
-                us_plan = us;
             }
-            let _ = used_fallback;
         }
         let (violations, _) = self.violations(&prob, &xs_plan);
         let input = self.s.bicycle.clamp_input(&us_plan[0]);

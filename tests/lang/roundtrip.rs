@@ -47,7 +47,7 @@ fn comment() -> impl Strategy<Value = String> {
     "#[a-zA-Z0-9 .,:#(){}\\[\\]\"]{0,15}".prop_map(|s| s.trim_end().to_string())
 }
 
-fn value() -> impl Strategy<Value = Value> {
+pub fn value() -> impl Strategy<Value = Value> {
     let leaf = prop_oneof![
         (number(), prop::option::of(unit()))
             .prop_map(|(text, unit)| ValueKind::Number { text, unit }),
@@ -188,7 +188,7 @@ fn file() -> impl Strategy<Value = File> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::cases(256), .. ProptestConfig::default() })]
 
     #[test]
     fn parse_of_format_is_identity(f in file()) {

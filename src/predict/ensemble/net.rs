@@ -162,36 +162,105 @@ pub struct StepOut {
     pub chol: [f32; 3],
 }
 
-#[inline]
+/// Dot product with 32 independent accumulator lanes (vectorises to 4 AVX registers; the
+/// summation order is fixed, so every instruction set gives the same bits).
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0f32; 8];
-    let ca = a.chunks_exact(8);
-    let cb = b.chunks_exact(8);
+    const L: usize = 32;
+    let mut acc = [0f32; L];
+    let ca = a.chunks_exact(L);
+    let cb = b.chunks_exact(L);
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
+        for l in 0..L {
             acc[l] += x[l] * y[l];
         }
     }
-    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    let mut w = L;
+    while w > 1 {
+        w /= 2;
+        for l in 0..w {
+            acc[l] += acc[l + w];
+        }
+    }
+    let mut s = acc[0];
     for (x, y) in ra.iter().zip(rb) {
         s += x * y;
     }
     s
 }
 
-/// `y = W x + b` for `W` of shape `(y.len(), x.len())`.
-#[inline]
-fn matvec(w: &[f32], b: Option<&[f32]>, x: &[f32], y: &mut [f32]) {
-    let n = x.len();
-    for (o, yo) in y.iter_mut().enumerate() {
-        *yo = dot(&w[o * n..(o + 1) * n], x) + b.map_or(0.0, |b| b[o]);
+/// Transpose a row-major `(rows, cols)` matrix.
+pub fn transpose(w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    let mut t = vec![0f32; w.len()];
+    for r in 0..rows {
+        for c in 0..cols {
+            t[c * rows + r] = w[r * cols + c];
+        }
+    }
+    t
+}
+
+/// Inference layout of one member: the weight matrices transposed (see [`matvec_t`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FastWeights {
+    pub hidden: usize,
+    enc_wt_ih: Vec<f32>,
+    enc_wt_hh: Vec<f32>,
+    dec_wt_ih: Vec<f32>,
+    dec_wt_hh: Vec<f32>,
+    att_wt: Vec<f32>,
+    comb_wt: Vec<f32>,
+    out_wt: Vec<f32>,
+    w: MemberWeights,
+}
+
+impl FastWeights {
+    pub fn new(w: &MemberWeights) -> Self {
+        let h = w.hidden;
+        FastWeights {
+            hidden: h,
+            enc_wt_ih: transpose(&w.enc_w_ih, 3 * h, IN_DIM),
+            enc_wt_hh: transpose(&w.enc_w_hh, 3 * h, h),
+            dec_wt_ih: transpose(&w.dec_w_ih, 3 * h, DEC_IN),
+            dec_wt_hh: transpose(&w.dec_w_hh, 3 * h, h),
+            att_wt: transpose(&w.att_w, h, h),
+            comb_wt: transpose(&w.comb_w, h, 2 * h),
+            out_wt: transpose(&w.out_w, OUT_DIM, h),
+            w: w.clone(),
+        }
     }
 }
 
-#[inline]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+/// `exp(x)` for `x` in f32 range, relative error below 2e-7, written with basic arithmetic
+/// only so that loops over it vectorise (`2^n * 2^f`, degree-6 polynomial for `2^f`).
+#[inline(always)]
+pub fn exp_approx(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let t = x * std::f32::consts::LOG2_E;
+    // round to nearest with the 1.5 * 2^23 trick (no SSE4.1 needed)
+    let n = (t + 12_582_912.0) - 12_582_912.0;
+    let f = (t - n) * std::f32::consts::LN_2; // |f| <= ln2 / 2
+    let p = 1.0
+        + f * (1.0
+            + f * (0.5
+                + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f * (1.0 / 720.0))))));
+    let bits = ((n as i32 + 127) as u32) << 23;
+    p * f32::from_bits(bits)
+}
+
+#[inline(always)]
+fn sigmoid_inplace(v: &mut [f32]) {
+    for x in v {
+        *x = 1.0 / (1.0 + exp_approx(-*x));
+    }
+}
+
+#[inline(always)]
+fn tanh_inplace(v: &mut [f32]) {
+    for x in v {
+        *x = 1.0 - 2.0 / (exp_approx(2.0 * *x) + 1.0);
+    }
 }
 
 /// `log(1 + exp(x))`, stable.
@@ -207,20 +276,6 @@ struct Gru<'a> {
     b_hh: &'a [f32],
 }
 
-impl Gru<'_> {
-    fn step(&self, x: &[f32], h: &mut [f32], gi: &mut [f32], gh: &mut [f32]) {
-        let hd = h.len();
-        matvec(self.w_ih, Some(self.b_ih), x, gi);
-        matvec(self.w_hh, Some(self.b_hh), h, gh);
-        for j in 0..hd {
-            let r = sigmoid(gi[j] + gh[j]);
-            let z = sigmoid(gi[hd + j] + gh[hd + j]);
-            let n = (gi[2 * hd + j] + r * gh[2 * hd + j]).tanh();
-            h[j] = (1.0 - z) * n + z * h[j];
-        }
-    }
-}
-
 /// Forward pass of one member for a batch of pedestrians: `features[p]` are the network
 /// inputs, `cv_step_m[p]` the constant-velocity displacement per step (`speed * dt`),
 /// `pos_scale_m` the position scale. Returns `PRED_LEN` outputs per pedestrian.
@@ -230,86 +285,237 @@ pub fn forward(
     cv_step_m: &[f32],
     pos_scale_m: f32,
 ) -> Vec<[StepOut; PRED_LEN]> {
+    forward_fast(&FastWeights::new(w), features, cv_step_m, pos_scale_m)
+}
+
+/// [`forward`] with pre-transposed weights (what the ensemble keeps after loading).
+pub fn forward_fast(
+    w: &FastWeights,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    cv_step_m: &[f32],
+    pos_scale_m: f32,
+) -> Vec<[StepOut; PRED_LEN]> {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports the features `forward_avx2` is compiled for (checked above).
+        return unsafe { forward_avx2(w, features, cv_step_m, pos_scale_m) };
+    }
+    forward_generic::<false>(w, features, cv_step_m, pos_scale_m)
+}
+
+/// [`forward_generic`] compiled for AVX2 + FMA: the matrix products use fused multiply-adds,
+/// so results differ from the portable path in the last bits (each path is deterministic).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_avx2(
+    w: &FastWeights,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    cv_step_m: &[f32],
+    pos_scale_m: f32,
+) -> Vec<[StepOut; PRED_LEN]> {
+    forward_generic::<true>(w, features, cv_step_m, pos_scale_m)
+}
+
+/// Pedestrians processed in lockstep (register blocking of the matrix products).
+const BLOCK: usize = 4;
+/// Output width of one register block.
+const LANES: usize = 16;
+
+/// `y[p] = W x[p] + b` for the `BLOCK` inputs `x[p] = x[p * n..(p + 1) * n]`, `wt = W^T`
+/// stored `(n, m)`. Each output starts at the bias and adds `x_i * w_i` in input order, so
+/// the result does not depend on the block or vector width.
+#[inline(always)]
+fn matmul_t<const FMA: bool>(
+    wt: &[f32],
+    b: Option<&[f32]>,
+    x: &[f32],
+    n: usize,
+    y: &mut [f32],
+    m: usize,
+) {
+    let mut ob = 0;
+    while ob + LANES <= m {
+        let mut acc = [[0f32; LANES]; BLOCK];
+        if let Some(b) = b {
+            for a in acc.iter_mut() {
+                a.copy_from_slice(&b[ob..ob + LANES]);
+            }
+        }
+        for i in 0..n {
+            let w = &wt[i * m + ob..i * m + ob + LANES];
+            for (p, a) in acc.iter_mut().enumerate() {
+                let xv = x[p * n + i];
+                for l in 0..LANES {
+                    a[l] = if FMA {
+                        xv.mul_add(w[l], a[l])
+                    } else {
+                        a[l] + xv * w[l]
+                    };
+                }
+            }
+        }
+        for (p, a) in acc.iter().enumerate() {
+            y[p * m + ob..p * m + ob + LANES].copy_from_slice(a);
+        }
+        ob += LANES;
+    }
+    for o in ob..m {
+        for p in 0..BLOCK {
+            let mut v = b.map_or(0.0, |b| b[o]);
+            for i in 0..n {
+                v += x[p * n + i] * wt[i * m + o];
+            }
+            y[p * m + o] = v;
+        }
+    }
+}
+
+/// One GRU step for a block: `x` is `(BLOCK, n)`, `h` `(BLOCK, hd)`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gru_block<const FMA: bool>(
+    g: &Gru<'_>,
+    x: &[f32],
+    n: usize,
+    h: &mut [f32],
+    hd: usize,
+    gi: &mut [f32],
+    gh: &mut [f32],
+) {
+    matmul_t::<FMA>(g.w_ih, Some(g.b_ih), x, n, gi, 3 * hd);
+    matmul_t::<FMA>(g.w_hh, Some(g.b_hh), h, hd, gh, 3 * hd);
+    for p in 0..BLOCK {
+        let gi = &mut gi[p * 3 * hd..(p + 1) * 3 * hd];
+        let gh = &gh[p * 3 * hd..(p + 1) * 3 * hd];
+        let h = &mut h[p * hd..(p + 1) * hd];
+        for j in 0..2 * hd {
+            gi[j] += gh[j];
+        }
+        sigmoid_inplace(&mut gi[..2 * hd]);
+        let (rz, nn) = gi.split_at_mut(2 * hd);
+        for j in 0..hd {
+            nn[j] += rz[j] * gh[2 * hd + j];
+        }
+        tanh_inplace(nn);
+        for j in 0..hd {
+            let z = rz[hd + j];
+            h[j] = (1.0 - z) * nn[j] + z * h[j];
+        }
+    }
+}
+
+#[inline(always)]
+fn forward_generic<const FMA: bool>(
+    f: &FastWeights,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    cv_step_m: &[f32],
+    pos_scale_m: f32,
+) -> Vec<[StepOut; PRED_LEN]> {
+    let w = &f.w;
     let hd = w.hidden;
     let enc = Gru {
-        w_ih: &w.enc_w_ih,
-        w_hh: &w.enc_w_hh,
+        w_ih: &f.enc_wt_ih,
+        w_hh: &f.enc_wt_hh,
         b_ih: &w.enc_b_ih,
         b_hh: &w.enc_b_hh,
     };
     let dec = Gru {
-        w_ih: &w.dec_w_ih,
-        w_hh: &w.dec_w_hh,
+        w_ih: &f.dec_wt_ih,
+        w_hh: &f.dec_wt_hh,
         b_ih: &w.dec_b_ih,
         b_hh: &w.dec_b_hh,
     };
-    let mut gi = vec![0f32; 3 * hd];
-    let mut gh = vec![0f32; 3 * hd];
-    let mut e = vec![0f32; OBS_LEN * hd];
-    let mut ew = vec![0f32; OBS_LEN * hd];
-    let mut h = vec![0f32; hd];
-    let mut cat = vec![0f32; 2 * hd];
-    let mut a = vec![0f32; hd];
-    let mut o = [0f32; OUT_DIM];
+    let mut gi = vec![0f32; BLOCK * 3 * hd];
+    let mut gh = vec![0f32; BLOCK * 3 * hd];
+    // e[(p * OBS_LEN + t) * hd ..]: encoder state t of pedestrian p
+    let mut e = vec![0f32; BLOCK * OBS_LEN * hd];
+    let mut ew = vec![0f32; BLOCK * OBS_LEN * hd];
+    let mut h = vec![0f32; BLOCK * hd];
+    let mut x = vec![0f32; BLOCK * IN_DIM];
+    let mut cat = vec![0f32; BLOCK * 2 * hd];
+    let mut a = vec![0f32; BLOCK * hd];
+    let mut o = vec![0f32; BLOCK * OUT_DIM];
+    let mut prev = [0f32; BLOCK * DEC_IN];
     let mut out = Vec::with_capacity(features.len());
-    for (feat, &cv) in features.iter().zip(cv_step_m) {
-        h.iter_mut().for_each(|x| *x = 0.0);
+    for start in (0..features.len()).step_by(BLOCK) {
+        let np = BLOCK.min(features.len() - start);
+        // pad a short block by repeating its last pedestrian
+        let idx: [usize; BLOCK] = std::array::from_fn(|p| start + p.min(np - 1));
+        h.iter_mut().for_each(|v| *v = 0.0);
         for t in 0..OBS_LEN {
-            enc.step(
-                &feat[t * IN_DIM..(t + 1) * IN_DIM],
-                &mut h,
-                &mut gi,
-                &mut gh,
-            );
-            e[t * hd..(t + 1) * hd].copy_from_slice(&h);
+            for (p, &i) in idx.iter().enumerate() {
+                x[p * IN_DIM..(p + 1) * IN_DIM]
+                    .copy_from_slice(&features[i][t * IN_DIM..(t + 1) * IN_DIM]);
+            }
+            gru_block::<FMA>(&enc, &x, IN_DIM, &mut h, hd, &mut gi, &mut gh);
+            for p in 0..BLOCK {
+                let dst = (p * OBS_LEN + t) * hd;
+                e[dst..dst + hd].copy_from_slice(&h[p * hd..(p + 1) * hd]);
+            }
         }
+        // W_a E_t for all (p, t): BLOCK rows at a time
         for t in 0..OBS_LEN {
-            matvec(
-                &w.att_w,
-                None,
-                &e[t * hd..(t + 1) * hd],
-                &mut ew[t * hd..(t + 1) * hd],
-            );
+            for p in 0..BLOCK {
+                let src = (p * OBS_LEN + t) * hd;
+                cat[p * hd..(p + 1) * hd].copy_from_slice(&e[src..src + hd]);
+            }
+            matmul_t::<FMA>(&f.att_wt, None, &cat[..BLOCK * hd], hd, &mut a, hd);
+            for p in 0..BLOCK {
+                let dst = (p * OBS_LEN + t) * hd;
+                ew[dst..dst + hd].copy_from_slice(&a[p * hd..(p + 1) * hd]);
+            }
         }
-        let mut prev = [0f32; DEC_IN];
-        let mut steps = [StepOut::default(); PRED_LEN];
-        for (k, step) in steps.iter_mut().enumerate() {
-            dec.step(&prev, &mut h, &mut gi, &mut gh);
-            let mut score = [0f32; OBS_LEN];
-            let mut mx = f32::NEG_INFINITY;
-            for t in 0..OBS_LEN {
-                score[t] = dot(&h, &ew[t * hd..(t + 1) * hd]);
-                mx = mx.max(score[t]);
-            }
-            let mut z = 0.0;
-            for s in &mut score {
-                *s = (*s - mx).exp();
-                z += *s;
-            }
-            cat[..hd].copy_from_slice(&h);
-            let ctx = &mut cat[hd..];
-            ctx.iter_mut().for_each(|x| *x = 0.0);
-            for t in 0..OBS_LEN {
-                let al = score[t] / z;
-                for (c, ev) in ctx.iter_mut().zip(&e[t * hd..(t + 1) * hd]) {
-                    *c += al * ev;
+        prev.iter_mut().for_each(|v| *v = 0.0);
+        let mut steps = [[StepOut::default(); PRED_LEN]; BLOCK];
+        #[allow(clippy::needless_range_loop)] // k indexes the second dimension of `steps`
+        for k in 0..PRED_LEN {
+            gru_block::<FMA>(&dec, &prev, DEC_IN, &mut h, hd, &mut gi, &mut gh);
+            for p in 0..BLOCK {
+                let hp = &h[p * hd..(p + 1) * hd];
+                let mut score = [0f32; OBS_LEN];
+                let mut mx = f32::NEG_INFINITY;
+                for (t, sc) in score.iter_mut().enumerate() {
+                    let src = (p * OBS_LEN + t) * hd;
+                    *sc = dot(hp, &ew[src..src + hd]);
+                    mx = mx.max(*sc);
+                }
+                let mut z = 0.0;
+                for sc in &mut score {
+                    *sc = (*sc - mx).exp();
+                    z += *sc;
+                }
+                let c = &mut cat[p * 2 * hd..(p + 1) * 2 * hd];
+                c[..hd].copy_from_slice(hp);
+                let ctx = &mut c[hd..];
+                ctx.iter_mut().for_each(|v| *v = 0.0);
+                for (t, sc) in score.iter().enumerate() {
+                    let al = sc / z;
+                    let src = (p * OBS_LEN + t) * hd;
+                    for (cv, ev) in ctx.iter_mut().zip(&e[src..src + hd]) {
+                        *cv += al * ev;
+                    }
                 }
             }
-            matvec(&w.comb_w, Some(&w.comb_b), &cat, &mut a);
-            a.iter_mut().for_each(|x| *x = x.tanh());
-            matvec(&w.out_w, Some(&w.out_b), &a, &mut o);
-            let mean = [cv * (k + 1) as f32 + pos_scale_m * o[0], pos_scale_m * o[1]];
-            *step = StepOut {
-                mean,
-                chol: [
-                    pos_scale_m * (softplus(o[2]) + MIN_DIAG),
-                    pos_scale_m * o[3],
-                    pos_scale_m * (softplus(o[4]) + MIN_DIAG),
-                ],
-            };
-            prev = [mean[0] / pos_scale_m, mean[1] / pos_scale_m];
+            matmul_t::<FMA>(&f.comb_wt, Some(&w.comb_b), &cat, 2 * hd, &mut a, hd);
+            tanh_inplace(&mut a);
+            matmul_t::<FMA>(&f.out_wt, Some(&w.out_b), &a, hd, &mut o, OUT_DIM);
+            for p in 0..BLOCK {
+                let o = &o[p * OUT_DIM..(p + 1) * OUT_DIM];
+                let cv = cv_step_m[idx[p]];
+                let mean = [cv * (k + 1) as f32 + pos_scale_m * o[0], pos_scale_m * o[1]];
+                steps[p][k] = StepOut {
+                    mean,
+                    chol: [
+                        pos_scale_m * (softplus(o[2]) + MIN_DIAG),
+                        pos_scale_m * o[3],
+                        pos_scale_m * (softplus(o[4]) + MIN_DIAG),
+                    ],
+                };
+                prev[p * DEC_IN] = mean[0] / pos_scale_m;
+                prev[p * DEC_IN + 1] = mean[1] / pos_scale_m;
+            }
         }
-        out.push(steps);
+        out.extend_from_slice(&steps[..np]);
     }
     out
 }
