@@ -192,6 +192,32 @@ fn vjp9(
     nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { xb[i] } else { ub[i - 7] })
 }
 
+/// Replace each step's slack in a QP solution by the least value its collision and wall rows
+/// need at the solution's positions, `s_k = max(0, max_rows (A_row z - b_row) + s_k)`: the exact
+/// minimiser over `s_k` of the QP with the other variables fixed (the penalty is increasing in
+/// `s_k`). An interior-point solution keeps every slack strictly positive, of the order of its
+/// tolerance even where no row needs it; this removes that artefact.
+fn tighten_slack(l: &Layout, a: &Pattern, b: &[f64], z: &mut [f64]) {
+    if z.len() != l.num_vars() || b.len() != l.num_rows() {
+        return;
+    }
+    let mut az = vec![0.0; l.num_rows()];
+    a.mul(z, &mut az);
+    for k in 1..=l.n {
+        let sk = z[l.s(k)];
+        let mut need = 0.0f64;
+        let rows = (0..l.k)
+            .map(|j| l.coll_row(k, j))
+            .chain((0..l.h).map(|h| l.wall_row(k, h)));
+        for row in rows {
+            need = need.max(az[row] + sk - b[row]);
+        }
+        if need.is_finite() {
+            z[l.s(k)] = need;
+        }
+    }
+}
+
 fn all_finite(it: &Iterate) -> bool {
     it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
         && it.us.iter().all(|u| u.iter().all(|v| v.is_finite()))
@@ -944,6 +970,9 @@ impl Mpc {
             if outcome != QpOutcome::Solved {
                 failed = true;
                 break;
+            }
+            if let Some(qp) = self.qp.as_ref() {
+                tighten_slack(&layout, &qp.a, &b, &mut zq);
             }
             if rti {
                 it = self.iterate_of(&layout, &zq, &x0);

@@ -58,7 +58,10 @@ pub struct MpcSettings {
     /// Clarabel gap and feasibility tolerances in SQP mode. Default 1e-8 (the line search and the
     /// KKT test near convergence need QP solutions more accurate than 1e-6).
     pub qp_tol: f64,
-    /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-6.
+    /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-4: the RTI step is
+    /// itself inexact by the linearisation error (dynamics defects of order 1e-2 after the step),
+    /// far above this; with the slack of the QP solution tightened to the least value its rows
+    /// need, 1e-4 leaves no spurious slack (1e-6 costs two more interior-point iterations).
     pub rti_qp_tol: f64,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
@@ -89,7 +92,7 @@ impl Default for MpcSettings {
             violation_tol_m: 1e-4,
             second_order_correction: true,
             qp_tol: 1e-8,
-            rti_qp_tol: 1e-6,
+            rti_qp_tol: 1e-4,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,
