@@ -914,6 +914,7 @@ impl Mpc {
         let mut hess_p = cost_p.clone();
         let mut i = 0u32;
         let mut trace = Vec::new();
+        let mut strict_qp = false;
         loop {
             let lin = self.linearize(&prob, &slots, &it);
             self.assemble(&layout, &prob, &lin, &it, &mut b);
@@ -953,11 +954,20 @@ impl Mpc {
             for j in 0..nv {
                 q_qp[j] += pz[j];
             }
+            let qp_tol = match (rti, strict_qp) {
+                (true, _) => self.s.rti_qp_tol,
+                (false, false) => self.s.qp_tol,
+                (false, true) => self.s.qp_tol_strict,
+            };
+            if let Some(qp) = self.qp.as_mut() {
+                qp.set_tolerance(qp_tol);
+            }
             let tq = Instant::now();
             let outcome = match self.qp.as_mut() {
                 Some(qp) => qp.solve(&self.trip, &p_trip, &q_qp, &b, &mut zq, &mut yq),
                 None => match QpSolver::new(layout, &self.s, &self.trip, &p_trip, &q_qp, &b) {
                     Ok(mut qp) => {
+                        qp.set_tolerance(qp_tol);
                         let o = qp.solve_current(&mut zq, &mut yq);
                         self.qp = Some(qp);
                         o
@@ -1045,6 +1055,9 @@ impl Mpc {
             qp_time += soc_qp_time;
             trace.push((kkt, alpha));
             let ls_ok = accepted.is_some();
+            // no merit decrease along this QP's step: solve the next QPs of this control step
+            // more accurately
+            strict_qp |= !ls_ok;
             it = match accepted {
                 Some(t) => t,
                 None => self.iterate_of(&layout, &zt, &x0),

@@ -178,6 +178,7 @@ pub struct QpSolver {
     solver: DefaultSolver<f64>,
     qbuf: Vec<f64>,
     bbuf: Vec<f64>,
+    tol: f64,
     /// Interior-point iterations over all solves.
     pub ipm_iterations: u64,
     /// Number of solves.
@@ -249,6 +250,10 @@ impl QpSolver {
             a,
             p,
             solver,
+            tol: match s.mode {
+                crate::scenario::SolverMode::Sqp => s.qp_tol,
+                crate::scenario::SolverMode::Rti => s.rti_qp_tol,
+            },
             qbuf: q.to_vec(),
             bbuf: b.to_vec(),
             ipm_iterations: 0,
@@ -283,6 +288,24 @@ impl QpSolver {
             return QpOutcome::Failed(SolverStatus::NumericalError);
         }
         self.solve_current(z, y)
+    }
+
+    /// Set clarabel's gap, feasibility and KKT-ratio tolerances for the next solves (no-op when
+    /// unchanged). Returns false if clarabel rejected the update (the old ones stay).
+    pub fn set_tolerance(&mut self, tol: f64) -> bool {
+        if self.tol == tol {
+            return true;
+        }
+        let mut st = self.solver.settings().clone();
+        st.tol_gap_abs = tol;
+        st.tol_gap_rel = tol;
+        st.tol_feas = tol;
+        st.tol_ktratio = tol;
+        let ok = self.solver.update_settings(st).is_ok();
+        if ok {
+            self.tol = tol;
+        }
+        ok
     }
 
     /// Solve with the data given at construction.

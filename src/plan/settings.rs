@@ -55,9 +55,16 @@ pub struct MpcSettings {
     pub violation_tol_m: f64,
     /// Try a second-order correction when the full SQP step is rejected. Default true.
     pub second_order_correction: bool,
-    /// Clarabel gap and feasibility tolerances in SQP mode. Default 1e-8 (the line search and the
-    /// KKT test near convergence need QP solutions more accurate than 1e-6).
+    /// Clarabel gap and feasibility tolerances in SQP mode. Default 1e-6 (the value; with
+    /// the QP slack tightened to the least value its rows need, the canonical runs take the same
+    /// number of SQP iterations as with 1e-8, while 1e-5 already adds iterations and failures).
+    /// After a failed line search the step continues with `qp_tol_strict`.
     pub qp_tol: f64,
+    /// Clarabel tolerances in SQP mode for the rest of a control step once a line search has
+    /// failed (no merit decrease along the QP step): near a solution with a tiny objective, e.g.
+    /// the robot parked at its goal, a QP solved to `qp_tol` = 1e-6 gives a direction and
+    /// multipliers too inexact for the line search and the KKT test. Default 1e-8.
+    pub qp_tol_strict: f64,
     /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-4: the RTI step is
     /// itself inexact by the linearisation error (dynamics defects of order 1e-2 after the step),
     /// far above this; with the slack of the QP solution tightened to the least value its rows
@@ -91,7 +98,8 @@ impl Default for MpcSettings {
             slack_tol_m: 1e-5,
             violation_tol_m: 1e-4,
             second_order_correction: true,
-            qp_tol: 1e-8,
+            qp_tol: 1e-6,
+            qp_tol_strict: 1e-8,
             rti_qp_tol: 1e-4,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
@@ -209,6 +217,7 @@ impl MpcSettings {
         positive("violation_tol_m", self.violation_tol_m)?;
         positive("qp_tol", self.qp_tol)?;
         positive("rti_qp_tol", self.rti_qp_tol)?;
+        positive("qp_tol_strict", self.qp_tol_strict)?;
         if self.qp_max_iterations == 0 {
             return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));
         }
