@@ -364,7 +364,10 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 println!("{text}");
             } else {
                 println!("predictor: {predictor}");
-                print!("{}", eval_table(&rows, report.average.as_ref()));
+                print!(
+                    "{}",
+                    eval_table(&rows, (rows.len() > 1).then_some(&report.average))
+                );
             }
             Ok(EXIT_OK)
         }

@@ -82,7 +82,8 @@ pub fn evaluate(
 pub struct EvalReport {
     pub predictor: String,
     pub scenes: serde_json::Map<String, serde_json::Value>,
-    pub average: Option<EvalMetrics>,
+    /// Mean of the per-scene values (of the scenes evaluated).
+    pub average: EvalMetrics,
 }
 
 impl EvalReport {
@@ -98,7 +99,7 @@ impl EvalReport {
         EvalReport {
             predictor: predictor.to_string(),
             scenes,
-            average: (ms.len() > 1).then(|| average(&ms)),
+            average: average(&ms),
         }
     }
 }
