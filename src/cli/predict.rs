@@ -58,6 +58,9 @@ pub enum PredictCommand {
         /// Learning-rate factor applied after each epoch.
         #[arg(long, default_value_t = 0.95)]
         lr_decay: f64,
+        /// Floor of the Cholesky diagonal, in units of the position scale.
+        #[arg(long, default_value_t = 0.01)]
+        min_diag: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -310,6 +313,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             batch,
             lr,
             lr_decay,
+            min_diag,
             seed,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
@@ -318,6 +322,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 batch,
                 learning_rate: lr,
                 lr_decay_per_epoch: lr_decay,
+                min_diag,
                 max_epochs,
                 patience,
                 max_seconds_per_member: max_minutes * 60.0,
@@ -328,7 +333,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             let command = format!(
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
-                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --seed {seed}",
+                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --seed {seed}",
                 out.display()
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;

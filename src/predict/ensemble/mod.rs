@@ -66,6 +66,13 @@ pub struct TrainConfig {
     pub members: usize,
     /// Seed of member `i` is `seed + i`.
     pub seed: u64,
+    /// Floor of the Cholesky diagonal in units of the position scale (0.01: about 1.2 cm).
+    #[serde(default = "default_min_diag")]
+    pub min_diag: f64,
+}
+
+fn default_min_diag() -> f64 {
+    net::MIN_DIAG as f64
 }
 
 impl Default for TrainConfig {
@@ -81,6 +88,7 @@ impl Default for TrainConfig {
             max_seconds_per_member: 0.0,
             members: 3,
             seed: 1,
+            min_diag: default_min_diag(),
         }
     }
 }
@@ -93,6 +101,9 @@ impl TrainConfig {
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
             return bad("learning_rate must be positive");
+        }
+        if !(self.min_diag > 0.0 && self.min_diag < 10.0) {
+            return bad("min_diag must be in (0, 10)");
         }
         if !(self.lr_decay_per_epoch > 0.0 && self.lr_decay_per_epoch <= 1.0) {
             return bad("lr_decay_per_epoch must be in (0, 1]");
@@ -248,6 +259,7 @@ impl Ensemble {
         if meta.members.is_empty() {
             return Err(model_err(dir, "no members"));
         }
+        meta.config.validate().map_err(|e| model_err(dir, e))?;
         if calibrated {
             match &meta.calibration {
                 Some(c)
@@ -281,7 +293,11 @@ impl Ensemble {
 
     /// Assemble from already checked parts.
     pub fn new(meta: ModelMeta, members: Vec<MemberWeights>, calibrated: bool, dir: &Path) -> Self {
-        let fast = members.iter().map(net::FastWeights::new).collect();
+        let d = meta.config.min_diag as f32;
+        let fast = members
+            .iter()
+            .map(|w| net::FastWeights::with_min_diag(w, d))
+            .collect();
         Ensemble {
             meta,
             members,

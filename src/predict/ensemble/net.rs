@@ -27,7 +27,8 @@ use super::features::IN_DIM;
 pub const DEC_IN: usize = 2;
 /// Outputs per step.
 pub const OUT_DIM: usize = 5;
-/// Added to the softplus diagonal of the Cholesky factor (in units of `pos_scale_m`).
+/// Default floor added to the softplus diagonal of the Cholesky factor (in units of
+/// `pos_scale_m`); a model stores its own in `TrainConfig::min_diag`.
 pub const MIN_DIAG: f32 = 0.01;
 
 /// Tensor names and shapes for hidden size `h` (the safetensors layout).
@@ -212,11 +213,17 @@ pub struct FastWeights {
     att_wt: Vec<f32>,
     comb_wt: Vec<f32>,
     out_wt: Vec<f32>,
+    /// Floor of the Cholesky diagonal, units of `pos_scale_m`.
+    pub min_diag: f32,
     w: MemberWeights,
 }
 
 impl FastWeights {
     pub fn new(w: &MemberWeights) -> Self {
+        Self::with_min_diag(w, MIN_DIAG)
+    }
+
+    pub fn with_min_diag(w: &MemberWeights, min_diag: f32) -> Self {
         let h = w.hidden;
         FastWeights {
             hidden: h,
@@ -227,6 +234,7 @@ impl FastWeights {
             att_wt: transpose(&w.att_w, h, h),
             comb_wt: transpose(&w.comb_w, h, 2 * h),
             out_wt: transpose(&w.out_w, OUT_DIM, h),
+            min_diag,
             w: w.clone(),
         }
     }
@@ -506,9 +514,9 @@ fn forward_generic<const FMA: bool>(
                 steps[p][k] = StepOut {
                     mean,
                     chol: [
-                        pos_scale_m * (softplus(o[2]) + MIN_DIAG),
+                        pos_scale_m * (softplus(o[2]) + f.min_diag),
                         pos_scale_m * o[3],
-                        pos_scale_m * (softplus(o[4]) + MIN_DIAG),
+                        pos_scale_m * (softplus(o[4]) + f.min_diag),
                     ],
                 };
                 prev[p * DEC_IN] = mean[0] / pos_scale_m;

@@ -19,7 +19,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
 use super::features::{IN_DIM, canonicalise};
-use super::net::{self, DEC_IN, MIN_DIAG, MemberWeights, OUT_DIM};
+use super::net::{self, DEC_IN, MemberWeights, OUT_DIM};
 use super::{MemberMeta, Normalisation, TrainConfig};
 use crate::data::{OBS_LEN, PRED_LEN};
 use crate::predict::PredictError;
@@ -97,10 +97,16 @@ pub fn init_weights(hidden: usize, seed: u64) -> MemberWeights {
 pub struct CandleMember {
     pub hidden: usize,
     pub vars: Vec<Var>,
+    /// Floor of the Cholesky diagonal (units of the position scale).
+    pub min_diag: f64,
 }
 
 impl CandleMember {
-    pub fn from_weights(w: &MemberWeights, dev: &Device) -> Result<Self, PredictError> {
+    pub fn from_weights(
+        w: &MemberWeights,
+        min_diag: f64,
+        dev: &Device,
+    ) -> Result<Self, PredictError> {
         let vars = w
             .named()
             .into_iter()
@@ -113,6 +119,7 @@ impl CandleMember {
         Ok(CandleMember {
             hidden: w.hidden,
             vars,
+            min_diag,
         })
     }
 
@@ -189,9 +196,9 @@ impl CandleMember {
             let softplus = |x: Tensor| -> candle_core::Result<Tensor> {
                 x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
             };
-            let l11 = ((softplus(o.narrow(1, 2, 1)?)? + MIN_DIAG as f64)? * pos_scale_m)?;
+            let l11 = ((softplus(o.narrow(1, 2, 1)?)? + self.min_diag)? * pos_scale_m)?;
             let l21 = (o.narrow(1, 3, 1)? * pos_scale_m)?;
-            let l22 = ((softplus(o.narrow(1, 4, 1)?)? + MIN_DIAG as f64)? * pos_scale_m)?;
+            let l22 = ((softplus(o.narrow(1, 4, 1)?)? + self.min_diag)? * pos_scale_m)?;
             let chol = Tensor::cat(&[&l11, &l21, &l22], 1)?;
             prev = (&mean / pos_scale_m)?;
             out.push((mean, chol));
@@ -226,13 +233,14 @@ pub fn nll_loss(out: &[(Tensor, Tensor)], targets: &Tensor) -> candle_core::Resu
 }
 
 /// Mean NLL (nats) of the plain-Rust forward pass on prepared samples.
-pub fn eval_nll(w: &MemberWeights, data: &Prepared, pos_scale_m: f64) -> f64 {
+pub fn eval_nll(w: &MemberWeights, min_diag: f64, data: &Prepared, pos_scale_m: f64) -> f64 {
+    let fast = net::FastWeights::with_min_diag(w, min_diag as f32);
     let mut total = 0.0f64;
     let chunk = 2048;
     for start in (0..data.len()).step_by(chunk) {
         let end = (start + chunk).min(data.len());
-        let out = net::forward(
-            w,
+        let out = net::forward_fast(
+            &fast,
             &data.features[start..end],
             &data.cv_step_m[start..end],
             pos_scale_m as f32,
@@ -287,7 +295,7 @@ pub fn train_member(
     let dev = Device::Cpu;
     let start = Instant::now();
     let init = init_weights(cfg.hidden, seed);
-    let member = CandleMember::from_weights(&init, &dev)?;
+    let member = CandleMember::from_weights(&init, cfg.min_diag, &dev)?;
     let params = ParamsAdamW {
         lr: cfg.learning_rate,
         weight_decay: 0.0,
@@ -350,7 +358,7 @@ pub fn train_member(
         pb.finish_and_clear();
         epochs_run = epoch;
         let w = member.to_weights()?;
-        let v = eval_nll(&w, val, norm.pos_scale_m);
+        let v = eval_nll(&w, cfg.min_diag, val, norm.pos_scale_m);
         eprintln!(
             "{label} epoch {epoch}: train NLL {:.4}, val NLL {:.4}, lr {:.2e}, {:.0} s",
             sum_loss / batches.max(1) as f64,
@@ -397,7 +405,7 @@ pub fn candle_forward(
     pos_scale_m: f64,
 ) -> Result<Vec<[net::StepOut; PRED_LEN]>, PredictError> {
     let dev = Device::Cpu;
-    let m = CandleMember::from_weights(w, &dev)?;
+    let m = CandleMember::from_weights(w, net::MIN_DIAG as f64, &dev)?;
     let idx: Vec<usize> = (0..data.len()).collect();
     let (f, c, _) = batch_tensors(data, &idx, &dev).map_err(ce)?;
     let out = m.forward(&f, &c, pos_scale_m).map_err(ce)?;
