@@ -212,7 +212,6 @@ pub struct FastWeights {
     dec_wt_hh: Vec<f32>,
     att_wt: Vec<f32>,
     comb_wt: Vec<f32>,
-    out_wt: Vec<f32>,
     /// Floor of the Cholesky diagonal, units of `pos_scale_m`.
     pub min_diag: f32,
     w: MemberWeights,
@@ -233,7 +232,6 @@ impl FastWeights {
             dec_wt_hh: transpose(&w.dec_w_hh, 3 * h, h),
             att_wt: transpose(&w.att_w, h, h),
             comb_wt: transpose(&w.comb_w, h, 2 * h),
-            out_wt: transpose(&w.out_w, OUT_DIM, h),
             min_diag,
             w: w.clone(),
         }
@@ -442,7 +440,7 @@ fn forward_generic<const FMA: bool>(
     let mut x = vec![0f32; BLOCK * IN_DIM];
     let mut cat = vec![0f32; BLOCK * 2 * hd];
     let mut a = vec![0f32; BLOCK * hd];
-    let mut o = vec![0f32; BLOCK * OUT_DIM];
+    let mut o = [0f32; BLOCK * OUT_DIM];
     let mut prev = [0f32; BLOCK * DEC_IN];
     let mut out = Vec::with_capacity(features.len());
     for start in (0..features.len()).step_by(BLOCK) {
@@ -506,7 +504,13 @@ fn forward_generic<const FMA: bool>(
             }
             matmul_t::<FMA>(&f.comb_wt, Some(&w.comb_b), &cat, 2 * hd, &mut a, hd);
             tanh_inplace(&mut a);
-            matmul_t::<FMA>(&f.out_wt, Some(&w.out_b), &a, hd, &mut o, OUT_DIM);
+            // 5 outputs: row-major dot products vectorise better than the transposed form
+            for p in 0..BLOCK {
+                let ap = &a[p * hd..(p + 1) * hd];
+                for j in 0..OUT_DIM {
+                    o[p * OUT_DIM + j] = w.out_b[j] + dot(&w.out_w[j * hd..(j + 1) * hd], ap);
+                }
+            }
             for p in 0..BLOCK {
                 let o = &o[p * OUT_DIM..(p + 1) * OUT_DIM];
                 let cv = cv_step_m[idx[p]];
