@@ -192,6 +192,32 @@ fn vjp9(
     nalgebra::SVector::<f64, 9>::from_fn(|i, _| if i < 7 { xb[i] } else { ub[i - 7] })
 }
 
+/// Replace each step's slack in a QP solution by the least value its collision and wall rows
+/// need at the solution's positions, `s_k = max(0, max_rows (A_row z - b_row) + s_k)`: the exact
+/// minimiser over `s_k` of the QP with the other variables fixed (the penalty is increasing in
+/// `s_k`). An interior-point solution keeps every slack strictly positive, of the order of its
+/// tolerance even where no row needs it; this removes that artefact.
+fn tighten_slack(l: &Layout, a: &Pattern, b: &[f64], z: &mut [f64]) {
+    if z.len() != l.num_vars() || b.len() != l.num_rows() {
+        return;
+    }
+    let mut az = vec![0.0; l.num_rows()];
+    a.mul(z, &mut az);
+    for k in 1..=l.n {
+        let sk = z[l.s(k)];
+        let mut need = 0.0f64;
+        let rows = (0..l.k)
+            .map(|j| l.coll_row(k, j))
+            .chain((0..l.h).map(|h| l.wall_row(k, h)));
+        for row in rows {
+            need = need.max(az[row] + sk - b[row]);
+        }
+        if need.is_finite() {
+            z[l.s(k)] = need;
+        }
+    }
+}
+
 fn all_finite(it: &Iterate) -> bool {
     it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
         && it.us.iter().all(|u| u.iter().all(|v| v.is_finite()))
@@ -888,6 +914,7 @@ impl Mpc {
         let mut hess_p = cost_p.clone();
         let mut i = 0u32;
         let mut trace = Vec::new();
+        let mut strict_qp = false;
         loop {
             let lin = self.linearize(&prob, &slots, &it);
             self.assemble(&layout, &prob, &lin, &it, &mut b);
@@ -927,11 +954,20 @@ impl Mpc {
             for j in 0..nv {
                 q_qp[j] += pz[j];
             }
+            let qp_tol = match (rti, strict_qp) {
+                (true, _) => self.s.rti_qp_tol,
+                (false, false) => self.s.qp_tol,
+                (false, true) => self.s.qp_tol_strict,
+            };
+            if let Some(qp) = self.qp.as_mut() {
+                qp.set_tolerance(qp_tol);
+            }
             let tq = Instant::now();
             let outcome = match self.qp.as_mut() {
                 Some(qp) => qp.solve(&self.trip, &p_trip, &q_qp, &b, &mut zq, &mut yq),
                 None => match QpSolver::new(layout, &self.s, &self.trip, &p_trip, &q_qp, &b) {
                     Ok(mut qp) => {
+                        qp.set_tolerance(qp_tol);
                         let o = qp.solve_current(&mut zq, &mut yq);
                         self.qp = Some(qp);
                         o
@@ -944,6 +980,9 @@ impl Mpc {
             if outcome != QpOutcome::Solved {
                 failed = true;
                 break;
+            }
+            if let Some(qp) = self.qp.as_ref() {
+                tighten_slack(&layout, &qp.a, &b, &mut zq);
             }
             if rti {
                 it = self.iterate_of(&layout, &zq, &x0);
@@ -1016,6 +1055,9 @@ impl Mpc {
             qp_time += soc_qp_time;
             trace.push((kkt, alpha));
             let ls_ok = accepted.is_some();
+            // no merit decrease along this QP's step: solve the next QPs of this control step
+            // more accurately
+            strict_qp |= !ls_ok;
             it = match accepted {
                 Some(t) => t,
                 None => self.iterate_of(&layout, &zt, &x0),
