@@ -70,6 +70,9 @@ pub struct Mpc {
     /// Final multipliers of the previous step: dynamics rows, and collision rows keyed by
     /// (forecast index, step).
     prev_y: Option<PrevMultipliers>,
+    /// All final multipliers of the previous SQP step with its layout and the forecast indices
+    /// of its pedestrian slots (for the KKT test at the warm start).
+    prev_full_y: Option<(Layout, Vec<usize>, Vec<f64>)>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -218,6 +221,48 @@ fn tighten_slack(l: &Layout, a: &Pattern, b: &[f64], z: &mut [f64]) {
     }
 }
 
+/// The multipliers `py` of the previous step (layout `l`, slot `j` holding forecast index
+/// `ids[j]`) moved onto this step's rows, stage-indexed rows unshifted (a finite-horizon
+/// costate is not shift-invariant: for a stationary plan, e.g. a robot parked at its goal, the
+/// previous multipliers are the KKT multipliers of the warm start), collision rows following
+/// their pedestrian (zero for a pedestrian that was not in the QP).
+fn carry_multipliers(
+    l: &Layout,
+    ids: &[usize],
+    py: &[f64],
+    prob: &Problem,
+    slots: &[usize],
+) -> Vec<f64> {
+    let n = l.n;
+    let mut y = vec![0.0; l.num_rows()];
+    for k in 0..n {
+        let src = k;
+        for i in 0..7 {
+            y[7 * k + i] = py[7 * src + i];
+        }
+        for i in 0..4 {
+            y[l.ubound_row(k, i)] = py[l.ubound_row(src, i)];
+        }
+    }
+    for k in 1..=n {
+        let src = k;
+        for (j, &t) in slots.iter().enumerate() {
+            let id = prob.tracks[t].index;
+            if let Some(jp) = ids.iter().position(|&v| v == id) {
+                y[l.coll_row(k, j)] = py[l.coll_row(src, jp)];
+            }
+        }
+        for h in 0..l.h {
+            y[l.wall_row(k, h)] = py[l.wall_row(src, h)];
+        }
+        for i in 0..4 {
+            y[l.xbound_row(k, i)] = py[l.xbound_row(src, i)];
+        }
+        y[l.slack_row(k)] = py[l.slack_row(src)];
+    }
+    y
+}
+
 fn all_finite(it: &Iterate) -> bool {
     it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
         && it.us.iter().all(|u| u.iter().all(|v| v.is_finite()))
@@ -238,6 +283,7 @@ impl Mpc {
             trip: Vec::new(),
             cost_p: None,
             prev_y: None,
+            prev_full_y: None,
         })
     }
 
@@ -252,6 +298,7 @@ impl Mpc {
         self.last = None;
         self.step_index = 0;
         self.prev_y = None;
+        self.prev_full_y = None;
     }
 
     /// `(QP solves, interior-point iterations)` of this instance's current clarabel solver.
@@ -915,10 +962,35 @@ impl Mpc {
         let mut i = 0u32;
         let mut trace = Vec::new();
         let mut strict_qp = false;
+        // the previous step's multipliers, for a KKT test at the warm start
+        let mut y_carried = match &self.prev_full_y {
+            Some((pl, ids, py)) if !rti && *pl == layout && py.len() == layout.num_rows() => {
+                Some(carry_multipliers(&layout, ids, py, &prob, &slots))
+            }
+            _ => None,
+        };
         loop {
             let lin = self.linearize(&prob, &slots, &it);
             self.assemble(&layout, &prob, &lin, &it, &mut b);
             let z = self.to_z(&layout, &it);
+            if let Some(y0) = y_carried.take() {
+                // The warm start may already be a KKT point (e.g. a robot parked at its goal):
+                // then no QP is solved.
+                let mut qp = self.qp.take();
+                if let Some(qp_ref) = qp.as_mut() {
+                    let r = self.kkt(qp_ref, &cost_p, &q, &b, &z, &y0);
+                    if self.kkt_ok(&r) {
+                        kkt = r;
+                        y = y0;
+                        have_y = true;
+                        converged = true;
+                    }
+                }
+                self.qp = qp;
+                if converged {
+                    break;
+                }
+            }
             if have_y && !rti {
                 let mut qp = self.qp.take();
                 if let Some(qp_ref) = qp.as_mut() {
@@ -1171,6 +1243,9 @@ impl Mpc {
             trace,
         });
         self.cost_p = Some((layout, cost_p));
+        let ids: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();
+        self.prev_full_y =
+            (have_y && !failed && y.len() == layout.num_rows()).then(|| (layout, ids, y.clone()));
         self.prev_y = match (&ydyn, &ycoll) {
             (Some(d), Some(c)) if !failed => {
                 let mut m = Vec::with_capacity(c.len());

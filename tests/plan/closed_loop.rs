@@ -224,3 +224,51 @@ fn corridor_walls_are_respected_while_passing_a_pedestrian() {
     assert!(closest >= 0.45 - 1e-3, "closest approach {closest}");
     assert!((Vector2::new(x[0], x[1]) - Vector2::new(8.0, 0.0)).norm() < 0.6);
 }
+
+#[test]
+fn parked_robot_is_a_kkt_point_without_a_qp() {
+    // The robot drives 2 m to its goal and parks there. Once parked, the warm start (the
+    // previous plan, shifted) with the previous multipliers passes the KKT test, so no QP is
+    // solved; every step must still be `Solved` with the KKT residual below tolerance and the
+    // robot must stay at the goal.
+    let s = MpcSettings::default();
+    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+    let goal = Vector2::new(2.0, 0.0);
+    let mut x = State::zeros();
+    let sc = scene([goal[0], goal[1]], vec![], 0.0);
+    let mut steps_without_qp = 0u32;
+    for step in 0..40 {
+        let f = sc.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
+        let req = PlanRequest {
+            x0: x,
+            goal,
+            forecast: &f,
+            pedestrian_radius_m: &[],
+            half_planes: &[],
+        };
+        let out = mpc.step(&req);
+        assert_eq!(out.status, SolveStatus::Solved, "step {step}");
+        let r = mpc.last_report().expect("report");
+        assert!(
+            r.kkt.stationarity <= s.kkt_stationarity_tol
+                && r.kkt.primal <= s.kkt_primal_tol
+                && r.kkt.complementarity <= s.kkt_complementarity_tol,
+            "step {step}: {:?}",
+            r.kkt
+        );
+        if step >= 30 {
+            steps_without_qp += u32::from(out.sqp_iterations == 0);
+        }
+        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+    }
+    assert!(
+        (Vector2::new(x[0], x[1]) - goal).norm() < 0.1,
+        "ended at {x:?}"
+    );
+    assert!(x[3].abs() < 1e-3, "still moving: {x:?}");
+    // (an occasional step still takes QPs when the heading reference wobbles at the goal)
+    assert!(
+        steps_without_qp >= 8,
+        "only {steps_without_qp} of 10 parked steps without a QP"
+    );
+}
