@@ -65,10 +65,10 @@ pub struct MpcSettings {
     /// the robot parked at its goal, a QP solved to `qp_tol` = 1e-6 gives a direction and
     /// multipliers too inexact for the line search and the KKT test. Default 1e-8.
     pub qp_tol_strict: f64,
-    /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-4: the RTI step is
-    /// itself inexact by the linearisation error (dynamics defects of order 1e-2 after the step),
-    /// far above this; with the slack of the QP solution tightened to the least value its rows
-    /// need, 1e-4 leaves no spurious slack (1e-6 costs two more interior-point iterations).
+    /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-5, the order of
+    /// `slack_tol_m`: a QP less accurate than the slack threshold turns feasibility errors into
+    /// slack (measured: 1e-4 is 10 % faster at 20 pedestrians but at 100 pedestrians gives 36
+    /// instead of 5 slack steps with the CBF and a closest approach of 0 m instead of 0.34 m).
     pub rti_qp_tol: f64,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
@@ -100,7 +100,7 @@ impl Default for MpcSettings {
             second_order_correction: true,
             qp_tol: 1e-6,
             qp_tol_strict: 1e-8,
-            rti_qp_tol: 1e-4,
+            rti_qp_tol: 1e-5,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,
