@@ -18,7 +18,10 @@ pub enum PlanError {
 
 /// Everything the MPC needs besides the per-step request. Defaults are the study's values
 /// (`../shared/reference/NOTES.md`) and the documented choices of `book/src/planner.md`.
+/// Fields missing from serialised settings (e.g. an OCP export written before a field existed)
+/// take their defaults.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct MpcSettings {
     /// Horizon N in steps. Default 12.
     pub horizon_steps: usize,

@@ -423,3 +423,20 @@ fn extreme_finite_inputs_stay_finite() {
         }
     }
 }
+
+#[test]
+fn settings_missing_a_field_take_its_default() {
+    // an export written before `qp_tol_strict` existed must still parse
+    let s = crowdspec::plan::MpcSettings {
+        horizon_steps: 7,
+        ..crowdspec::plan::MpcSettings::default()
+    };
+    let mut v = serde_json::to_value(&s).expect("serialise");
+    let removed = v
+        .as_object_mut()
+        .and_then(|m| m.remove("qp_tol_strict"))
+        .is_some();
+    assert!(removed, "field not serialised");
+    let back: crowdspec::plan::MpcSettings = serde_json::from_value(v).expect("parse");
+    assert_eq!(back, s);
+}
