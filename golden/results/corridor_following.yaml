@@ -9,7 +9,6 @@ collision_runs:
 goal_missed_runs:
 - 19
 - 31
-- 44
 - 62
 - 66
 - 69
@@ -17,7 +16,6 @@ goal_missed_runs:
 - 107
 - 118
 - 122
-- 139
 expectations:
 - id: collision
   claim: P(collision) < 0.05
@@ -37,14 +35,13 @@ expectations:
   claim: P(goal reached) >= 0.9
   confidence: 0.95
   n: 150
-  k: 139
+  k: 141
   verdict: INCONCLUSIVE
   bound_side: lower
-  bound: 0.8815
+  bound: 0.8976
   failing_runs:
   - 19
   - 31
-  - 44
   - 62
   - 66
   - 69
@@ -52,11 +49,9 @@ expectations:
   - 107
   - 118
   - 122
-  - 139
   failing_seeds:
   - 16957f43fa88ab9d
   - 7d71c8ebf7d0a215
-  - edc5f86fe3ffc433
   - 4df4b153fb31390e
   - ddcea1734c21051b
   - 6c8929c2f82d838f
@@ -64,19 +59,17 @@ expectations:
   - e511db3f875506a2
   - a713d6e5e6a116be
   - 373bca7ffdf7137e
-  - 1a2c3483e4395aa3
 - id: time_to_goal
   claim: q90 of time to goal <= 28 s
   confidence: 0.95
   n: 150
-  k: 139
+  k: 141
   verdict: INCONCLUSIVE
   bound_side: lower
-  bound: 0.8815
+  bound: 0.8976
   failing_runs:
   - 19
   - 31
-  - 44
   - 62
   - 66
   - 69
@@ -84,11 +77,9 @@ expectations:
   - 107
   - 118
   - 122
-  - 139
   failing_seeds:
   - 16957f43fa88ab9d
   - 7d71c8ebf7d0a215
-  - edc5f86fe3ffc433
   - 4df4b153fb31390e
   - ddcea1734c21051b
   - 6c8929c2f82d838f
@@ -96,19 +87,18 @@ expectations:
   - e511db3f875506a2
   - a713d6e5e6a116be
   - 373bca7ffdf7137e
-  - 1a2c3483e4395aa3
 metrics:
-  goal_rate: 0.927
+  goal_rate: 0.94
   collision_rate: 0.013
   success_rate: 0.907
-  path_length_m_mean: 10.036
-  time_to_goal_s_mean: 9.209
-  min_distance_m_mean: 0.979
+  path_length_m_mean: 10.105
+  time_to_goal_s_mean: 9.243
+  min_distance_m_mean: 0.972
   min_distance_m_min: -0.069
-  time_below_safety_s_mean: 0.019
-  time_intimate_s_mean: 0.12
-  time_personal_s_mean: 1.296
+  time_below_safety_s_mean: 0.024
+  time_intimate_s_mean: 0.131
+  time_personal_s_mean: 1.293
   fallbacks: 8
-  unsolved_steps: 1247
-  control_steps: 3908
+  unsolved_steps: 1269
+  control_steps: 3816
   acceptance_rate: 1.0

@@ -46,14 +46,14 @@ metrics:
   goal_rate: 0.993
   collision_rate: 0.0
   success_rate: 0.96
-  path_length_m_mean: 9.922
-  time_to_goal_s_mean: 8.878
+  path_length_m_mean: 9.924
+  time_to_goal_s_mean: 8.883
   min_distance_m_mean: 0.554
   min_distance_m_min: 0.015
   time_below_safety_s_mean: 0.035
   time_intimate_s_mean: 0.288
-  time_personal_s_mean: 4.731
+  time_personal_s_mean: 4.733
   fallbacks: 0
-  unsolved_steps: 523
-  control_steps: 3382
+  unsolved_steps: 524
+  control_steps: 3384
   acceptance_rate: 1.0
