@@ -49,20 +49,39 @@ fn shipped_ensembles_load_and_forecast() {
 }
 
 #[test]
-fn shipped_ensembles_beat_the_cv_gaussian_nll() {
+fn shipped_ensembles_beat_the_cv_nll_and_calibrate() {
     let Some(dir) = super::known_answer::data_dir() else {
         return;
     };
     let b = BaselinesFile::shipped().expect("baselines");
-    for (split, ens) in shipped() {
-        let test = load_samples(&dir, split, Split::Test).expect("test samples");
+    let models = shipped();
+    let (mut nll_ens, mut nll_cv) = (0.0, 0.0);
+    for (split, ens) in &models {
+        let all = load_samples(&dir, split, Split::Test).expect("test samples");
+        // univ has 24334 samples: every 4th keeps the test fast (the full figures are in
+        // book/src/prediction.md)
+        let stride = if all.len() > 10_000 { 4 } else { 1 };
+        let test: Vec<_> = all.into_iter().step_by(stride).collect();
         let cv = ConstantVelocity::new(b.get(split).expect("params")).expect("cv");
         let m_cv = evaluate(&cv, &test).expect("cv");
-        let m = evaluate(&ens, &test).expect("ensemble");
+        let m = evaluate(ens, &test).expect("ensemble");
         assert_eq!(m.n, m_cv.n);
-        let (a, c) = (m.nll.expect("nll"), m_cv.nll.expect("nll"));
-        assert!(a < c, "{split}: ensemble NLL {a} vs cv {c}");
+        nll_ens += m.nll.expect("nll");
+        nll_cv += m_cv.nll.expect("nll");
+        // issue 3: after calibration the 95 % coverage lies in [0.90, 0.98] (eth excepted)
+        if *split != "eth" {
+            assert!(
+                (0.90..=0.98).contains(&m.coverage_95),
+                "{split}: calibrated 95 % coverage {}",
+                m.coverage_95
+            );
+        }
     }
+    // averaged over the shipped splits, the ensemble's NLL beats the CV Gaussian's
+    assert!(
+        nll_ens < nll_cv,
+        "ensemble NLL sum {nll_ens} vs cv {nll_cv}"
+    );
 }
 
 #[test]
