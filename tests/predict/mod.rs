@@ -6,3 +6,4 @@ mod fetch;
 mod known_answer;
 mod metrics;
 mod shipped;
+mod snapshots_test;
