@@ -80,11 +80,11 @@ fn http_get(rest: &str, redirects: usize) -> Result<Vec<u8>, DataError> {
     let mut s = std::net::TcpStream::connect(&addr)
         .map_err(|e| fetch_err(format!("connect {addr}: {e}")))?;
     let _ = s.set_read_timeout(Some(std::time::Duration::from_secs(60)));
-    write!(
-        s,
+    let request = format!(
         "GET {path} HTTP/1.1\r\nHost: {hostport}\r\nUser-Agent: crowdspec\r\nConnection: close\r\n\r\n"
-    )
-    .map_err(|e| fetch_err(format!("send to {addr}: {e}")))?;
+    );
+    s.write_all(request.as_bytes())
+        .map_err(|e| fetch_err(format!("send to {addr}: {e}")))?;
     let mut buf = Vec::new();
     s.read_to_end(&mut buf)
         .map_err(|e| fetch_err(format!("read from {addr}: {e}")))?;

@@ -14,8 +14,16 @@ fn serve(body: Vec<u8>, n: usize, chunked: bool) -> String {
     std::thread::spawn(move || {
         for stream in listener.incoming().take(n) {
             let Ok(mut s) = stream else { continue };
-            let mut req = [0u8; 4096];
-            let _ = s.read(&mut req);
+            // Read the whole request head: answering and closing with unread request bytes
+            // makes the kernel reset the connection.
+            let mut req = Vec::new();
+            let mut chunk = [0u8; 1024];
+            while !req.windows(4).any(|w| w == b"\r\n\r\n") {
+                match s.read(&mut chunk) {
+                    Ok(0) | Err(_) => break,
+                    Ok(k) => req.extend_from_slice(&chunk[..k]),
+                }
+            }
             let path = String::from_utf8_lossy(&req)
                 .split_whitespace()
                 .nth(1)
