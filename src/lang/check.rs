@@ -2142,38 +2142,22 @@ fn pct(c: f64) -> String {
 
 /// The fewest runs with which an expectation can pass at all (most favourable outcome:
 /// zero events for an upper claim, all successes for a lower claim), by the exact
-/// Clopper-Pearson one-sided bound and the strict verdict rule of `spec/language.md`:
-/// an upper claim `p < P` needs `1 - alpha^(1/n) < P`, a lower claim `p >= Q` needs
-/// `alpha^(1/n) > Q`. Starts from the closed form `floor(ln alpha / ln(1 - P)) + 1` and
-/// steps to the exact smallest `n` in floating point (the same search as
-/// `verify::stats::min_runs_zero_failures` / `min_runs_all_success`).
+/// Clopper-Pearson one-sided bound and the strict verdict rule of `spec/language.md`.
+/// One definition serves the compiler and the verdicts: `verify::stats`. A claim that no
+/// representable number of runs can pass gives `u64::MAX`.
 pub fn min_runs(x: &Expectation) -> u64 {
-    let alpha = 1.0 - x.confidence;
-    let la = alpha.ln();
-    // alpha^(1/n) computed as exp(ln alpha / n)
-    let root = |n: u64| (la / n as f64).exp();
-    let (ratio, passes): (f64, Box<dyn Fn(u64) -> bool>) = match x.kind {
-        ExpectationKind::CollisionProbability { below } => (
-            la / (-below).ln_1p(),
-            Box::new(move |n| -(la / n as f64).exp_m1() < below),
-        ),
+    use crate::verify::stats::{min_runs_all_success, min_runs_zero_failures};
+    let need = match x.kind {
+        ExpectationKind::CollisionProbability { below } => {
+            min_runs_zero_failures(below, x.confidence)
+        }
         ExpectationKind::GoalReached { at_least: p }
         | ExpectationKind::MinDistance { fraction: p, .. }
         | ExpectationKind::TimeToGoalQuantile { quantile: p, .. } => {
-            (la / p.ln(), Box::new(move |n| root(n) > p))
+            min_runs_all_success(p, x.confidence)
         }
     };
-    if !ratio.is_finite() || ratio >= MAX_RUNS as f64 * 10.0 {
-        return u64::MAX;
-    }
-    let mut n = (ratio.max(0.0).floor() as u64 + 1).max(1);
-    while n > 1 && passes(n - 1) {
-        n -= 1;
-    }
-    while !passes(n) {
-        n += 1;
-    }
-    n
+    need.unwrap_or(u64::MAX)
 }
 
 pub fn default_predictor() -> PredictorSpec {
