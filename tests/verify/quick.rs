@@ -118,3 +118,75 @@ fn real_stack_thread_count_never_changes_the_result() {
     };
     assert_eq!(run(1), run(2));
 }
+
+/// Sharding and `--resume` with the real stack (predictor, MPC, dynamics), not only with
+/// test doubles: two shards merged, and a check resumed after losing a run record, give
+/// exactly the unsharded, uninterrupted result; so does a pool of 8 threads.
+#[test]
+fn real_stack_sharding_and_resume_never_change_the_result() {
+    use crowdspec::verify::{Shard, merge};
+    let prepared: Vec<Prepared> = top_level().into_iter().take(1).collect();
+    let base = CheckOptions {
+        max_runs: Some(3),
+        ..Default::default()
+    };
+    let complete = |out: CheckOutput| match out {
+        CheckOutput::Complete(r) => serde_json::to_string(&r.without_timing()).unwrap(),
+        CheckOutput::Shard { .. } => panic!("expected a complete result"),
+    };
+    let whole = complete(check(&prepared, &base).unwrap());
+    let eight = rayon::ThreadPoolBuilder::new()
+        .num_threads(8)
+        .build()
+        .unwrap()
+        .install(|| complete(check(&prepared, &base).unwrap()));
+    assert_eq!(whole, eight);
+
+    let tmp = tempfile::tempdir().unwrap();
+    let mut dirs = Vec::new();
+    for k in 1..=2 {
+        let dir = tmp.path().join(format!("shard{k}"));
+        let opts = CheckOptions {
+            shard: Some(Shard::parse(&format!("{k}/2")).unwrap()),
+            out: Some(dir.clone()),
+            ..base.clone()
+        };
+        match check(&prepared, &opts).unwrap() {
+            CheckOutput::Shard { runs, .. } => assert!(runs > 0, "shard {k} ran nothing"),
+            CheckOutput::Complete(_) => panic!("a shard must not decide verdicts"),
+        }
+        dirs.push(dir);
+    }
+    let merged = serde_json::to_string(&merge(&dirs).unwrap().without_timing()).unwrap();
+    assert_eq!(whole, merged);
+
+    // Interrupt: keep only the first run record, then resume.
+    let dir = tmp.path().join("out");
+    let opts = CheckOptions {
+        out: Some(dir.clone()),
+        ..base.clone()
+    };
+    complete(check(&prepared, &opts).unwrap());
+    let runs_dir = dir.join("runs");
+    let file = std::fs::read_dir(&runs_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .next()
+        .expect("a run-record file");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let first: String = text.lines().take(1).map(|l| format!("{l}\n")).collect();
+    assert!(text.lines().count() >= 3, "three records before the cut");
+    std::fs::write(&file, first).unwrap();
+    std::fs::remove_file(dir.join("result.json")).unwrap();
+    let resumed = complete(
+        check(
+            &prepared,
+            &CheckOptions {
+                resume: true,
+                ..opts
+            },
+        )
+        .unwrap(),
+    );
+    assert_eq!(whole, resumed);
+}
