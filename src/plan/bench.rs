@@ -93,15 +93,7 @@ impl BenchScene {
                 cov.push(rot * d * rot.transpose());
             }
         }
-        Forecast {
-            dt_s,
-            steps,
-            ids: (0..np as u64).collect(),
-            mean,
-            cov,
-            aleatoric: None,
-            epistemic: None,
-        }
+        Forecast::new(dt_s, steps, (0..np as u64).collect(), mean, cov)
     }
 }
 

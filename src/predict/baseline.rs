@@ -165,15 +165,13 @@ impl Predictor for ConstantVelocity {
                 cov.push(*c);
             }
         }
-        Ok(Forecast {
+        Ok(Forecast::new(
             dt_s,
             steps,
-            ids: observations.iter().map(|o| o.id).collect(),
+            observations.iter().map(|o| o.id).collect(),
             mean,
             cov,
-            aleatoric: None,
-            epistemic: None,
-        })
+        ))
     }
 }
 
@@ -297,15 +295,13 @@ impl Predictor for Kalman {
             mean.extend(m);
             cov.extend(c);
         }
-        Ok(Forecast {
+        Ok(Forecast::new(
             dt_s,
             steps,
-            ids: observations.iter().map(|o| o.id).collect(),
+            observations.iter().map(|o| o.id).collect(),
             mean,
             cov,
-            aleatoric: None,
-            epistemic: None,
-        })
+        ))
     }
 }
 
@@ -341,14 +337,8 @@ impl Predictor for Oracle {
                 mean.push(fut.get(k).copied().unwrap_or(hold));
             }
         }
-        Ok(Forecast {
-            dt_s,
-            steps,
-            ids: observations.iter().map(|o| o.id).collect(),
-            cov: vec![Matrix2::zeros(); mean.len()],
-            mean,
-            aleatoric: None,
-            epistemic: None,
-        })
+        let cov = vec![Matrix2::zeros(); mean.len()];
+        let ids = observations.iter().map(|o| o.id).collect();
+        Ok(Forecast::new(dt_s, steps, ids, mean, cov))
     }
 }

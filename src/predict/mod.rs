@@ -42,6 +42,24 @@ pub struct Forecast {
 }
 
 impl Forecast {
+    /// A forecast without an aleatoric / epistemic split (every predictor but the ensemble).
+    pub fn new(
+        dt_s: f64,
+        steps: usize,
+        ids: Vec<u64>,
+        mean: Vec<Vector2<f64>>,
+        cov: Vec<Matrix2<f64>>,
+    ) -> Self {
+        Forecast {
+            dt_s,
+            steps,
+            ids,
+            mean,
+            cov,
+            aleatoric: None,
+            epistemic: None,
+        }
+    }
     pub fn num_pedestrians(&self) -> usize {
         self.ids.len()
     }

@@ -123,15 +123,7 @@ pub struct Trace {
 }
 
 fn empty_forecast(steps: usize, dt_s: f64) -> Forecast {
-    Forecast {
-        dt_s,
-        steps,
-        ids: vec![],
-        mean: vec![],
-        cov: vec![],
-        aleatoric: None,
-        epistemic: None,
-    }
+    Forecast::new(dt_s, steps, vec![], vec![], vec![])
 }
 
 fn quantile_sorted(v: &[f64], q: f64) -> f64 {

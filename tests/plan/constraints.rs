@@ -121,15 +121,13 @@ fn forecast_resampling_extrapolates_a_straight_line_exactly() {
     use crowdspec::plan::problem::forecast_at;
     use crowdspec::predict::Forecast;
     // 3 forecast steps of a pedestrian at 1 m/s along x, dt 0.4 s, starting from x = 0 at t = 0
-    let f = Forecast {
-        dt_s: 0.4,
-        steps: 3,
-        ids: vec![0],
-        mean: (1..=3).map(|k| Vector2::new(0.4 * k as f64, 2.0)).collect(),
-        cov: vec![Matrix2::identity() * 0.1; 3],
-        aleatoric: None,
-        epistemic: None,
-    };
+    let f = Forecast::new(
+        0.4,
+        3,
+        vec![0],
+        (1..=3).map(|k| Vector2::new(0.4 * k as f64, 2.0)).collect(),
+        vec![Matrix2::identity() * 0.1; 3],
+    );
     for &t in &[0.0, 0.2, 0.4, 1.0, 1.2, 2.0, 4.8] {
         let (m, c) = forecast_at(&f, 0, t);
         assert!((m - Vector2::new(t, 2.0)).norm() < 1e-12, "t = {t}: {m:?}");

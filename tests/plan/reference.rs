@@ -179,15 +179,13 @@ fn converged_sqp_matches_independent_nlp_solver() {
         .fold(f64::INFINITY, f64::min);
     assert!(dmin < 1e-4, "collision constraint not active ({dmin})");
 
-    let forecast = Forecast {
-        dt_s: DT,
-        steps: N,
-        ids: vec![7],
-        mean: vec![Vector2::new(PED[0], PED[1]); N],
-        cov: vec![Matrix2::zeros(); N],
-        aleatoric: None,
-        epistemic: None,
-    };
+    let forecast = Forecast::new(
+        DT,
+        N,
+        vec![7],
+        vec![Vector2::new(PED[0], PED[1]); N],
+        vec![Matrix2::zeros(); N],
+    );
     let mut mpc = Mpc::new(s).expect("settings");
     let req = PlanRequest {
         x0: x0(),

@@ -86,15 +86,7 @@ fn forecast_of(s: &Scene) -> Forecast {
             cov.push(Matrix2::new(c[0], c[1], c[1], c[2]) * (t * 0.1));
         }
     }
-    Forecast {
-        dt_s: 0.4,
-        steps: s.steps,
-        ids: (0..s.peds.len() as u64).collect(),
-        mean,
-        cov,
-        aleatoric: None,
-        epistemic: None,
-    }
+    Forecast::new(0.4, s.steps, (0..s.peds.len() as u64).collect(), mean, cov)
 }
 
 fn settings_of(s: &Scene) -> MpcSettings {
@@ -165,20 +157,18 @@ proptest! {
 fn non_finite_input_gives_braking_not_nan() {
     let st = MpcSettings::default();
     let mut mpc = Mpc::new(st.clone()).expect("settings");
-    let f = Forecast {
-        dt_s: 0.4,
-        steps: 2,
-        ids: vec![0, 1],
-        mean: vec![
+    let f = Forecast::new(
+        0.4,
+        2,
+        vec![0, 1],
+        vec![
             Vector2::new(f64::NAN, 0.0),
             Vector2::new(1.0, 0.0),
             Vector2::new(1.0, 1.0),
             Vector2::new(1.0, 1.0),
         ],
-        cov: vec![Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0); 4],
-        aleatoric: None,
-        epistemic: None,
-    };
+        vec![Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0); 4],
+    );
     let mut x = State::zeros();
     x[3] = 1.0;
     let req = PlanRequest {
@@ -213,15 +203,13 @@ fn robot_inside_a_disc_is_reported_and_escapes() {
         ..MpcSettings::default()
     };
     let mut mpc = Mpc::new(st).expect("settings");
-    let f = Forecast {
-        dt_s: 0.4,
-        steps: 12,
-        ids: vec![3],
-        mean: vec![Vector2::new(0.05, 0.0); 12],
-        cov: vec![Matrix2::identity() * 0.01; 12],
-        aleatoric: None,
-        epistemic: None,
-    };
+    let f = Forecast::new(
+        0.4,
+        12,
+        vec![3],
+        vec![Vector2::new(0.05, 0.0); 12],
+        vec![Matrix2::identity() * 0.01; 12],
+    );
     let req = PlanRequest {
         x0: State::zeros(),
         goal: Vector2::new(5.0, 0.0),
@@ -387,15 +375,13 @@ fn extreme_finite_inputs_stay_finite() {
         for mode in [SolverMode::Sqp, SolverMode::Rti] {
             let s = MpcSettings { mode, ..st.clone() };
             let mut mpc = Mpc::new(s.clone()).expect("settings");
-            let f = Forecast {
-                dt_s: 0.4,
-                steps: 4,
-                ids: vec![0],
-                mean: vec![Vector2::new(ped[0], ped[1]); 4],
-                cov: vec![Matrix2::identity() * cov; 4],
-                aleatoric: None,
-                epistemic: None,
-            };
+            let f = Forecast::new(
+                0.4,
+                4,
+                vec![0],
+                vec![Vector2::new(ped[0], ped[1]); 4],
+                vec![Matrix2::identity() * cov; 4],
+            );
             let req = PlanRequest {
                 x0: State::from(x0),
                 goal: Vector2::new(goal[0], goal[1]),

@@ -41,15 +41,13 @@ impl Predictor for Cv {
                 cov.push(Matrix2::identity() * 0.01 * k as f64);
             }
         }
-        Ok(Forecast {
+        Ok(Forecast::new(
             dt_s,
             steps,
-            ids: observations.iter().map(|o| o.id).collect(),
+            observations.iter().map(|o| o.id).collect(),
             mean,
             cov,
-            aleatoric: None,
-            epistemic: None,
-        })
+        ))
     }
 }
 
