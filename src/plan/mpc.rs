@@ -93,6 +93,23 @@ struct Lin {
     rows: Vec<super::constraints::LinearRow>,
 }
 
+/// Adds `weight` times the Hessian of `|p - mu|` in `p`, `(I - kappa kappa^T) / rho` (rho
+/// floored at 1 cm), to the position block of a stage Hessian block.
+fn add_distance_curvature(
+    blk: &mut SMatrix<f64, 9, 9>,
+    p: &Vector2<f64>,
+    mu: &Vector2<f64>,
+    weight: f64,
+) {
+    let (rho, kap) = super::constraints::distance_and_direction(p, mu);
+    let hess = (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
+    for a in 0..2 {
+        for b in 0..2 {
+            blk[(a, b)] += weight * hess[(a, b)];
+        }
+    }
+}
+
 fn pos(x: &State) -> Vector2<f64> {
     Vector2::new(x[0], x[1])
 }
@@ -543,18 +560,13 @@ impl Mpc {
                     if yv <= 0.0 {
                         continue;
                     }
-                    let track = &prob.tracks[tr];
-                    let pk = pos(&it.xs[k]);
-                    let (rho, kap) =
-                        super::constraints::distance_and_direction(&pk, &track.mean_at(k));
-                    let hess =
-                        (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
                     // g = |p_k - mu_k| - ... : Lagrangian term -y g, curvature -y H
-                    for a in 0..2 {
-                        for b in 0..2 {
-                            blk[(a, b)] -= yv * hess[(a, b)];
-                        }
-                    }
+                    add_distance_curvature(
+                        &mut blk,
+                        &pos(&it.xs[k]),
+                        &prob.tracks[tr].mean_at(k),
+                        -yv,
+                    );
                     curved = true;
                 }
                 // CBF: row k+1 holds -(1 - gamma) h_k(p_k), whose curvature on p_k is positive
@@ -568,17 +580,12 @@ impl Mpc {
                         if yv <= 0.0 {
                             continue;
                         }
-                        let track = &prob.tracks[tr];
-                        let pk = pos(&it.xs[k]);
-                        let (rho, kap) =
-                            super::constraints::distance_and_direction(&pk, &track.mean_at(k));
-                        let hess =
-                            (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
-                        for a in 0..2 {
-                            for b in 0..2 {
-                                blk[(a, b)] += (1.0 - gamma) * yv * hess[(a, b)];
-                            }
-                        }
+                        add_distance_curvature(
+                            &mut blk,
+                            &pos(&it.xs[k]),
+                            &prob.tracks[tr].mean_at(k),
+                            (1.0 - gamma) * yv,
+                        );
                     }
                 }
             }
