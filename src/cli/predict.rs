@@ -61,6 +61,12 @@ pub enum PredictCommand {
         /// Floor of the Cholesky diagonal, in units of the position scale.
         #[arg(long, default_value_t = 0.01)]
         min_diag: f64,
+        /// beta of the beta-NLL loss (0: plain Gaussian NLL, as the study).
+        #[arg(long, default_value_t = 0.0)]
+        beta_nll: f64,
+        /// Add copies of the training windows mirrored about the walking direction.
+        #[arg(long)]
+        mirror: bool,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -314,6 +320,8 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             lr,
             lr_decay,
             min_diag,
+            beta_nll,
+            mirror,
             seed,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
@@ -328,13 +336,16 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 max_seconds_per_member: max_minutes * 60.0,
                 members,
                 seed,
+                beta_nll,
+                mirror,
                 ..TrainConfig::default()
             };
             let command = format!(
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
-                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --seed {seed}",
-                out.display()
+                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --beta-nll {beta_nll}{} --seed {seed}",
+                out.display(),
+                if mirror { " --mirror" } else { "" }
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;
             calibrate_cli(&dir, &out, 0.95)?;

@@ -132,10 +132,19 @@ fn loading_rejects_mismatched_files() {
 #[cfg(feature = "train")]
 #[test]
 fn hand_written_forward_equals_candle() {
+    // 64: the shipped size; 10: a size that is not a multiple of the SIMD tiles, so every
+    // remainder path of the hand-written kernels runs too
+    for hidden in [64, 10] {
+        forward_equals_candle(hidden);
+    }
+}
+
+#[cfg(feature = "train")]
+fn forward_equals_candle(hidden: usize) {
     use crowdspec::predict::ensemble::net::forward;
     use crowdspec::predict::ensemble::train::{candle_forward, prepare};
     use crowdspec::predict::eval::Sample;
-    let w = MemberWeights::random(64, 3);
+    let w = MemberWeights::random(hidden, 3);
     let norm = meta(1).normalisation;
     let samples: Vec<Sample> = (0..37)
         .map(|i| {
@@ -162,7 +171,109 @@ fn hand_written_forward_equals_candle() {
             }
         }
     }
-    assert!(max_diff < 1e-4, "max difference {max_diff}");
+    assert!(
+        max_diff < 1e-4,
+        "hidden {hidden}: max difference {max_diff}"
+    );
+}
+
+#[cfg(feature = "train")]
+fn straight_samples(n: usize) -> Vec<crowdspec::predict::eval::Sample> {
+    use crowdspec::predict::eval::Sample;
+    (0..n)
+        .map(|i| {
+            let a = i as f64 * 0.9;
+            let v = Vector2::new(a.cos(), a.sin()) * (0.5 + 0.1 * i as f64);
+            let t: [[f64; 2]; 20] = std::array::from_fn(|k| {
+                let p = Vector2::new(1.0, -2.0) + v * (k as f64 * 0.4);
+                [p.x, p.y]
+            });
+            Sample::from_track(&t)
+        })
+        .collect()
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn constant_velocity_reference_of_training_is_exact_on_straight_walks() {
+    use crowdspec::predict::ensemble::train::{cv_errors, prepare};
+    let data = prepare(&straight_samples(9), &meta(1).normalisation);
+    let (ade, fde) = cv_errors(&data);
+    assert!(ade < 1e-5 && fde < 1e-5, "ADE {ade}, FDE {fde}");
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn mirrored_windows_flip_the_lateral_axis() {
+    use crowdspec::predict::ensemble::train::{mirrored, prepare};
+    let mut samples = straight_samples(3);
+    // give the first window a lateral component in the canonical frame
+    samples[0].fut[5].y += 0.3;
+    let data = prepare(&samples, &meta(1).normalisation);
+    let m = mirrored(data.clone());
+    assert_eq!(m.len(), 2 * data.len());
+    for i in 0..data.len() {
+        let (a, b) = (&data, &m);
+        let j = data.len() + i;
+        assert_eq!(b.cv_step_m[j], a.cv_step_m[i]);
+        for t in 0..8 {
+            assert_eq!(b.features[j][4 * t], a.features[i][4 * t]);
+            assert_eq!(b.features[j][4 * t + 1], -a.features[i][4 * t + 1]);
+            assert_eq!(b.features[j][4 * t + 2], a.features[i][4 * t + 2]);
+            assert_eq!(b.features[j][4 * t + 3], -a.features[i][4 * t + 3]);
+        }
+        for k in 0..12 {
+            assert_eq!(b.targets[j][k], [a.targets[i][k][0], -a.targets[i][k][1]]);
+        }
+    }
+    assert!(m.targets[3][5][1] < -0.1, "the lateral offset is mirrored");
+}
+
+#[cfg(feature = "train")]
+#[test]
+fn beta_nll_weights_each_term_by_the_covariance_determinant() {
+    use candle_core::{Device, Tensor};
+    use crowdspec::predict::ensemble::train::nll_loss;
+    let dev = Device::Cpu;
+    // two samples, every step the same mean, Cholesky factor and target
+    let chol_v = [[0.5f32, 0.1, 0.4], [2.0, -0.3, 1.5]];
+    let mean_v = [[0.0f32, 0.0], [1.0, 1.0]];
+    let y_v = [[0.3f32, -0.2], [2.0, 0.0]];
+    let mean = Tensor::new(&mean_v, &dev).unwrap();
+    let chol = Tensor::new(&chol_v, &dev).unwrap();
+    let out: Vec<(Tensor, Tensor)> = (0..12).map(|_| (mean.clone(), chol.clone())).collect();
+    let tgt: Vec<f32> = (0..2)
+        .flat_map(|b| (0..12).flat_map(move |_| y_v[b]))
+        .collect();
+    let targets = Tensor::from_vec(tgt, (2, 12, 2), &dev).unwrap();
+    // closed form per sample: log l11 + log l22 + |z|^2 / 2 (log 2 pi added once at the end)
+    let term = |b: usize| {
+        let [l11, l21, l22] = chol_v[b].map(f64::from);
+        let e1 = f64::from(y_v[b][0] - mean_v[b][0]);
+        let e2 = f64::from(y_v[b][1] - mean_v[b][1]);
+        let z1 = e1 / l11;
+        let z2 = (e2 - l21 * z1) / l22;
+        (l11.ln() + l22.ln() + 0.5 * (z1 * z1 + z2 * z2), l11 * l22)
+    };
+    let ln2pi = (2.0 * std::f64::consts::PI).ln();
+    for beta in [0.0, 0.5, 1.0] {
+        let want = (0..2)
+            .map(|b| {
+                let (t, det_sqrt) = term(b);
+                t * det_sqrt.powf(beta)
+            })
+            .sum::<f64>()
+            / 2.0
+            + ln2pi;
+        let got = nll_loss(&out, &targets, beta)
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap() as f64;
+        assert!(
+            (got - want).abs() < 1e-5 * (1.0 + want.abs()),
+            "beta {beta}: {got} vs {want}"
+        );
+    }
 }
 
 proptest! {
@@ -195,5 +306,23 @@ proptest! {
             prop_assert!((c[(0, 1)] - c[(1, 0)]).abs() <= 1e-9 * c.norm());
             prop_assert!(c[(0, 0)] > 0.0 && c.determinant() > 0.0, "{c}");
         }
+    }
+}
+
+#[test]
+fn fast_softplus_and_exp_match_the_f64_formulas() {
+    use crowdspec::predict::ensemble::net::{exp_approx, softplus};
+    for i in 0..=6000 {
+        let x = -30.0 + i as f32 * 0.01;
+        let xf = f64::from(x);
+        let sp = xf.max(0.0) + (-xf.abs()).exp().ln_1p();
+        let got = f64::from(softplus(x));
+        assert!(
+            (got - sp).abs() <= 4e-7 * (1.0 + sp),
+            "softplus({x}) = {got}, want {sp}"
+        );
+        let e = xf.exp();
+        let ge = f64::from(exp_approx(x));
+        assert!((ge - e).abs() <= 4e-7 * e, "exp({x}) = {ge}, want {e}");
     }
 }

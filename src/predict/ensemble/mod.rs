@@ -69,6 +69,16 @@ pub struct TrainConfig {
     /// Floor of the Cholesky diagonal in units of the position scale (0.01: about 1.2 cm).
     #[serde(default = "default_min_diag")]
     pub min_diag: f64,
+    /// beta of the beta-NLL loss (Seitzer et al., ICLR 2022): each sample's NLL is weighted by
+    /// `det(Sigma)^(beta / 2)` (gradient stopped), which keeps the network from buying a low
+    /// NLL with a wide covariance instead of a good mean; 1 gives the mean the gradient of a
+    /// squared error. 0 is the study's plain NLL. Default 0.
+    #[serde(default)]
+    pub beta_nll: f64,
+    /// Also train on every window mirrored about the canonical x axis (the heading), which
+    /// doubles the data (and the epoch time). Default false.
+    #[serde(default)]
+    pub mirror: bool,
 }
 
 fn default_min_diag() -> f64 {
@@ -89,6 +99,8 @@ impl Default for TrainConfig {
             members: 3,
             seed: 1,
             min_diag: default_min_diag(),
+            beta_nll: 0.0,
+            mirror: false,
         }
     }
 }
@@ -104,6 +116,9 @@ impl TrainConfig {
         }
         if !(self.min_diag > 0.0 && self.min_diag < 10.0) {
             return bad("min_diag must be in (0, 10)");
+        }
+        if !(0.0..=1.0).contains(&self.beta_nll) {
+            return bad("beta_nll must be in [0, 1]");
         }
         if !(self.lr_decay_per_epoch > 0.0 && self.lr_decay_per_epoch <= 1.0) {
             return bad("lr_decay_per_epoch must be in (0, 1]");

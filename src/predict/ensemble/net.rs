@@ -238,41 +238,195 @@ impl FastWeights {
     }
 }
 
-/// `exp(x)` for `x` in f32 range, relative error below 2e-7, written with basic arithmetic
-/// only so that loops over it vectorise (`2^n * 2^f`, degree-6 polynomial for `2^f`).
+/// Coefficients of the degree-5 polynomial for `exp(f)` on `|f| <= ln 2 / 2`, fitted for the
+/// least maximum relative error (7.5e-8; the degree-6 Taylor polynomial has 1.6e-7), lowest
+/// power first.
+const EXP_POLY: [f32; 6] = [
+    1.000_000_1,
+    0.999_999_7,
+    0.499_988_94,
+    0.166_675_75,
+    0.041_915_38,
+    0.008_297_621,
+];
+
+/// `ln 2` split for the range reduction of [`exp_approx`]: `LN2_HI` has 9 significant bits, so
+/// `n * LN2_HI` is exact for `|n| <= 2^15`.
+const LN2_HI: f32 = 0.693_359_4;
+const LN2_LO: f32 = -2.121_944_4e-4;
+
+/// `exp(x)` for `x` in f32 range, relative error below 3e-7 (the polynomial's 7.5e-8 plus f32
+/// rounding), written with basic arithmetic only so that loops over it vectorise
+/// (`2^n * exp(f)`, `n = round(x / ln 2)`, [`EXP_POLY`] for `exp(f)`).
 #[inline(always)]
 pub fn exp_approx(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
-    let t = x * std::f32::consts::LOG2_E;
-    // round to nearest with the 1.5 * 2^23 trick (no SSE4.1 needed)
-    let n = (t + 12_582_912.0) - 12_582_912.0;
-    let f = (t - n) * std::f32::consts::LN_2; // |f| <= ln2 / 2
-    let p = 1.0
-        + f * (1.0
-            + f * (0.5
-                + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0 + f * (1.0 / 720.0))))));
-    let bits = ((n as i32 + 127) as u32) << 23;
+    // round to nearest, ties to even (one `vroundps` where SSE4.1 is enabled)
+    let n = (x * std::f32::consts::LOG2_E).round_ties_even();
+    // Cody-Waite reduction: `n * LN2_HI` is exact, so `f` keeps its accuracy for large |x|
+    let f = (x - n * LN2_HI) - n * LN2_LO; // |f| <= ln2 / 2 (+ rounding)
+    let c = EXP_POLY;
+    let p = c[0] + f * (c[1] + f * (c[2] + f * (c[3] + f * (c[4] + f * c[5]))));
+    // SAFETY: `x` is clamped to [-87, 88], so `n` is an integer in [-126, 127]: in range of
+    // i32 and not NaN. (`as i32` is the same value but saturating, which costs compares and
+    // blends in the vectorised loops.)
+    let ni: i32 = unsafe { n.to_int_unchecked() };
+    let bits = ((ni + 127) as u32) << 23;
     p * f32::from_bits(bits)
 }
 
 #[inline(always)]
-fn sigmoid_inplace(v: &mut [f32]) {
+fn sigmoid_inplace<const FMA: bool>(v: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: `FMA` paths run only after AVX2 + FMA detection (see `matmul_t`).
+        unsafe { activation_fma::<false>(v) };
+        return;
+    }
     for x in v {
         *x = 1.0 / (1.0 + exp_approx(-*x));
     }
 }
 
 #[inline(always)]
-fn tanh_inplace(v: &mut [f32]) {
+fn tanh_inplace<const FMA: bool>(v: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: as in `sigmoid_inplace`.
+        unsafe { activation_fma::<true>(v) };
+        return;
+    }
     for x in v {
         *x = 1.0 - 2.0 / (exp_approx(2.0 * *x) + 1.0);
     }
 }
 
-/// `log(1 + exp(x))`, stable.
+/// `exp` of 8 lanes with AVX2 + FMA: the polynomial of [`exp_approx`] in fused multiply-adds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn exp8(x: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let a = _mm256_max_ps(
+        _mm256_min_ps(x, _mm256_set1_ps(88.0)),
+        _mm256_set1_ps(-87.0),
+    );
+    let t = _mm256_mul_ps(a, _mm256_set1_ps(std::f32::consts::LOG2_E));
+    let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+    let f = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_HI), a);
+    let f = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_LO), f);
+    let mut p = _mm256_set1_ps(EXP_POLY[5]);
+    for k in (0..5).rev() {
+        p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(EXP_POLY[k]));
+    }
+    let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(
+        _mm256_cvtps_epi32(n),
+        _mm256_set1_epi32(127),
+    ));
+    _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
+}
+
+/// `1 / d` of 8 lanes: `rcp` plus one Newton step (relative error about 2^-22), which keeps the
+/// divider, the bottleneck of the gate loops, out of the way.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn recip8(d: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let r0 = _mm256_rcp_ps(d);
+    _mm256_mul_ps(r0, _mm256_fnmadd_ps(d, r0, _mm256_set1_ps(2.0)))
+}
+
+/// `sigmoid(x) = 1 / (1 + exp(-x))` of 8 lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn sigmoid8(x: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let e = exp8(_mm256_sub_ps(_mm256_setzero_ps(), x));
+    recip8(_mm256_add_ps(e, _mm256_set1_ps(1.0)))
+}
+
+/// `tanh(x) = 1 - 2 / (exp(2 x) + 1)` of 8 lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn tanh8(x: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    let two = _mm256_set1_ps(2.0);
+    let e = exp8(_mm256_mul_ps(two, x));
+    let r = recip8(_mm256_add_ps(e, _mm256_set1_ps(1.0)));
+    _mm256_fnmadd_ps(two, r, _mm256_set1_ps(1.0))
+}
+
+/// `sigmoid` (or `tanh` when `TANH`) in place with AVX2 + FMA: the same formulas as the portable
+/// loops through [`sigmoid8`] / [`tanh8`]. Results differ from the portable path in the last bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn activation_fma<const TANH: bool>(v: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let mut chunks = v.chunks_exact_mut(8);
+    for c in &mut chunks {
+        // SAFETY: `c` holds exactly 8 floats.
+        unsafe {
+            let x = _mm256_loadu_ps(c.as_ptr());
+            let y = if TANH { tanh8(x) } else { sigmoid8(x) };
+            _mm256_storeu_ps(c.as_mut_ptr(), y);
+        }
+    }
+    for x in chunks.into_remainder() {
+        *x = if TANH {
+            1.0 - 2.0 / (exp_approx(2.0 * *x) + 1.0)
+        } else {
+            1.0 / (1.0 + exp_approx(-*x))
+        };
+    }
+}
+
+/// The GRU gates of one pedestrian in one pass (AVX2 + FMA): `gi`, `gh` are `W_i x + b_i` and
+/// `W_h h + b_h` stacked `[r; z; n]`, `h` is updated in place. Same formulas as the portable
+/// loops in [`gru_block`]; `hd` must be a multiple of 8.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn gru_gates_fma(gi: &[f32], gh: &[f32], h: &mut [f32], hd: usize) {
+    use std::arch::x86_64::*;
+    assert!(hd.is_multiple_of(8) && gi.len() >= 3 * hd && gh.len() >= 3 * hd && h.len() >= hd);
+    let (pi, ph, hp) = (gi.as_ptr(), gh.as_ptr(), h.as_mut_ptr());
+    for j in (0..hd).step_by(8) {
+        // SAFETY: j + 8 <= hd and every offset is below 3 hd (asserted above).
+        unsafe {
+            let r = sigmoid8(_mm256_add_ps(
+                _mm256_loadu_ps(pi.add(j)),
+                _mm256_loadu_ps(ph.add(j)),
+            ));
+            let z = sigmoid8(_mm256_add_ps(
+                _mm256_loadu_ps(pi.add(hd + j)),
+                _mm256_loadu_ps(ph.add(hd + j)),
+            ));
+            let n = tanh8(_mm256_fmadd_ps(
+                r,
+                _mm256_loadu_ps(ph.add(2 * hd + j)),
+                _mm256_loadu_ps(pi.add(2 * hd + j)),
+            ));
+            let hv = _mm256_loadu_ps(hp.add(j));
+            // (1 - z) n + z h = n + z (h - n)
+            let out = _mm256_fmadd_ps(z, _mm256_sub_ps(hv, n), n);
+            _mm256_storeu_ps(hp.add(j), out);
+        }
+    }
+}
+
+/// `log(1 + exp(x))`, stable, without libm calls: `max(x, 0) + ln(1 + e)` with
+/// `e = exp(-|x|)` in (0, 1] from [`exp_approx`] and `ln(1 + e) = 2 atanh(e / (2 + e))` by its
+/// odd series up to the 11th power (`s = e / (2 + e) <= 1/3`, truncation below 5e-8).
 #[inline]
 pub fn softplus(x: f32) -> f32 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
+    let e = exp_approx(-x.abs());
+    let s = e / (2.0 + e);
+    let s2 = s * s;
+    let series =
+        1.0 + s2 * (1.0 / 3.0 + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0 + s2 / 11.0))));
+    x.max(0.0) + 2.0 * s * series
 }
 
 struct Gru<'a> {
@@ -339,6 +493,13 @@ fn matmul_t<const FMA: bool>(
     y: &mut [f32],
     m: usize,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if FMA {
+        // SAFETY: `FMA` is only instantiated from `forward_avx2`, which runs after AVX2 and FMA
+        // were detected; the kernel checks every slice length itself.
+        unsafe { matmul_t_fma(wt, b, x, n, y, m) };
+        return;
+    }
     let mut ob = 0;
     while ob + LANES <= m {
         let mut acc = [[0f32; LANES]; BLOCK];
@@ -376,7 +537,130 @@ fn matmul_t<const FMA: bool>(
     }
 }
 
-/// One GRU step for a block: `x` is `(BLOCK, n)`, `h` `(BLOCK, hd)`.
+/// [`matmul_t`] with AVX2 + FMA intrinsics: the `BLOCK x 16` output tile lives in eight
+/// registers for the whole input loop (the portable loop above, compiled for AVX2, kept
+/// reloading its row pointers from the stack). Same operations in the same order as the
+/// portable loop with `mul_add`, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn matmul_t_fma(
+    wt: &[f32],
+    b: Option<&[f32]>,
+    x: &[f32],
+    n: usize,
+    y: &mut [f32],
+    m: usize,
+) {
+    use std::arch::x86_64::*;
+    const _: () = assert!(BLOCK == 4 && LANES == 16);
+    assert!(wt.len() >= n * m && x.len() >= BLOCK * n && y.len() >= BLOCK * m);
+    if let Some(b) = b {
+        assert!(b.len() >= m);
+    }
+    let wp = wt.as_ptr();
+    let xp = x.as_ptr();
+    let yp = y.as_mut_ptr();
+    let mut ob = 0;
+    while ob + LANES <= m {
+        // SAFETY: every offset below is < the lengths asserted above (i < n, ob + 16 <= m).
+        unsafe {
+            let (b0, b1) = match b {
+                Some(b) => (
+                    _mm256_loadu_ps(b.as_ptr().add(ob)),
+                    _mm256_loadu_ps(b.as_ptr().add(ob + 8)),
+                ),
+                None => (_mm256_setzero_ps(), _mm256_setzero_ps()),
+            };
+            let (mut a00, mut a01, mut a10, mut a11) = (b0, b1, b0, b1);
+            let (mut a20, mut a21, mut a30, mut a31) = (b0, b1, b0, b1);
+            for i in 0..n {
+                let w0 = _mm256_loadu_ps(wp.add(i * m + ob));
+                let w1 = _mm256_loadu_ps(wp.add(i * m + ob + 8));
+                let x0 = _mm256_broadcast_ss(&*xp.add(i));
+                a00 = _mm256_fmadd_ps(x0, w0, a00);
+                a01 = _mm256_fmadd_ps(x0, w1, a01);
+                let x1 = _mm256_broadcast_ss(&*xp.add(n + i));
+                a10 = _mm256_fmadd_ps(x1, w0, a10);
+                a11 = _mm256_fmadd_ps(x1, w1, a11);
+                let x2 = _mm256_broadcast_ss(&*xp.add(2 * n + i));
+                a20 = _mm256_fmadd_ps(x2, w0, a20);
+                a21 = _mm256_fmadd_ps(x2, w1, a21);
+                let x3 = _mm256_broadcast_ss(&*xp.add(3 * n + i));
+                a30 = _mm256_fmadd_ps(x3, w0, a30);
+                a31 = _mm256_fmadd_ps(x3, w1, a31);
+            }
+            _mm256_storeu_ps(yp.add(ob), a00);
+            _mm256_storeu_ps(yp.add(ob + 8), a01);
+            _mm256_storeu_ps(yp.add(m + ob), a10);
+            _mm256_storeu_ps(yp.add(m + ob + 8), a11);
+            _mm256_storeu_ps(yp.add(2 * m + ob), a20);
+            _mm256_storeu_ps(yp.add(2 * m + ob + 8), a21);
+            _mm256_storeu_ps(yp.add(3 * m + ob), a30);
+            _mm256_storeu_ps(yp.add(3 * m + ob + 8), a31);
+        }
+        ob += LANES;
+    }
+    for o in ob..m {
+        for p in 0..BLOCK {
+            let mut v = b.map_or(0.0, |b| b[o]);
+            for i in 0..n {
+                v += x[p * n + i] * wt[i * m + o];
+            }
+            y[p * m + o] = v;
+        }
+    }
+}
+
+/// Attention of one pedestrian at one decoder step (AVX2 + FMA), the same formulas as the
+/// portable loop in [`forward_generic`]: the 8 scores `d . (W_a E_t)` as one vector
+/// (`ewt` is `W_a E_t` stored `(hd, 8)`), their softmax, and `a += sum_t alpha_t (W_cc E_t)`
+/// (`ce` stored `(8, hd)`) with the accumulators in registers. `hd` must be a multiple of 8.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn attention_fma(d: &[f32], ewt: &[f32], ce: &[f32], a: &mut [f32], hd: usize) {
+    use std::arch::x86_64::*;
+    const _: () = assert!(OBS_LEN == 8);
+    assert!(hd.is_multiple_of(8) && d.len() >= hd && ewt.len() >= 8 * hd && ce.len() >= 8 * hd);
+    assert!(a.len() >= hd);
+    // SAFETY: every offset below is within the lengths asserted above.
+    unsafe {
+        let (dp, wp, cp, ap) = (d.as_ptr(), ewt.as_ptr(), ce.as_ptr(), a.as_mut_ptr());
+        let mut acc = [_mm256_setzero_ps(); 4];
+        for j in (0..hd).step_by(4) {
+            for (q, av) in acc.iter_mut().enumerate() {
+                let hj = _mm256_broadcast_ss(&*dp.add(j + q));
+                *av = _mm256_fmadd_ps(hj, _mm256_loadu_ps(wp.add((j + q) * 8)), *av);
+            }
+        }
+        let s = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
+        // horizontal max and sum, every lane holding the result
+        let hmax = |v: __m256| {
+            let m = _mm256_max_ps(v, _mm256_permute2f128_ps::<1>(v, v));
+            let m = _mm256_max_ps(m, _mm256_shuffle_ps::<0b0100_1110>(m, m));
+            _mm256_max_ps(m, _mm256_shuffle_ps::<0b1011_0001>(m, m))
+        };
+        let hsum = |v: __m256| {
+            let m = _mm256_add_ps(v, _mm256_permute2f128_ps::<1>(v, v));
+            let m = _mm256_add_ps(m, _mm256_shuffle_ps::<0b0100_1110>(m, m));
+            _mm256_add_ps(m, _mm256_shuffle_ps::<0b1011_0001>(m, m))
+        };
+        let e = exp8(_mm256_sub_ps(s, hmax(s)));
+        let alpha = _mm256_div_ps(e, hsum(e));
+        let mut al = [0f32; 8];
+        _mm256_storeu_ps(al.as_mut_ptr(), alpha);
+        for c in (0..hd).step_by(8) {
+            let mut v = _mm256_loadu_ps(ap.add(c));
+            for (t, &at) in al.iter().enumerate() {
+                v = _mm256_fmadd_ps(_mm256_set1_ps(at), _mm256_loadu_ps(cp.add(t * hd + c)), v);
+            }
+            _mm256_storeu_ps(ap.add(c), v);
+        }
+    }
+}
+
+/// One GRU step for a block: `x` is `(BLOCK, n)`, `h` `(BLOCK, hd)`. With `h_zero` the state
+/// is known to be zero (the first encoder step), so `W_hh h + b_hh` is `b_hh` exactly and the
+/// product is skipped.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn gru_block<const FMA: bool>(
@@ -384,28 +668,52 @@ fn gru_block<const FMA: bool>(
     x: &[f32],
     n: usize,
     h: &mut [f32],
+    h_zero: bool,
     hd: usize,
     gi: &mut [f32],
     gh: &mut [f32],
 ) {
     matmul_t::<FMA>(g.w_ih, Some(g.b_ih), x, n, gi, 3 * hd);
-    matmul_t::<FMA>(g.w_hh, Some(g.b_hh), h, hd, gh, 3 * hd);
+    if h_zero {
+        for row in gh[..BLOCK * 3 * hd].chunks_exact_mut(3 * hd) {
+            row.copy_from_slice(&g.b_hh[..3 * hd]);
+        }
+    } else {
+        matmul_t::<FMA>(g.w_hh, Some(g.b_hh), h, hd, gh, 3 * hd);
+    }
+    #[cfg(target_arch = "x86_64")]
+    if FMA && hd.is_multiple_of(8) {
+        for p in 0..BLOCK {
+            // SAFETY: `FMA` paths run only after AVX2 + FMA detection (see `matmul_t`).
+            unsafe {
+                gru_gates_fma(
+                    &gi[p * 3 * hd..(p + 1) * 3 * hd],
+                    &gh[p * 3 * hd..(p + 1) * 3 * hd],
+                    &mut h[p * hd..(p + 1) * hd],
+                    hd,
+                )
+            };
+        }
+        return;
+    }
     for p in 0..BLOCK {
         let gi = &mut gi[p * 3 * hd..(p + 1) * 3 * hd];
         let gh = &gh[p * 3 * hd..(p + 1) * 3 * hd];
         let h = &mut h[p * hd..(p + 1) * hd];
-        for j in 0..2 * hd {
-            gi[j] += gh[j];
+        // iterators rather than indices, so that no bounds check keeps these loops scalar
+        for (a, b) in gi[..2 * hd].iter_mut().zip(&gh[..2 * hd]) {
+            *a += b;
         }
-        sigmoid_inplace(&mut gi[..2 * hd]);
+        sigmoid_inplace::<FMA>(&mut gi[..2 * hd]);
         let (rz, nn) = gi.split_at_mut(2 * hd);
-        for j in 0..hd {
-            nn[j] += rz[j] * gh[2 * hd + j];
+        let (r, z) = rz.split_at(hd);
+        let nn = &mut nn[..hd];
+        for ((nv, rv), ghn) in nn.iter_mut().zip(r).zip(&gh[2 * hd..3 * hd]) {
+            *nv += rv * ghn;
         }
-        tanh_inplace(nn);
-        for j in 0..hd {
-            let z = rz[hd + j];
-            h[j] = (1.0 - z) * nn[j] + z * h[j];
+        tanh_inplace::<FMA>(nn);
+        for ((hv, zv), nv) in h.iter_mut().zip(z).zip(nn.iter()) {
+            *hv = (1.0 - zv) * nv + zv * *hv;
         }
     }
 }
@@ -438,7 +746,9 @@ fn forward_generic<const FMA: bool>(
     let mut ew = vec![0f32; BLOCK * OBS_LEN * hd];
     let mut h = vec![0f32; BLOCK * hd];
     let mut x = vec![0f32; BLOCK * IN_DIM];
-    let mut cat = vec![0f32; BLOCK * 2 * hd];
+    let mut cat = vec![0f32; BLOCK * hd];
+    // ce[(p * OBS_LEN + t) * hd ..]: W_cc E_t (context half of the combination layer)
+    let mut ce = vec![0f32; BLOCK * OBS_LEN * hd];
     let mut a = vec![0f32; BLOCK * hd];
     let mut o = [0f32; BLOCK * OUT_DIM];
     let mut prev = [0f32; BLOCK * DEC_IN];
@@ -453,7 +763,7 @@ fn forward_generic<const FMA: bool>(
                 x[p * IN_DIM..(p + 1) * IN_DIM]
                     .copy_from_slice(&features[i][t * IN_DIM..(t + 1) * IN_DIM]);
             }
-            gru_block::<FMA>(&enc, &x, IN_DIM, &mut h, hd, &mut gi, &mut gh);
+            gru_block::<FMA>(&enc, &x, IN_DIM, &mut h, t == 0, hd, &mut gi, &mut gh);
             for p in 0..BLOCK {
                 let dst = (p * OBS_LEN + t) * hd;
                 e[dst..dst + hd].copy_from_slice(&h[p * hd..(p + 1) * hd]);
@@ -466,44 +776,90 @@ fn forward_generic<const FMA: bool>(
                 cat[p * hd..(p + 1) * hd].copy_from_slice(&e[src..src + hd]);
             }
             matmul_t::<FMA>(&f.att_wt, None, &cat[..BLOCK * hd], hd, &mut a, hd);
+            // the context half of the combination layer, applied to each encoder state once:
+            // W_cc c_k = sum_t alpha_t (W_cc E_t), so a decoder step needs 8 axpys instead of
+            // a 64 x 64 product
+            matmul_t::<FMA>(
+                &f.comb_wt[hd * hd..],
+                None,
+                &cat[..BLOCK * hd],
+                hd,
+                &mut gi,
+                hd,
+            );
             for p in 0..BLOCK {
                 let dst = (p * OBS_LEN + t) * hd;
-                ew[dst..dst + hd].copy_from_slice(&a[p * hd..(p + 1) * hd]);
+                ce[dst..dst + hd].copy_from_slice(&gi[p * hd..(p + 1) * hd]);
+            }
+            // stored transposed, `ew[(p * hd + j) * OBS_LEN + t]`, so that the 8 scores of a
+            // decoder step are one vector accumulated over j
+            for p in 0..BLOCK {
+                for j in 0..hd {
+                    ew[(p * hd + j) * OBS_LEN + t] = a[p * hd + j];
+                }
             }
         }
         prev.iter_mut().for_each(|v| *v = 0.0);
         let mut steps = [[StepOut::default(); PRED_LEN]; BLOCK];
         #[allow(clippy::needless_range_loop)] // k indexes the second dimension of `steps`
         for k in 0..PRED_LEN {
-            gru_block::<FMA>(&dec, &prev, DEC_IN, &mut h, hd, &mut gi, &mut gh);
+            gru_block::<FMA>(&dec, &prev, DEC_IN, &mut h, false, hd, &mut gi, &mut gh);
+            // decoder half of the combination layer: a = W_cd d_k + b_c (+ the context below)
+            matmul_t::<FMA>(&f.comb_wt[..hd * hd], Some(&w.comb_b), &h, hd, &mut a, hd);
             for p in 0..BLOCK {
                 let hp = &h[p * hd..(p + 1) * hd];
-                let mut score = [0f32; OBS_LEN];
-                let mut mx = f32::NEG_INFINITY;
-                for (t, sc) in score.iter_mut().enumerate() {
-                    let src = (p * OBS_LEN + t) * hd;
-                    *sc = dot(hp, &ew[src..src + hd]);
-                    mx = mx.max(*sc);
+                let ewp = &ew[p * hd * OBS_LEN..(p + 1) * hd * OBS_LEN];
+                let cep = &ce[p * OBS_LEN * hd..(p + 1) * OBS_LEN * hd];
+                #[cfg(target_arch = "x86_64")]
+                if FMA && hd.is_multiple_of(8) {
+                    // SAFETY: `FMA` paths run only after AVX2 + FMA detection (see `matmul_t`).
+                    unsafe { attention_fma(hp, ewp, cep, &mut a[p * hd..(p + 1) * hd], hd) };
+                    continue;
                 }
-                let mut z = 0.0;
+                // four partial sums over j (j mod 4), so that the accumulation is not one
+                // chain of 64 dependent multiply-adds
+                let mut part = [[0f32; OBS_LEN]; 4];
+                for (hj4, rows) in hp.chunks_exact(4).zip(ewp.chunks_exact(4 * OBS_LEN)) {
+                    for (q, (&hj, row)) in hj4.iter().zip(rows.chunks_exact(OBS_LEN)).enumerate() {
+                        for (sc, &r) in part[q].iter_mut().zip(row) {
+                            *sc = if FMA {
+                                hj.mul_add(r, *sc)
+                            } else {
+                                *sc + hj * r
+                            };
+                        }
+                    }
+                }
+                let done = hd - hd % 4;
+                for (&hj, row) in hp[done..]
+                    .iter()
+                    .zip(ewp[done * OBS_LEN..].chunks_exact(OBS_LEN))
+                {
+                    for (sc, &r) in part[0].iter_mut().zip(row) {
+                        *sc = if FMA {
+                            hj.mul_add(r, *sc)
+                        } else {
+                            *sc + hj * r
+                        };
+                    }
+                }
+                let score: [f32; OBS_LEN] =
+                    std::array::from_fn(|t| (part[0][t] + part[1][t]) + (part[2][t] + part[3][t]));
+                let mut score = score;
+                let mx = score.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
                 for sc in &mut score {
-                    *sc = (*sc - mx).exp();
-                    z += *sc;
+                    *sc = exp_approx(*sc - mx);
                 }
-                let c = &mut cat[p * 2 * hd..(p + 1) * 2 * hd];
-                c[..hd].copy_from_slice(hp);
-                let ctx = &mut c[hd..];
-                ctx.iter_mut().for_each(|v| *v = 0.0);
+                let z: f32 = score.iter().sum();
+                let ap = &mut a[p * hd..(p + 1) * hd];
                 for (t, sc) in score.iter().enumerate() {
                     let al = sc / z;
-                    let src = (p * OBS_LEN + t) * hd;
-                    for (cv, ev) in ctx.iter_mut().zip(&e[src..src + hd]) {
-                        *cv += al * ev;
+                    for (av, cv) in ap.iter_mut().zip(&cep[t * hd..(t + 1) * hd]) {
+                        *av += al * cv;
                     }
                 }
             }
-            matmul_t::<FMA>(&f.comb_wt, Some(&w.comb_b), &cat, 2 * hd, &mut a, hd);
-            tanh_inplace(&mut a);
+            tanh_inplace::<FMA>(&mut a);
             // 5 outputs: row-major dot products vectorise better than the transposed form
             for p in 0..BLOCK {
                 let ap = &a[p * hd..(p + 1) * hd];

@@ -88,6 +88,26 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation) -> Prepared {
     p
 }
 
+/// `data` followed by each window mirrored about the canonical x axis (`y -> -y`, `v -> -v`).
+pub fn mirrored(mut data: Prepared) -> Prepared {
+    let n = data.len();
+    for i in 0..n {
+        let mut f = data.features[i];
+        for t in 0..OBS_LEN {
+            f[t * IN_DIM + 1] = -f[t * IN_DIM + 1];
+            f[t * IN_DIM + 3] = -f[t * IN_DIM + 3];
+        }
+        let mut t = data.targets[i];
+        for p in &mut t {
+            p[1] = -p[1];
+        }
+        data.features.push(f);
+        data.cv_step_m.push(data.cv_step_m[i]);
+        data.targets.push(t);
+    }
+    data
+}
+
 /// Weights initialised as described in the module documentation.
 pub fn init_weights(hidden: usize, seed: u64) -> MemberWeights {
     MemberWeights::random(hidden, seed)
@@ -208,8 +228,14 @@ impl CandleMember {
     }
 }
 
-/// Mean Gaussian NLL (nats) of per-step outputs against targets `(B, 12, 2)`.
-pub fn nll_loss(out: &[(Tensor, Tensor)], targets: &Tensor) -> candle_core::Result<Tensor> {
+/// Mean Gaussian NLL (nats) of per-step outputs against targets `(B, 12, 2)`; with
+/// `beta > 0` each term is weighted by `det(Sigma)^(beta / 2) = (l11 l22)^beta`, detached
+/// (beta-NLL; the constant `log 2 pi` is then left out of the weighted part).
+pub fn nll_loss(
+    out: &[(Tensor, Tensor)],
+    targets: &Tensor,
+    beta: f64,
+) -> candle_core::Result<Tensor> {
     let mut total: Option<Tensor> = None;
     for (k, (mean, chol)) in out.iter().enumerate() {
         let y = targets.narrow(1, k, 1)?.squeeze(1)?;
@@ -222,6 +248,12 @@ pub fn nll_loss(out: &[(Tensor, Tensor)], targets: &Tensor) -> candle_core::Resu
         let z1 = (&e1 / &l11)?;
         let z2 = ((e2 - (&l21 * &z1)?)? / &l22)?;
         let nll = ((l11.log()? + l22.log()?)? + ((z1.sqr()? + z2.sqr()?)? * 0.5)?)?;
+        let nll = if beta > 0.0 {
+            let wgt = (&l11 * &l22)?.powf(beta)?.detach();
+            (nll * wgt)?
+        } else {
+            nll
+        };
         let m = nll.mean_all()?;
         total = Some(match total {
             None => m,
@@ -232,10 +264,24 @@ pub fn nll_loss(out: &[(Tensor, Tensor)], targets: &Tensor) -> candle_core::Resu
     (t / PRED_LEN as f64)? + (2.0 * std::f64::consts::PI).ln()
 }
 
-/// Mean NLL (nats) of the plain-Rust forward pass on prepared samples.
-pub fn eval_nll(w: &MemberWeights, min_diag: f64, data: &Prepared, pos_scale_m: f64) -> f64 {
+/// Validation figures of one member: mean NLL (nats), ADE and FDE (metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValMetrics {
+    pub nll: f64,
+    pub ade: f64,
+    pub fde: f64,
+}
+
+/// Mean NLL (nats), ADE and FDE of the plain-Rust forward pass on prepared samples.
+pub fn eval_member(
+    w: &MemberWeights,
+    min_diag: f64,
+    data: &Prepared,
+    pos_scale_m: f64,
+) -> ValMetrics {
     let fast = net::FastWeights::with_min_diag(w, min_diag as f32);
     let mut total = 0.0f64;
+    let (mut ade, mut fde) = (0.0f64, 0.0f64);
     let chunk = 2048;
     for start in (0..data.len()).step_by(chunk) {
         let end = (start + chunk).min(data.len());
@@ -254,10 +300,36 @@ pub fn eval_nll(w: &MemberWeights, min_diag: f64, data: &Prepared, pos_scale_m: 
                 let z1 = e1 / l11;
                 let z2 = (e2 - l21 * z1) / l22;
                 total += l11.ln() + l22.ln() + 0.5 * (z1 * z1 + z2 * z2);
+                let d = e1.hypot(e2);
+                ade += d;
+                if k == PRED_LEN - 1 {
+                    fde += d;
+                }
             }
         }
     }
-    total / (data.len().max(1) * PRED_LEN) as f64 + (2.0 * std::f64::consts::PI).ln()
+    let n = data.len().max(1) as f64;
+    ValMetrics {
+        nll: total / (n * PRED_LEN as f64) + (2.0 * std::f64::consts::PI).ln(),
+        ade: ade / (n * PRED_LEN as f64),
+        fde: fde / n,
+    }
+}
+
+/// ADE and FDE (metres) of the constant-velocity prior alone on prepared samples.
+pub fn cv_errors(data: &Prepared) -> (f64, f64) {
+    let (mut ade, mut fde) = (0.0f64, 0.0f64);
+    for (t, &cv) in data.targets.iter().zip(&data.cv_step_m) {
+        for (k, p) in t.iter().enumerate() {
+            let d = (p[0] as f64 - cv as f64 * (k + 1) as f64).hypot(p[1] as f64);
+            ade += d;
+            if k == PRED_LEN - 1 {
+                fde += d;
+            }
+        }
+    }
+    let n = data.len().max(1) as f64;
+    (ade / (n * PRED_LEN as f64), fde / n)
 }
 
 fn batch_tensors(
@@ -309,6 +381,8 @@ pub fn train_member(
     let mut epochs_run = 0;
     let mut stopped = "max_epochs";
     let batches = train.len().div_ceil(cfg.batch);
+    let (cv_ade, cv_fde) = cv_errors(val);
+    eprintln!("{label}: constant velocity on the validation part: ADE/FDE {cv_ade:.3}/{cv_fde:.3}");
     for epoch in 1..=cfg.max_epochs {
         order.shuffle(&mut rng);
         let pb = ProgressBar::new(batches as u64);
@@ -323,7 +397,7 @@ pub fn train_member(
         for (bi, idx) in order.chunks(cfg.batch).enumerate() {
             let (f, c, t) = batch_tensors(train, idx, &dev).map_err(ce)?;
             let out = member.forward(&f, &c, norm.pos_scale_m).map_err(ce)?;
-            let loss = nll_loss(&out, &t).map_err(ce)?;
+            let loss = nll_loss(&out, &t, cfg.beta_nll).map_err(ce)?;
             let mut grads = loss.backward().map_err(ce)?;
             // global norm clipping
             let mut sq = 0.0f64;
@@ -358,11 +432,14 @@ pub fn train_member(
         pb.finish_and_clear();
         epochs_run = epoch;
         let w = member.to_weights()?;
-        let v = eval_nll(&w, cfg.min_diag, val, norm.pos_scale_m);
+        let vm = eval_member(&w, cfg.min_diag, val, norm.pos_scale_m);
+        let v = vm.nll;
         eprintln!(
-            "{label} epoch {epoch}: train NLL {:.4}, val NLL {:.4}, lr {:.2e}, {:.0} s",
+            "{label} epoch {epoch}: train loss {:.4}, val NLL {:.4}, val ADE/FDE {:.3}/{:.3}, lr {:.2e}, {:.0} s",
             sum_loss / batches.max(1) as f64,
             v,
+            vm.ade,
+            vm.fde,
             opt.learning_rate(),
             start.elapsed().as_secs_f64()
         );
@@ -455,7 +532,10 @@ pub fn train_ensemble(
         }
     }
     let norm = fit_normalisation(&train_s, crate::data::ETHUCY_DT_S);
-    let train = prepare(&train_s, &norm);
+    let mut train = prepare(&train_s, &norm);
+    if cfg.mirror {
+        train = mirrored(train);
+    }
     let val = prepare(&val_s, &norm);
     eprintln!(
         "{split}: {} training and {} validation samples; pos scale {:.3} m, vel scale {:.3} m/s",
