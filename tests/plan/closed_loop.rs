@@ -272,3 +272,39 @@ fn parked_robot_is_a_kkt_point_without_a_qp() {
         "only {steps_without_qp} of 10 parked steps without a QP"
     );
 }
+
+#[test]
+fn robot_starting_at_rest_on_its_goal_stays_there_and_converges() {
+    let s = MpcSettings::default();
+    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+    let goal = Vector2::new(0.0, 0.0);
+    let sc = scene([0.0, 0.0], vec![], 0.0);
+    let mut x = State::zeros();
+    for step in 0..5 {
+        let f = sc.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
+        let req = PlanRequest {
+            x0: x,
+            goal,
+            forecast: &f,
+            pedestrian_radius_m: &[],
+            half_planes: &[],
+        };
+        let out = mpc.step(&req);
+        // (an earlier version hit the iteration cap on the first step here)
+        assert_eq!(out.status, SolveStatus::Solved, "step {step}");
+        assert!(out.sqp_iterations < s.max_sqp_iterations, "step {step}");
+        let r = mpc.last_report().expect("report");
+        assert!(
+            r.kkt.stationarity <= s.kkt_stationarity_tol
+                && r.kkt.primal <= s.kkt_primal_tol
+                && r.kkt.complementarity <= s.kkt_complementarity_tol,
+            "step {step}: {:?}",
+            r.kkt
+        );
+        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        assert!(
+            Vector2::new(x[0], x[1]).norm() < 1e-3 && x[3].abs() < 1e-3,
+            "step {step}: moved to {x:?}"
+        );
+    }
+}
