@@ -225,6 +225,18 @@ fn corridor_walls_are_respected_while_passing_a_pedestrian() {
     assert!((Vector2::new(x[0], x[1]) - Vector2::new(8.0, 0.0)).norm() < 0.6);
 }
 
+/// The last step's KKT residual is within the settings' tolerances.
+fn assert_kkt_below_tolerance(s: &MpcSettings, mpc: &Mpc, step: usize) {
+    let r = mpc.last_report().expect("report");
+    assert!(
+        r.kkt.stationarity <= s.kkt_stationarity_tol
+            && r.kkt.primal <= s.kkt_primal_tol
+            && r.kkt.complementarity <= s.kkt_complementarity_tol,
+        "step {step}: {:?}",
+        r.kkt
+    );
+}
+
 #[test]
 fn parked_robot_is_a_kkt_point_without_a_qp() {
     // The robot drives 2 m to its goal and parks there. Once parked, the warm start (the
@@ -248,14 +260,7 @@ fn parked_robot_is_a_kkt_point_without_a_qp() {
         };
         let out = mpc.step(&req);
         assert_eq!(out.status, SolveStatus::Solved, "step {step}");
-        let r = mpc.last_report().expect("report");
-        assert!(
-            r.kkt.stationarity <= s.kkt_stationarity_tol
-                && r.kkt.primal <= s.kkt_primal_tol
-                && r.kkt.complementarity <= s.kkt_complementarity_tol,
-            "step {step}: {:?}",
-            r.kkt
-        );
+        assert_kkt_below_tolerance(&s, &mpc, step);
         if step >= 30 {
             steps_without_qp += u32::from(out.sqp_iterations == 0);
         }
@@ -293,14 +298,7 @@ fn robot_starting_at_rest_on_its_goal_stays_there_and_converges() {
         // (an earlier version hit the iteration cap on the first step here)
         assert_eq!(out.status, SolveStatus::Solved, "step {step}");
         assert!(out.sqp_iterations < s.max_sqp_iterations, "step {step}");
-        let r = mpc.last_report().expect("report");
-        assert!(
-            r.kkt.stationarity <= s.kkt_stationarity_tol
-                && r.kkt.primal <= s.kkt_primal_tol
-                && r.kkt.complementarity <= s.kkt_complementarity_tol,
-            "step {step}: {:?}",
-            r.kkt
-        );
+        assert_kkt_below_tolerance(&s, &mpc, step);
         x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
         assert!(
             Vector2::new(x[0], x[1]).norm() < 1e-3 && x[3].abs() < 1e-3,

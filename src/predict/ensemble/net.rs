@@ -276,6 +276,16 @@ pub fn exp_approx(x: f32) -> f32 {
 }
 
 #[inline(always)]
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + exp_approx(-x))
+}
+
+#[inline(always)]
+fn tanh(x: f32) -> f32 {
+    1.0 - 2.0 / (exp_approx(2.0 * x) + 1.0)
+}
+
+#[inline(always)]
 fn sigmoid_inplace<const FMA: bool>(v: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if FMA {
@@ -284,7 +294,7 @@ fn sigmoid_inplace<const FMA: bool>(v: &mut [f32]) {
         return;
     }
     for x in v {
-        *x = 1.0 / (1.0 + exp_approx(-*x));
+        *x = sigmoid(*x);
     }
 }
 
@@ -297,7 +307,7 @@ fn tanh_inplace<const FMA: bool>(v: &mut [f32]) {
         return;
     }
     for x in v {
-        *x = 1.0 - 2.0 / (exp_approx(2.0 * *x) + 1.0);
+        *x = tanh(*x);
     }
 }
 
@@ -375,11 +385,7 @@ unsafe fn activation_fma<const TANH: bool>(v: &mut [f32]) {
         }
     }
     for x in chunks.into_remainder() {
-        *x = if TANH {
-            1.0 - 2.0 / (exp_approx(2.0 * *x) + 1.0)
-        } else {
-            1.0 / (1.0 + exp_approx(-*x))
-        };
+        *x = if TANH { tanh(*x) } else { sigmoid(*x) };
     }
 }
 
@@ -496,7 +502,8 @@ fn matmul_t<const FMA: bool>(
     #[cfg(target_arch = "x86_64")]
     if FMA {
         // SAFETY: `FMA` is only instantiated from `forward_avx2`, which runs after AVX2 and FMA
-        // were detected; the kernel checks every slice length itself.
+        // were detected; the kernel checks every slice length itself and leaves the columns
+        // past the last 16-wide tile to `matmul_tail`, as below.
         unsafe { matmul_t_fma(wt, b, x, n, y, m) };
         return;
     }
@@ -526,6 +533,20 @@ fn matmul_t<const FMA: bool>(
         }
         ob += LANES;
     }
+    matmul_tail(wt, b, x, n, y, m, ob);
+}
+
+/// Outputs `ob..m` of [`matmul_t`], one at a time (the columns left over by the 16-wide tiles).
+#[inline(always)]
+fn matmul_tail(
+    wt: &[f32],
+    b: Option<&[f32]>,
+    x: &[f32],
+    n: usize,
+    y: &mut [f32],
+    m: usize,
+    ob: usize,
+) {
     for o in ob..m {
         for p in 0..BLOCK {
             let mut v = b.map_or(0.0, |b| b[o]);
@@ -600,15 +621,7 @@ unsafe fn matmul_t_fma(
         }
         ob += LANES;
     }
-    for o in ob..m {
-        for p in 0..BLOCK {
-            let mut v = b.map_or(0.0, |b| b[o]);
-            for i in 0..n {
-                v += x[p * n + i] * wt[i * m + o];
-            }
-            y[p * m + o] = v;
-        }
-    }
+    matmul_tail(wt, b, x, n, y, m, ob);
 }
 
 /// Attention of one pedestrian at one decoder step (AVX2 + FMA), the same formulas as the
