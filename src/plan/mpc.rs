@@ -4,8 +4,10 @@
 //! solution as the warm start, pick the K most relevant pedestrians, then iterate
 //! linearise -> QP -> L1-merit line search until the KKT conditions of the NLP hold
 //! (stationarity, primal feasibility, complementarity, with the QP's multipliers), or take one
-//! full QP step (RTI). The Hessian is the cost's (exact: the cost is quadratic), i.e.
-//! Gauss-Newton; constraint curvature is left out (see `book/src/planner.md`).
+//! full QP step (RTI). The Hessian is the cost's (exact: the cost is quadratic) plus the
+//! curvature of the dynamics and collision rows weighted by the last multipliers, projected per
+//! stage block onto the positive semi-definite cone so that the QP stays convex (see
+//! `book/src/planner.md`).
 
 use std::time::Instant;
 
