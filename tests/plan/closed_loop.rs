@@ -8,7 +8,11 @@ use nalgebra::Vector2;
 
 struct Trace {
     positions: Vec<Vector2<f64>>,
+    /// `vx` after each step.
+    speeds: Vec<f64>,
     statuses: Vec<SolveStatus>,
+    /// SQP iterations (QPs) of each step.
+    iterations: Vec<u32>,
     max_slack: f64,
     kkt_ok: bool,
 }
@@ -23,7 +27,9 @@ fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
     let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
     let mut t = Trace {
         positions: vec![Vector2::new(x[0], x[1])],
+        speeds: Vec::new(),
         statuses: Vec::new(),
+        iterations: Vec::new(),
         max_slack: 0.0,
         kkt_ok: true,
     };
@@ -49,8 +55,10 @@ fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
                 && r.kkt.complementarity <= settings.kkt_complementarity_tol;
         }
         t.statuses.push(out.status);
+        t.iterations.push(out.sqp_iterations);
         x = rk4_step(&x, &out.input, settings.dt_s, &settings.bicycle);
         t.positions.push(Vector2::new(x[0], x[1]));
+        t.speeds.push(x[3]);
     }
     t
 }
@@ -225,18 +233,6 @@ fn corridor_walls_are_respected_while_passing_a_pedestrian() {
     assert!((Vector2::new(x[0], x[1]) - Vector2::new(8.0, 0.0)).norm() < 0.6);
 }
 
-/// The last step's KKT residual is within the settings' tolerances.
-fn assert_kkt_below_tolerance(s: &MpcSettings, mpc: &Mpc, step: usize) {
-    let r = mpc.last_report().expect("report");
-    assert!(
-        r.kkt.stationarity <= s.kkt_stationarity_tol
-            && r.kkt.primal <= s.kkt_primal_tol
-            && r.kkt.complementarity <= s.kkt_complementarity_tol,
-        "step {step}: {:?}",
-        r.kkt
-    );
-}
-
 #[test]
 fn parked_robot_is_a_kkt_point_without_a_qp() {
     // The robot drives 2 m to its goal and parks there. Once parked, the warm start (the
@@ -244,34 +240,20 @@ fn parked_robot_is_a_kkt_point_without_a_qp() {
     // solved; every step must still be `Solved` with the KKT residual below tolerance and the
     // robot must stay at the goal.
     let s = MpcSettings::default();
-    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
     let goal = Vector2::new(2.0, 0.0);
-    let mut x = State::zeros();
-    let sc = scene([goal[0], goal[1]], vec![], 0.0);
-    let mut steps_without_qp = 0u32;
-    for step in 0..40 {
-        let f = sc.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
-        let req = PlanRequest {
-            x0: x,
-            goal,
-            forecast: &f,
-            pedestrian_radius_m: &[],
-            half_planes: &[],
-        };
-        let out = mpc.step(&req);
-        assert_eq!(out.status, SolveStatus::Solved, "step {step}");
-        assert_kkt_below_tolerance(&s, &mpc, step);
-        if step >= 30 {
-            steps_without_qp += u32::from(out.sqp_iterations == 0);
-        }
-        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
-    }
+    let t = run(&s, &scene([goal[0], goal[1]], vec![], 0.0), 40);
     assert!(
-        (Vector2::new(x[0], x[1]) - goal).norm() < 0.1,
-        "ended at {x:?}"
+        t.statuses.iter().all(|st| *st == SolveStatus::Solved),
+        "{:?}",
+        t.statuses
     );
-    assert!(x[3].abs() < 1e-3, "still moving: {x:?}");
+    assert!(t.kkt_ok, "KKT residual above tolerance at some step");
+    let last = *t.positions.last().unwrap_or(&Vector2::zeros());
+    assert!((last - goal).norm() < 0.1, "ended at {last:?}");
+    let vx = *t.speeds.last().unwrap_or(&f64::NAN);
+    assert!(vx.abs() < 1e-3, "still moving: vx = {vx}");
     // (an occasional step still takes QPs when the heading reference wobbles at the goal)
+    let steps_without_qp = t.iterations[30..].iter().filter(|&&i| i == 0).count();
     assert!(
         steps_without_qp >= 8,
         "only {steps_without_qp} of 10 parked steps without a QP"
@@ -281,28 +263,23 @@ fn parked_robot_is_a_kkt_point_without_a_qp() {
 #[test]
 fn robot_starting_at_rest_on_its_goal_stays_there_and_converges() {
     let s = MpcSettings::default();
-    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
-    let goal = Vector2::new(0.0, 0.0);
-    let sc = scene([0.0, 0.0], vec![], 0.0);
-    let mut x = State::zeros();
-    for step in 0..5 {
-        let f = sc.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
-        let req = PlanRequest {
-            x0: x,
-            goal,
-            forecast: &f,
-            pedestrian_radius_m: &[],
-            half_planes: &[],
-        };
-        let out = mpc.step(&req);
-        // (an earlier version hit the iteration cap on the first step here)
-        assert_eq!(out.status, SolveStatus::Solved, "step {step}");
-        assert!(out.sqp_iterations < s.max_sqp_iterations, "step {step}");
-        assert_kkt_below_tolerance(&s, &mpc, step);
-        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+    let t = run(&s, &scene([0.0, 0.0], vec![], 0.0), 5);
+    // (an earlier version hit the iteration cap on the first step here)
+    assert!(
+        t.statuses.iter().all(|st| *st == SolveStatus::Solved),
+        "{:?}",
+        t.statuses
+    );
+    assert!(
+        t.iterations.iter().all(|&i| i < s.max_sqp_iterations),
+        "{:?}",
+        t.iterations
+    );
+    assert!(t.kkt_ok, "KKT residual above tolerance at some step");
+    for (step, (p, vx)) in t.positions[1..].iter().zip(&t.speeds).enumerate() {
         assert!(
-            Vector2::new(x[0], x[1]).norm() < 1e-3 && x[3].abs() < 1e-3,
-            "step {step}: moved to {x:?}"
+            p.norm() < 1e-3 && vx.abs() < 1e-3,
+            "step {step}: moved to {p:?}, vx = {vx}"
         );
     }
 }
