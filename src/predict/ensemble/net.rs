@@ -285,29 +285,17 @@ fn tanh(x: f32) -> f32 {
     1.0 - 2.0 / (exp_approx(2.0 * x) + 1.0)
 }
 
+/// `tanh` (with `TANH`) or `sigmoid` of every element, in place.
 #[inline(always)]
-fn sigmoid_inplace<const FMA: bool>(v: &mut [f32]) {
+fn activation_inplace<const FMA: bool, const TANH: bool>(v: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if FMA {
         // SAFETY: `FMA` paths run only after AVX2 + FMA detection (see `matmul_t`).
-        unsafe { activation_fma::<false>(v) };
+        unsafe { activation_fma::<TANH>(v) };
         return;
     }
     for x in v {
-        *x = sigmoid(*x);
-    }
-}
-
-#[inline(always)]
-fn tanh_inplace<const FMA: bool>(v: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if FMA {
-        // SAFETY: as in `sigmoid_inplace`.
-        unsafe { activation_fma::<true>(v) };
-        return;
-    }
-    for x in v {
-        *x = tanh(*x);
+        *x = if TANH { tanh(*x) } else { sigmoid(*x) };
     }
 }
 
@@ -717,14 +705,14 @@ fn gru_block<const FMA: bool>(
         for (a, b) in gi[..2 * hd].iter_mut().zip(&gh[..2 * hd]) {
             *a += b;
         }
-        sigmoid_inplace::<FMA>(&mut gi[..2 * hd]);
+        activation_inplace::<FMA, false>(&mut gi[..2 * hd]);
         let (rz, nn) = gi.split_at_mut(2 * hd);
         let (r, z) = rz.split_at(hd);
         let nn = &mut nn[..hd];
         for ((nv, rv), ghn) in nn.iter_mut().zip(r).zip(&gh[2 * hd..3 * hd]) {
             *nv += rv * ghn;
         }
-        tanh_inplace::<FMA>(nn);
+        activation_inplace::<FMA, true>(nn);
         for ((hv, zv), nv) in h.iter_mut().zip(z).zip(nn.iter()) {
             *hv = (1.0 - zv) * nv + zv * *hv;
         }
@@ -872,7 +860,7 @@ fn forward_generic<const FMA: bool>(
                     }
                 }
             }
-            tanh_inplace::<FMA>(&mut a);
+            activation_inplace::<FMA, true>(&mut a);
             // 5 outputs: row-major dot products vectorise better than the transposed form
             for p in 0..BLOCK {
                 let ap = &a[p * hd..(p + 1) * hd];
