@@ -332,74 +332,104 @@ pub struct BenchReport {
     pub export: Vec<ExportEpisode>,
 }
 
-fn run_config(
-    settings: &MpcSettings,
-    scene: &BenchScene,
-    opts: &BenchOptions,
-    export: Option<&mut Vec<ExportEpisode>>,
-    name: String,
-) -> Result<Vec<Episode>, PlanError> {
-    let mut repeats = Vec::with_capacity(opts.repeats.max(1));
-    let mut recorded = Vec::new();
-    for r in 0..opts.repeats.max(1) {
-        let rec = if r == 0 && export.is_some() {
-            Some(&mut recorded)
-        } else {
-            None
-        };
-        repeats.push(run_episode(settings, scene, opts.max_steps, 0.6, rec)?);
-    }
-    if let Some(e) = export {
-        e.push(ExportEpisode {
-            name,
-            instances: recorded,
-        });
-    }
-    Ok(repeats)
+/// One benchmark configuration: its row labels, settings and scene.
+struct Config {
+    constraint: &'static str,
+    mode: SolverMode,
+    pedestrians: usize,
+    settings: MpcSettings,
+    scene: BenchScene,
+    /// Export name (canonical runs only, with `--export`).
+    export: Option<String>,
 }
 
 /// Run the canonical benchmark (and the scaling study).
+///
+/// The repeats are interleaved: each repeat runs every configuration once, in a fixed order,
+/// so the per-step minimum of a configuration combines runs several seconds apart and a slow
+/// phase of the machine (seen on shared virtual machines: the same run 30 % slower for a few
+/// seconds) does not bias one configuration.
 pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, PlanError> {
-    let mut results = Vec::new();
-    let mut export = Vec::new();
+    let mut configs = Vec::new();
     let scene = canonical_scene(20, opts.seed);
     for (name, c) in bench_constraints() {
         for mode in [SolverMode::Sqp, SolverMode::Rti] {
-            let s = MpcSettings {
-                constraint: c.clone(),
+            configs.push(Config {
+                constraint: name,
                 mode,
-                ..MpcSettings::default()
-            };
-            let ep = run_config(
-                &s,
-                &scene,
-                opts,
-                if opts.export { Some(&mut export) } else { None },
-                format!("canonical/{name}/{}", mode_name(mode)),
-            )?;
-            results.push(summarize(name, mode_name(mode), 20, 12, &ep));
-        }
-    }
-    let mut scaling = Vec::new();
-    if opts.scaling {
-        let mut configs: Vec<(usize, usize)> = [5, 20, 50, 100].iter().map(|&p| (p, 12)).collect();
-        configs.extend([4, 8, 20].iter().map(|&n| (20, n)));
-        for (peds, n) in configs {
-            let scene = canonical_scene(peds, opts.seed);
-            for mode in [SolverMode::Sqp, SolverMode::Rti] {
-                let s = MpcSettings {
-                    horizon_steps: n,
+                pedestrians: 20,
+                settings: MpcSettings {
+                    constraint: c.clone(),
                     mode,
                     ..MpcSettings::default()
-                };
-                let ep = run_config(&s, &scene, opts, None, String::new())?;
-                scaling.push(summarize("cbf", mode_name(mode), peds, n, &ep));
+                },
+                scene: scene.clone(),
+                export: opts
+                    .export
+                    .then(|| format!("canonical/{name}/{}", mode_name(mode))),
+            });
+        }
+    }
+    let canonical = configs.len();
+    if opts.scaling {
+        let mut sizes: Vec<(usize, usize)> = [5, 20, 50, 100].iter().map(|&p| (p, 12)).collect();
+        sizes.extend([4, 8, 20].iter().map(|&n| (20, n)));
+        for (peds, n) in sizes {
+            let scene = canonical_scene(peds, opts.seed);
+            for mode in [SolverMode::Sqp, SolverMode::Rti] {
+                configs.push(Config {
+                    constraint: "cbf",
+                    mode,
+                    pedestrians: peds,
+                    settings: MpcSettings {
+                        horizon_steps: n,
+                        mode,
+                        ..MpcSettings::default()
+                    },
+                    scene: scene.clone(),
+                    export: None,
+                });
             }
         }
     }
+    let mut episodes: Vec<Vec<Episode>> = vec![Vec::new(); configs.len()];
+    let mut export = Vec::new();
+    for r in 0..opts.repeats.max(1) {
+        for (c, eps) in configs.iter().zip(episodes.iter_mut()) {
+            let mut recorded = Vec::new();
+            let rec = (r == 0 && c.export.is_some()).then_some(&mut recorded);
+            eps.push(run_episode(
+                &c.settings,
+                &c.scene,
+                opts.max_steps,
+                0.6,
+                rec,
+            )?);
+            if let (0, Some(name)) = (r, &c.export) {
+                export.push(ExportEpisode {
+                    name: name.clone(),
+                    instances: recorded,
+                });
+            }
+        }
+    }
+    let mut rows: Vec<BenchResult> = configs
+        .iter()
+        .zip(&episodes)
+        .map(|(c, eps)| {
+            summarize(
+                c.constraint,
+                mode_name(c.mode),
+                c.pedestrians,
+                c.settings.horizon_steps,
+                eps,
+            )
+        })
+        .collect();
+    let scaling = rows.split_off(canonical);
     Ok(BenchReport {
         machine,
-        results,
+        results: rows,
         scaling,
         export,
     })
