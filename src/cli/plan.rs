@@ -16,7 +16,8 @@ pub struct BenchPlannerArgs {
     /// Scene seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Repeats per configuration (the per-step minimum time is reported).
+    /// Repeats per configuration, interleaved (each repeat runs every configuration once); the
+    /// per-step minimum time is reported.
     #[arg(long, default_value_t = 3)]
     pub repeats: usize,
     /// Skip the scaling study.

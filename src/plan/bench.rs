@@ -297,7 +297,8 @@ fn mode_name(m: SolverMode) -> &'static str {
 pub struct BenchOptions {
     /// Scene seed. Default 1.
     pub seed: u64,
-    /// Repeats per configuration (per-step minimum time is reported). Default 3.
+    /// Repeats per configuration, interleaved across configurations (per-step minimum time is
+    /// reported). Default 3.
     pub repeats: usize,
     /// Episode cap in steps. Default 75 (30 s).
     pub max_steps: usize,
