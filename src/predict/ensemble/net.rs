@@ -508,11 +508,7 @@ fn matmul_t<const FMA: bool>(
             for (p, a) in acc.iter_mut().enumerate() {
                 let xv = x[p * n + i];
                 for l in 0..LANES {
-                    a[l] = if FMA {
-                        xv.mul_add(w[l], a[l])
-                    } else {
-                        a[l] + xv * w[l]
-                    };
+                    a[l] += xv * w[l];
                 }
             }
         }
