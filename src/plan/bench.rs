@@ -333,11 +333,10 @@ pub struct BenchReport {
     pub export: Vec<ExportEpisode>,
 }
 
-/// One benchmark configuration: its row labels, settings and scene.
+/// One benchmark configuration: its constraint label, settings and scene (the row's mode,
+/// horizon and pedestrian count are those of the settings and the scene).
 struct Config {
     constraint: &'static str,
-    mode: SolverMode,
-    pedestrians: usize,
     settings: MpcSettings,
     scene: BenchScene,
     /// Export name (canonical runs only, with `--export`).
@@ -357,8 +356,6 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
         for mode in [SolverMode::Sqp, SolverMode::Rti] {
             configs.push(Config {
                 constraint: name,
-                mode,
-                pedestrians: 20,
                 settings: MpcSettings {
                     constraint: c.clone(),
                     mode,
@@ -380,8 +377,6 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
             for mode in [SolverMode::Sqp, SolverMode::Rti] {
                 configs.push(Config {
                     constraint: "cbf",
-                    mode,
-                    pedestrians: peds,
                     settings: MpcSettings {
                         horizon_steps: n,
                         mode,
@@ -420,8 +415,8 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
         .map(|(c, eps)| {
             summarize(
                 c.constraint,
-                mode_name(c.mode),
-                c.pedestrians,
+                mode_name(c.settings.mode),
+                c.scene.pedestrians.len(),
                 c.settings.horizon_steps,
                 eps,
             )
