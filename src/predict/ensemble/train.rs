@@ -281,7 +281,7 @@ pub fn eval_member(
 ) -> ValMetrics {
     let fast = net::FastWeights::with_min_diag(w, min_diag as f32);
     let mut total = 0.0f64;
-    let (mut ade, mut fde) = (0.0f64, 0.0f64);
+    let mut disp = Displacements::default();
     let chunk = 2048;
     for start in (0..data.len()).step_by(chunk) {
         let end = (start + chunk).min(data.len());
@@ -300,36 +300,54 @@ pub fn eval_member(
                 let z1 = e1 / l11;
                 let z2 = (e2 - l21 * z1) / l22;
                 total += l11.ln() + l22.ln() + 0.5 * (z1 * z1 + z2 * z2);
-                let d = e1.hypot(e2);
-                ade += d;
-                if k == PRED_LEN - 1 {
-                    fde += d;
-                }
+                disp.add(k, e1.hypot(e2));
             }
         }
     }
     let n = data.len().max(1) as f64;
+    let (ade, fde) = disp.mean(data.len());
     ValMetrics {
         nll: total / (n * PRED_LEN as f64) + (2.0 * std::f64::consts::PI).ln(),
-        ade: ade / (n * PRED_LEN as f64),
-        fde: fde / n,
+        ade,
+        fde,
+    }
+}
+
+/// Sums of the displacement errors over samples and steps, for ADE and FDE.
+#[derive(Debug, Default)]
+struct Displacements {
+    ade: f64,
+    fde: f64,
+}
+
+impl Displacements {
+    /// The error `d` (metres) at step `k` (0-based) of one sample.
+    fn add(&mut self, k: usize, d: f64) {
+        self.ade += d;
+        if k == PRED_LEN - 1 {
+            self.fde += d;
+        }
+    }
+
+    /// `(ADE, FDE)` over `samples` samples of `PRED_LEN` steps.
+    fn mean(&self, samples: usize) -> (f64, f64) {
+        let n = samples.max(1) as f64;
+        (self.ade / (n * PRED_LEN as f64), self.fde / n)
     }
 }
 
 /// ADE and FDE (metres) of the constant-velocity prior alone on prepared samples.
 pub fn cv_errors(data: &Prepared) -> (f64, f64) {
-    let (mut ade, mut fde) = (0.0f64, 0.0f64);
+    let mut disp = Displacements::default();
     for (t, &cv) in data.targets.iter().zip(&data.cv_step_m) {
         for (k, p) in t.iter().enumerate() {
-            let d = (p[0] as f64 - cv as f64 * (k + 1) as f64).hypot(p[1] as f64);
-            ade += d;
-            if k == PRED_LEN - 1 {
-                fde += d;
-            }
+            disp.add(
+                k,
+                (p[0] as f64 - cv as f64 * (k + 1) as f64).hypot(p[1] as f64),
+            );
         }
     }
-    let n = data.len().max(1) as f64;
-    (ade / (n * PRED_LEN as f64), fde / n)
+    disp.mean(data.len())
 }
 
 fn batch_tensors(
