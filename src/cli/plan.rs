@@ -44,7 +44,7 @@ pub fn machine_description() -> String {
 
 fn row(r: &BenchResult) -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.3} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
         r.constraint,
         r.mode,
         r.pedestrians,
@@ -53,6 +53,7 @@ fn row(r: &BenchResult) -> String {
         r.p95_ms,
         r.max_ms,
         r.iterations_mean,
+        r.ms_per_qp,
         100.0 * r.qp_share,
         r.failures,
         r.fallbacks,
@@ -65,7 +66,7 @@ fn row(r: &BenchResult) -> String {
 
 fn header() -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
         "constr",
         "mode",
         "peds",
@@ -74,6 +75,7 @@ fn header() -> String {
         "p95_ms",
         "max_ms",
         "iters",
+        "ms/qp",
         "in_qp",
         "fail",
         "fallb",
@@ -96,7 +98,7 @@ pub fn render_text(r: &BenchReport) -> String {
         out.push('\n');
     }
     if !r.scaling.is_empty() {
-        out.push_str(&format!("\nscaling (cbf)\n{}\n", header()));
+        out.push_str(&format!("\nscaling\n{}\n", header()));
         for x in &r.scaling {
             out.push_str(&row(x));
             out.push('\n');

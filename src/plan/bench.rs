@@ -193,6 +193,11 @@ pub struct BenchResult {
     pub p95_ms: f64,
     pub max_ms: f64,
     pub iterations_mean: f64,
+    /// Step time per QP solved (ms): the per-step minimum times summed over the steps that
+    /// solved at least one QP, divided by their QP count. Separates the cost of one SQP
+    /// iteration (what the problem size sets) from the number of iterations (what the
+    /// problem's difficulty sets). 0 when no step solved a QP.
+    pub ms_per_qp: f64,
     /// Share of the step time spent inside clarabel.
     pub qp_share: f64,
     /// Steps that ended with `IterationLimit` or `NumericalError`.
@@ -236,6 +241,13 @@ pub fn summarize(
                 * 1e3
         })
         .collect();
+    let (qp_step_ms, qps) = times
+        .iter()
+        .zip(&first.steps)
+        .filter(|(_, s)| s.sqp_iterations > 0)
+        .fold((0.0, 0u64), |(t, q), (ms, s)| {
+            (t + ms, q + u64::from(s.sqp_iterations))
+        });
     let qp: f64 = first.steps.iter().map(|s| s.qp_time_s).sum();
     let total: f64 = first.steps.iter().map(|s| s.solve_time_s).sum();
     times.sort_by(f64::total_cmp);
@@ -256,6 +268,11 @@ pub fn summarize(
                 .map(|s| s.sqp_iterations as f64)
                 .sum::<f64>()
                 / n as f64
+        } else {
+            0.0
+        },
+        ms_per_qp: if qps > 0 {
+            qp_step_ms / qps as f64
         } else {
             0.0
         },
@@ -326,8 +343,8 @@ pub struct BenchReport {
     pub machine: String,
     /// Canonical closed loop: 20 pedestrians, N = 12, every constraint and mode.
     pub results: Vec<BenchResult>,
-    /// Scaling: CBF, both modes, pedestrians 5/20/50/100 at N = 12 and N = 4/8/12/20 at 20
-    /// pedestrians.
+    /// Scaling: every constraint, both modes, pedestrians 5/20/50/100 at N = 12 and
+    /// N = 4/8/12/20 at 20 pedestrians.
     pub scaling: Vec<BenchResult>,
     #[serde(skip)]
     pub export: Vec<ExportEpisode>,
@@ -374,17 +391,20 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
         sizes.extend([4, 8, 20].iter().map(|&n| (20, n)));
         for (peds, n) in sizes {
             let scene = canonical_scene(peds, opts.seed);
-            for mode in [SolverMode::Sqp, SolverMode::Rti] {
-                configs.push(Config {
-                    constraint: "cbf",
-                    settings: MpcSettings {
-                        horizon_steps: n,
-                        mode,
-                        ..MpcSettings::default()
-                    },
-                    scene: scene.clone(),
-                    export: None,
-                });
+            for (name, c) in bench_constraints() {
+                for mode in [SolverMode::Sqp, SolverMode::Rti] {
+                    configs.push(Config {
+                        constraint: name,
+                        settings: MpcSettings {
+                            constraint: c.clone(),
+                            horizon_steps: n,
+                            mode,
+                            ..MpcSettings::default()
+                        },
+                        scene: scene.clone(),
+                        export: None,
+                    });
+                }
             }
         }
     }

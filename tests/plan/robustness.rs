@@ -1,7 +1,7 @@
 //! Never a panic, never a NaN: random scenes (robot inside discs, degenerate covariances,
 //! short or long forecasts, odd half-planes), bad settings rejected, fallbacks, the bench report
 //! and the OCP export.
-use crowdspec::plan::bench::{BenchOptions, run_bench};
+use crowdspec::plan::bench::{BenchOptions, Episode, StepRecord, run_bench, summarize};
 use crowdspec::plan::export::OcpInstance;
 use crowdspec::plan::{
     HalfPlane, Mpc, MpcSettings, PlanError, PlanRequest, Planner, SolveStatus, State,
@@ -283,6 +283,38 @@ fn bad_settings_are_rejected_once() {
     assert!(MpcSettings::from_scenario(&spec, &robot, 0.0).is_err());
 }
 
+fn step(ms: f64, qps: u32) -> StepRecord {
+    StepRecord {
+        solve_time_s: ms * 1e-3,
+        qp_time_s: 0.5 * ms * 1e-3,
+        sqp_iterations: qps,
+        status: SolveStatus::Solved,
+        min_distance_m: 1.0,
+    }
+}
+
+#[test]
+fn bench_summary_takes_per_step_minima_and_times_per_qp() {
+    let ep = |steps: Vec<StepRecord>| Episode {
+        steps,
+        goal_reached: true,
+        final_distance_to_goal_m: 0.1,
+        min_distance_m: 1.0,
+    };
+    // two repeats of a four-step episode; the third step solved no QP (a KKT point already)
+    let a = ep(vec![step(2.0, 2), step(9.0, 6), step(0.1, 0), step(1.0, 1)]);
+    let b = ep(vec![step(3.0, 2), step(6.0, 6), step(0.2, 0), step(1.5, 1)]);
+    let r = summarize("cbf", "sqp", 20, 12, &[a, b]);
+    // per-step minima 2, 6, 0.1, 1 ms: sorted 0.1, 1, 2, 6
+    assert_eq!(r.max_ms, 6.0);
+    assert_eq!(r.median_ms, 2.0); // index round(3 * 0.5) = 2
+    assert!((r.iterations_mean - 9.0 / 4.0).abs() < 1e-12);
+    // (2 + 6 + 1) ms over 2 + 6 + 1 QPs; the step without a QP is left out
+    assert!((r.ms_per_qp - 1.0).abs() < 1e-12, "{}", r.ms_per_qp);
+    assert!((r.qp_share - 0.5).abs() < 1e-12);
+    assert_eq!((r.failures, r.fallbacks, r.steps), (0, 0, 4));
+}
+
 #[test]
 fn bench_report_and_export_have_the_documented_shape() {
     let opts = BenchOptions {
@@ -304,6 +336,7 @@ fn bench_report_and_export_have_the_documented_shape() {
         "p95_ms",
         "max_ms",
         "iterations_mean",
+        "ms_per_qp",
         "failures",
         "fallbacks",
         "steps",
