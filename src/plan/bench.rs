@@ -367,45 +367,36 @@ struct Config {
 /// phase of the machine (seen on shared virtual machines: the same run 30 % slower for a few
 /// seconds) does not bias one configuration.
 pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, PlanError> {
-    let mut configs = Vec::new();
-    let scene = canonical_scene(20, opts.seed);
-    for (name, c) in bench_constraints() {
-        for mode in [SolverMode::Sqp, SolverMode::Rti] {
-            configs.push(Config {
-                constraint: name,
-                settings: MpcSettings {
-                    constraint: c.clone(),
-                    mode,
-                    ..MpcSettings::default()
-                },
-                scene: scene.clone(),
-                export: opts
-                    .export
-                    .then(|| format!("canonical/{name}/{}", mode_name(mode))),
-            });
+    // every constraint in both modes at one scene size and horizon; canonical rows are exported
+    let configs_at = |peds: usize, n: usize, canonical: bool| {
+        let scene = canonical_scene(peds, opts.seed);
+        let mut out = Vec::new();
+        for (name, c) in bench_constraints() {
+            for mode in [SolverMode::Sqp, SolverMode::Rti] {
+                out.push(Config {
+                    constraint: name,
+                    settings: MpcSettings {
+                        constraint: c.clone(),
+                        horizon_steps: n,
+                        mode,
+                        ..MpcSettings::default()
+                    },
+                    scene: scene.clone(),
+                    export: (canonical && opts.export)
+                        .then(|| format!("canonical/{name}/{}", mode_name(mode))),
+                });
+            }
         }
-    }
+        out
+    };
+    let defaults = MpcSettings::default();
+    let mut configs = configs_at(20, defaults.horizon_steps, true);
     let canonical = configs.len();
     if opts.scaling {
         let mut sizes: Vec<(usize, usize)> = [5, 20, 50, 100].iter().map(|&p| (p, 12)).collect();
         sizes.extend([4, 8, 20].iter().map(|&n| (20, n)));
         for (peds, n) in sizes {
-            let scene = canonical_scene(peds, opts.seed);
-            for (name, c) in bench_constraints() {
-                for mode in [SolverMode::Sqp, SolverMode::Rti] {
-                    configs.push(Config {
-                        constraint: name,
-                        settings: MpcSettings {
-                            constraint: c.clone(),
-                            horizon_steps: n,
-                            mode,
-                            ..MpcSettings::default()
-                        },
-                        scene: scene.clone(),
-                        export: None,
-                    });
-                }
-            }
+            configs.extend(configs_at(peds, n, false));
         }
     }
     let mut episodes: Vec<Vec<Episode>> = vec![Vec::new(); configs.len()];
