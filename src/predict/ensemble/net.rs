@@ -545,7 +545,8 @@ fn matmul_tail(
 /// [`matmul_t`] with AVX2 + FMA intrinsics: the `BLOCK x 16` output tile lives in eight
 /// registers for the whole input loop (the portable loop above, compiled for AVX2, kept
 /// reloading its row pointers from the stack). Same operations in the same order as the
-/// portable loop with `mul_add`, so the same bits.
+/// portable loop, but each multiply-add fused (one rounding instead of two), so the results
+/// differ from the portable path in the last bits; each path is deterministic.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn matmul_t_fma(
