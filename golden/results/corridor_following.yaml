@@ -79,14 +79,14 @@ metrics:
   goal_rate: 0.953
   collision_rate: 0.007
   success_rate: 0.94
-  path_length_m_mean: 10.373
-  time_to_goal_s_mean: 9.256
-  min_distance_m_mean: 0.974
+  path_length_m_mean: 10.369
+  time_to_goal_s_mean: 9.273
+  min_distance_m_mean: 0.971
   min_distance_m_min: -0.338
   time_below_safety_s_mean: 0.011
-  time_intimate_s_mean: 0.139
-  time_personal_s_mean: 1.312
-  fallbacks: 0
-  unsolved_steps: 1206
-  control_steps: 3774
+  time_intimate_s_mean: 0.141
+  time_personal_s_mean: 1.315
+  fallbacks: 1
+  unsolved_steps: 1210
+  control_steps: 3780
   acceptance_rate: 1.0

@@ -49,8 +49,8 @@ metrics:
   goal_rate: 0.993
   collision_rate: 0.007
   success_rate: 0.98
-  path_length_m_mean: 9.978
-  time_to_goal_s_mean: 8.22
+  path_length_m_mean: 9.976
+  time_to_goal_s_mean: 8.217
   min_distance_m_mean: 1.14
   min_distance_m_min: -0.002
   time_below_safety_s_mean: 0.008
@@ -58,5 +58,5 @@ metrics:
   time_personal_s_mean: 0.709
   fallbacks: 0
   unsolved_steps: 101
-  control_steps: 3074
+  control_steps: 3073
   acceptance_rate: 1.0

@@ -44,7 +44,7 @@ pub fn machine_description() -> String {
 
 fn row(r: &BenchResult) -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.3} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.2} {:>6.3} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
         r.constraint,
         r.mode,
         r.pedestrians,
@@ -53,6 +53,7 @@ fn row(r: &BenchResult) -> String {
         r.p95_ms,
         r.max_ms,
         r.iterations_mean,
+        r.newton_mean,
         r.ms_per_qp,
         100.0 * r.qp_share,
         r.failures,
@@ -66,7 +67,7 @@ fn row(r: &BenchResult) -> String {
 
 fn header() -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
         "constr",
         "mode",
         "peds",
@@ -75,6 +76,7 @@ fn header() -> String {
         "p95_ms",
         "max_ms",
         "iters",
+        "newton",
         "ms/qp",
         "in_qp",
         "fail",

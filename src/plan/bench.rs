@@ -103,6 +103,9 @@ pub struct StepRecord {
     pub solve_time_s: f64,
     pub qp_time_s: f64,
     pub sqp_iterations: u32,
+    /// Accepted active-set Newton steps (see `MpcSettings::active_set_newton`).
+    #[serde(default)]
+    pub newton_steps: u32,
     pub status: SolveStatus,
     /// Smallest surface-to-surface distance to any pedestrian after the step (m).
     pub min_distance_m: f64,
@@ -162,6 +165,7 @@ pub fn run_episode(
             solve_time_s: out.solve_time_s,
             qp_time_s: out.qp_time_s,
             sqp_iterations: out.sqp_iterations,
+            newton_steps: mpc.last_report().map_or(0, |r| r.newton_steps),
             status: out.status,
             min_distance_m: dmin,
         });
@@ -192,7 +196,10 @@ pub struct BenchResult {
     pub median_ms: f64,
     pub p95_ms: f64,
     pub max_ms: f64,
+    /// QPs per control step.
     pub iterations_mean: f64,
+    /// Accepted active-set Newton steps per control step (not QPs).
+    pub newton_mean: f64,
     /// Step time per QP solved (ms): the per-step minimum times summed over the steps that
     /// solved at least one QP, divided by their QP count. Separates the cost of one SQP
     /// iteration (what the problem size sets) from the number of iterations (what the
@@ -266,6 +273,16 @@ pub fn summarize(
                 .steps
                 .iter()
                 .map(|s| s.sqp_iterations as f64)
+                .sum::<f64>()
+                / n as f64
+        } else {
+            0.0
+        },
+        newton_mean: if n > 0 {
+            first
+                .steps
+                .iter()
+                .map(|s| f64::from(s.newton_steps))
                 .sum::<f64>()
                 / n as f64
         } else {

@@ -7,7 +7,10 @@
 //! full QP step (RTI). The Hessian is the cost's (exact: the cost is quadratic) plus the
 //! curvature of the dynamics and collision rows weighted by the last multipliers, projected per
 //! stage block onto the positive semi-definite cone so that the QP stays convex (see
-//! `book/src/planner.md`).
+//! `book/src/planner.md`). After each QP an active-set Newton step may take over: the exact
+//! Hessian, equality-constrained on the rows the QP made active, solved by a sparse LDL'
+//! factorisation and kept only with the right inertia and a merit decrease
+//! ([`MpcSettings::active_set_newton`]); it converges fast where the convexified QPs crawl.
 
 use std::time::Instant;
 
@@ -56,6 +59,8 @@ pub struct SolveReport {
     pub iterate: Iterate,
     /// Per SQP iteration: the KKT residual before the QP and the accepted step length.
     pub trace: Vec<(KktResidual, f64)>,
+    /// Accepted active-set Newton steps (not counted as QPs in `StepOutcome::sqp_iterations`).
+    pub newton_steps: u32,
 }
 
 /// Nonlinear MPC. One instance per episode: it keeps the warm start and the clarabel solver.
@@ -281,6 +286,11 @@ fn carry_multipliers(
     }
     y
 }
+
+/// Active-set Newton attempts per control step, and rejected attempts after which a control
+/// step goes on with QPs only.
+const MAX_NEWTON_TRIES: u32 = 10;
+const MAX_NEWTON_REJECTS: u32 = 2;
 
 fn all_finite(it: &Iterate) -> bool {
     it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
@@ -509,9 +519,27 @@ impl Mpc {
         ydyn: Option<&[f64]>,
         ycoll: Option<&[f64]>,
     ) -> Vec<(usize, usize, f64)> {
+        let blocks = self.hessian_blocks(l, prob, it, slots, ydyn, ycoll, true);
+        self.block_triplets(l, &blocks)
+    }
+
+    /// The per-stage blocks of [`Self::hessian_triplets`] before the input-rate term: block
+    /// `k` on `(x_k, u_k)` (rows and columns of variables that do not exist, `x_0` and `u_N`,
+    /// are zero), projected onto the PSD cone (`project`) or exact.
+    #[allow(clippy::too_many_arguments)]
+    fn hessian_blocks(
+        &self,
+        l: &Layout,
+        prob: &Problem,
+        it: &Iterate,
+        slots: &[usize],
+        ydyn: Option<&[f64]>,
+        ycoll: Option<&[f64]>,
+        project: bool,
+    ) -> Vec<SMatrix<f64, 9, 9>> {
         let w = &self.s.weights;
         let n = l.n;
-        let mut t = Vec::with_capacity(3 + 45 * n + 28 + 2 * n);
+        let mut out = Vec::with_capacity(n + 1);
         let bp = &self.s.bicycle;
         for k in 0..=n {
             // block variables: k = 0: u_0; 1 <= k < N: (x_k, u_k); k = N: x_N
@@ -600,7 +628,9 @@ impl Mpc {
                     }
                 }
             }
-            if curved {
+            if curved && !project {
+                blk = (blk + blk.transpose()) * 0.5;
+            } else if curved {
                 let sym = (blk + blk.transpose()) * 0.5;
                 if sym.iter().all(|v| v.is_finite()) {
                     // positions and the rest are decoupled blocks: project each onto the PSD cone
@@ -620,6 +650,23 @@ impl Mpc {
                     }
                 }
             }
+            out.push(blk);
+        }
+        out
+    }
+
+    /// Upper-triangle triplets (fixed order) of the QP Hessian from per-stage blocks, with
+    /// the input-rate term (PSD by itself) added.
+    fn block_triplets(
+        &self,
+        l: &Layout,
+        blocks: &[SMatrix<f64, 9, 9>],
+    ) -> Vec<(usize, usize, f64)> {
+        let w = &self.s.weights;
+        let n = l.n;
+        let mut t = Vec::with_capacity(3 + 45 * n + 28 + 2 * n);
+        for (k, b) in blocks.iter().enumerate().take(n + 1) {
+            let mut blk = *b;
             if k < n {
                 for i in 0..2 {
                     let rate_terms = if k + 1 < n { 2.0 } else { 1.0 };
@@ -766,6 +813,173 @@ impl Mpc {
             primal,
             complementarity: compl / (1.0 + ynorm),
         }
+    }
+
+    /// Active-set Newton step: an equality-constrained QP on the rows the last QP made active
+    /// (all dynamics rows, and the inequality rows with a positive multiplier and a residual
+    /// below 1e-4), with the exact, unprojected Hessian of the Lagrangian,
+    /// `[H A_W'; A_W 0] [d; y_W] = [-grad f; b_W - A_W z]`, solved by a sparse LDL'
+    /// factorisation (clarabel's QDLDL, static regularisation 1e-8, iterative refinement
+    /// against the unregularised matrix). Returns no candidate unless the factorisation's
+    /// inertia shows the reduced Hessian positive definite; each candidate `(z + d, y)` has
+    /// non-negative multipliers on its active inequality rows and satisfies the other rows at
+    /// the linearisation. The candidates: the Newton step, then the same step with a
+    /// second-order correction (the active rows shifted by their nonlinear error at `z + d`).
+    /// Needs `self.trip` assembled at `z`.
+    #[allow(clippy::too_many_arguments)]
+    fn active_set_newton(
+        &self,
+        l: &Layout,
+        prob: &Problem,
+        it: &Iterate,
+        slots: &[usize],
+        cost_p: &Pattern,
+        q: &[f64],
+        b: &[f64],
+        z: &[f64],
+        y: &[f64],
+    ) -> Vec<(Vec<f64>, Vec<f64>)> {
+        use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
+        let mut out = Vec::new();
+        let nv = l.num_vars();
+        let nr = l.num_rows();
+        let nd = l.num_dyn_rows();
+        if y.len() != nr || b.len() != nr || z.len() != nv {
+            return out;
+        }
+        let a_mul = |v: &[f64]| {
+            let mut av = vec![0.0; nr];
+            for &(r, c, x) in &self.trip {
+                av[r] += x * v[c];
+            }
+            av
+        };
+        let az = a_mul(z);
+        let ymax = y[nd..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut widx = vec![usize::MAX; nr];
+        let mut rows = Vec::new();
+        for r in 0..nr {
+            if r < nd || (y[r] > 1e-6 * (1.0 + ymax) && b[r] - az[r] < 1e-4) {
+                widx[r] = rows.len();
+                rows.push(r);
+            }
+        }
+        let blocks = self.hessian_blocks(
+            l,
+            prob,
+            it,
+            slots,
+            Some(&y[..nd]),
+            Some(&y[nd..nd + l.n * l.k]),
+            false,
+        );
+        let dim = nv + rows.len();
+        // upper triangle of the unregularised KKT matrix
+        let mut exact = Vec::with_capacity(50 * l.n + self.trip.len());
+        for (r, c, v) in self.block_triplets(l, &blocks) {
+            exact.push((r.min(c), r.max(c), v));
+        }
+        for &(r, c, v) in &self.trip {
+            if widx[r] != usize::MAX {
+                exact.push((c, nv + widx[r], v));
+            }
+        }
+        if exact.iter().any(|e| !e.2.is_finite()) {
+            return out;
+        }
+        let mut ii: Vec<usize> = exact.iter().map(|e| e.0).collect();
+        let mut jj: Vec<usize> = exact.iter().map(|e| e.1).collect();
+        let mut vv: Vec<f64> = exact.iter().map(|e| e.2).collect();
+        for d in 0..dim {
+            ii.push(d);
+            jj.push(d);
+            vv.push(if d < nv { 1e-8 } else { -1e-8 });
+        }
+        let kmat = clarabel::algebra::CscMatrix::new_from_triplets(dim, dim, ii, jj, vv);
+        let Ok(opts) = QDLDLSettingsBuilder::default()
+            .regularize_enable(false)
+            .build()
+        else {
+            return out;
+        };
+        let Ok(mut fact) = QDLDLFactorisation::new(&kmat, Some(opts)) else {
+            return out;
+        };
+        if fact.positive_inertia() != nv {
+            return out;
+        }
+        let mut solve = |rhs0: &[f64]| -> Option<Vec<f64>> {
+            let mut x = rhs0.to_vec();
+            fact.solve(&mut x);
+            let scale = 1.0 + rhs0.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for _ in 0..10 {
+                let mut res = rhs0.to_vec();
+                for &(r, c, v) in &exact {
+                    res[r] -= v * x[c];
+                    if r != c {
+                        res[c] -= v * x[r];
+                    }
+                }
+                let rn = res.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if !rn.is_finite() {
+                    return None;
+                }
+                if rn <= 1e-12 * scale {
+                    return Some(x);
+                }
+                fact.solve(&mut res);
+                for (a, r) in x.iter_mut().zip(&res) {
+                    *a += r;
+                }
+            }
+            None
+        };
+        let check = |sol: &[f64]| -> Option<(Vec<f64>, Vec<f64>)> {
+            let zn: Vec<f64> = (0..nv).map(|j| z[j] + sol[j]).collect();
+            let mut yn = vec![0.0; nr];
+            for (w, &r) in rows.iter().enumerate() {
+                let v = sol[nv + w];
+                if r >= nd && v < -1e-8 * (1.0 + ymax) {
+                    return None;
+                }
+                yn[r] = if r >= nd { v.max(0.0) } else { v };
+            }
+            let azn = a_mul(&zn);
+            for r in nd..nr {
+                if widx[r] == usize::MAX && azn[r] - b[r] > self.s.kkt_primal_tol {
+                    return None;
+                }
+            }
+            Some((zn, yn))
+        };
+        let mut rhs = vec![0.0; dim];
+        cost_p.mul_sym_upper(z, &mut rhs[..nv]);
+        for j in 0..nv {
+            rhs[j] = -(rhs[j] + q[j]);
+        }
+        for (w, &r) in rows.iter().enumerate() {
+            rhs[nv + w] = b[r] - az[r];
+        }
+        let Some(sol) = solve(&rhs) else {
+            return out;
+        };
+        let Some((zn, yn)) = check(&sol) else {
+            return out;
+        };
+        // second-order correction: shift each active nonlinear row by its error at z + d
+        let azn = a_mul(&zn);
+        let trial = self.iterate_of(l, &zn, &it.xs[0]);
+        let mut rhs2 = rhs;
+        for (r, v) in nonlinear_rows(&self.s, l, prob, slots, &trial) {
+            if widx[r] != usize::MAX {
+                rhs2[nv + widx[r]] -= v - (azn[r] - b[r]);
+            }
+        }
+        out.push((zn, yn));
+        if let Some(c) = solve(&rhs2).and_then(|s2| check(&s2)) {
+            out.push(c);
+        }
+        out
     }
 
     fn kkt_ok(&self, r: &KktResidual) -> bool {
@@ -971,6 +1185,9 @@ impl Mpc {
         let mut i = 0u32;
         let mut trace = Vec::new();
         let mut strict_qp = false;
+        let newton = self.s.active_set_newton && !rti;
+        let (mut newton_tries, mut newton_rejected, mut newton_steps) = (0u32, 0u32, 0u32);
+        let nd_rows = layout.num_dyn_rows();
         // the previous step's multipliers, for a KKT test at the warm start
         let mut y_carried = match &self.prev_full_y {
             Some((pl, ids, py)) if !rti && *pl == layout && py.len() == layout.num_rows() => {
@@ -1009,6 +1226,38 @@ impl Mpc {
                 if self.kkt_ok(&kkt) {
                     converged = true;
                     break;
+                }
+            }
+            // After a QP, an active-set Newton step may finish the job (a fast local phase):
+            // accepted when it decreases the merit function, as a QP step must.
+            if newton
+                && have_y
+                && i >= 1
+                && newton_tries < MAX_NEWTON_TRIES
+                && newton_rejected < MAX_NEWTON_REJECTS
+            {
+                newton_tries += 1;
+                let cands =
+                    self.active_set_newton(&layout, &prob, &it, &slots, &cost_p, &q, &b, &z, &y);
+                let f0 = self.quad_value(&cost_p, &q, &z, &mut pz);
+                let m0 = f0 + mu * self.infeasibility(&prob, &slots, &it);
+                let accepted = cands.into_iter().find_map(|(zn, yn)| {
+                    let trial = self.iterate_of(&layout, &zn, &x0);
+                    let ft = self.quad_value(&cost_p, &q, &zn, &mut pz);
+                    let mt = ft + mu * self.infeasibility(&prob, &slots, &trial);
+                    (mt <= m0 + 1e-9 * (1.0 + m0.abs()) && all_finite(&trial))
+                        .then_some((trial, yn))
+                });
+                match accepted {
+                    Some((trial, yn)) => {
+                        newton_steps += 1;
+                        it = trial;
+                        y = yn;
+                        ydyn = Some(y[..nd_rows].to_vec());
+                        ycoll = Some(y[nd_rows..nd_rows + layout.n * layout.k].to_vec());
+                        continue;
+                    }
+                    None => newton_rejected += 1,
                 }
             }
             if i >= max_it {
@@ -1250,6 +1499,7 @@ impl Mpc {
             selected,
             iterate: it.clone(),
             trace,
+            newton_steps,
         });
         self.cost_p = Some((layout, cost_p));
         let ids: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();

@@ -58,6 +58,12 @@ pub struct MpcSettings {
     pub violation_tol_m: f64,
     /// Try a second-order correction when the full SQP step is rejected. Default true.
     pub second_order_correction: bool,
+    /// After each QP of a control step, try an active-set Newton step: the exact
+    /// (unconvexified) Hessian of the Lagrangian, equality-constrained on the rows the QP made
+    /// active, solved by a sparse LDL' factorisation and kept only when the factorisation's
+    /// inertia shows the reduced Hessian positive definite and the step decreases the merit
+    /// function. Default true (measured in `book/src/planner-bench.md`).
+    pub active_set_newton: bool,
     /// Clarabel gap and feasibility tolerances in SQP mode. Default 1e-6 (the value; with
     /// the QP slack tightened to the least value its rows need, the canonical runs take the same
     /// number of SQP iterations as with 1e-8, while 1e-5 already adds iterations and failures).
@@ -101,6 +107,7 @@ impl Default for MpcSettings {
             slack_tol_m: 1e-5,
             violation_tol_m: 1e-4,
             second_order_correction: true,
+            active_set_newton: true,
             qp_tol: 1e-6,
             qp_tol_strict: 1e-8,
             rti_qp_tol: 1e-5,

@@ -283,3 +283,66 @@ fn robot_starting_at_rest_on_its_goal_stays_there_and_converges() {
         );
     }
 }
+
+#[test]
+fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
+    // Two planners see the same sequence of problems (the states of the first one's closed
+    // loop in the canonical 20-pedestrian crossing): one with the active-set Newton phase, one
+    // with QPs only. Wherever both converge, they must report the same local optimum (cost
+    // within 1e-4 relative), and the Newton phase must take over some steps and save QPs.
+    let scene = crowdspec::plan::bench::canonical_scene(20, 1);
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    for (name, constraint) in crowdspec::plan::bench::bench_constraints() {
+        let on = MpcSettings {
+            constraint: constraint.clone(),
+            ..MpcSettings::default()
+        };
+        let off = MpcSettings {
+            active_set_newton: false,
+            ..on.clone()
+        };
+        let mut a = Mpc::new(on.clone()).expect("valid settings");
+        let mut b = Mpc::new(off).expect("valid settings");
+        let mut x = State::zeros();
+        let (mut qps_on, mut qps_off, mut newton, mut compared) = (0u32, 0u32, 0u32, 0u32);
+        for step in 0..40 {
+            let f = scene.forecast(step as f64 * on.dt_s, on.horizon_steps, on.dt_s);
+            let req = PlanRequest {
+                x0: x,
+                goal,
+                forecast: &f,
+                pedestrian_radius_m: &radii,
+                half_planes: &[],
+            };
+            let oa = a.step(&req);
+            let ob = b.step(&req);
+            qps_on += oa.sqp_iterations;
+            qps_off += ob.sqp_iterations;
+            let ra = a.last_report().expect("report");
+            let rb = b.last_report().expect("report");
+            newton += ra.newton_steps;
+            assert_eq!(
+                rb.newton_steps, 0,
+                "{name}: Newton steps although switched off"
+            );
+            if oa.status == SolveStatus::Solved && ob.status == SolveStatus::Solved {
+                compared += 1;
+                let rel = (ra.cost - rb.cost).abs() / (1.0 + rb.cost.abs());
+                assert!(
+                    rel <= 1e-4,
+                    "{name} step {step}: cost {} with Newton, {} without",
+                    ra.cost,
+                    rb.cost
+                );
+            }
+            x = rk4_step(&x, &oa.input, on.dt_s, &on.bicycle);
+        }
+        assert!(compared >= 30, "{name}: only {compared} steps compared");
+        assert!(newton > 0, "{name}: no Newton step accepted");
+        assert!(
+            qps_on < qps_off,
+            "{name}: {qps_on} QPs with the Newton phase, {qps_off} without"
+        );
+    }
+}

@@ -288,6 +288,7 @@ fn step(ms: f64, qps: u32) -> StepRecord {
         solve_time_s: ms * 1e-3,
         qp_time_s: 0.5 * ms * 1e-3,
         sqp_iterations: qps,
+        newton_steps: qps / 2,
         status: SolveStatus::Solved,
         min_distance_m: 1.0,
     }
@@ -309,6 +310,8 @@ fn bench_summary_takes_per_step_minima_and_times_per_qp() {
     assert_eq!(r.max_ms, 6.0);
     assert_eq!(r.median_ms, 2.0); // index round(3 * 0.5) = 2
     assert!((r.iterations_mean - 9.0 / 4.0).abs() < 1e-12);
+    // Newton steps 1 + 3 + 0 + 0 over four steps
+    assert!((r.newton_mean - 1.0).abs() < 1e-12, "{}", r.newton_mean);
     // (2 + 6 + 1) ms over 2 + 6 + 1 QPs; the step without a QP is left out
     assert!((r.ms_per_qp - 1.0).abs() < 1e-12, "{}", r.ms_per_qp);
     assert!((r.qp_share - 0.5).abs() < 1e-12);
@@ -336,6 +339,7 @@ fn bench_report_and_export_have_the_documented_shape() {
         "p95_ms",
         "max_ms",
         "iterations_mean",
+        "newton_mean",
         "ms_per_qp",
         "failures",
         "fallbacks",
