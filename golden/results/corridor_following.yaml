@@ -54,10 +54,10 @@ expectations:
   claim: q90 of time to goal <= 28 s
   confidence: 0.95
   n: 150
-  k: 143
+  k: 142
   verdict: PASS
   bound_side: lower
-  bound: 0.9141
+  bound: 0.9058
   failing_runs:
   - 4
   - 31
@@ -66,6 +66,7 @@ expectations:
   - 79
   - 94
   - 107
+  - 122
   failing_seeds:
   - 8a48b28020009271
   - 7d71c8ebf7d0a215
@@ -74,19 +75,20 @@ expectations:
   - d19df1b0d8ec9a78
   - e6456483b592f8e6
   - e511db3f875506a2
-  quantile_bound_s: 14.0
+  - 373bca7ffdf7137e
+  quantile_bound_s: 15.6001
 metrics:
   goal_rate: 0.953
   collision_rate: 0.007
   success_rate: 0.94
-  path_length_m_mean: 10.369
-  time_to_goal_s_mean: 9.273
+  path_length_m_mean: 10.371
+  time_to_goal_s_mean: 9.396
   min_distance_m_mean: 0.971
   min_distance_m_min: -0.338
   time_below_safety_s_mean: 0.011
   time_intimate_s_mean: 0.141
-  time_personal_s_mean: 1.315
+  time_personal_s_mean: 1.32
   fallbacks: 1
-  unsolved_steps: 1210
-  control_steps: 3780
+  unsolved_steps: 1213
+  control_steps: 3824
   acceptance_rate: 1.0

@@ -41,14 +41,14 @@ metrics:
   goal_rate: 1.0
   collision_rate: 0.0
   success_rate: 0.973
-  path_length_m_mean: 9.962
-  time_to_goal_s_mean: 8.955
+  path_length_m_mean: 9.965
+  time_to_goal_s_mean: 8.957
   min_distance_m_mean: 0.555
   min_distance_m_min: 0.025
   time_below_safety_s_mean: 0.019
   time_intimate_s_mean: 0.285
-  time_personal_s_mean: 4.637
+  time_personal_s_mean: 4.64
   fallbacks: 0
   unsolved_steps: 434
-  control_steps: 3358
+  control_steps: 3359
   acceptance_rate: 1.0

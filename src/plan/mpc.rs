@@ -291,6 +291,8 @@ fn carry_multipliers(
 /// step goes on with QPs only.
 const MAX_NEWTON_TRIES: u32 = 10;
 const MAX_NEWTON_REJECTS: u32 = 2;
+/// Working-set corrections within one active-set Newton attempt.
+const NEWTON_WORKING_SET_ROUNDS: usize = 4;
 
 fn all_finite(it: &Iterate) -> bool {
     it.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
@@ -815,17 +817,18 @@ impl Mpc {
         }
     }
 
-    /// Active-set Newton step: an equality-constrained QP on the rows the last QP made active
-    /// (all dynamics rows, and the inequality rows with a positive multiplier and a residual
-    /// below 1e-4), with the exact, unprojected Hessian of the Lagrangian,
+    /// Active-set Newton step: an equality-constrained QP with the exact, unprojected Hessian
+    /// of the Lagrangian on a working set `W` of rows,
     /// `[H A_W'; A_W 0] [d; y_W] = [-grad f; b_W - A_W z]`, solved by a sparse LDL'
     /// factorisation (clarabel's QDLDL, static regularisation 1e-8, iterative refinement
-    /// against the unregularised matrix). Returns no candidate unless the factorisation's
-    /// inertia shows the reduced Hessian positive definite; each candidate `(z + d, y)` has
-    /// non-negative multipliers on its active inequality rows and satisfies the other rows at
-    /// the linearisation. The candidates: the Newton step, then the same step with a
-    /// second-order correction (the active rows shifted by their nonlinear error at `z + d`).
-    /// Needs `self.trip` assembled at `z`.
+    /// against the unregularised matrix). `W` starts as the rows the last QP made active (all
+    /// dynamics rows, and the inequality rows with a positive multiplier and a residual below
+    /// 1e-4); for up to [`NEWTON_WORKING_SET_ROUNDS`] rounds, rows whose new multiplier is
+    /// negative leave it and rows the step would violate (at the linearisation) enter it.
+    /// Returns no candidate unless the factorisation's inertia shows the reduced Hessian
+    /// positive definite and the working set settles; then the candidates `(z + d, y)`: the
+    /// Newton step, and the same step with a second-order correction (the working rows
+    /// shifted by their nonlinear error at `z + d`). Needs `self.trip` assembled at `z`.
     #[allow(clippy::too_many_arguments)]
     fn active_set_newton(
         &self,
@@ -856,14 +859,9 @@ impl Mpc {
         };
         let az = a_mul(z);
         let ymax = y[nd..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut widx = vec![usize::MAX; nr];
-        let mut rows = Vec::new();
-        for r in 0..nr {
-            if r < nd || (y[r] > 1e-6 * (1.0 + ymax) && b[r] - az[r] < 1e-4) {
-                widx[r] = rows.len();
-                rows.push(r);
-            }
-        }
+        let mut in_w: Vec<bool> = (0..nr)
+            .map(|r| r < nd || (y[r] > 1e-6 * (1.0 + ymax) && b[r] - az[r] < 1e-4))
+            .collect();
         let blocks = self.hessian_blocks(
             l,
             prob,
@@ -873,111 +871,148 @@ impl Mpc {
             Some(&y[nd..nd + l.n * l.k]),
             false,
         );
-        let dim = nv + rows.len();
-        // upper triangle of the unregularised KKT matrix
-        let mut exact = Vec::with_capacity(50 * l.n + self.trip.len());
-        for (r, c, v) in self.block_triplets(l, &blocks) {
-            exact.push((r.min(c), r.max(c), v));
+        let hess: Vec<(usize, usize, f64)> = self
+            .block_triplets(l, &blocks)
+            .into_iter()
+            .map(|(r, c, v)| (r.min(c), r.max(c), v))
+            .collect();
+        if hess.iter().any(|e| !e.2.is_finite()) {
+            return out;
         }
-        for &(r, c, v) in &self.trip {
-            if widx[r] != usize::MAX {
-                exact.push((c, nv + widx[r], v));
+        let mut grad = vec![0.0; nv];
+        cost_p.mul_sym_upper(z, &mut grad);
+        for (g, qi) in grad.iter_mut().zip(q) {
+            *g += qi;
+        }
+        for _ in 0..NEWTON_WORKING_SET_ROUNDS {
+            let mut widx = vec![usize::MAX; nr];
+            let mut rows = Vec::new();
+            for r in (0..nr).filter(|&r| in_w[r]) {
+                widx[r] = rows.len();
+                rows.push(r);
             }
-        }
-        if exact.iter().any(|e| !e.2.is_finite()) {
-            return out;
-        }
-        let mut ii: Vec<usize> = exact.iter().map(|e| e.0).collect();
-        let mut jj: Vec<usize> = exact.iter().map(|e| e.1).collect();
-        let mut vv: Vec<f64> = exact.iter().map(|e| e.2).collect();
-        for d in 0..dim {
-            ii.push(d);
-            jj.push(d);
-            vv.push(if d < nv { 1e-8 } else { -1e-8 });
-        }
-        let kmat = clarabel::algebra::CscMatrix::new_from_triplets(dim, dim, ii, jj, vv);
-        let Ok(opts) = QDLDLSettingsBuilder::default()
-            .regularize_enable(false)
-            .build()
-        else {
-            return out;
-        };
-        let Ok(mut fact) = QDLDLFactorisation::new(&kmat, Some(opts)) else {
-            return out;
-        };
-        if fact.positive_inertia() != nv {
-            return out;
-        }
-        let mut solve = |rhs0: &[f64]| -> Option<Vec<f64>> {
-            let mut x = rhs0.to_vec();
-            fact.solve(&mut x);
-            let scale = 1.0 + rhs0.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for _ in 0..10 {
-                let mut res = rhs0.to_vec();
-                for &(r, c, v) in &exact {
-                    res[r] -= v * x[c];
-                    if r != c {
-                        res[c] -= v * x[r];
+            let dim = nv + rows.len();
+            // upper triangle of the unregularised KKT matrix
+            let mut exact = hess.clone();
+            for &(r, c, v) in &self.trip {
+                if widx[r] != usize::MAX {
+                    exact.push((c, nv + widx[r], v));
+                }
+            }
+            let mut ii: Vec<usize> = exact.iter().map(|e| e.0).collect();
+            let mut jj: Vec<usize> = exact.iter().map(|e| e.1).collect();
+            let mut vv: Vec<f64> = exact.iter().map(|e| e.2).collect();
+            for d in 0..dim {
+                ii.push(d);
+                jj.push(d);
+                vv.push(if d < nv { 1e-8 } else { -1e-8 });
+            }
+            let kmat = clarabel::algebra::CscMatrix::new_from_triplets(dim, dim, ii, jj, vv);
+            let Ok(opts) = QDLDLSettingsBuilder::default()
+                .regularize_enable(false)
+                .build()
+            else {
+                return out;
+            };
+            let Ok(mut fact) = QDLDLFactorisation::new(&kmat, Some(opts)) else {
+                return out;
+            };
+            if fact.positive_inertia() != nv {
+                return out;
+            }
+            let mut solve = |rhs0: &[f64]| -> Option<Vec<f64>> {
+                let mut x = rhs0.to_vec();
+                fact.solve(&mut x);
+                // refine until the residual stops shrinking (it reaches rounding level within
+                // a few sweeps, the regularisation being tiny)
+                let scale = 1.0 + rhs0.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let mut last = f64::INFINITY;
+                let mut now = f64::INFINITY;
+                for _ in 0..10 {
+                    let mut res = rhs0.to_vec();
+                    for &(r, c, v) in &exact {
+                        res[r] -= v * x[c];
+                        if r != c {
+                            res[c] -= v * x[r];
+                        }
+                    }
+                    let rn = res.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    if !rn.is_finite() {
+                        return None;
+                    }
+                    now = rn;
+                    if rn > 0.5 * last || rn <= 1e-15 * scale {
+                        break;
+                    }
+                    last = rn;
+                    fact.solve(&mut res);
+                    for (a, r) in x.iter_mut().zip(&res) {
+                        *a += r;
                     }
                 }
-                let rn = res.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                if !rn.is_finite() {
-                    return None;
-                }
-                if rn <= 1e-12 * scale {
-                    return Some(x);
-                }
-                fact.solve(&mut res);
-                for (a, r) in x.iter_mut().zip(&res) {
-                    *a += r;
-                }
+                (now <= 1e-9 * scale).then_some(x)
+            };
+            let mut rhs = vec![0.0; dim];
+            for j in 0..nv {
+                rhs[j] = -grad[j];
             }
-            None
-        };
-        let check = |sol: &[f64]| -> Option<(Vec<f64>, Vec<f64>)> {
-            let zn: Vec<f64> = (0..nv).map(|j| z[j] + sol[j]).collect();
-            let mut yn = vec![0.0; nr];
             for (w, &r) in rows.iter().enumerate() {
-                let v = sol[nv + w];
-                if r >= nd && v < -1e-8 * (1.0 + ymax) {
-                    return None;
-                }
-                yn[r] = if r >= nd { v.max(0.0) } else { v };
+                rhs[nv + w] = b[r] - az[r];
             }
+            let Some(sol) = solve(&rhs) else {
+                return out;
+            };
+            // working-set changes: negative multipliers leave, violated rows enter
+            let zn: Vec<f64> = (0..nv).map(|j| z[j] + sol[j]).collect();
             let azn = a_mul(&zn);
+            let mut changed = false;
             for r in nd..nr {
-                if widx[r] == usize::MAX && azn[r] - b[r] > self.s.kkt_primal_tol {
-                    return None;
+                if in_w[r] && sol[nv + widx[r]] < -1e-8 * (1.0 + ymax) {
+                    in_w[r] = false;
+                    changed = true;
+                } else if !in_w[r] && azn[r] - b[r] > self.s.kkt_primal_tol {
+                    in_w[r] = true;
+                    changed = true;
                 }
             }
-            Some((zn, yn))
-        };
-        let mut rhs = vec![0.0; dim];
-        cost_p.mul_sym_upper(z, &mut rhs[..nv]);
-        for j in 0..nv {
-            rhs[j] = -(rhs[j] + q[j]);
-        }
-        for (w, &r) in rows.iter().enumerate() {
-            rhs[nv + w] = b[r] - az[r];
-        }
-        let Some(sol) = solve(&rhs) else {
-            return out;
-        };
-        let Some((zn, yn)) = check(&sol) else {
-            return out;
-        };
-        // second-order correction: shift each active nonlinear row by its error at z + d
-        let azn = a_mul(&zn);
-        let trial = self.iterate_of(l, &zn, &it.xs[0]);
-        let mut rhs2 = rhs;
-        for (r, v) in nonlinear_rows(&self.s, l, prob, slots, &trial) {
-            if widx[r] != usize::MAX {
-                rhs2[nv + widx[r]] -= v - (azn[r] - b[r]);
+            if changed {
+                continue;
             }
-        }
-        out.push((zn, yn));
-        if let Some(c) = solve(&rhs2).and_then(|s2| check(&s2)) {
-            out.push(c);
+            let multipliers = |sol: &[f64]| {
+                let mut yn = vec![0.0; nr];
+                for (w, &r) in rows.iter().enumerate() {
+                    yn[r] = if r >= nd {
+                        sol[nv + w].max(0.0)
+                    } else {
+                        sol[nv + w]
+                    };
+                }
+                yn
+            };
+            // second-order correction: shift each working nonlinear row by its error at z + d
+            let trial = self.iterate_of(l, &zn, &it.xs[0]);
+            let mut rhs2 = rhs;
+            for (r, v) in nonlinear_rows(&self.s, l, prob, slots, &trial) {
+                if widx[r] != usize::MAX {
+                    rhs2[nv + widx[r]] -= v - (azn[r] - b[r]);
+                }
+            }
+            out.push((zn, multipliers(&sol)));
+            if let Some(s2) = solve(&rhs2) {
+                let zs: Vec<f64> = (0..nv).map(|j| z[j] + s2[j]).collect();
+                let azs = a_mul(&zs);
+                let ok = (nd..nr).all(|r| {
+                    if in_w[r] {
+                        s2[nv + widx[r]] >= -1e-8 * (1.0 + ymax)
+                    } else {
+                        azs[r] - b[r] <= self.s.kkt_primal_tol
+                    }
+                });
+                if ok {
+                    out.push((zs, multipliers(&s2)));
+                }
+            }
+            return out;
         }
         out
     }
@@ -1245,7 +1280,7 @@ impl Mpc {
                     let trial = self.iterate_of(&layout, &zn, &x0);
                     let ft = self.quad_value(&cost_p, &q, &zn, &mut pz);
                     let mt = ft + mu * self.infeasibility(&prob, &slots, &trial);
-                    (mt <= m0 + 1e-9 * (1.0 + m0.abs()) && all_finite(&trial))
+                    (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && all_finite(&trial))
                         .then_some((trial, yn))
                 });
                 match accepted {
