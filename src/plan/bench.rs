@@ -203,7 +203,8 @@ pub struct BenchResult {
     /// Step time per QP solved (ms): the per-step minimum times summed over the steps that
     /// solved at least one QP, divided by their QP count. Separates the cost of one SQP
     /// iteration (what the problem size sets) from the number of iterations (what the
-    /// problem's difficulty sets). 0 when no step solved a QP.
+    /// problem's difficulty sets); the step time includes the active-set Newton attempts, so
+    /// with those on it is an upper bound on one QP's cost. 0 when no step solved a QP.
     pub ms_per_qp: f64,
     /// Share of the step time spent inside clarabel.
     pub qp_share: f64,

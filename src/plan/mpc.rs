@@ -521,14 +521,14 @@ impl Mpc {
         ydyn: Option<&[f64]>,
         ycoll: Option<&[f64]>,
     ) -> Vec<(usize, usize, f64)> {
-        let blocks = self.hessian_blocks(l, prob, it, slots, ydyn, ycoll, true);
-        self.block_triplets(l, &blocks)
+        let raw = self.hessian_blocks(l, prob, it, slots, ydyn, ycoll);
+        self.block_triplets(l, &self.project_blocks(l, &raw))
     }
 
-    /// The per-stage blocks of [`Self::hessian_triplets`] before the input-rate term: block
-    /// `k` on `(x_k, u_k)` (rows and columns of variables that do not exist, `x_0` and `u_N`,
-    /// are zero), projected onto the PSD cone (`project`) or exact.
-    #[allow(clippy::too_many_arguments)]
+    /// The exact per-stage blocks of the Lagrangian's Hessian before the input-rate term:
+    /// block `k` on `(x_k, u_k)` (rows and columns of variables that do not exist, `x_0` and
+    /// `u_N`, are zero), symmetrised, each with whether it carries constraint curvature (only
+    /// those are projected by [`Self::project_blocks`]).
     fn hessian_blocks(
         &self,
         l: &Layout,
@@ -537,8 +537,7 @@ impl Mpc {
         slots: &[usize],
         ydyn: Option<&[f64]>,
         ycoll: Option<&[f64]>,
-        project: bool,
-    ) -> Vec<SMatrix<f64, 9, 9>> {
+    ) -> Vec<(SMatrix<f64, 9, 9>, bool)> {
         let w = &self.s.weights;
         let n = l.n;
         let mut out = Vec::with_capacity(n + 1);
@@ -630,31 +629,50 @@ impl Mpc {
                     }
                 }
             }
-            if curved && !project {
+            if curved {
                 blk = (blk + blk.transpose()) * 0.5;
-            } else if curved {
-                let sym = (blk + blk.transpose()) * 0.5;
+            }
+            out.push((blk, curved));
+        }
+        out
+    }
+
+    /// The QP's convexification of [`Self::hessian_blocks`]: per curved block, the position
+    /// part and the rest are projected onto the PSD cone (they are decoupled); a block with a
+    /// non-finite entry falls back to the cost's curvature.
+    fn project_blocks(
+        &self,
+        l: &Layout,
+        raw: &[(SMatrix<f64, 9, 9>, bool)],
+    ) -> Vec<SMatrix<f64, 9, 9>> {
+        let w = &self.s.weights;
+        let n = l.n;
+        raw.iter()
+            .enumerate()
+            .map(|(k, &(sym, curved))| {
+                if !curved {
+                    return sym;
+                }
                 if sym.iter().all(|v| v.is_finite()) {
-                    // positions and the rest are decoupled blocks: project each onto the PSD cone
                     let pos_blk = psd_projection2(&sym.fixed_view::<2, 2>(0, 0).into_owned());
                     let rest = psd_projection7(&sym.fixed_view::<7, 7>(2, 2).into_owned());
-                    blk = SMatrix::<f64, 9, 9>::zeros();
+                    let mut blk = SMatrix::<f64, 9, 9>::zeros();
                     blk.fixed_view_mut::<2, 2>(0, 0).copy_from(&pos_blk);
                     blk.fixed_view_mut::<7, 7>(2, 2).copy_from(&rest);
+                    blk
                 } else {
-                    blk = SMatrix::<f64, 9, 9>::zeros();
+                    let mut blk = SMatrix::<f64, 9, 9>::zeros();
+                    let scale = if k == n { w.terminal_scale } else { 1.0 };
                     for i in 0..7 {
-                        let scale = if k == n { w.terminal_scale } else { 1.0 };
                         blk[(i, i)] = if k >= 1 { 2.0 * scale * w.q[i] } else { 0.0 };
                     }
                     for i in 0..2 {
                         blk[(7 + i, 7 + i)] = if k < n { 2.0 * w.r[i] } else { 0.0 };
                     }
+                    blk
                 }
-            }
-            out.push(blk);
-        }
-        out
+            })
+            .collect()
     }
 
     /// Upper-triangle triplets (fixed order) of the QP Hessian from per-stage blocks, with
@@ -841,6 +859,7 @@ impl Mpc {
         b: &[f64],
         z: &[f64],
         y: &[f64],
+        raw: &[(SMatrix<f64, 9, 9>, bool)],
     ) -> Vec<(Vec<f64>, Vec<f64>)> {
         use clarabel::qdldl::{QDLDLFactorisation, QDLDLSettingsBuilder};
         let mut out = Vec::new();
@@ -862,15 +881,7 @@ impl Mpc {
         let mut in_w: Vec<bool> = (0..nr)
             .map(|r| r < nd || (y[r] > 1e-6 * (1.0 + ymax) && b[r] - az[r] < 1e-4))
             .collect();
-        let blocks = self.hessian_blocks(
-            l,
-            prob,
-            it,
-            slots,
-            Some(&y[..nd]),
-            Some(&y[nd..nd + l.n * l.k]),
-            false,
-        );
+        let blocks: Vec<SMatrix<f64, 9, 9>> = raw.iter().map(|b| b.0).collect();
         let hess: Vec<(usize, usize, f64)> = self
             .block_triplets(l, &blocks)
             .into_iter()
@@ -1263,6 +1274,8 @@ impl Mpc {
                     break;
                 }
             }
+            // the exact stage blocks at this iterate, when a Newton attempt computed them
+            let mut raw_blocks = None;
             // After a QP, an active-set Newton step may finish the job (a fast local phase):
             // accepted when it decreases the merit function, as a QP step must.
             if newton
@@ -1272,8 +1285,16 @@ impl Mpc {
                 && newton_rejected < MAX_NEWTON_REJECTS
             {
                 newton_tries += 1;
-                let cands =
-                    self.active_set_newton(&layout, &prob, &it, &slots, &cost_p, &q, &b, &z, &y);
+                let raw = self.hessian_blocks(
+                    &layout,
+                    &prob,
+                    &it,
+                    &slots,
+                    ydyn.as_deref(),
+                    ycoll.as_deref(),
+                );
+                let cands = self
+                    .active_set_newton(&layout, &prob, &it, &slots, &cost_p, &q, &b, &z, &y, &raw);
                 let f0 = self.quad_value(&cost_p, &q, &z, &mut pz);
                 let m0 = f0 + mu * self.infeasibility(&prob, &slots, &it);
                 let accepted = cands.into_iter().find_map(|(zn, yn)| {
@@ -1292,21 +1313,29 @@ impl Mpc {
                         ycoll = Some(y[nd_rows..nd_rows + layout.n * layout.k].to_vec());
                         continue;
                     }
-                    None => newton_rejected += 1,
+                    None => {
+                        newton_rejected += 1;
+                        // the QP below convexifies the same blocks
+                        raw_blocks = Some(raw);
+                    }
                 }
             }
             if i >= max_it {
                 break;
             }
             i += 1;
-            let p_trip = self.hessian_triplets(
-                &layout,
-                &prob,
-                &it,
-                &slots,
-                ydyn.as_deref(),
-                ycoll.as_deref(),
-            );
+            let raw = match raw_blocks.take() {
+                Some(r) => r,
+                None => self.hessian_blocks(
+                    &layout,
+                    &prob,
+                    &it,
+                    &slots,
+                    ydyn.as_deref(),
+                    ycoll.as_deref(),
+                ),
+            };
+            let p_trip = self.block_triplets(&layout, &self.project_blocks(&layout, &raw));
             // The QP is in absolute variables: centre the curvature term at the iterate,
             // q_qp = q - (P_qp - P_cost) z.
             hess_p.set_values(&p_trip);
