@@ -23,6 +23,9 @@ pub struct BenchPlannerArgs {
     /// Skip the scaling study.
     #[arg(long)]
     pub no_scaling: bool,
+    /// Switch the planner's active-set Newton phase off (for comparison; it is on by default).
+    #[arg(long)]
+    pub no_newton: bool,
 }
 
 /// CPU model and core count, from `/proc/cpuinfo` where there is one.
@@ -118,6 +121,7 @@ pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
         repeats: a.repeats,
         scaling: !a.no_scaling,
         export: a.export.is_some(),
+        active_set_newton: !a.no_newton,
         ..BenchOptions::default()
     };
     let report = run_bench(machine_description(), &opts)

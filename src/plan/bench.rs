@@ -341,6 +341,8 @@ pub struct BenchOptions {
     pub scaling: bool,
     /// Record every OCP instance of the canonical runs.
     pub export: bool,
+    /// The planner's `MpcSettings::active_set_newton`. Default true (the planner's default).
+    pub active_set_newton: bool,
 }
 
 impl Default for BenchOptions {
@@ -351,6 +353,7 @@ impl Default for BenchOptions {
             max_steps: 75,
             scaling: true,
             export: false,
+            active_set_newton: MpcSettings::default().active_set_newton,
         }
     }
 }
@@ -397,6 +400,7 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
                         constraint: c.clone(),
                         horizon_steps: n,
                         mode,
+                        active_set_newton: opts.active_set_newton,
                         ..MpcSettings::default()
                     },
                     scene: scene.clone(),

@@ -463,3 +463,35 @@ fn settings_missing_a_field_take_its_default() {
     let back: crowdspec::plan::MpcSettings = serde_json::from_value(v).expect("parse");
     assert_eq!(back, s);
 }
+
+#[test]
+fn bench_can_switch_the_newton_phase_off() {
+    // the comparison in book/src/planner-bench.md: with `--no-newton` no row takes a Newton
+    // step; with the default the canonical CBF/SQP row takes some within its first 8 steps
+    let run = |on: bool| {
+        let opts = BenchOptions {
+            repeats: 1,
+            max_steps: 8,
+            scaling: false,
+            active_set_newton: on,
+            ..BenchOptions::default()
+        };
+        run_bench("test machine".into(), &opts).expect("bench")
+    };
+    let off = run(false);
+    assert!(off.results.iter().all(|r| r.newton_mean == 0.0));
+    let on = run(true);
+    let cbf = on
+        .results
+        .iter()
+        .find(|r| r.constraint == "cbf" && r.mode == "sqp")
+        .expect("cbf/sqp row");
+    assert!(cbf.newton_mean > 0.0, "{cbf:?}");
+    let rti_newton: f64 = on
+        .results
+        .iter()
+        .filter(|r| r.mode == "rti")
+        .map(|r| r.newton_mean)
+        .sum();
+    assert_eq!(rti_newton, 0.0, "RTI never takes Newton steps");
+}
