@@ -973,20 +973,25 @@ impl Mpc {
             let Some(sol) = solve(&rhs) else {
                 return out;
             };
-            // working-set changes: negative multipliers leave, violated rows enter
+            // an inequality row is misplaced when it is in W with a negative multiplier, or out
+            // of W and violated at the linearisation by the solution `sol` (with `A z_new`)
+            let misplaced = |in_w: &[bool], r: usize, sol: &[f64], az_new: &[f64]| {
+                if in_w[r] {
+                    sol[nv + widx[r]] < -1e-8 * (1.0 + ymax)
+                } else {
+                    az_new[r] - b[r] > self.s.kkt_primal_tol
+                }
+            };
+            // working-set changes: misplaced rows switch sides
             let zn: Vec<f64> = (0..nv).map(|j| z[j] + sol[j]).collect();
             let azn = a_mul(&zn);
-            let mut changed = false;
-            for r in nd..nr {
-                if in_w[r] && sol[nv + widx[r]] < -1e-8 * (1.0 + ymax) {
-                    in_w[r] = false;
-                    changed = true;
-                } else if !in_w[r] && azn[r] - b[r] > self.s.kkt_primal_tol {
-                    in_w[r] = true;
-                    changed = true;
+            let flip: Vec<usize> = (nd..nr)
+                .filter(|&r| misplaced(&in_w, r, &sol, &azn))
+                .collect();
+            if !flip.is_empty() {
+                for r in flip {
+                    in_w[r] = !in_w[r];
                 }
-            }
-            if changed {
                 continue;
             }
             let multipliers = |sol: &[f64]| {
@@ -1012,14 +1017,7 @@ impl Mpc {
             if let Some(s2) = solve(&rhs2) {
                 let zs: Vec<f64> = (0..nv).map(|j| z[j] + s2[j]).collect();
                 let azs = a_mul(&zs);
-                let ok = (nd..nr).all(|r| {
-                    if in_w[r] {
-                        s2[nv + widx[r]] >= -1e-8 * (1.0 + ymax)
-                    } else {
-                        azs[r] - b[r] <= self.s.kkt_primal_tol
-                    }
-                });
-                if ok {
+                if (nd..nr).all(|r| !misplaced(&in_w, r, &s2, &azs)) {
                     out.push((zs, multipliers(&s2)));
                 }
             }
@@ -1274,35 +1272,42 @@ impl Mpc {
                     break;
                 }
             }
-            // the exact stage blocks at this iterate, when a Newton attempt computed them
-            let mut raw_blocks = None;
             // After a QP, an active-set Newton step may finish the job (a fast local phase):
             // accepted when it decreases the merit function, as a QP step must.
-            if newton
+            let attempt = newton
                 && have_y
                 && i >= 1
                 && newton_tries < MAX_NEWTON_TRIES
-                && newton_rejected < MAX_NEWTON_REJECTS
-            {
+                && newton_rejected < MAX_NEWTON_REJECTS;
+            if !attempt && i >= max_it {
+                break;
+            }
+            // the exact stage blocks at this iterate: the Newton attempt's Hessian, and convexified
+            // the next QP's
+            let raw = self.hessian_blocks(
+                &layout,
+                &prob,
+                &it,
+                &slots,
+                ydyn.as_deref(),
+                ycoll.as_deref(),
+            );
+            if attempt {
                 newton_tries += 1;
-                let raw = self.hessian_blocks(
-                    &layout,
-                    &prob,
-                    &it,
-                    &slots,
-                    ydyn.as_deref(),
-                    ycoll.as_deref(),
-                );
                 let cands = self
                     .active_set_newton(&layout, &prob, &it, &slots, &cost_p, &q, &b, &z, &y, &raw);
-                let f0 = self.quad_value(&cost_p, &q, &z, &mut pz);
-                let m0 = f0 + mu * self.infeasibility(&prob, &slots, &it);
-                let accepted = cands.into_iter().find_map(|(zn, yn)| {
-                    let trial = self.iterate_of(&layout, &zn, &x0);
-                    let ft = self.quad_value(&cost_p, &q, &zn, &mut pz);
-                    let mt = ft + mu * self.infeasibility(&prob, &slots, &trial);
-                    (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && all_finite(&trial))
-                        .then_some((trial, yn))
+                let m0 = (!cands.is_empty()).then(|| {
+                    self.quad_value(&cost_p, &q, &z, &mut pz)
+                        + mu * self.infeasibility(&prob, &slots, &it)
+                });
+                let accepted = m0.and_then(|m0| {
+                    cands.into_iter().find_map(|(zn, yn)| {
+                        let trial = self.iterate_of(&layout, &zn, &x0);
+                        let ft = self.quad_value(&cost_p, &q, &zn, &mut pz);
+                        let mt = ft + mu * self.infeasibility(&prob, &slots, &trial);
+                        (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && all_finite(&trial))
+                            .then_some((trial, yn))
+                    })
                 });
                 match accepted {
                     Some((trial, yn)) => {
@@ -1313,28 +1318,13 @@ impl Mpc {
                         ycoll = Some(y[nd_rows..nd_rows + layout.n * layout.k].to_vec());
                         continue;
                     }
-                    None => {
-                        newton_rejected += 1;
-                        // the QP below convexifies the same blocks
-                        raw_blocks = Some(raw);
-                    }
+                    None => newton_rejected += 1,
                 }
             }
             if i >= max_it {
                 break;
             }
             i += 1;
-            let raw = match raw_blocks.take() {
-                Some(r) => r,
-                None => self.hessian_blocks(
-                    &layout,
-                    &prob,
-                    &it,
-                    &slots,
-                    ydyn.as_deref(),
-                    ycoll.as_deref(),
-                ),
-            };
             let p_trip = self.block_triplets(&layout, &self.project_blocks(&layout, &raw));
             // The QP is in absolute variables: centre the curvature term at the iterate,
             // q_qp = q - (P_qp - P_cost) z.
