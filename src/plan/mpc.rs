@@ -2,7 +2,7 @@
 //!
 //! Each control step: resample the forecast onto the grid ([`Problem`]), shift the previous
 //! solution as the warm start, pick the K most relevant pedestrians, then iterate
-//! linearise -> QP -> L1-merit line search until the KKT conditions of the NLP hold
+//! linearise -> QP -> weighted L1-merit line search until the KKT conditions of the NLP hold
 //! (stationarity, primal feasibility, complementarity, with the QP's multipliers), or take one
 //! full QP step (RTI). The Hessian is the cost's (exact: the cost is quadratic) plus the
 //! curvature of the dynamics and collision rows weighted by the last multipliers, projected per
@@ -756,23 +756,35 @@ impl Mpc {
         c
     }
 
-    /// L1 norm of dynamics defects and constraint violations (with slack) of an iterate.
-    fn infeasibility(&self, prob: &Problem, slots: &[usize], it: &Iterate) -> f64 {
+    /// Weighted L1 norm of dynamics defects and constraint violations (with slack) of an
+    /// iterate: row `r` of the QP (dynamics, collision or wall row) counts `w[r]` times its
+    /// violation.
+    fn infeasibility(
+        &self,
+        l: &Layout,
+        prob: &Problem,
+        slots: &[usize],
+        it: &Iterate,
+        w: &[f64],
+    ) -> f64 {
         let n = prob.n;
         let mut v = 0.0;
         for k in 0..n {
             let f = dynamics::rk4_step(&it.xs[k], &it.us[k], prob.dt_s, &self.s.bicycle);
-            v += (f - it.xs[k + 1]).abs().sum();
+            for i in 0..7 {
+                v += w[7 * k + i] * (f[i] - it.xs[k + 1][i]).abs();
+            }
         }
         for k in 1..=n {
             let pk = pos(&it.xs[k]);
             let pkm1 = pos(&it.xs[k - 1]);
-            for &t in slots {
+            for (j, &t) in slots.iter().enumerate() {
                 let r = prob.collision_row(&self.s, &prob.tracks[t], k, &pk, &pkm1);
-                v += (-(r.value + it.slack[k - 1])).max(0.0);
+                v += w[l.coll_row(k, j)] * (-(r.value + it.slack[k - 1])).max(0.0);
             }
-            for w in &prob.walls {
-                v += (w.normal.dot(&pk) - w.offset - it.slack[k - 1]).max(0.0);
+            for (h, wall) in prob.walls.iter().enumerate() {
+                v += w[l.wall_row(k, h)]
+                    * (wall.normal.dot(&pk) - wall.offset - it.slack[k - 1]).max(0.0);
             }
         }
         v
@@ -1182,7 +1194,9 @@ impl Mpc {
         let mut yq = Vec::new();
         let mut y: Vec<f64> = Vec::new();
         let mut have_y = false;
-        let mut mu = 1.0;
+        // the L1 merit's penalty weights, one per dynamics, collision and wall row
+        let nw = layout.num_dyn_rows() + layout.n * (layout.k + layout.h);
+        let mut wts = vec![1.0; nw];
         let mut qp_time = 0.0;
         let mut iterations = 0u32;
         let mut converged = false;
@@ -1298,13 +1312,13 @@ impl Mpc {
                     .active_set_newton(&layout, &prob, &it, &slots, &cost_p, &q, &b, &z, &y, &raw);
                 let m0 = (!cands.is_empty()).then(|| {
                     self.quad_value(&cost_p, &q, &z, &mut pz)
-                        + mu * self.infeasibility(&prob, &slots, &it)
+                        + self.infeasibility(&layout, &prob, &slots, &it, &wts)
                 });
                 let accepted = m0.and_then(|m0| {
                     cands.into_iter().find_map(|(zn, yn)| {
                         let trial = self.iterate_of(&layout, &zn, &x0);
                         let ft = self.quad_value(&cost_p, &q, &zn, &mut pz);
-                        let mt = ft + mu * self.infeasibility(&prob, &slots, &trial);
+                        let mt = ft + self.infeasibility(&layout, &prob, &slots, &trial, &wts);
                         (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && all_finite(&trial))
                             .then_some((trial, yn))
                     })
@@ -1378,16 +1392,18 @@ impl Mpc {
             }
             // L1 merit line search.
             let d: Vec<f64> = zq.iter().zip(&z).map(|(a, b)| a - b).collect();
-            let ymax = yq[..layout.num_dyn_rows() + layout.n * (layout.k + layout.h)]
-                .iter()
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            mu = f64::max(mu, 1.5 * ymax + 1.0);
+            // one weight per row (the weighted L1 merit of Han and Powell): exact while each
+            // exceeds its row's multiplier, and a defect in a row with a small multiplier is not
+            // priced at the largest multiplier of the problem
+            for (w, yr) in wts.iter_mut().zip(&yq[..nw]) {
+                *w = w.max(1.5 * yr.abs() + 1.0);
+            }
             let f0 = self.quad_value(&cost_p, &q, &z, &mut pz);
             // pz now holds P z; grad f = P z + q
             let gd: f64 = (0..nv).map(|j| (pz[j] + q[j]) * d[j]).sum();
-            let inf0 = self.infeasibility(&prob, &slots, &it);
-            let m0 = f0 + mu * inf0;
-            let dm = gd - mu * inf0;
+            let inf0 = self.infeasibility(&layout, &prob, &slots, &it, &wts);
+            let m0 = f0 + inf0;
+            let dm = gd - inf0;
             let mut alpha = 1.0;
             let mut accepted = None;
             let mut zt = vec![0.0; nv];
@@ -1399,8 +1415,8 @@ impl Mpc {
                 }
                 let trial = self.iterate_of(&layout, &zt, &x0);
                 let ft = self.quad_value(&cost_p, &q, &zt, &mut pz);
-                let inft = self.infeasibility(&prob, &slots, &trial);
-                let mt = ft + mu * inft;
+                let inft = self.infeasibility(&layout, &prob, &slots, &trial, &wts);
+                let mt = ft + inft;
                 if mt <= m0 + 1e-4 * alpha * dm.min(0.0) || dm >= 0.0 && mt <= m0 {
                     accepted = Some(trial);
                     break;
@@ -1425,7 +1441,8 @@ impl Mpc {
                         if o == QpOutcome::Solved {
                             let trial_s = self.iterate_of(&layout, &zs, &x0);
                             let fs = self.quad_value(&cost_p, &q, &zs, &mut pz);
-                            let ms = fs + mu * self.infeasibility(&prob, &slots, &trial_s);
+                            let ms =
+                                fs + self.infeasibility(&layout, &prob, &slots, &trial_s, &wts);
                             if ms <= m0 + 1e-4 * dm.min(0.0) {
                                 accepted = Some(trial_s);
                                 yq = ys;
