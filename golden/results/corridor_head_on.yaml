@@ -41,14 +41,14 @@ metrics:
   goal_rate: 1.0
   collision_rate: 0.0
   success_rate: 1.0
-  path_length_m_mean: 10.318
-  time_to_goal_s_mean: 8.651
-  min_distance_m_mean: 1.064
-  min_distance_m_min: 0.347
+  path_length_m_mean: 10.349
+  time_to_goal_s_mean: 8.659
+  min_distance_m_mean: 1.062
+  min_distance_m_min: 0.318
   time_below_safety_s_mean: 0.0
-  time_intimate_s_mean: 0.005
+  time_intimate_s_mean: 0.003
   time_personal_s_mean: 0.608
   fallbacks: 0
-  unsolved_steps: 776
-  control_steps: 3244
+  unsolved_steps: 708
+  control_steps: 3247
   acceptance_rate: 1.0

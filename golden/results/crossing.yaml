@@ -49,14 +49,14 @@ metrics:
   goal_rate: 0.993
   collision_rate: 0.007
   success_rate: 0.98
-  path_length_m_mean: 9.977
-  time_to_goal_s_mean: 8.217
-  min_distance_m_mean: 1.141
+  path_length_m_mean: 9.998
+  time_to_goal_s_mean: 8.215
+  min_distance_m_mean: 1.142
   min_distance_m_min: -0.002
   time_below_safety_s_mean: 0.008
-  time_intimate_s_mean: 0.045
+  time_intimate_s_mean: 0.04
   time_personal_s_mean: 0.709
   fallbacks: 0
-  unsolved_steps: 102
-  control_steps: 3073
+  unsolved_steps: 91
+  control_steps: 3072
   acceptance_rate: 1.0

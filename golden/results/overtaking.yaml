@@ -36,19 +36,19 @@ expectations:
   bound: 0.9802
   failing_runs: []
   failing_seeds: []
-  quantile_bound_s: 12.4001
+  quantile_bound_s: 13.2001
 metrics:
   goal_rate: 1.0
   collision_rate: 0.0
   success_rate: 0.973
-  path_length_m_mean: 9.965
-  time_to_goal_s_mean: 8.957
-  min_distance_m_mean: 0.555
+  path_length_m_mean: 10.017
+  time_to_goal_s_mean: 9.115
+  min_distance_m_mean: 0.556
   min_distance_m_min: 0.025
-  time_below_safety_s_mean: 0.019
-  time_intimate_s_mean: 0.285
-  time_personal_s_mean: 4.64
+  time_below_safety_s_mean: 0.021
+  time_intimate_s_mean: 0.291
+  time_personal_s_mean: 4.736
   fallbacks: 0
-  unsolved_steps: 434
-  control_steps: 3359
+  unsolved_steps: 394
+  control_steps: 3418
   acceptance_rate: 1.0
