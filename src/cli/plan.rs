@@ -47,7 +47,7 @@ pub fn machine_description() -> String {
 
 fn row(r: &BenchResult) -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.2} {:>6.3} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.2} {:>6.3} {:>6.2} {:>6.1} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
         r.constraint,
         r.mode,
         r.pedestrians,
@@ -58,6 +58,8 @@ fn row(r: &BenchResult) -> String {
         r.iterations_mean,
         r.newton_mean,
         r.ms_per_qp,
+        r.ipm_per_qp,
+        r.us_per_ipm,
         100.0 * r.qp_share,
         r.failures,
         r.fallbacks,
@@ -70,7 +72,7 @@ fn row(r: &BenchResult) -> String {
 
 fn header() -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
         "constr",
         "mode",
         "peds",
@@ -81,6 +83,8 @@ fn header() -> String {
         "iters",
         "newton",
         "ms/qp",
+        "ipm/qp",
+        "us/ipm",
         "in_qp",
         "fail",
         "fallb",

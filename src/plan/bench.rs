@@ -106,6 +106,12 @@ pub struct StepRecord {
     /// Accepted active-set Newton steps (see `MpcSettings::active_set_newton`).
     #[serde(default)]
     pub newton_steps: u32,
+    /// clarabel solves of the step: its QPs plus second-order-correction re-solves.
+    #[serde(default)]
+    pub qp_solves: u32,
+    /// clarabel's interior-point iterations over those solves.
+    #[serde(default)]
+    pub ipm_iterations: u32,
     pub status: SolveStatus,
     /// Smallest surface-to-surface distance to any pedestrian after the step (m).
     pub min_distance_m: f64,
@@ -152,7 +158,15 @@ pub fn run_episode(
             pedestrian_radius_m: &radii,
             half_planes: &[],
         };
+        let before = mpc.qp_counters();
         let out = mpc.step(&req);
+        let after = mpc.qp_counters();
+        // the counters restart when the step had to build a new QP solver (a new layout)
+        let (qp_solves, ipm_iterations) = if after.0 >= before.0 && after.1 >= before.1 {
+            (after.0 - before.0, after.1 - before.1)
+        } else {
+            after
+        };
         x = super::dynamics::rk4_step(&x, &out.input, dt, &settings.bicycle);
         let p = Vector2::new(x[0], x[1]);
         let mut dmin = f64::INFINITY;
@@ -166,6 +180,8 @@ pub fn run_episode(
             qp_time_s: out.qp_time_s,
             sqp_iterations: out.sqp_iterations,
             newton_steps: mpc.last_report().map_or(0, |r| r.newton_steps),
+            qp_solves: u32::try_from(qp_solves).unwrap_or(u32::MAX),
+            ipm_iterations: u32::try_from(ipm_iterations).unwrap_or(u32::MAX),
             status: out.status,
             min_distance_m: dmin,
         });
@@ -206,6 +222,16 @@ pub struct BenchResult {
     /// problem's difficulty sets); the step time includes the active-set Newton attempts, so
     /// with those on it is an upper bound on one QP's cost. 0 when no step solved a QP.
     pub ms_per_qp: f64,
+    /// clarabel's interior-point iterations per solve (second-order-correction re-solves
+    /// included). 0 when nothing was solved.
+    #[serde(default)]
+    pub ipm_per_qp: f64,
+    /// Time inside clarabel per interior-point iteration (microseconds; the per-step minimum
+    /// of the QP time over the repeats, summed, over the iterations): the cost of one
+    /// factorisation and its solves, which is what the QP's size sets. 0 when nothing was
+    /// solved.
+    #[serde(default)]
+    pub us_per_ipm: f64,
     /// Share of the step time spent inside clarabel.
     pub qp_share: f64,
     /// Steps that ended with `IterationLimit` or `NumericalError`.
@@ -257,6 +283,21 @@ pub fn summarize(
             (t + ms, q + u64::from(s.sqp_iterations))
         });
     let qp: f64 = first.steps.iter().map(|s| s.qp_time_s).sum();
+    let qp_min_s: f64 = (0..n)
+        .map(|i| {
+            repeats
+                .iter()
+                .filter_map(|e| e.steps.get(i))
+                .map(|s| s.qp_time_s)
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum();
+    let solves: u64 = first.steps.iter().map(|s| u64::from(s.qp_solves)).sum();
+    let ipm: u64 = first
+        .steps
+        .iter()
+        .map(|s| u64::from(s.ipm_iterations))
+        .sum();
     let total: f64 = first.steps.iter().map(|s| s.solve_time_s).sum();
     times.sort_by(f64::total_cmp);
     let count =
@@ -291,6 +332,16 @@ pub fn summarize(
         },
         ms_per_qp: if qps > 0 {
             qp_step_ms / qps as f64
+        } else {
+            0.0
+        },
+        ipm_per_qp: if solves > 0 {
+            ipm as f64 / solves as f64
+        } else {
+            0.0
+        },
+        us_per_ipm: if ipm > 0 {
+            qp_min_s * 1e6 / ipm as f64
         } else {
             0.0
         },

@@ -1,7 +1,9 @@
 //! Never a panic, never a NaN: random scenes (robot inside discs, degenerate covariances,
 //! short or long forecasts, odd half-planes), bad settings rejected, fallbacks, the bench report
 //! and the OCP export.
-use crowdspec::plan::bench::{BenchOptions, Episode, StepRecord, run_bench, summarize};
+use crowdspec::plan::bench::{
+    BenchOptions, Episode, StepRecord, canonical_scene, run_bench, run_episode, summarize,
+};
 use crowdspec::plan::export::OcpInstance;
 use crowdspec::plan::{
     HalfPlane, Mpc, MpcSettings, PlanError, PlanRequest, Planner, SolveStatus, State,
@@ -289,6 +291,8 @@ fn step(ms: f64, qps: u32) -> StepRecord {
         qp_time_s: 0.5 * ms * 1e-3,
         sqp_iterations: qps,
         newton_steps: qps / 2,
+        qp_solves: qps + u32::from(qps > 1),
+        ipm_iterations: 10 * qps,
         status: SolveStatus::Solved,
         min_distance_m: 1.0,
     }
@@ -315,6 +319,18 @@ fn bench_summary_takes_per_step_minima_and_times_per_qp() {
     // (2 + 6 + 1) ms over 2 + 6 + 1 QPs; the step without a QP is left out
     assert!((r.ms_per_qp - 1.0).abs() < 1e-12, "{}", r.ms_per_qp);
     assert!((r.qp_share - 0.5).abs() < 1e-12);
+    // solves 3 + 7 + 0 + 1 = 11 (a second-order correction in the first two steps), 90
+    // interior-point iterations; QP time: per-step minima 1 + 3 + 0.05 + 0.5 ms over them
+    assert!(
+        (r.ipm_per_qp - 90.0 / 11.0).abs() < 1e-12,
+        "{}",
+        r.ipm_per_qp
+    );
+    assert!(
+        (r.us_per_ipm - 4550.0 / 90.0).abs() < 1e-9,
+        "{}",
+        r.us_per_ipm
+    );
     assert_eq!((r.failures, r.fallbacks, r.steps), (0, 0, 4));
 }
 
@@ -341,6 +357,8 @@ fn bench_report_and_export_have_the_documented_shape() {
         "iterations_mean",
         "newton_mean",
         "ms_per_qp",
+        "ipm_per_qp",
+        "us_per_ipm",
         "failures",
         "fallbacks",
         "steps",
@@ -494,4 +512,39 @@ fn bench_can_switch_the_newton_phase_off() {
         .map(|r| r.newton_mean)
         .sum();
     assert_eq!(rti_newton, 0.0, "RTI never takes Newton steps");
+}
+
+#[test]
+fn bench_counts_every_clarabel_solve_and_its_interior_point_iterations() {
+    // per step: one solve per QP, plus at most one second-order-correction re-solve per QP;
+    // RTI solves exactly one QP per step; every solve takes at least one and at most
+    // `qp_max_iterations` interior-point iterations
+    let scene = canonical_scene(20, 1);
+    for mode in [SolverMode::Sqp, SolverMode::Rti] {
+        let settings = MpcSettings {
+            constraint: ConstraintSpec::Cbf { gamma: 0.3 },
+            mode,
+            ..MpcSettings::default()
+        };
+        let ep = run_episode(&settings, &scene, 12, 0.6, None).expect("episode");
+        let mut solves = 0;
+        for s in &ep.steps {
+            assert!(
+                s.qp_solves >= s.sqp_iterations && s.qp_solves <= 2 * s.sqp_iterations,
+                "{s:?}"
+            );
+            assert!(s.ipm_iterations >= s.qp_solves, "{s:?}");
+            assert!(
+                s.ipm_iterations <= s.qp_solves * settings.qp_max_iterations,
+                "{s:?}"
+            );
+            if mode == SolverMode::Rti {
+                assert_eq!(s.qp_solves, 1, "{s:?}");
+            }
+            solves += s.qp_solves;
+        }
+        assert!(solves > 0);
+        let r = summarize("cbf", "x", 20, 12, std::slice::from_ref(&ep));
+        assert!(r.ipm_per_qp >= 1.0 && r.us_per_ipm > 0.0, "{r:?}");
+    }
 }
