@@ -265,15 +265,21 @@ pub fn summarize(
 ) -> BenchResult {
     let first = &repeats[0];
     let n = first.steps.len();
-    let mut times: Vec<f64> = (0..n)
-        .map(|i| {
-            repeats
-                .iter()
-                .filter_map(|e| e.steps.get(i))
-                .map(|s| s.solve_time_s)
-                .fold(f64::INFINITY, f64::min)
-                * 1e3
-        })
+    // per step, the least-disturbed measurement of a time over the repeats
+    let step_minima = |time: fn(&StepRecord) -> f64| -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                repeats
+                    .iter()
+                    .filter_map(|e| e.steps.get(i))
+                    .map(time)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect()
+    };
+    let mut times: Vec<f64> = step_minima(|s| s.solve_time_s)
+        .into_iter()
+        .map(|t| t * 1e3)
         .collect();
     let (qp_step_ms, qps) = times
         .iter()
@@ -283,15 +289,7 @@ pub fn summarize(
             (t + ms, q + u64::from(s.sqp_iterations))
         });
     let qp: f64 = first.steps.iter().map(|s| s.qp_time_s).sum();
-    let qp_min_s: f64 = (0..n)
-        .map(|i| {
-            repeats
-                .iter()
-                .filter_map(|e| e.steps.get(i))
-                .map(|s| s.qp_time_s)
-                .fold(f64::INFINITY, f64::min)
-        })
-        .sum();
+    let qp_min_s: f64 = step_minima(|s| s.qp_time_s).iter().sum();
     let solves: u64 = first.steps.iter().map(|s| u64::from(s.qp_solves)).sum();
     let ipm: u64 = first
         .steps
