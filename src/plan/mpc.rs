@@ -505,30 +505,14 @@ impl Mpc {
         }
     }
 
-    /// Upper triangle of the QP Hessian `P` (clarabel's `1/2 z'Pz + q'z`): the cost's Hessian
-    /// (exact, the cost is quadratic) plus the curvature of the constraints weighted by the
-    /// multipliers `ydyn` (dynamics rows, `7N`) and `ycoll` (collision rows, `K N`), i.e. the
-    /// Hessian of the Lagrangian. Per stage block `(x_k, u_k)` the non-rate part is projected
-    /// onto the positive semi-definite cone (eigenvalues clipped at 0) so that the QP is convex;
-    /// the input-rate term (PSD by itself) is added afterwards. The dynamics curvature is a
-    /// forward difference of `J(w)^T y`.
-    fn hessian_triplets(
-        &self,
-        l: &Layout,
-        prob: &Problem,
-        it: &Iterate,
-        slots: &[usize],
-        ydyn: Option<&[f64]>,
-        ycoll: Option<&[f64]>,
-    ) -> Vec<(usize, usize, f64)> {
-        let raw = self.hessian_blocks(l, prob, it, slots, ydyn, ycoll);
-        self.block_triplets(l, &self.project_blocks(l, &raw))
-    }
-
-    /// The exact per-stage blocks of the Lagrangian's Hessian before the input-rate term:
-    /// block `k` on `(x_k, u_k)` (rows and columns of variables that do not exist, `x_0` and
-    /// `u_N`, are zero), symmetrised, each with whether it carries constraint curvature (only
-    /// those are projected by [`Self::project_blocks`]).
+    /// The exact per-stage blocks of the Lagrangian's Hessian before the input-rate term: the
+    /// cost's Hessian (exact, the cost is quadratic) plus the curvature of the constraints
+    /// weighted by the multipliers `ydyn` (dynamics rows, `7N`) and `ycoll` (collision rows,
+    /// `K N`); the dynamics curvature is a forward difference of `J(w)^T y`. Block `k` is on
+    /// `(x_k, u_k)` (rows and columns of variables that do not exist, `x_0` and `u_N`, are
+    /// zero), symmetrised, each with whether it carries constraint curvature (only those are
+    /// projected onto the PSD cone by [`Self::project_blocks`]; [`Self::block_triplets`] adds
+    /// the input-rate term, PSD by itself, and gives the upper triangle of the QP's `P`).
     fn hessian_blocks(
         &self,
         l: &Layout,
@@ -1209,7 +1193,9 @@ impl Mpc {
         }
         let nv = layout.num_vars();
         if self.cost_p.as_ref().is_none_or(|(l, _)| *l != layout) {
-            let t = self.hessian_triplets(&layout, &prob, &it, &slots, None, None);
+            // the cost's Hessian alone (no multipliers yet): the sparsity pattern of every QP
+            let raw = self.hessian_blocks(&layout, &prob, &it, &slots, None, None);
+            let t = self.block_triplets(&layout, &self.project_blocks(&layout, &raw));
             self.cost_p = Some((layout, Pattern::from_triplets(nv, nv, &t)));
         }
         let Some((_, cost_p)) = self.cost_p.take() else {
