@@ -67,6 +67,10 @@ pub enum PredictCommand {
         /// Add copies of the training windows mirrored about the walking direction.
         #[arg(long)]
         mirror: bool,
+        /// Let the network predict the whole displacement (the study's output) instead of a
+        /// correction to the constant-velocity prior.
+        #[arg(long)]
+        no_cv_prior: bool,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -322,6 +326,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             min_diag,
             beta_nll,
             mirror,
+            no_cv_prior,
             seed,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
@@ -338,14 +343,16 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 seed,
                 beta_nll,
                 mirror,
+                cv_prior: !no_cv_prior,
                 ..TrainConfig::default()
             };
             let command = format!(
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
-                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --beta-nll {beta_nll}{} --seed {seed}",
+                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --beta-nll {beta_nll}{}{} --seed {seed}",
                 out.display(),
-                if mirror { " --mirror" } else { "" }
+                if mirror { " --mirror" } else { "" },
+                if no_cv_prior { " --no-cv-prior" } else { "" }
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;
             calibrate_cli(&dir, &out, 0.95)?;

@@ -106,6 +106,47 @@ fn ensemble_forecast_parts_add_up_and_calibration_scales() {
     assert!(raw.predict(&obs, 12, 0.5).is_err(), "trained at 0.4 s only");
 }
 
+/// With a zero output layer the network's correction is zero, so the mean is the prior: the
+/// constant-velocity extrapolation with `cv_prior`, the last observed position without it.
+#[test]
+fn zero_output_layer_predicts_the_prior_with_and_without_constant_velocity() {
+    let v = Vector2::new(1.0, 0.2);
+    let obs = [walk(1, v, 8), walk(2, Vector2::new(-0.5, 0.7), 5)];
+    for cv_prior in [true, false] {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let members: Vec<MemberWeights> = (0..3)
+            .map(|i| {
+                let mut w = MemberWeights::random(16, 20 + i);
+                w.out_w.iter_mut().for_each(|x| *x = 0.0);
+                w.out_b.iter_mut().for_each(|x| *x = 0.0);
+                w
+            })
+            .collect();
+        let mut m = meta(3);
+        m.config.cv_prior = cv_prior;
+        write_model(dir.path(), m, &members).expect("writes");
+        let e = Ensemble::load(dir.path(), false).expect("loads");
+        let f = e.predict(&obs, 12, 0.4).expect("predicts");
+        for (p, o) in obs.iter().enumerate() {
+            let last = *o.positions.last().unwrap();
+            let n = o.positions.len();
+            let vel = (o.positions[n - 1] - o.positions[n - 2]) / 0.4;
+            for k in 0..12 {
+                let want = if cv_prior {
+                    last + vel * (0.4 * (k + 1) as f64)
+                } else {
+                    last
+                };
+                let got = f.mean[p * 12 + k];
+                assert!(
+                    (got - want).norm() < 1e-4,
+                    "cv_prior {cv_prior}, pedestrian {p}, step {k}: {got:?} vs {want:?}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn loading_rejects_mismatched_files() {
     let (dir, members) = fixture_model();
@@ -157,7 +198,7 @@ fn forward_equals_candle(hidden: usize) {
             Sample::from_track(&t)
         })
         .collect();
-    let data = prepare(&samples, &norm);
+    let data = prepare(&samples, &norm, true);
     let plain = forward(&w, &data.features, &data.cv_step_m, norm.pos_scale_m as f32);
     let cand = candle_forward(&w, &data, norm.pos_scale_m).expect("candle runs");
     let mut max_diff = 0f32;
@@ -197,7 +238,7 @@ fn straight_samples(n: usize) -> Vec<crowdspec::predict::eval::Sample> {
 #[test]
 fn constant_velocity_reference_of_training_is_exact_on_straight_walks() {
     use crowdspec::predict::ensemble::train::{cv_errors, prepare};
-    let data = prepare(&straight_samples(9), &meta(1).normalisation);
+    let data = prepare(&straight_samples(9), &meta(1).normalisation, true);
     let (ade, fde) = cv_errors(&data);
     assert!(ade < 1e-5 && fde < 1e-5, "ADE {ade}, FDE {fde}");
 }
@@ -209,7 +250,7 @@ fn mirrored_windows_flip_the_lateral_axis() {
     let mut samples = straight_samples(3);
     // give the first window a lateral component in the canonical frame
     samples[0].fut[5].y += 0.3;
-    let data = prepare(&samples, &meta(1).normalisation);
+    let data = prepare(&samples, &meta(1).normalisation, true);
     let m = mirrored(data.clone());
     assert_eq!(m.len(), 2 * data.len());
     for i in 0..data.len() {

@@ -79,6 +79,15 @@ pub struct TrainConfig {
     /// doubles the data (and the epoch time). Default false.
     #[serde(default)]
     pub mirror: bool,
+    /// Add the network's mean to the constant-velocity prior `(speed * dt * k, 0)` (true), or
+    /// let the network predict the displacement itself (false: the study's output, no prior).
+    /// Models written before this setting existed have the prior. Default true.
+    #[serde(default = "default_true")]
+    pub cv_prior: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 fn default_min_diag() -> f64 {
@@ -101,6 +110,7 @@ impl Default for TrainConfig {
             min_diag: default_min_diag(),
             beta_nll: 0.0,
             mirror: false,
+            cv_prior: true,
         }
     }
 }
@@ -336,7 +346,13 @@ impl Ensemble {
             canon.iter().map(|c| c.features).collect();
         let cv: Vec<f32> = canon
             .iter()
-            .map(|c| (c.speed_mps * n.dt_s) as f32)
+            .map(|c| {
+                if self.meta.config.cv_prior {
+                    (c.speed_mps * n.dt_s) as f32
+                } else {
+                    0.0
+                }
+            })
             .collect();
         self.fast
             .iter()

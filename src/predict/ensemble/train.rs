@@ -33,7 +33,11 @@ fn ce(e: candle_core::Error) -> PredictError {
 #[derive(Debug, Clone)]
 pub struct Prepared {
     pub features: Vec<[f32; OBS_LEN * IN_DIM]>,
+    /// Constant-velocity displacement per step (`speed * dt`, metres).
     pub cv_step_m: Vec<f32>,
+    /// The prior the network's mean is added to: `cv_step_m`, or zero for a model trained
+    /// without the constant-velocity prior (`TrainConfig::cv_prior`).
+    pub prior_step_m: Vec<f32>,
     /// Canonical-frame targets, `PRED_LEN` per sample.
     pub targets: Vec<[[f32; 2]; PRED_LEN]>,
 }
@@ -68,10 +72,11 @@ pub fn fit_normalisation(samples: &[Sample], dt_s: f64) -> Normalisation {
     }
 }
 
-pub fn prepare(samples: &[Sample], norm: &Normalisation) -> Prepared {
+pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool) -> Prepared {
     let mut p = Prepared {
         features: Vec::with_capacity(samples.len()),
         cv_step_m: Vec::with_capacity(samples.len()),
+        prior_step_m: Vec::with_capacity(samples.len()),
         targets: Vec::with_capacity(samples.len()),
     };
     for s in samples {
@@ -82,7 +87,9 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation) -> Prepared {
             [q.x as f32, q.y as f32]
         });
         p.features.push(c.features);
-        p.cv_step_m.push((c.speed_mps * norm.dt_s) as f32);
+        let cv = (c.speed_mps * norm.dt_s) as f32;
+        p.cv_step_m.push(cv);
+        p.prior_step_m.push(if cv_prior { cv } else { 0.0 });
         p.targets.push(t);
     }
     p
@@ -103,6 +110,7 @@ pub fn mirrored(mut data: Prepared) -> Prepared {
         }
         data.features.push(f);
         data.cv_step_m.push(data.cv_step_m[i]);
+        data.prior_step_m.push(data.prior_step_m[i]);
         data.targets.push(t);
     }
     data
@@ -288,7 +296,7 @@ pub fn eval_member(
         let out = net::forward_fast(
             &fast,
             &data.features[start..end],
-            &data.cv_step_m[start..end],
+            &data.prior_step_m[start..end],
             pos_scale_m as f32,
         );
         for (o, t) in out.iter().zip(&data.targets[start..end]) {
@@ -360,7 +368,7 @@ fn batch_tensors(
     let mut t = Vec::with_capacity(idx.len() * PRED_LEN * 2);
     for &i in idx {
         f.extend_from_slice(&data.features[i]);
-        c.push(data.cv_step_m[i]);
+        c.push(data.prior_step_m[i]);
         for p in &data.targets[i] {
             t.extend_from_slice(p);
         }
@@ -550,11 +558,11 @@ pub fn train_ensemble(
         }
     }
     let norm = fit_normalisation(&train_s, crate::data::ETHUCY_DT_S);
-    let mut train = prepare(&train_s, &norm);
+    let mut train = prepare(&train_s, &norm, cfg.cv_prior);
     if cfg.mirror {
         train = mirrored(train);
     }
-    let val = prepare(&val_s, &norm);
+    let val = prepare(&val_s, &norm, cfg.cv_prior);
     eprintln!(
         "{split}: {} training and {} validation samples; pos scale {:.3} m, vel scale {:.3} m/s",
         train.len(),
