@@ -413,8 +413,9 @@ pub struct BenchReport {
     pub machine: String,
     /// Canonical closed loop: 20 pedestrians, N = 12, every constraint and mode.
     pub results: Vec<BenchResult>,
-    /// Scaling: every constraint, both modes, pedestrians 5/20/50/100 at N = 12 and
-    /// N = 4/8/12/20 at 20 pedestrians.
+    /// Scaling: every constraint, both modes, pedestrians 5/20/50/100 at N = 12,
+    /// N = 4/8/20 at 20 pedestrians, and N = 4/8/12/20 in free space (no pedestrians: the three
+    /// constraints give the same problem there).
     pub scaling: Vec<BenchResult>,
     #[serde(skip)]
     pub export: Vec<ExportEpisode>,
@@ -466,6 +467,9 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
     if opts.scaling {
         let mut sizes: Vec<(usize, usize)> = [5, 20, 50, 100].iter().map(|&p| (p, 12)).collect();
         sizes.extend([4, 8, 20].iter().map(|&n| (20, n)));
+        // free space: the horizon sweep without a crowd separates the solver's own growth in N
+        // from that of the problem (a longer horizon sees, and bends around, more pedestrians)
+        sizes.extend([4, 8, 12, 20].iter().map(|&n| (0, n)));
         for (peds, n) in sizes {
             configs.extend(configs_at(peds, n, false));
         }
