@@ -346,6 +346,8 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 cv_prior: !no_cv_prior,
                 ..TrainConfig::default()
             };
+            // a bad setting is the user's input (exit 2), found before any data is read
+            cfg.validate().map_err(pred_err)?;
             let command = format!(
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
