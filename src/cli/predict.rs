@@ -473,6 +473,12 @@ pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult 
     use crate::predict::Observation;
     use crate::predict::ensemble::{MemberWeights, ModelMeta, Normalisation};
     use nalgebra::Vector2;
+    if a.iters == 0 || a.peds == 0 {
+        return Err(CliError::bad_input(format!(
+            "--iters and --peds must be at least 1 (got --iters {}, --peds {})",
+            a.iters, a.peds
+        )));
+    }
     let dir = a
         .model
         .clone()
