@@ -435,13 +435,14 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
 }
 
 pub fn run_bench_mc(g: &GlobalArgs, a: BenchMcArgs) -> CliResult {
-    let report = crate::verify::bench::bench_mc(&crate::verify::bench::BenchMcSettings {
+    let settings = crate::verify::bench::BenchMcSettings {
         runs: a.runs,
         steps: a.steps,
         model: a.model.clone(),
         data_dir: g.data_dir.clone(),
-    })
-    .map_err(CliError::internal)?;
+    };
+    settings.validate().map_err(CliError::bad_input)?;
+    let report = crate::verify::bench::bench_mc(&settings).map_err(CliError::internal)?;
     if a.json {
         println!(
             "{}",

@@ -32,6 +32,19 @@ pub struct BenchMcSettings {
     pub data_dir: Option<PathBuf>,
 }
 
+impl BenchMcSettings {
+    /// At least one run and one step: the figures are medians and ratios of what is timed.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.runs == 0 || self.steps == 0 {
+            return Err(format!(
+                "--runs and --steps must be at least 1 (got --runs {}, --steps {})",
+                self.runs, self.steps
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct ThroughputFigure {
     pub threads: usize,
@@ -167,6 +180,7 @@ fn prepared(kind: PredictorKind, data_dir: Option<&PathBuf>) -> Result<Prepared,
 }
 
 pub fn bench_mc(s: &BenchMcSettings) -> Result<BenchMcReport, String> {
+    s.validate()?;
     let model = s.model.clone().unwrap_or_else(|| {
         DEFAULT_MODELS
             .iter()

@@ -191,3 +191,26 @@ fn sequential_mode_is_deterministic_and_stops_early() {
     );
     assert!(err.is_err());
 }
+
+/// `bench mc` with nothing to time is an error before any work (it indexed an empty sample).
+#[test]
+fn bench_mc_rejects_zero_runs_or_steps() {
+    use crowdspec::verify::bench::{BenchMcSettings, bench_mc};
+    for (runs, steps) in [(0, 10), (3, 0), (0, 0)] {
+        let s = BenchMcSettings {
+            runs,
+            steps,
+            model: None,
+            data_dir: None,
+        };
+        let e = bench_mc(&s).expect_err("nothing to time");
+        assert!(e.contains("--runs and --steps must be at least 1"), "{e}");
+    }
+    let ok = BenchMcSettings {
+        runs: 1,
+        steps: 1,
+        model: None,
+        data_dir: None,
+    };
+    assert!(ok.validate().is_ok());
+}
