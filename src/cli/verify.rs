@@ -398,6 +398,13 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
         v.dedup();
         v
     } else {
+        let end_s = last as f64 * p.plan.world.dt_s;
+        for t in a.times.iter().filter(|t| !(0.0..=end_s).contains(*t)) {
+            eprintln!(
+                "note: --times {t} s is outside the episode (0 to {end_s:.1} s); showing the {}",
+                if *t > end_s { "end" } else { "start" }
+            );
+        }
         a.times
             .iter()
             .map(|t| ((t / p.plan.world.dt_s).round().max(0.0) as usize).min(last))
