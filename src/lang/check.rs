@@ -1031,6 +1031,20 @@ impl<'a> Checker<'a> {
                 (Dist::Fixed { value: a }, Dist::Fixed { value: b }) => Some([*a, *b]),
                 _ => None,
             };
+            if let WorldShape::Corridor { width_m, .. } = &w.shape
+                && 2.0 * r.radius_m >= *width_m
+                && let Some(span) = entry("radius").or_else(|| f.one("robot").map(|e| e.key.span))
+            {
+                self.err_hint(
+                    span,
+                    format!(
+                        "the robot ({} m across) does not fit in the corridor ({} m wide)",
+                        2.0 * r.radius_m,
+                        width_m
+                    ),
+                    "use a smaller `radius` or a wider corridor",
+                );
+            }
             let goal = fixed(&r.goal_x_m, &r.goal_y_m);
             let start = fixed(&r.start_x_m, &r.start_y_m);
             for (what, p) in [("goal", goal), ("start", start)] {
