@@ -201,6 +201,9 @@ fn eval_predictor(
     many: bool,
     calibrated: bool,
 ) -> Result<Box<dyn Predictor>, CliError> {
+    if model.is_some() && name != "ensemble" {
+        eprintln!("note: --model is only read by --predictor ensemble; `{name}` ignores it");
+    }
     match name {
         "cv" | "kalman" => {
             let b = BaselinesFile::shipped().map_err(pred_err)?;
@@ -218,9 +221,9 @@ fn eval_predictor(
                 Some(m) => m.to_path_buf(),
                 None => PathBuf::from("models").join(split),
             };
-            Ok(Box::new(
-                Ensemble::load(&dir, calibrated).map_err(pred_err)?,
-            ))
+            let ens = Ensemble::load(&dir, calibrated).map_err(pred_err)?;
+            ens.ensure_held_out(split).map_err(pred_err)?;
+            Ok(Box::new(ens))
         }
         _ => Err(CliError::bad_input(format!(
             "unknown predictor `{name}` (expected cv, kalman, ensemble or oracle)"

@@ -148,6 +148,21 @@ fn zero_output_layer_predicts_the_prior_with_and_without_constant_velocity() {
 }
 
 #[test]
+fn evaluation_refuses_a_model_of_another_split() {
+    let (dir, _) = fixture_model();
+    let e = Ensemble::load(dir.path(), false).expect("loads");
+    assert!(e.ensure_held_out("zara1").is_ok(), "its own split");
+    let err = e
+        .ensure_held_out("eth")
+        .expect_err("eth is in zara1's training data");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("trained for split `zara1`") && msg.contains("`eth` test scene"),
+        "{msg}"
+    );
+}
+
+#[test]
 fn loading_rejects_mismatched_files() {
     let (dir, members) = fixture_model();
     // metadata says hidden 32: every shape mismatches

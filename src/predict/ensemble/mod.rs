@@ -332,6 +332,23 @@ impl Ensemble {
         }
     }
 
+    /// Checks that `split`'s test scene was held out of this model's training. Under
+    /// leave-one-scene-out a model trained for another split (or for `all`) has that scene in its
+    /// training data, so its test figures there would be test-on-train.
+    pub fn ensure_held_out(&self, split: &str) -> Result<(), PredictError> {
+        if self.meta.split == split {
+            return Ok(());
+        }
+        Err(PredictError::Other(format!(
+            "ensemble model {} was trained for split `{}`, whose training data holds the \
+             `{split}` test scene; evaluate it with `--split {}` (or give the model trained for \
+             `{split}`)",
+            self.dir.display(),
+            self.meta.split,
+            self.meta.split
+        )))
+    }
+
     /// Per-member forecasts in the world frame: `out[i][p * PRED_LEN + k]` (mean, cov).
     pub fn member_forecasts(
         &self,
