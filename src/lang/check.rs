@@ -880,6 +880,8 @@ impl<'a> Checker<'a> {
         let mut pedestrians = Vec::new();
         let mut names: Vec<(String, Span)> = Vec::new();
         let mut needs_data = false;
+        // ETH/UCY scenes replayed, with the span of their `source`
+        let mut ethucy_scenes: Vec<(String, Span)> = Vec::new();
         for e in f.all("pedestrian").into_iter().chain(f.all("replay")) {
             let kind = e.key.name.as_str();
             let Some((label, b)) = self.labelled(e, kind) else {
@@ -914,6 +916,16 @@ impl<'a> Checker<'a> {
                 {
                     needs_data = true;
                 }
+                if let Some(PedestrianSpec::Replay(rp)) = &r
+                    && let DatasetSource::EthUcy { scene, .. } = &rp.source
+                    && let Some(v) = b
+                        .entries
+                        .iter()
+                        .find(|x| x.key.name == "source")
+                        .and_then(|x| x.values.first())
+                {
+                    ethucy_scenes.push((scene.clone(), v.span));
+                }
                 r
             };
             if let Some(s) = spec {
@@ -938,6 +950,30 @@ impl<'a> Checker<'a> {
             Some(e) => self.block(e).and_then(|b| self.predictor(b)),
             None => Some(default_predictor()),
         };
+        // Leave-one-scene-out: an ensemble trained for another split has the replayed scene in
+        // its training data, so the checks would run on forecasts of what it has seen.
+        if let Some(PredictorSpec {
+            kind: PredictorKind::Ensemble { model },
+            ..
+        }) = &predictor
+            && let Some(trained) = model_split(model)
+        {
+            for (scene, span) in &ethucy_scenes {
+                if *scene != trained {
+                    self.err_hint(
+                        *span,
+                        format!(
+                            "the ensemble `{model}` was trained for split `{trained}`, whose \
+                             training data holds the `{scene}` scene"
+                        ),
+                        format!(
+                            "use the model trained for `{scene}` (`models/{scene}`), or replay \
+                             `{trained}`, the scene it never saw"
+                        ),
+                    );
+                }
+            }
+        }
         let planner = match f.one("planner") {
             Some(e) => self.block(e).and_then(|b| self.planner(b)),
             None => Some(default_planner()),
@@ -2206,6 +2242,14 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
         }
     }
     c
+}
+
+/// The `split` a trained ensemble's `model.json` names (`None` when it cannot be read: loading
+/// the model reports that when the scenario runs).
+fn model_split(model_dir: &str) -> Option<String> {
+    let text = std::fs::read_to_string(Path::new(model_dir).join("model.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v.get("split")?.as_str().map(str::to_string)
 }
 
 fn place_problem(w: &World, g: [f64; 2], what: &str) -> Option<String> {

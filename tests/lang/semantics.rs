@@ -527,3 +527,39 @@ fn every_construct_compiles_to_known_values() {
     let json = serde_json::to_string_pretty(&c).expect("json");
     insta::assert_snapshot!("everything_plan", json);
 }
+
+/// Leave-one-scene-out: replaying an ETH/UCY scene with an ensemble trained for another split
+/// (whose training data holds that scene) is refused at the `source`; its own scene is fine.
+#[test]
+fn an_ensemble_replayed_on_a_scene_it_was_trained_on_is_refused() {
+    let data = tempfile::tempdir().expect("tempdir");
+    let all = data.path().join("ethucy/raw/all_data");
+    std::fs::create_dir_all(&all).expect("mkdir");
+    for f in ["biwi_hotel", "crowds_zara01"] {
+        std::fs::write(all.join(format!("{f}.txt")), "0\t1\t0.0\t0.0\n").expect("write");
+    }
+    let model = tempfile::tempdir().expect("tempdir");
+    std::fs::write(model.path().join("model.json"), r#"{"split": "zara1"}"#).expect("write");
+    let opts = CompileOptions {
+        data_dir: Some(data.path().to_path_buf()),
+    };
+    let text = |scene: &str| {
+        scenario_with(&format!(
+            "  replay crowd {{\n    source ethucy(scene: {scene})\n  }}\n  predictor {{\n    kind ensemble(model: \"{}\")\n  }}",
+            model.path().display()
+        ))
+    };
+    compile_str("s.crowd", &text("zara1"), &opts)
+        .unwrap_or_else(|d| panic!("its own scene: {}", d.render(false)));
+    let d = compile_str("s.crowd", &text("hotel"), &opts)
+        .expect_err("hotel is in the zara1 split's training data");
+    assert_eq!(d.iter().count(), 1);
+    let x = d.iter().next().expect("one");
+    assert!(
+        x.message
+            .contains("was trained for split `zara1`, whose training data holds the `hotel` scene"),
+        "{}",
+        x.message
+    );
+    assert_eq!(x.line, 13, "at the source");
+}
