@@ -1081,6 +1081,52 @@ impl<'a> Checker<'a> {
                     "use a smaller `radius` or a wider corridor",
                 );
             }
+            // a fixed waypoint of a scripted pedestrian must not lie in a wall or obstacle (in a
+            // corridor, beyond its ends is allowed: people walk in and out there)
+            for e in f.all("pedestrian") {
+                let (Some(label), Some(b)) = (e.label(), e.block.as_ref()) else {
+                    continue;
+                };
+                let Some(PedestrianSpec::Scripted(sp)) = pedestrians
+                    .iter()
+                    .find(|p| matches!(p, PedestrianSpec::Scripted(s) if s.name == label))
+                else {
+                    continue;
+                };
+                let Some(ValueKind::List(items)) = b
+                    .entries
+                    .iter()
+                    .find(|x| x.key.name == "waypoints")
+                    .and_then(|x| x.values.first())
+                    .map(|v| &v.kind)
+                else {
+                    continue;
+                };
+                for (wp, item) in sp.waypoints.iter().zip(items) {
+                    let Some(p0) = fixed(&wp.x_m, &wp.y_m) else {
+                        continue;
+                    };
+                    let problem = (0..sp.count).find_map(|k| {
+                        let p = [
+                            p0[0] + f64::from(k) * sp.spacing_m[0],
+                            p0[1] + f64::from(k) * sp.spacing_m[1],
+                        ];
+                        waypoint_problem(w, p).map(|m| (k, m))
+                    });
+                    if let Some((k, msg)) = problem {
+                        let who = if sp.count > 1 {
+                            format!("member {} of pedestrian group `{label}`", k + 1)
+                        } else {
+                            format!("pedestrian `{label}`")
+                        };
+                        self.err_hint(
+                            item.span,
+                            format!("a waypoint of {who} {msg}"),
+                            "move it into free space; pedestrians do not walk through walls",
+                        );
+                    }
+                }
+            }
             let goal = fixed(&r.goal_x_m, &r.goal_y_m);
             let start = fixed(&r.start_x_m, &r.start_y_m);
             for (what, p) in [("goal", goal), ("start", start)] {
@@ -2250,6 +2296,31 @@ fn model_split(model_dir: &str) -> Option<String> {
     let text = std::fs::read_to_string(Path::new(model_dir).join("model.json")).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     v.get("split")?.as_str().map(str::to_string)
+}
+
+/// Where a pedestrian's waypoint may not be: in a corridor's wall (the ends are open), outside
+/// a room, inside an obstacle.
+fn waypoint_problem(w: &World, p: [f64; 2]) -> Option<String> {
+    match &w.shape {
+        WorldShape::Corridor { width_m, .. } if p[1].abs() > width_m / 2.0 => {
+            return Some(format!(
+                "({} m, {} m) lies in the corridor's wall (|y| > {} m)",
+                p[0],
+                p[1],
+                width_m / 2.0
+            ));
+        }
+        WorldShape::Room { vertices } if !inside(vertices, p) => {
+            return Some(format!("({} m, {} m) lies outside the room", p[0], p[1]));
+        }
+        _ => {}
+    }
+    w.obstacles.iter().find_map(|o| match o {
+        Obstacle::Polygon { vertices } if inside(vertices, p) => {
+            Some(format!("({} m, {} m) lies inside an obstacle", p[0], p[1]))
+        }
+        _ => None,
+    })
 }
 
 fn place_problem(w: &World, g: [f64; 2], what: &str) -> Option<String> {

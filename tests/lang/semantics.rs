@@ -49,7 +49,7 @@ fn defaults_are_filled_in() {
 
 #[test]
 fn degrees_percent_and_compound_units() {
-    let text = "crowdspec 1\nscenario s {\n  world {\n    corridor { length 12 m; width 3 m }\n  }\n  robot {\n    start (1 m, 0 m)\n    heading 90 deg\n    goal (11 m, 0 m)\n    limits {\n      max_steer_rate 54 deg/s\n      max_force 3 N\n      mass 7 kg\n    }\n  }\n  noise n {\n    missed_detection 5 percent\n    heading 2 deg\n  }\n  pedestrian p {\n    waypoints [(1 m, 2 m, wait: 1.5 s), (3 m, 4 m)]\n    noise [n]\n  }\n  runs 100\n  confidence 99 percent\n  expect collision below 10 percent\n}\n";
+    let text = "crowdspec 1\nscenario s {\n  world {\n    corridor { length 12 m; width 3 m }\n  }\n  robot {\n    start (1 m, 0 m)\n    heading 90 deg\n    goal (11 m, 0 m)\n    limits {\n      max_steer_rate 54 deg/s\n      max_force 3 N\n      mass 7 kg\n    }\n  }\n  noise n {\n    missed_detection 5 percent\n    heading 2 deg\n  }\n  pedestrian p {\n    waypoints [(1 m, 1 m, wait: 1.5 s), (3 m, -1 m)]\n    noise [n]\n  }\n  runs 100\n  confidence 99 percent\n  expect collision below 10 percent\n}\n";
     let c = compile_str("t.crowd", text, &CompileOptions::default())
         .unwrap_or_else(|d| panic!("{}", d.render(false)));
     let s = &c.scenarios[0];
