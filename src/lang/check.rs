@@ -1093,6 +1093,23 @@ impl<'a> Checker<'a> {
                 else {
                     continue;
                 };
+                if let Dist::Fixed { value: t0 } = sp.start_time_s
+                    && t0 >= w.time_limit_s
+                    && let Some(v) = b
+                        .entries
+                        .iter()
+                        .find(|x| x.key.name == "start_time")
+                        .and_then(|x| x.values.first())
+                {
+                    self.err_hint(
+                        v.span,
+                        format!(
+                            "pedestrian `{label}` starts at {t0} s, not before the time limit ({} s): it never appears",
+                            w.time_limit_s
+                        ),
+                        "start it earlier, or raise `time_limit` in `world`",
+                    );
+                }
                 let Some(ValueKind::List(items)) = b
                     .entries
                     .iter()
