@@ -2310,9 +2310,9 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
 /// The `split` a trained ensemble's `model.json` names (`None` when it cannot be read: loading
 /// the model reports that when the scenario runs).
 fn model_split(model_dir: &str) -> Option<String> {
-    let text = std::fs::read_to_string(Path::new(model_dir).join("model.json")).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v.get("split")?.as_str().map(str::to_string)
+    crate::predict::ensemble::ModelMeta::read(Path::new(model_dir))
+        .ok()
+        .map(|m| m.split)
 }
 
 /// Where a pedestrian's waypoint may not be: in a corridor's wall (the ends are open), outside

@@ -538,8 +538,9 @@ fn an_ensemble_replayed_on_a_scene_it_was_trained_on_is_refused() {
     for f in ["biwi_hotel", "crowds_zara01"] {
         std::fs::write(all.join(format!("{f}.txt")), "0\t1\t0.0\t0.0\n").expect("write");
     }
+    // the shipped zara1 model's metadata (the check reads only `model.json`)
     let model = tempfile::tempdir().expect("tempdir");
-    std::fs::write(model.path().join("model.json"), r#"{"split": "zara1"}"#).expect("write");
+    std::fs::copy("models/zara1/model.json", model.path().join("model.json")).expect("copy");
     let opts = CompileOptions {
         data_dir: Some(data.path().to_path_buf()),
     };

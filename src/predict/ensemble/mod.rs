@@ -254,14 +254,20 @@ pub fn member_to_safetensors(w: &MemberWeights) -> Result<Vec<u8>, String> {
     safetensors::serialize(views, None).map_err(|e| e.to_string())
 }
 
+impl ModelMeta {
+    /// Read `dir/model.json` (parsed only; [`Ensemble::load`] checks it against this build
+    /// and the member files).
+    pub fn read(dir: &Path) -> Result<Self, PredictError> {
+        let text = std::fs::read_to_string(dir.join("model.json"))
+            .map_err(|e| model_err(dir, format!("cannot read model.json: {e}")))?;
+        serde_json::from_str(&text).map_err(|e| model_err(dir, format!("model.json: {e}")))
+    }
+}
+
 impl Ensemble {
     /// Load `dir/model.json` and its members.
     pub fn load(dir: &Path, calibrated: bool) -> Result<Self, PredictError> {
-        let meta_path = dir.join("model.json");
-        let text = std::fs::read_to_string(&meta_path)
-            .map_err(|e| model_err(dir, format!("cannot read model.json: {e}")))?;
-        let meta: ModelMeta =
-            serde_json::from_str(&text).map_err(|e| model_err(dir, format!("model.json: {e}")))?;
+        let meta = ModelMeta::read(dir)?;
         if meta.format != MODEL_FORMAT {
             return Err(model_err(
                 dir,
