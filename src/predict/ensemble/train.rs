@@ -35,9 +35,9 @@ pub struct Prepared {
     pub features: Vec<[f32; OBS_LEN * IN_DIM]>,
     /// Constant-velocity displacement per step (`speed * dt`, metres).
     pub cv_step_m: Vec<f32>,
-    /// The prior the network's mean is added to: `cv_step_m`, or zero for a model trained
-    /// without the constant-velocity prior (`TrainConfig::cv_prior`).
-    pub prior_step_m: Vec<f32>,
+    /// The network's mean is added to the constant-velocity prior `cv_step_m` (true), or to zero
+    /// (`TrainConfig::cv_prior`).
+    pub cv_prior: bool,
     /// Canonical-frame targets, `PRED_LEN` per sample.
     pub targets: Vec<[[f32; 2]; PRED_LEN]>,
 }
@@ -48,6 +48,15 @@ impl Prepared {
     }
     pub fn is_empty(&self) -> bool {
         self.features.is_empty()
+    }
+    /// The prior of sample `i` that the network's mean is added to: its constant-velocity step,
+    /// or zero without the prior.
+    pub fn prior_step_m(&self, i: usize) -> f32 {
+        if self.cv_prior {
+            self.cv_step_m[i]
+        } else {
+            0.0
+        }
     }
 }
 
@@ -76,7 +85,7 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool) -> Prep
     let mut p = Prepared {
         features: Vec::with_capacity(samples.len()),
         cv_step_m: Vec::with_capacity(samples.len()),
-        prior_step_m: Vec::with_capacity(samples.len()),
+        cv_prior,
         targets: Vec::with_capacity(samples.len()),
     };
     for s in samples {
@@ -87,9 +96,7 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool) -> Prep
             [q.x as f32, q.y as f32]
         });
         p.features.push(c.features);
-        let cv = (c.speed_mps * norm.dt_s) as f32;
-        p.cv_step_m.push(cv);
-        p.prior_step_m.push(if cv_prior { cv } else { 0.0 });
+        p.cv_step_m.push((c.speed_mps * norm.dt_s) as f32);
         p.targets.push(t);
     }
     p
@@ -110,7 +117,6 @@ pub fn mirrored(mut data: Prepared) -> Prepared {
         }
         data.features.push(f);
         data.cv_step_m.push(data.cv_step_m[i]);
-        data.prior_step_m.push(data.prior_step_m[i]);
         data.targets.push(t);
     }
     data
@@ -296,7 +302,9 @@ pub fn eval_member(
         let out = net::forward_fast(
             &fast,
             &data.features[start..end],
-            &data.prior_step_m[start..end],
+            &(start..end)
+                .map(|i| data.prior_step_m(i))
+                .collect::<Vec<_>>(),
             pos_scale_m as f32,
         );
         for (o, t) in out.iter().zip(&data.targets[start..end]) {
@@ -368,7 +376,7 @@ fn batch_tensors(
     let mut t = Vec::with_capacity(idx.len() * PRED_LEN * 2);
     for &i in idx {
         f.extend_from_slice(&data.features[i]);
-        c.push(data.prior_step_m[i]);
+        c.push(data.prior_step_m(i));
         for p in &data.targets[i] {
             t.extend_from_slice(p);
         }
