@@ -1063,10 +1063,6 @@ impl<'a> Checker<'a> {
                     .and_then(|b| b.entries.iter().find(|x| x.key.name == key))
                     .map(|e| e.values.first().map(|v| v.span).unwrap_or(e.key.span))
             };
-            let fixed = |x: &Dist, y: &Dist| match (x, y) {
-                (Dist::Fixed { value: a }, Dist::Fixed { value: b }) => Some([*a, *b]),
-                _ => None,
-            };
             if let WorldShape::Corridor { width_m, .. } = &w.shape
                 && 2.0 * r.radius_m >= *width_m
                 && let Some(span) = entry("radius").or_else(|| f.one("robot").map(|e| e.key.span))
@@ -1081,71 +1077,9 @@ impl<'a> Checker<'a> {
                     "use a smaller `radius` or a wider corridor",
                 );
             }
-            // a fixed waypoint of a scripted pedestrian must not lie in a wall or obstacle (in a
-            // corridor, beyond its ends is allowed: people walk in and out there)
-            for e in f.all("pedestrian") {
-                let (Some(label), Some(b)) = (e.label(), e.block.as_ref()) else {
-                    continue;
-                };
-                let Some(PedestrianSpec::Scripted(sp)) = pedestrians
-                    .iter()
-                    .find(|p| matches!(p, PedestrianSpec::Scripted(s) if s.name == label))
-                else {
-                    continue;
-                };
-                if let Dist::Fixed { value: t0 } = sp.start_time_s
-                    && t0 >= w.time_limit_s
-                    && let Some(v) = b
-                        .entries
-                        .iter()
-                        .find(|x| x.key.name == "start_time")
-                        .and_then(|x| x.values.first())
-                {
-                    self.err_hint(
-                        v.span,
-                        format!(
-                            "pedestrian `{label}` starts at {t0} s, not before the time limit ({} s): it never appears",
-                            w.time_limit_s
-                        ),
-                        "start it earlier, or raise `time_limit` in `world`",
-                    );
-                }
-                let Some(ValueKind::List(items)) = b
-                    .entries
-                    .iter()
-                    .find(|x| x.key.name == "waypoints")
-                    .and_then(|x| x.values.first())
-                    .map(|v| &v.kind)
-                else {
-                    continue;
-                };
-                for (wp, item) in sp.waypoints.iter().zip(items) {
-                    let Some(p0) = fixed(&wp.x_m, &wp.y_m) else {
-                        continue;
-                    };
-                    let problem = (0..sp.count).find_map(|k| {
-                        let p = [
-                            p0[0] + f64::from(k) * sp.spacing_m[0],
-                            p0[1] + f64::from(k) * sp.spacing_m[1],
-                        ];
-                        waypoint_problem(w, p).map(|m| (k, m))
-                    });
-                    if let Some((k, msg)) = problem {
-                        let who = if sp.count > 1 {
-                            format!("member {} of pedestrian group `{label}`", k + 1)
-                        } else {
-                            format!("pedestrian `{label}`")
-                        };
-                        self.err_hint(
-                            item.span,
-                            format!("a waypoint of {who} {msg}"),
-                            "move it into free space; pedestrians do not walk through walls",
-                        );
-                    }
-                }
-            }
-            let goal = fixed(&r.goal_x_m, &r.goal_y_m);
-            let start = fixed(&r.start_x_m, &r.start_y_m);
+            self.pedestrian_places(&f, w, &pedestrians);
+            let goal = fixed_point(&r.goal_x_m, &r.goal_y_m);
+            let start = fixed_point(&r.start_x_m, &r.start_y_m);
             for (what, p) in [("goal", goal), ("start", start)] {
                 if let (Some(p), Some(span)) = (p, entry(what))
                     && let Some(msg) = place_problem(w, p, what)
@@ -1186,6 +1120,73 @@ impl<'a> Checker<'a> {
             expectations,
             needs_data,
         })
+    }
+
+    /// Scripted pedestrians: a fixed waypoint must not lie in a wall or obstacle (in a corridor,
+    /// beyond its ends is allowed: people walk in and out there), and a fixed start time must
+    /// fall before the time limit.
+    fn pedestrian_places(&mut self, f: &Fields<'_>, w: &World, pedestrians: &[PedestrianSpec]) {
+        for e in f.all("pedestrian") {
+            let (Some(label), Some(b)) = (e.label(), e.block.as_ref()) else {
+                continue;
+            };
+            let Some(PedestrianSpec::Scripted(sp)) = pedestrians
+                .iter()
+                .find(|p| matches!(p, PedestrianSpec::Scripted(s) if s.name == label))
+            else {
+                continue;
+            };
+            if let Dist::Fixed { value: t0 } = sp.start_time_s
+                && t0 >= w.time_limit_s
+                && let Some(v) = b
+                    .entries
+                    .iter()
+                    .find(|x| x.key.name == "start_time")
+                    .and_then(|x| x.values.first())
+            {
+                self.err_hint(
+                    v.span,
+                    format!(
+                        "pedestrian `{label}` starts at {t0} s, not before the time limit ({} s): it never appears",
+                        w.time_limit_s
+                    ),
+                    "start it earlier, or raise `time_limit` in `world`",
+                );
+            }
+            let Some(ValueKind::List(items)) = b
+                .entries
+                .iter()
+                .find(|x| x.key.name == "waypoints")
+                .and_then(|x| x.values.first())
+                .map(|v| &v.kind)
+            else {
+                continue;
+            };
+            for (wp, item) in sp.waypoints.iter().zip(items) {
+                let Some(p0) = fixed_point(&wp.x_m, &wp.y_m) else {
+                    continue;
+                };
+                let problem = (0..sp.count).find_map(|k| {
+                    let p = [
+                        p0[0] + f64::from(k) * sp.spacing_m[0],
+                        p0[1] + f64::from(k) * sp.spacing_m[1],
+                    ];
+                    waypoint_problem(w, p).map(|m| (k, m))
+                });
+                if let Some((k, msg)) = problem {
+                    let who = if sp.count > 1 {
+                        format!("member {} of pedestrian group `{label}`", k + 1)
+                    } else {
+                        format!("pedestrian `{label}`")
+                    };
+                    self.err_hint(
+                        item.span,
+                        format!("a waypoint of {who} {msg}"),
+                        "move it into free space; pedestrians do not walk through walls",
+                    );
+                }
+            }
+        }
     }
 
     fn labelled<'e>(&mut self, e: &'e Entry, kind: &str) -> Option<(&'e str, &'e Block)> {
@@ -2313,6 +2314,14 @@ fn model_split(model_dir: &str) -> Option<String> {
     crate::predict::ensemble::ModelMeta::read(Path::new(model_dir))
         .ok()
         .map(|m| m.split)
+}
+
+/// A point whose coordinates are both fixed.
+fn fixed_point(x: &Dist, y: &Dist) -> Option<[f64; 2]> {
+    match (x, y) {
+        (Dist::Fixed { value: a }, Dist::Fixed { value: b }) => Some([*a, *b]),
+        _ => None,
+    }
 }
 
 /// Where a pedestrian's waypoint may not be: in a corridor's wall (the ends are open), outside
