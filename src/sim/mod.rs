@@ -3,6 +3,7 @@
 //! models applied ([`sample`]), and the robot is driven by the prediction + planning
 //! stack ([`episode`]). Walls and obstacles become the planner's half-planes ([`geometry`]).
 
+pub mod crowd;
 pub mod episode;
 pub mod geometry;
 pub mod sample;

@@ -1,0 +1,125 @@
+//! Reactive pedestrians: the crowd models that move pedestrians with a `behavior`
+//! (social force, ORCA) one simulation step at a time.
+//!
+//! The episode loop ([`super::episode`]) owns the agents. Each step it
+//! 1. sets every agent's `preferred_velocity` (its driver: toward the next waypoint of a
+//!    scripted pedestrian, toward the recording a little ahead for a reactive replay) and
+//!    the positions of the non-reactive agents (scripts and plain replays),
+//! 2. calls [`step`] with what the pedestrians can see of the robot *now* (its disc and
+//!    velocity at this step, never its plan),
+//! 3. reads the new positions back.
+//!
+//! Everything is deterministic: agents are visited in slice order and no random number
+//! is drawn here (per-run variation enters through the parameters, drawn by the sampler).
+
+use nalgebra::Vector2;
+
+use super::geometry::Segment;
+
+/// Social force parameters of one pedestrian (SI units; see `social_force.rs` for the
+/// sources and defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SocialForceParams {
+    /// Relaxation time toward the preferred velocity (s).
+    pub tau_s: f64,
+    /// Strength of the pedestrian-pedestrian (and pedestrian-robot) repulsion (m/s^2).
+    pub a_m_s2: f64,
+    /// Range of that repulsion (m).
+    pub b_m: f64,
+    /// Anisotropy: weight of interactions behind the pedestrian, in [0, 1].
+    pub lambda: f64,
+    /// Strength of the wall repulsion (m/s^2).
+    pub wall_a_m_s2: f64,
+    /// Range of the wall repulsion (m).
+    pub wall_b_m: f64,
+}
+
+/// ORCA parameters of one pedestrian.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrcaParams {
+    /// Time horizon for other agents (s).
+    pub time_horizon_s: f64,
+    /// Time horizon for walls (s).
+    pub wall_time_horizon_s: f64,
+    /// Neighbours farther than this are ignored (m).
+    pub neighbour_distance_m: f64,
+}
+
+/// How a reactive pedestrian moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Behavior {
+    SocialForce(SocialForceParams),
+    Orca(OrcaParams),
+}
+
+/// One pedestrian present at this step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Agent {
+    pub position: Vector2<f64>,
+    pub velocity: Vector2<f64>,
+    pub radius_m: f64,
+    /// Set by the driver before every step.
+    pub preferred_velocity: Vector2<f64>,
+    /// Speed the model never exceeds (m/s).
+    pub max_speed_m_s: f64,
+    /// `None`: not reactive (moved by its script or recording; an obstacle to the others).
+    pub behavior: Option<Behavior>,
+    /// Whether the robot is one of the agents it avoids.
+    pub sees_robot: bool,
+    /// Whether the other pedestrians are (false for a replay that reacts to the robot only).
+    pub avoids_pedestrians: bool,
+}
+
+/// What the pedestrians see of the robot at this step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotDisc {
+    pub position: Vector2<f64>,
+    pub velocity: Vector2<f64>,
+    pub radius_m: f64,
+}
+
+/// Advance the reactive agents by `dt_s`: new velocities from their behaviour, then
+/// positions. Non-reactive agents are left as they are.
+pub fn step(agents: &mut [Agent], robot: Option<&RobotDisc>, walls: &[Segment], dt_s: f64) {
+    // Placeholder until the crowd models land: walk at the preferred velocity.
+    let _ = (robot, walls);
+    for a in agents.iter_mut().filter(|a| a.behavior.is_some()) {
+        let mut v = a.preferred_velocity;
+        let s = v.norm();
+        if s > a.max_speed_m_s && s > 0.0 {
+            v *= a.max_speed_m_s / s;
+        }
+        a.velocity = v;
+        a.position += v * dt_s;
+    }
+}
+
+/// Preferred velocity of a pedestrian walking to `target` at `speed`: straight at it,
+/// slowing so as not to overshoot within one step.
+pub fn waypoint_velocity(
+    position: Vector2<f64>,
+    target: Vector2<f64>,
+    speed_m_s: f64,
+    dt_s: f64,
+) -> Vector2<f64> {
+    let d = target - position;
+    let n = d.norm();
+    if n < 1e-12 {
+        return Vector2::zeros();
+    }
+    d / n * speed_m_s.min(n / dt_s)
+}
+
+/// Preferred velocity of a reactive replayed pedestrian at `position` whose recording is
+/// at `recorded_now` at this step and at `recorded_next` one step (`dt_s`) later: the
+/// recording's own velocity plus a pull back toward it (so an undisturbed pedestrian stays
+/// on its recording, and one that stepped aside returns to it).
+pub fn tracking_velocity(
+    position: Vector2<f64>,
+    recorded_now: Vector2<f64>,
+    recorded_next: Vector2<f64>,
+    dt_s: f64,
+) -> Vector2<f64> {
+    let _ = recorded_now;
+    (recorded_next - position) / dt_s.max(1e-9)
+}
