@@ -184,6 +184,59 @@ pub struct ScriptedPedestrians {
     pub waypoints: Vec<Waypoint>,
     /// Names of the noise models (in [`ScenarioPlan::noise`]) applied to this group.
     pub noise: Vec<String>,
+    /// How the group moves: its script (the default) or a crowd model driven toward its
+    /// next waypoint.
+    #[serde(default, skip_serializing_if = "Behavior::is_scripted")]
+    pub behavior: Behavior,
+}
+
+/// How a pedestrian moves: along its script, or reactively with a crowd model
+/// ([`crate::sim::crowd`]). Every model parameter is a [`Dist`], drawn per pedestrian per run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Behavior {
+    /// Follows its waypoints (or recording) exactly; reacts to nothing.
+    #[default]
+    Scripted,
+    /// A reactive crowd model.
+    Reactive(Reaction),
+}
+
+impl Behavior {
+    pub fn is_scripted(&self) -> bool {
+        matches!(self, Behavior::Scripted)
+    }
+}
+
+/// A reactive pedestrian's model and what it reacts to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reaction {
+    pub model: CrowdModel,
+    /// Whether the robot is one of the agents it avoids. Default true.
+    pub sees_robot: bool,
+    /// Whether it avoids the other pedestrians. Default true for scripted groups, false
+    /// for reactive replays (which follow their recording and deviate only for the robot).
+    pub avoids_pedestrians: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "snake_case")]
+pub enum CrowdModel {
+    /// The social force model; fields as in [`crate::sim::crowd::SocialForceParams`].
+    SocialForce {
+        tau_s: Dist,
+        a_m_s2: Dist,
+        b_m: Dist,
+        lambda: Dist,
+        wall_a_m_s2: Dist,
+        wall_b_m: Dist,
+    },
+    /// Optimal reciprocal collision avoidance; fields as in [`crate::sim::crowd::OrcaParams`].
+    Orca {
+        time_horizon_s: Dist,
+        wall_time_horizon_s: Dist,
+        neighbour_distance_m: Dist,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -198,7 +251,7 @@ pub struct Waypoint {
 pub struct ReplayPedestrians {
     pub name: String,
     pub source: DatasetSource,
-    /// Start of the replayed window, in data time.
+    /// Start of the replayed window, measured from the recording's first frame.
     pub window_start_s: Dist,
     pub window_duration_s: f64,
     /// Keep at most this many pedestrians (chosen by the run's random stream), None = all.
@@ -208,6 +261,10 @@ pub struct ReplayPedestrians {
     /// Default 0.15 m.
     pub radius_m: Dist,
     pub noise: Vec<String>,
+    /// `Scripted` (the default): the recording exactly; `Reactive`: the recording as a
+    /// moving target, deviating to avoid.
+    #[serde(default, skip_serializing_if = "Behavior::is_scripted")]
+    pub behavior: Behavior,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -364,12 +421,52 @@ pub struct Expectation {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum ExpectationKind {
-    /// P(episode has a collision) < `below`.
-    CollisionProbability { below: f64 },
+    /// P(episode has a collision of the kind `filter` selects) < `below`.
+    CollisionProbability {
+        below: f64,
+        #[serde(default, skip_serializing_if = "CollisionFilter::is_any")]
+        filter: CollisionFilter,
+    },
     /// P(goal reached) >= `at_least`.
     GoalReached { at_least: f64 },
     /// P(min surface distance >= `distance_m`) >= `fraction`.
     MinDistance { distance_m: f64, fraction: f64 },
     /// The `quantile` of time to goal is at most `at_most_s` (episodes that miss the goal count as infinite).
     TimeToGoalQuantile { quantile: f64, at_most_s: f64 },
+}
+
+/// What an episode collided with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionWith {
+    Pedestrian,
+    /// A corridor wall, a room's boundary or an obstacle.
+    Wall,
+}
+
+/// Who caused a collision (see `spec/` for the rule; a wall collision is the robot's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionBy {
+    Robot,
+    Pedestrian,
+}
+
+/// Which collisions a `collision` expectation counts (both `None`: every collision).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CollisionFilter {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub with: Option<CollisionWith>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub by: Option<CollisionBy>,
+}
+
+impl CollisionFilter {
+    pub fn is_any(&self) -> bool {
+        self.with.is_none() && self.by.is_none()
+    }
+    /// Whether a collision of kind `with`, caused by `by`, counts.
+    pub fn matches(&self, with: CollisionWith, by: CollisionBy) -> bool {
+        self.with.is_none_or(|w| w == with) && self.by.is_none_or(|b| b == by)
+    }
 }

@@ -135,6 +135,9 @@ pub struct BenchMcArgs {
     /// Ensemble model folder for the closed-loop step figure (default: the first of models/{zara1,eth,hotel,univ,zara2} present).
     #[arg(long)]
     pub model: Option<String>,
+    /// How the 20 pedestrians move: scripted, social_force or orca (reactive, default parameters).
+    #[arg(long, default_value = "scripted")]
+    pub crowd: String,
 }
 
 fn verify_err(e: VerifyError) -> CliError {
@@ -447,6 +450,12 @@ pub fn run_bench_mc(g: &GlobalArgs, a: BenchMcArgs) -> CliResult {
         steps: a.steps,
         model: a.model.clone(),
         data_dir: g.data_dir.clone(),
+        behavior: crate::verify::bench::default_behavior(&a.crowd).ok_or_else(|| {
+            CliError::bad_input(format!(
+                "--crowd {}: expected scripted, social_force or orca",
+                a.crowd
+            ))
+        })?,
     };
     settings.validate().map_err(CliError::bad_input)?;
     let report = crate::verify::bench::bench_mc(&settings).map_err(CliError::internal)?;

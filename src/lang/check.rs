@@ -114,15 +114,32 @@ const PEDESTRIAN: Schema = &[
     ("spacing", false),
     ("radius", false),
     ("noise", false),
+    ("behavior", false),
+    ("sees_robot", false),
+];
+const SOCIAL_FORCE: Schema = &[
+    ("tau", false),
+    ("strength", false),
+    ("range", false),
+    ("anisotropy", false),
+    ("wall_strength", false),
+    ("wall_range", false),
+];
+const ORCA: Schema = &[
+    ("time_horizon", false),
+    ("wall_time_horizon", false),
+    ("neighbour_distance", false),
 ];
 const REPLAY: Schema = &[
-    ("source", false),
     ("window_start", false),
     ("window", false),
     ("max_count", false),
     ("offset", false),
     ("radius", false),
     ("noise", false),
+    ("react", false),
+    ("sees_robot", false),
+    ("avoid_pedestrians", false),
 ];
 const NOISE: Schema = &[
     ("initial_position", false),
@@ -1010,7 +1027,7 @@ impl<'a> Checker<'a> {
                             format!("duplicate expectation `{}`", x.id),
                         )
                         .label(first.span.file, first.span.range(), "first here")
-                        .hint("each kind of expectation may appear once per scenario"),
+                        .hint("each kind of expectation (and each kind of collision) may appear once per scenario"),
                     );
                     continue;
                 }
@@ -1549,6 +1566,7 @@ impl<'a> Checker<'a> {
             c.dist(v, units::LENGTH, Range::Positive, "`radius`")
         });
         let nrefs = self.noise_refs(&f, noise, used);
+        let behavior = self.behavior(&f, "behavior", true);
         if let (Some(c), Some(s)) = (count, spacing)
             && c > 1
             && s == [0.0, 0.0]
@@ -1570,7 +1588,187 @@ impl<'a> Checker<'a> {
             speed_m_s: speed?,
             waypoints: waypoints?,
             noise: nrefs?,
+            behavior: behavior?,
         }))
+    }
+
+    /// `behavior scripted|social_force {..}|orca {..}` (key `behavior`, scripted groups) or
+    /// `react social_force {..}|orca {..}` (key `react`, replays), with `sees_robot` and, for
+    /// replays, `avoid_pedestrians` beside it.
+    fn behavior(&mut self, f: &Fields<'_>, key: &str, scripted_group: bool) -> Option<Behavior> {
+        let sees = self.get(f, "sees_robot", true, |c, v| c.boolean(v, "`sees_robot`"));
+        let avoids = if scripted_group {
+            Some(true)
+        } else {
+            self.get(f, "avoid_pedestrians", false, |c, v| {
+                c.boolean(v, "`avoid_pedestrians`")
+            })
+        };
+        let Some(e) = f.one(key) else {
+            for k in ["sees_robot", "avoid_pedestrians"] {
+                if let Some(x) = f.one(k) {
+                    let hint = if scripted_group {
+                        "add `behavior social_force` or `behavior orca` (a scripted pedestrian reacts to nothing)"
+                    } else {
+                        "add `react social_force` or `react orca` (a plain replay reacts to nothing)"
+                    };
+                    self.err_hint(
+                        x.key.span,
+                        format!("`{k}` needs a reactive pedestrian"),
+                        hint,
+                    );
+                    return None;
+                }
+            }
+            return Some(Behavior::Scripted);
+        };
+        let model = self.crowd_model(e, key, scripted_group)?;
+        match model {
+            None => {
+                for k in ["sees_robot", "avoid_pedestrians"] {
+                    if let Some(x) = f.one(k) {
+                        self.err_hint(
+                            x.key.span,
+                            format!("`{k}` needs a reactive pedestrian"),
+                            "a scripted pedestrian reacts to nothing: use `behavior social_force` or `behavior orca`",
+                        );
+                        return None;
+                    }
+                }
+                Some(Behavior::Scripted)
+            }
+            Some(model) => Some(Behavior::Reactive(Reaction {
+                model,
+                sees_robot: sees?,
+                avoids_pedestrians: avoids?,
+            })),
+        }
+    }
+
+    /// The model named by a `behavior` / `react` entry (`None` for `scripted`).
+    fn crowd_model(
+        &mut self,
+        e: &Entry,
+        key: &str,
+        allow_scripted: bool,
+    ) -> Option<Option<CrowdModel>> {
+        let names: &[&str] = if allow_scripted {
+            &["scripted", "social_force", "orca"]
+        } else {
+            &["social_force", "orca"]
+        };
+        let Some(v) = e.values.first() else {
+            self.err_hint(
+                e.key.span,
+                format!("`{key}` needs a model"),
+                format!("models: {}", names.join(", ")),
+            );
+            return None;
+        };
+        if e.values.len() > 1 {
+            self.err_hint(
+                e.values[1].span,
+                format!("`{key}` takes one model name"),
+                "parameters go in a block: `social_force { tau 0.5 s }`",
+            );
+            return None;
+        }
+        let name = v.as_ident().unwrap_or("");
+        if !names.contains(&name) {
+            let hint = did_you_mean(name, names.iter().copied())
+                .unwrap_or_else(|| format!("models: {}", names.join(", ")));
+            self.err_hint(
+                v.span,
+                format!("unknown pedestrian behaviour `{}`", format::value(v)),
+                hint,
+            );
+            return None;
+        }
+        let b: &[Entry] = e.block.as_ref().map_or(&[], |b| &b.entries);
+        match name {
+            "scripted" => {
+                if let Some(b) = &e.block {
+                    self.err(b.span, "`scripted` takes no parameters");
+                    return None;
+                }
+                Some(None)
+            }
+            "social_force" => self.social_force(b).map(Some),
+            _ => self.orca(b).map(Some),
+        }
+    }
+
+    fn social_force(&mut self, entries: &[Entry]) -> Option<CrowdModel> {
+        use crate::sim::crowd::SocialForceParams;
+        let d = SocialForceParams::default();
+        let f = self.fields(entries, SOCIAL_FORCE, "`social_force`");
+        let q = |c: &mut Self, key: &str, default: f64, dim: Dim, unit_interval: bool| {
+            c.get(&f, key, Dist::fixed(default), |c, v| {
+                let what = format!("`{key}`");
+                let dist = c.dist(
+                    v,
+                    dim,
+                    if unit_interval {
+                        Range::NonNeg
+                    } else {
+                        Range::Positive
+                    },
+                    &what,
+                )?;
+                if unit_interval && dist_support(&dist).1 > 1.0 {
+                    c.err_hint(
+                        v.span,
+                        format!("{what} must lie in [0, 1]"),
+                        "0: no reaction to what is behind, 1: isotropic",
+                    );
+                    return None;
+                }
+                Some(dist)
+            })
+        };
+        let tau = q(self, "tau", d.tau_s, units::TIME, false);
+        let a = q(self, "strength", d.a_m_s2, units::ACCEL, false);
+        let range = q(self, "range", d.b_m, units::LENGTH, false);
+        let lambda = q(self, "anisotropy", d.lambda, units::NONE, true);
+        let wa = q(self, "wall_strength", d.wall_a_m_s2, units::ACCEL, false);
+        let wb = q(self, "wall_range", d.wall_b_m, units::LENGTH, false);
+        Some(CrowdModel::SocialForce {
+            tau_s: tau?,
+            a_m_s2: a?,
+            b_m: range?,
+            lambda: lambda?,
+            wall_a_m_s2: wa?,
+            wall_b_m: wb?,
+        })
+    }
+
+    fn orca(&mut self, entries: &[Entry]) -> Option<CrowdModel> {
+        use crate::sim::crowd::OrcaParams;
+        let d = OrcaParams::default();
+        let f = self.fields(entries, ORCA, "`orca`");
+        let q = |c: &mut Self, key: &str, default: f64, dim: Dim| {
+            c.get(&f, key, Dist::fixed(default), |c, v| {
+                c.dist(v, dim, Range::Positive, &format!("`{key}`"))
+            })
+        };
+        let th = q(self, "time_horizon", d.time_horizon_s, units::TIME);
+        let wth = q(
+            self,
+            "wall_time_horizon",
+            d.wall_time_horizon_s,
+            units::TIME,
+        );
+        let nd = q(
+            self,
+            "neighbour_distance",
+            d.neighbour_distance_m,
+            units::LENGTH,
+        );
+        Some(CrowdModel::Orca {
+            time_horizon_s: th?,
+            wall_time_horizon_s: wth?,
+            neighbour_distance_m: nd?,
+        })
     }
 
     fn waypoints(&mut self, v: &Value) -> Option<Vec<Waypoint>> {
@@ -1645,6 +1843,7 @@ impl<'a> Checker<'a> {
             c.dist(v, units::LENGTH, Range::Positive, "`radius`")
         });
         let nrefs = self.noise_refs(&f, noise, used);
+        let behavior = self.behavior(&f, "react", false);
         Some(PedestrianSpec::Replay(ReplayPedestrians {
             name: name.to_string(),
             source: source?,
@@ -1654,6 +1853,7 @@ impl<'a> Checker<'a> {
             offset_m: offset?,
             radius_m: radius?,
             noise: nrefs?,
+            behavior: behavior?,
         }))
     }
 
@@ -2131,7 +2331,15 @@ impl<'a> Checker<'a> {
             );
             return None;
         };
-        let kind = first.as_ident().unwrap_or("");
+        let (kind, filter) = match &first.kind {
+            ValueKind::Call {
+                name: Some(n),
+                args,
+            } if n.name == "collision" => {
+                (n.name.as_str(), Some(self.collision_filter(first, args)?))
+            }
+            _ => (first.as_ident().unwrap_or(""), None),
+        };
         let Some((kind, words)) = KINDS.iter().find(|(k, _)| *k == kind) else {
             let hint = did_you_mean(kind, KINDS.iter().map(|(k, _)| *k)).unwrap_or_else(|| {
                 "expectations: collision, goal_reached, min_distance, time_to_goal".into()
@@ -2207,6 +2415,7 @@ impl<'a> Checker<'a> {
         let kind_v = match *kind {
             "collision" => ExpectationKind::CollisionProbability {
                 below: p(self, got[0]?, "below")?,
+                filter: filter.unwrap_or_default(),
             },
             "goal_reached" => ExpectationKind::GoalReached {
                 at_least: p(self, got[0]?, "at_least")?,
@@ -2229,11 +2438,72 @@ impl<'a> Checker<'a> {
             }
         };
         Some(Expectation {
-            id: kind.to_string(),
+            id: expectation_id(kind, filter.as_ref()),
             kind: kind_v,
             confidence,
         })
     }
+
+    /// The arguments of `collision(with: pedestrian|wall, by: robot|pedestrian)`.
+    fn collision_filter(&mut self, call: &Value, args: &[Arg]) -> Option<CollisionFilter> {
+        let b = self.bind(call, "collision", args, &["with", "by"], 0)?;
+        if b.iter().all(Option::is_none) {
+            self.err_hint(
+                call.span,
+                "`collision()` names no kind of collision",
+                "write `collision` for every collision, or `collision(with: wall)`, `collision(with: pedestrian)`, `collision(by: robot)`",
+            );
+            return None;
+        }
+        let mut word = |v: Option<&Value>, what: &str, options: &[&str]| -> Option<Option<usize>> {
+            let Some(v) = v else { return Some(None) };
+            let name = v.as_ident().unwrap_or("");
+            match options.iter().position(|o| *o == name) {
+                Some(i) => Some(Some(i)),
+                None => {
+                    let hint = did_you_mean(name, options.iter().copied())
+                        .unwrap_or_else(|| format!("`{what}` is one of {}", options.join(", ")));
+                    self.err_hint(v.span, format!("unknown `{what}` value"), hint);
+                    None
+                }
+            }
+        };
+        let with = word(b[0], "with", &["pedestrian", "wall"]);
+        let by = word(b[1], "by", &["robot", "pedestrian"]);
+        let (with, by) = (with?, by?);
+        let with = with.map(|i| [CollisionWith::Pedestrian, CollisionWith::Wall][i]);
+        let by = by.map(|i| [CollisionBy::Robot, CollisionBy::Pedestrian][i]);
+        if with == Some(CollisionWith::Wall) && by.is_some() {
+            self.err_hint(
+                b[1]?.span,
+                "a wall collision is always the robot's",
+                "drop `by:` or write `with: pedestrian`",
+            );
+            return None;
+        }
+        Some(CollisionFilter { with, by })
+    }
+}
+
+/// An expectation's id: its kind, with a collision filter's words appended
+/// (`collision_with_wall`, `collision_by_robot`, `collision_with_pedestrian_by_robot`).
+fn expectation_id(kind: &str, filter: Option<&CollisionFilter>) -> String {
+    let mut id = kind.to_string();
+    if let Some(f) = filter {
+        if let Some(w) = f.with {
+            id.push_str(match w {
+                CollisionWith::Pedestrian => "_with_pedestrian",
+                CollisionWith::Wall => "_with_wall",
+            });
+        }
+        if let Some(b) = f.by {
+            id.push_str(match b {
+                CollisionBy::Robot => "_by_robot",
+                CollisionBy::Pedestrian => "_by_pedestrian",
+            });
+        }
+    }
+    id
 }
 
 fn example_expect(kind: &str) -> &'static str {
@@ -2262,7 +2532,7 @@ fn pct(c: f64) -> String {
 pub fn min_runs(x: &Expectation) -> u64 {
     use crate::verify::stats::{min_runs_all_success, min_runs_zero_failures};
     let need = match x.kind {
-        ExpectationKind::CollisionProbability { below } => {
+        ExpectationKind::CollisionProbability { below, .. } => {
             min_runs_zero_failures(below, x.confidence)
         }
         ExpectationKind::GoalReached { at_least: p }
@@ -2440,4 +2710,18 @@ fn normalize(p: &Path) -> PathBuf {
         }
     }
     out
+}
+
+/// The smallest and largest value a distribution can take (infinite for a normal).
+fn dist_support(d: &Dist) -> (f64, f64) {
+    match d {
+        Dist::Fixed { value } => (*value, *value),
+        Dist::Uniform { low, high } | Dist::TruncatedNormal { low, high, .. } => (*low, *high),
+        Dist::Normal { .. } => (f64::NEG_INFINITY, f64::INFINITY),
+        Dist::Choice { options } => options
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), o| {
+                (a.min(o.value), b.max(o.value))
+            }),
+    }
 }

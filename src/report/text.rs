@@ -147,6 +147,15 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
         m.control_steps,
         m.acceptance_rate
     );
+    let _ = writeln!(
+        o,
+        "  collisions: {} with pedestrians ({} caused by the robot, {} by the pedestrian), {} with walls; lowest wall clearance {} m",
+        m.collisions_robot_caused + m.collisions_pedestrian_caused,
+        m.collisions_robot_caused,
+        m.collisions_pedestrian_caused,
+        m.collisions_wall,
+        fmt_opt(m.min_wall_clearance_m_min, 3),
+    );
     if timing {
         let t = &s.timing;
         let _ = writeln!(
@@ -215,16 +224,19 @@ fn rate_ci(rate: f64, n: u64) -> String {
 /// then the verdicts.
 pub fn check_markdown(r: &CheckResult) -> String {
     let mut o = String::new();
-    o.push_str("| scenario | n | success | collision | goal | length m | time to goal s | min dist m | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|\n");
+    o.push_str("| scenario | n | success | collision | by robot | by pedestrian | wall | goal | length m | time to goal s | min dist m | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for s in &r.scenarios {
         let m = &s.metrics;
         let n = s.runs_done as u64 - s.errors.len() as u64;
         let _ = writeln!(
             o,
-            "| `{}` | {n} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            "| `{}` | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
             s.name,
             rate_ci(m.success_rate, n),
             rate_ci(m.collision_rate, n),
+            m.collisions_robot_caused,
+            m.collisions_pedestrian_caused,
+            m.collisions_wall,
             rate_ci(m.goal_rate, n),
             mean_ci(Some(m.path_length_m_mean), Some(m.path_length_m_sd), n),
             mean_ci(m.time_to_goal_s_mean, m.time_to_goal_s_sd, m.goal_runs),

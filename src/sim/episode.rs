@@ -1,6 +1,12 @@
 //! One closed-loop episode: observe (noisy, last [`HISTORY_STEPS`] positions), predict,
 //! plan, step the robot's dynamics, move the pedestrians, measure. Ends at the goal, at a
-//! collision (centre distance below the sum of radii) or at the time limit.
+//! collision or at the time limit.
+//!
+//! Between two control steps the robot and every pedestrian are taken to move straight, so
+//! a collision inside a step is found too: with a pedestrian when their discs overlap
+//! (centre distance below the sum of radii), with a wall when the robot's disc overlaps a
+//! corridor wall, the room's boundary or an obstacle by more than
+//! [`super::geometry::WALL_CONTACT_TOLERANCE_M`]. The earliest contact ends the episode.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -11,12 +17,14 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::geometry::Walls;
+use super::crowd::RobotDisc;
+use super::geometry::{Walls, closest_approach, first_overlap};
+use super::pedestrians::Crowd;
 use super::sample::{ReplayData, SampleError, SampledScene, episode_steps, sample_scene};
 use super::seed::{STREAM_NOISE_BASE, stream_rng};
-use crate::plan::{HalfPlane, Input, PlanRequest, Planner, SolveStatus, State};
+use crate::plan::{HalfPlane, Input, PlanRequest, Planner, SolveStatus, State, StepOutcome};
 use crate::predict::{Forecast, Observation, PredictError, Predictor};
-use crate::scenario::{PredictorKind, ScenarioPlan};
+use crate::scenario::{CollisionBy, CollisionFilter, CollisionWith, PredictorKind, ScenarioPlan};
 
 /// The predictor sees at most this many observed positions per pedestrian (the study's 8).
 pub const HISTORY_STEPS: usize = 8;
@@ -86,7 +94,51 @@ pub struct EpisodeMetrics {
     pub min_wall_clearance_m: Option<f64>,
     /// Scene draws until the assumptions held.
     pub scene_attempts: u32,
+    /// What the episode collided with, who caused it, and which pedestrian (its id), when
+    /// it collided.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision_with: Option<CollisionWith>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision_by: Option<CollisionBy>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision_pedestrian: Option<u64>,
     pub timing: Timing,
+}
+
+impl EpisodeMetrics {
+    /// The metrics of an episode that has not started.
+    fn new(scene_attempts: u32) -> Self {
+        EpisodeMetrics {
+            end: EndReason::TimeLimit,
+            goal_reached: false,
+            collision: false,
+            success: false,
+            min_distance_m: None,
+            time_below_safety_s: 0.0,
+            time_intimate_s: 0.0,
+            time_personal_s: 0.0,
+            path_length_m: 0.0,
+            time_to_goal_s: None,
+            steps: 0,
+            fallbacks: 0,
+            unsolved_steps: 0,
+            min_wall_clearance_m: None,
+            scene_attempts,
+            collision_with: None,
+            collision_by: None,
+            collision_pedestrian: None,
+            timing: Timing::default(),
+        }
+    }
+
+    /// Whether the episode had a collision that `filter` counts.
+    pub fn collided(&self, filter: &CollisionFilter) -> bool {
+        match (self.collision_with, self.collision_by) {
+            (Some(w), Some(b)) => filter.matches(w, b),
+            // Results written before collisions were classified: every one was a pedestrian's.
+            _ => self.collision && filter.is_any(),
+        }
+    }
 }
 
 /// A run that could not be completed (reported as ERROR, never dropped).
@@ -154,115 +206,135 @@ pub fn simulate(
     run: u32,
     mut trace: Option<&mut Trace>,
 ) -> Result<EpisodeMetrics, EpisodeError> {
-    let dt = plan.world.dt_s;
     let steps = episode_steps(plan);
-    let horizon = plan.predictor.horizon_steps as usize;
-    let r_robot = plan.robot.radius_m;
-    let walls = Walls::new(&plan.world, r_robot);
-    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
-    let oracle = matches!(plan.predictor.kind, PredictorKind::Oracle);
-    // Sensing draws continue the noise models' streams after the scene draws; a fresh
-    // sub-stream (offset 1 << 32) keeps them independent of how many scene draws there were.
-    let mut sense_rngs: Vec<ChaCha8Rng> = (0..plan.noise.len())
-        .map(|i| {
-            stream_rng(
-                plan.runs.master_seed,
-                &plan.name,
-                run,
-                (1u64 << 32) + STREAM_NOISE_BASE + i as u64,
-            )
-        })
-        .collect();
-    let mut planner = (stack.planner)().map_err(EpisodeError::Planner)?;
-    let [sx, sy, sh] = scene.robot_start;
-    let mut x = State::from_column_slice(&[sx, sy, sh, 0.0, 0.0, 0.0, 0.0]);
-    // Observed positions per pedestrian per step since it entered (None = missed).
-    let mut observed: Vec<Vec<Option<Vector2<f64>>>> =
-        scene.pedestrians.iter().map(|_| Vec::new()).collect();
-
-    let mut m = EpisodeMetrics {
-        end: EndReason::TimeLimit,
-        goal_reached: false,
-        collision: false,
-        success: false,
-        min_distance_m: None,
-        time_below_safety_s: 0.0,
-        time_intimate_s: 0.0,
-        time_personal_s: 0.0,
-        path_length_m: 0.0,
-        time_to_goal_s: None,
-        steps: 0,
-        fallbacks: 0,
-        unsolved_steps: 0,
-        min_wall_clearance_m: None,
-        scene_attempts: scene.attempts,
-        timing: Timing::default(),
-    };
-    let mut solve_ms = Vec::with_capacity(steps);
-    let mut step_ms = Vec::with_capacity(steps);
-    let mut half_planes: Vec<HalfPlane> = Vec::new();
-
+    let mut ep = Episode::new(plan, scene, stack, run)?;
     if let Some(t) = trace.as_deref_mut() {
-        t.dt_s = dt;
-        t.robot_radius_m = r_robot;
+        t.dt_s = ep.dt;
+        t.robot_radius_m = ep.r_robot;
         t.goal = scene.goal;
     }
-
-    // Measure the state at `step`; returns true on collision.
-    let measure =
-        |step: usize, x: &State, m: &mut EpisodeMetrics, trace: Option<&mut Trace>| -> bool {
-            let p = Vector2::new(x[0], x[1]);
-            let mut dmin: Option<f64> = None;
-            let mut collided = false;
-            let mut peds = Vec::new();
-            for ped in &scene.pedestrians {
-                if let Some(q) = ped.at(step) {
-                    let centre = (p - q).norm();
-                    if centre < r_robot + ped.radius_m {
-                        collided = true;
-                    }
-                    let d = centre - r_robot - ped.radius_m;
-                    dmin = Some(dmin.map_or(d, |v| v.min(d)));
-                    peds.push((ped.id, q, ped.radius_m));
-                }
-            }
-            if let Some(d) = dmin {
-                m.min_distance_m = Some(m.min_distance_m.map_or(d, |v| v.min(d)));
-                if d < SAFETY_DISTANCE_M {
-                    m.time_below_safety_s += dt;
-                }
-                if d < INTIMATE_M {
-                    m.time_intimate_s += dt;
-                }
-                if d < PERSONAL_M {
-                    m.time_personal_s += dt;
-                }
-            }
-            if let Some(c) = walls.clearance(&p, r_robot) {
-                m.min_wall_clearance_m = Some(m.min_wall_clearance_m.map_or(c, |v| v.min(c)));
-            }
-            if let Some(t) = trace {
-                t.robot.push(*x);
-                t.pedestrians.push(peds);
-            }
-            collided
-        };
-
-    let mut collided = measure(0, &x, &mut m, trace.as_deref_mut());
-    let mut reached = (Vector2::new(x[0], x[1]) - goal).norm() <= plan.robot.goal_tolerance_m;
+    ep.measure_start(trace.as_deref_mut());
     let mut step = 0;
-    while step < steps && !collided && !reached {
+    while step < steps && ep.contact.is_none() && !ep.reached() {
         let t0 = Instant::now();
-        // Observe.
+        let forecast = ep.observe_and_predict(step)?;
+        let out = ep.plan(&forecast, step)?;
+        let next = (stack.dynamics)(&ep.x, &out.input, ep.dt);
+        if !next.iter().all(|v| v.is_finite()) {
+            return Err(EpisodeError::NonFinite { step });
+        }
+        if let Some(t) = trace.as_deref_mut() {
+            t.forecasts.push(forecast);
+            t.plans.push(out.plan);
+        }
+        ep.advance(next, trace.as_deref_mut());
+        step += 1;
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        ep.step_ms.push(ms);
+        if let Some(t) = trace.as_deref_mut() {
+            t.step_ms.push(ms);
+        }
+    }
+    Ok(ep.finish(step))
+}
+
+/// A collision: when in the step it happened, with what, and who caused it.
+#[derive(Debug, Clone, Copy)]
+struct Contact {
+    with: CollisionWith,
+    by: CollisionBy,
+    pedestrian: Option<u64>,
+}
+
+/// The state of one episode between control steps.
+struct Episode<'a> {
+    plan: &'a ScenarioPlan,
+    stack: &'a Stack,
+    dt: f64,
+    horizon: usize,
+    r_robot: f64,
+    goal: Vector2<f64>,
+    oracle: bool,
+    walls: Walls,
+    planner: Box<dyn Planner>,
+    /// Robot state now.
+    x: State,
+    crowd: Crowd<'a>,
+    /// Observed positions per pedestrian per step since it entered (None = missed).
+    observed: Vec<Vec<Option<Vector2<f64>>>>,
+    sense_rngs: Vec<ChaCha8Rng>,
+    half_planes: Vec<HalfPlane>,
+    /// Radii of the pedestrians in the current forecast, in its order.
+    radii: Vec<f64>,
+    m: EpisodeMetrics,
+    contact: Option<Contact>,
+    solve_ms: Vec<f64>,
+    step_ms: Vec<f64>,
+}
+
+impl<'a> Episode<'a> {
+    fn new(
+        plan: &'a ScenarioPlan,
+        scene: &'a SampledScene,
+        stack: &'a Stack,
+        run: u32,
+    ) -> Result<Self, EpisodeError> {
+        // Sensing draws continue the noise models' streams after the scene draws; a fresh
+        // sub-stream (offset 1 << 32) keeps them independent of how many scene draws there were.
+        let sense_rngs = (0..plan.noise.len())
+            .map(|i| {
+                stream_rng(
+                    plan.runs.master_seed,
+                    &plan.name,
+                    run,
+                    (1u64 << 32) + STREAM_NOISE_BASE + i as u64,
+                )
+            })
+            .collect();
+        let planner = (stack.planner)().map_err(EpisodeError::Planner)?;
+        let [sx, sy, sh] = scene.robot_start;
+        Ok(Episode {
+            plan,
+            stack,
+            dt: plan.world.dt_s,
+            horizon: plan.predictor.horizon_steps as usize,
+            r_robot: plan.robot.radius_m,
+            goal: Vector2::new(scene.goal[0], scene.goal[1]),
+            oracle: matches!(plan.predictor.kind, PredictorKind::Oracle),
+            walls: Walls::new(&plan.world, plan.robot.radius_m),
+            planner,
+            x: State::from_column_slice(&[sx, sy, sh, 0.0, 0.0, 0.0, 0.0]),
+            crowd: Crowd::new(scene),
+            observed: scene.pedestrians.iter().map(|_| Vec::new()).collect(),
+            sense_rngs,
+            half_planes: Vec::new(),
+            radii: Vec::new(),
+            m: EpisodeMetrics::new(scene.attempts),
+            contact: None,
+            solve_ms: Vec::new(),
+            step_ms: Vec::new(),
+        })
+    }
+
+    fn position(&self) -> Vector2<f64> {
+        Vector2::new(self.x[0], self.x[1])
+    }
+
+    fn reached(&self) -> bool {
+        (self.position() - self.goal).norm() <= self.plan.robot.goal_tolerance_m
+    }
+
+    /// Sense the pedestrians present at `step` (noise, misses) and forecast them.
+    fn observe_and_predict(&mut self, step: usize) -> Result<Forecast, EpisodeError> {
         let mut obs = Vec::new();
-        let mut radii = Vec::new();
-        for (i, ped) in scene.pedestrians.iter().enumerate() {
-            let Some(truth) = ped.at(step) else { continue };
+        self.radii.clear();
+        let present: Vec<_> = self.crowd.present().collect();
+        for (i, ped, truth) in present {
             let mut z = truth;
             let mut missed = false;
             for &k in &ped.noise {
-                let s = scene.sensing[k];
-                let rng = &mut sense_rngs[k];
+                let s = self.crowd.scene().sensing[k];
+                let rng = &mut self.sense_rngs[k];
                 if s.std_m > 0.0 {
                     z.x += s.std_m * rng.sample::<f64, _>(StandardNormal);
                     z.y += s.std_m * rng.sample::<f64, _>(StandardNormal);
@@ -271,108 +343,234 @@ pub fn simulate(
                     missed = true;
                 }
             }
-            let hist = &mut observed[i];
+            let hist = &mut self.observed[i];
             hist.push(if missed { None } else { Some(z) });
             if missed {
                 continue;
             }
-            let positions = history(hist);
-            let future = oracle.then(|| {
-                (1..=horizon)
-                    .map(|k| {
-                        ped.at(step + k)
-                            .unwrap_or(ped.positions[ped.positions.len() - 1])
-                    })
-                    .collect()
-            });
             obs.push(Observation {
                 id: ped.id,
-                positions,
-                future,
+                positions: history(hist),
+                future: self.oracle.then(|| self.crowd.future(i, self.horizon)),
             });
-            radii.push(ped.radius_m);
+            self.radii.push(ped.radius_m);
         }
-        // Predict.
-        let forecast = if obs.is_empty() {
-            empty_forecast(horizon, dt)
+        if obs.is_empty() {
+            return Ok(empty_forecast(self.horizon, self.dt));
+        }
+        let f = self
+            .stack
+            .predictor
+            .predict(&obs, self.horizon, self.dt)
+            .map_err(|source| EpisodeError::Predict { step, source })?;
+        Ok(if self.plan.predictor.stochastic {
+            f
         } else {
-            let f = stack
-                .predictor
-                .predict(&obs, horizon, dt)
-                .map_err(|source| EpisodeError::Predict { step, source })?;
-            if plan.predictor.stochastic {
-                f
-            } else {
-                f.deterministic()
-            }
-        };
-        // Plan.
-        let p = Vector2::new(x[0], x[1]);
-        walls.half_planes(&p, r_robot, &mut half_planes);
+            f.deterministic()
+        })
+    }
+
+    /// One planner step on `forecast`.
+    fn plan(&mut self, forecast: &Forecast, step: usize) -> Result<StepOutcome, EpisodeError> {
+        let p = self.position();
+        self.walls
+            .half_planes(&p, self.r_robot, &mut self.half_planes);
         let request = PlanRequest {
-            x0: x,
-            goal,
-            forecast: &forecast,
-            pedestrian_radius_m: &radii,
-            half_planes: &half_planes,
+            x0: self.x,
+            goal: self.goal,
+            forecast,
+            pedestrian_radius_m: &self.radii,
+            half_planes: &self.half_planes,
         };
-        let out = planner.step(&request);
+        let out = self.planner.step(&request);
         if !out.input.iter().all(|v| v.is_finite()) {
             return Err(EpisodeError::NonFiniteInput { step });
         }
-        solve_ms.push(out.solve_time_s * 1e3);
+        self.solve_ms.push(out.solve_time_s * 1e3);
         if out.status == SolveStatus::Fallback {
-            m.fallbacks += 1;
+            self.m.fallbacks += 1;
         }
         if out.status != SolveStatus::Solved {
-            m.unsolved_steps += 1;
+            self.m.unsolved_steps += 1;
         }
-        // Simulate.
-        let next = (stack.dynamics)(&x, &out.input, dt);
-        if !next.iter().all(|v| v.is_finite()) {
-            return Err(EpisodeError::NonFinite { step });
-        }
-        if let Some(t) = trace.as_deref_mut() {
-            t.forecasts.push(forecast);
-            t.plans.push(out.plan);
-        }
-        m.path_length_m += (Vector2::new(next[0], next[1]) - p).norm();
-        x = next;
-        step += 1;
-        collided = measure(step, &x, &mut m, trace.as_deref_mut());
-        reached = (Vector2::new(x[0], x[1]) - goal).norm() <= plan.robot.goal_tolerance_m;
-        let ms = t0.elapsed().as_secs_f64() * 1e3;
-        step_ms.push(ms);
-        if let Some(t) = trace.as_deref_mut() {
-            t.step_ms.push(ms);
-        }
+        Ok(out)
     }
-    m.steps = step as u32;
-    m.collision = collided;
-    m.goal_reached = reached && !collided;
-    m.end = if collided {
-        EndReason::Collision
-    } else if reached {
-        EndReason::Goal
-    } else {
-        EndReason::TimeLimit
-    };
-    if m.goal_reached {
-        m.time_to_goal_s = Some(step as f64 * dt);
+
+    /// The robot's velocity in the world frame.
+    fn robot_velocity(&self) -> Vector2<f64> {
+        let (s, c) = self.x[2].sin_cos();
+        Vector2::new(c * self.x[3] - s * self.x[4], s * self.x[3] + c * self.x[4])
     }
-    m.success = m.goal_reached && m.time_below_safety_s == 0.0;
-    solve_ms.sort_by(f64::total_cmp);
-    step_ms.sort_by(f64::total_cmp);
-    if !solve_ms.is_empty() {
-        m.timing = Timing {
-            solve_ms_mean: solve_ms.iter().sum::<f64>() / solve_ms.len() as f64,
-            solve_ms_median: quantile_sorted(&solve_ms, 0.5),
-            solve_ms_p95: quantile_sorted(&solve_ms, 0.95),
-            solve_ms_max: solve_ms[solve_ms.len() - 1],
-            step_ms_median: quantile_sorted(&step_ms, 0.5),
+
+    /// Move the robot to `next` and the pedestrians one step, and measure the step.
+    fn advance(&mut self, next: State, trace: Option<&mut Trace>) {
+        let p0 = self.position();
+        let p1 = Vector2::new(next[0], next[1]);
+        let robot = RobotDisc {
+            position: p0,
+            velocity: self.robot_velocity(),
+            radius_m: self.r_robot,
         };
+        let before: Vec<(usize, Vector2<f64>)> =
+            self.crowd.present().map(|(i, _, q)| (i, q)).collect();
+        self.crowd
+            .advance(&robot, self.walls.crowd_segments(), self.dt);
+        self.m.path_length_m += (p1 - p0).norm();
+        self.x = next;
+        self.measure_step(p0, p1, &before);
+        self.measure_point(trace);
     }
-    Ok(m)
+
+    /// Contacts during the step from `p0` to `p1` (robot and pedestrians moving straight):
+    /// the earliest one ends the episode.
+    fn measure_step(
+        &mut self,
+        p0: Vector2<f64>,
+        p1: Vector2<f64>,
+        before: &[(usize, Vector2<f64>)],
+    ) {
+        let mut first: Option<(f64, Contact)> = None;
+        let mut keep = |tau: f64, c: Contact| {
+            if first.is_none_or(|(t, _)| tau < t) {
+                first = Some((tau, c));
+            }
+        };
+        if let Some(tau) = self.walls.first_contact(&p0, &p1, self.r_robot) {
+            let c = Contact {
+                with: CollisionWith::Wall,
+                by: CollisionBy::Robot,
+                pedestrian: None,
+            };
+            keep(tau, c);
+        }
+        let v_robot = (p1 - p0) / self.dt;
+        let scene = self.crowd.scene();
+        for &(i, q0) in before {
+            let Some(q1) = self.crowd.at(i) else { continue };
+            let ped = &scene.pedestrians[i];
+            let sum_r = self.r_robot + ped.radius_m;
+            let (d0, d1) = (q0 - p0, q1 - p1);
+            let d = closest_approach(&d0, &d1, sum_r);
+            self.m.min_distance_m = Some(self.m.min_distance_m.map_or(d, |v| v.min(d)));
+            if let Some(tau) = first_overlap(&d0, &d1, sum_r) {
+                let towards = d0 + (d1 - d0) * tau;
+                keep(tau, pedestrian_contact(ped.id, v_robot, towards));
+            }
+        }
+        if let Some((_, c)) = first {
+            self.contact = Some(c);
+        }
+    }
+
+    /// Distances, clearances and proxemics at the current step (pedestrians that just
+    /// entered included); records the trace.
+    fn measure_point(&mut self, trace: Option<&mut Trace>) {
+        let p = self.position();
+        let mut dmin: Option<f64> = None;
+        let mut peds = Vec::new();
+        for (_, ped, q) in self.crowd.present() {
+            let d = (p - q).norm() - self.r_robot - ped.radius_m;
+            if d < 0.0 && self.contact.is_none() {
+                // Overlapping at a step it was not present at before (it just entered).
+                self.contact = Some(pedestrian_contact(ped.id, Vector2::zeros(), q - p));
+            }
+            dmin = Some(dmin.map_or(d, |v| v.min(d)));
+            peds.push((ped.id, q, ped.radius_m));
+        }
+        let m = &mut self.m;
+        if let Some(d) = dmin {
+            m.min_distance_m = Some(m.min_distance_m.map_or(d, |v| v.min(d)));
+            for (limit, time) in [
+                (SAFETY_DISTANCE_M, &mut m.time_below_safety_s),
+                (INTIMATE_M, &mut m.time_intimate_s),
+                (PERSONAL_M, &mut m.time_personal_s),
+            ] {
+                if d < limit {
+                    *time += self.dt;
+                }
+            }
+        }
+        if let Some(c) = self.walls.clearance(&p, self.r_robot) {
+            m.min_wall_clearance_m = Some(m.min_wall_clearance_m.map_or(c, |v| v.min(c)));
+        }
+        if let Some(t) = trace {
+            t.robot.push(self.x);
+            t.pedestrians.push(peds);
+        }
+    }
+
+    /// The start state: overlaps at step 0 (a wall, a pedestrian) end the episode at once.
+    fn measure_start(&mut self, trace: Option<&mut Trace>) {
+        let p = self.position();
+        if self.walls.first_contact(&p, &p, self.r_robot).is_some() {
+            self.contact = Some(Contact {
+                with: CollisionWith::Wall,
+                by: CollisionBy::Robot,
+                pedestrian: None,
+            });
+        }
+        self.measure_point(trace);
+    }
+
+    fn finish(mut self, step: usize) -> EpisodeMetrics {
+        let dt = self.dt;
+        let reached = self.reached();
+        let m = &mut self.m;
+        m.steps = step as u32;
+        m.collision = self.contact.is_some();
+        if let Some(c) = self.contact {
+            m.collision_with = Some(c.with);
+            m.collision_by = Some(c.by);
+            m.collision_pedestrian = c.pedestrian;
+        }
+        m.goal_reached = reached && !m.collision;
+        m.end = if m.collision {
+            EndReason::Collision
+        } else if reached {
+            EndReason::Goal
+        } else {
+            EndReason::TimeLimit
+        };
+        if m.goal_reached {
+            m.time_to_goal_s = Some(step as f64 * dt);
+        }
+        m.success = m.goal_reached && m.time_below_safety_s == 0.0;
+        self.solve_ms.sort_by(f64::total_cmp);
+        self.step_ms.sort_by(f64::total_cmp);
+        if let Some(max) = self.solve_ms.last() {
+            let s = &self.solve_ms;
+            m.timing = Timing {
+                solve_ms_mean: s.iter().sum::<f64>() / s.len() as f64,
+                solve_ms_median: quantile_sorted(s, 0.5),
+                solve_ms_p95: quantile_sorted(s, 0.95),
+                solve_ms_max: *max,
+                step_ms_median: quantile_sorted(&self.step_ms, 0.5),
+            };
+        }
+        self.m
+    }
+}
+
+/// A robot moving faster than this counts as moving when a collision is attributed.
+pub const ATTRIBUTION_SPEED_M_S: f64 = 0.1;
+
+/// Who caused a pedestrian collision (`spec/language.md`): the robot when it was moving
+/// faster than [`ATTRIBUTION_SPEED_M_S`] with a positive velocity component toward the
+/// pedestrian (`towards`: from the robot to the pedestrian at contact); else the pedestrian.
+pub fn attribute(v_robot: Vector2<f64>, towards: Vector2<f64>) -> CollisionBy {
+    if v_robot.norm() > ATTRIBUTION_SPEED_M_S && v_robot.dot(&towards) > 0.0 {
+        CollisionBy::Robot
+    } else {
+        CollisionBy::Pedestrian
+    }
+}
+
+fn pedestrian_contact(id: u64, v_robot: Vector2<f64>, towards: Vector2<f64>) -> Contact {
+    Contact {
+        with: CollisionWith::Pedestrian,
+        by: attribute(v_robot, towards),
+        pedestrian: Some(id),
+    }
 }
 
 /// The last [`HISTORY_STEPS`] steps of a pedestrian's observations as evenly spaced

@@ -41,9 +41,19 @@ pub struct Walls {
     pub fixed: Vec<HalfPlane>,
     /// Fixed half-planes as given (radius not included), to measure wall contact.
     fixed_raw: Vec<HalfPlane>,
-    /// Segments linearised at the robot position every step.
+    /// Segments linearised at the robot position every step (room edges, obstacle faces).
     pub segments: Vec<Segment>,
+    /// The room's boundary: a disc must stay inside it.
+    room: Option<Vec<Vector2<f64>>>,
+    /// Obstacle polygons: a disc must stay outside them.
+    solids: Vec<Vec<Vector2<f64>>>,
+    /// Every wall as segments, corridor walls included (what reactive pedestrians avoid).
+    crowd: Vec<Segment>,
 }
+
+/// How far past its ends a corridor wall reaches for the crowd models (pedestrians may
+/// walk beyond a corridor's ends; its walls do not stop there for them).
+pub const CORRIDOR_WALL_OVERHANG_M: f64 = 1000.0;
 
 fn polygon_edges(vertices: &[[f64; 2]], out: &mut Vec<Segment>) {
     let n = vertices.len();
@@ -63,11 +73,82 @@ fn polygon_edges(vertices: &[[f64; 2]], out: &mut Vec<Segment>) {
     }
 }
 
+fn points(vertices: &[[f64; 2]]) -> Vec<Vector2<f64>> {
+    vertices.iter().map(|v| Vector2::new(v[0], v[1])).collect()
+}
+
+/// Even-odd point-in-polygon test.
+pub fn inside_polygon(poly: &[Vector2<f64>], p: &Vector2<f64>) -> bool {
+    let mut c = false;
+    let n = poly.len();
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + n - 1) % n];
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            c = !c;
+        }
+    }
+    c
+}
+
+fn boundary_distance(poly: &[Vector2<f64>], p: &Vector2<f64>) -> f64 {
+    let n = poly.len();
+    (0..n)
+        .map(|i| {
+            Segment {
+                a: poly[i],
+                b: poly[(i + 1) % n],
+            }
+            .distance(p)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// A disc touches a wall when it overlaps it by more than this: the planner keeps the
+/// disc on a wall's boundary only to its solver tolerance, and such a graze is no contact.
+pub const WALL_CONTACT_TOLERANCE_M: f64 = 1e-3;
+
+/// Golden-section iterations for the closest approach of a straight move to a segment
+/// (the distance is convex along the move; 60 iterations shrink the bracket below 1e-12).
+const CLOSEST_ITERATIONS: usize = 60;
+/// Bisection iterations for the first contact time (a fraction of one step).
+const CONTACT_ITERATIONS: usize = 50;
+
+/// First `tau` in `[0, 1]` at which `f(tau) < 0` for a function convex in `tau`, if any.
+fn first_negative_convex(f: impl Fn(f64) -> f64) -> Option<f64> {
+    if f(0.0) < 0.0 {
+        return Some(0.0);
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..CLOSEST_ITERATIONS {
+        let a = hi - g * (hi - lo);
+        let b = lo + g * (hi - lo);
+        if f(a) <= f(b) {
+            hi = b;
+        } else {
+            lo = a;
+        }
+    }
+    let t_min = 0.5 * (lo + hi);
+    let t_min = if f(1.0) < f(t_min) { 1.0 } else { t_min };
+    if f(t_min) >= 0.0 {
+        return None;
+    }
+    // f(0) >= 0 > f(t_min), and f decreases on [0, t_min]: bisect for the crossing.
+    let (mut a, mut b) = (0.0, t_min);
+    for _ in 0..CONTACT_ITERATIONS {
+        let m = 0.5 * (a + b);
+        if f(m) < 0.0 { b = m } else { a = m }
+    }
+    Some(b)
+}
+
 impl Walls {
     pub fn new(world: &World, robot_radius_m: f64) -> Self {
         let mut w = Walls::default();
         match &world.shape {
-            WorldShape::Corridor { width_m, .. } => {
+            WorldShape::Corridor { width_m, length_m } => {
                 let h = width_m / 2.0;
                 for normal in [Vector2::new(0.0, 1.0), Vector2::new(0.0, -1.0)] {
                     w.fixed_raw.push(HalfPlane { normal, offset: h });
@@ -75,9 +156,20 @@ impl Walls {
                         normal,
                         offset: h - robot_radius_m,
                     });
+                    let (x0, x1) = (
+                        -CORRIDOR_WALL_OVERHANG_M,
+                        length_m + CORRIDOR_WALL_OVERHANG_M,
+                    );
+                    w.crowd.push(Segment {
+                        a: Vector2::new(x0, normal.y * h),
+                        b: Vector2::new(x1, normal.y * h),
+                    });
                 }
             }
-            WorldShape::Room { vertices } => polygon_edges(vertices, &mut w.segments),
+            WorldShape::Room { vertices } => {
+                polygon_edges(vertices, &mut w.segments);
+                w.room = Some(points(vertices));
+            }
             WorldShape::Open => {}
         }
         for o in &world.obstacles {
@@ -86,10 +178,19 @@ impl Walls {
                     a: Vector2::new(a[0], a[1]),
                     b: Vector2::new(b[0], b[1]),
                 }),
-                Obstacle::Polygon { vertices } => polygon_edges(vertices, &mut w.segments),
+                Obstacle::Polygon { vertices } => {
+                    polygon_edges(vertices, &mut w.segments);
+                    w.solids.push(points(vertices));
+                }
             }
         }
+        w.crowd.extend_from_slice(&w.segments);
         w
+    }
+
+    /// Every wall as a segment (corridor walls included), for the crowd models.
+    pub fn crowd_segments(&self) -> &[Segment] {
+        &self.crowd
     }
 
     /// Half-planes for a control step with the robot centre at `p`.
@@ -112,15 +213,98 @@ impl Walls {
         }
     }
 
-    /// Smallest clearance between the robot's surface and any wall (negative = overlap).
-    pub fn clearance(&self, p: &Vector2<f64>, robot_radius_m: f64) -> Option<f64> {
+    /// Signed clearance between a disc of radius `radius_m` at `p` and the walls: the
+    /// distance from its surface to the nearest wall, negative when it overlaps one (a
+    /// centre outside the room or inside an obstacle polygon counts its whole depth).
+    /// `None` in an open world without obstacles.
+    pub fn clearance(&self, p: &Vector2<f64>, radius_m: f64) -> Option<f64> {
         let fixed = self
             .fixed_raw
             .iter()
-            .map(|h| h.offset - h.normal.dot(p) - robot_radius_m);
-        let segs = self.segments.iter().map(|s| s.distance(p) - robot_radius_m);
-        fixed.chain(segs).reduce(f64::min)
+            .map(|h| h.offset - h.normal.dot(p) - radius_m);
+        let segs = self.segments.iter().map(|s| s.distance(p) - radius_m);
+        let mut c = fixed.chain(segs).reduce(f64::min)?;
+        if let Some(room) = &self.room
+            && !inside_polygon(room, p)
+        {
+            c = c.min(-boundary_distance(room, p) - radius_m);
+        }
+        for solid in &self.solids {
+            if inside_polygon(solid, p) {
+                c = c.min(-boundary_distance(solid, p) - radius_m);
+            }
+        }
+        Some(c)
     }
+
+    /// The first fraction `tau` in `[0, 1]` of a straight move from `p0` to `p1` at which
+    /// the disc touches a wall (clearance below `-WALL_CONTACT_TOLERANCE_M`), if it does. A disc cannot reach the
+    /// far side of a wall, the outside of the room or the inside of an obstacle without
+    /// crossing an edge, so the edges and half-planes decide it.
+    pub fn first_contact(
+        &self,
+        p0: &Vector2<f64>,
+        p1: &Vector2<f64>,
+        radius_m: f64,
+    ) -> Option<f64> {
+        let at = |t: f64| p0 + (p1 - p0) * t;
+        let mut first: Option<f64> = None;
+        let mut keep = |t: Option<f64>| {
+            if let Some(t) = t {
+                first = Some(first.map_or(t, |f: f64| f.min(t)));
+            }
+        };
+        let tol = WALL_CONTACT_TOLERANCE_M;
+        if self.clearance(p0, radius_m).is_some_and(|c| c + tol < 0.0) {
+            return Some(0.0);
+        }
+        for h in &self.fixed_raw {
+            keep(first_negative_convex(|t| {
+                h.offset - h.normal.dot(&at(t)) - radius_m + tol
+            }));
+        }
+        for s in &self.segments {
+            keep(first_negative_convex(|t| {
+                s.distance(&at(t)) - radius_m + tol
+            }));
+        }
+        first
+    }
+}
+
+/// The first fraction `tau` in `[0, 1]` of a step at which two discs moving straight
+/// (relative position `d0` at its start, `d1` at its end) overlap: `|d(tau)| < sum_r`.
+pub fn first_overlap(d0: &Vector2<f64>, d1: &Vector2<f64>, sum_r: f64) -> Option<f64> {
+    // |d0 + tau e|^2 = sum_r^2, e = d1 - d0: a quadratic in tau.
+    let e = d1 - d0;
+    let c = d0.norm_squared() - sum_r * sum_r;
+    if c < 0.0 {
+        return Some(0.0);
+    }
+    let a = e.norm_squared();
+    let b = 2.0 * d0.dot(&e);
+    if a <= 0.0 || b >= 0.0 {
+        return None;
+    }
+    let disc = b * b - 4.0 * a * c;
+    if disc <= 0.0 {
+        return None;
+    }
+    let t = (-b - disc.sqrt()) / (2.0 * a);
+    (t <= 1.0).then_some(t.max(0.0))
+}
+
+/// The smallest distance between two discs' surfaces over a step in which they move
+/// straight (relative position `d0` at its start, `d1` at its end).
+pub fn closest_approach(d0: &Vector2<f64>, d1: &Vector2<f64>, sum_r: f64) -> f64 {
+    let e = d1 - d0;
+    let a = e.norm_squared();
+    let t = if a > 0.0 {
+        (-d0.dot(&e) / a).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (d0 + e * t).norm() - sum_r
 }
 
 #[cfg(test)]

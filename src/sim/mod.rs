@@ -6,6 +6,7 @@
 pub mod crowd;
 pub mod episode;
 pub mod geometry;
+pub mod pedestrians;
 pub mod sample;
 pub mod seed;
 

@@ -23,10 +23,11 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use super::crowd::{self, MAX_SPEED_FACTOR, OrcaParams, SocialForceParams};
 use super::seed::{STREAM_NOISE_BASE, STREAM_SCENE, stream_rng};
 use crate::scenario::{
-    Assumption, Dist, NoiseModel, PedestrianSpec, ReplayPedestrians, ScenarioPlan,
-    ScriptedPedestrians,
+    Assumption, Behavior, CrowdModel, Dist, NoiseModel, PedestrianSpec, ReplayPedestrians,
+    ScenarioPlan, ScriptedPedestrians,
 };
 
 /// Redraws before a run is reported as an error (the assumptions reject almost everything).
@@ -47,6 +48,19 @@ pub struct DataTrack {
     pub positions: Vec<[f64; 2]>,
 }
 
+impl TrackSet {
+    /// Data times of the recording's first and last frame (0, 0 when it is empty).
+    pub fn time_range(&self) -> (f64, f64) {
+        let tracks = self.tracks.iter().filter(|t| !t.positions.is_empty());
+        let first = tracks.clone().map(|t| t.start_step).min().unwrap_or(0);
+        let last = tracks
+            .map(|t| t.start_step + t.positions.len() - 1)
+            .max()
+            .unwrap_or(first);
+        (first as f64 * self.dt_s, last as f64 * self.dt_s)
+    }
+}
+
 /// Replay data of a scenario, keyed by the index of the replay block in
 /// [`ScenarioPlan::pedestrians`].
 pub type ReplayData = HashMap<usize, Arc<TrackSet>>;
@@ -65,6 +79,33 @@ pub struct PedTruth {
     pub positions: Vec<Vector2<f64>>,
     /// Noise models (indices into the plan's list) that act on its observations.
     pub noise: Vec<usize>,
+    /// `Some` for a reactive pedestrian: `positions` is then its script or recording (what
+    /// it would do undisturbed), and the episode moves it with its crowd model.
+    pub reactive: Option<Reactive>,
+}
+
+/// A reactive pedestrian's drawn model and what drives it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reactive {
+    pub behavior: crowd::Behavior,
+    pub sees_robot: bool,
+    pub avoids_pedestrians: bool,
+    /// Speed its model never exceeds.
+    pub max_speed_m_s: f64,
+    pub driver: Driver,
+}
+
+/// Where a reactive pedestrian wants to go.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Driver {
+    /// Walk the (perturbed) waypoints at `speed_m_s`, waiting `.1` seconds at each, then
+    /// leave the scene.
+    Waypoints {
+        path: Vec<(Vector2<f64>, f64)>,
+        speed_m_s: f64,
+    },
+    /// Follow the recording (`PedTruth::positions`) as a moving target; leave with it.
+    Recording,
 }
 
 impl PedTruth {
@@ -107,6 +148,16 @@ pub enum SampleError {
     MissingReplay(usize),
     #[error("the assumptions rejected {0} scene draws in a row")]
     Rejected(u32),
+    #[error(
+        "replay `{name}`: the window {start_s:.1} s .. {end_s:.1} s after the first frame of `{file}` holds no pedestrian (the recording spans 0 s .. {span_s:.1} s)"
+    )]
+    EmptyWindow {
+        name: String,
+        file: String,
+        start_s: f64,
+        end_s: f64,
+        span_s: f64,
+    },
 }
 
 /// Draw a number from a [`Dist`].
@@ -440,6 +491,19 @@ fn scripted(
             noise_rngs,
             draws,
         );
+        let reactive = match &s.behavior {
+            Behavior::Scripted => None,
+            Behavior::Reactive(r) => Some(Reactive {
+                behavior: draw_model(&r.model, rng)?,
+                sees_robot: r.sees_robot,
+                avoids_pedestrians: r.avoids_pedestrians,
+                max_speed_m_s: MAX_SPEED_FACTOR * v,
+                driver: Driver::Waypoints {
+                    path: path.clone(),
+                    speed_m_s: v,
+                },
+            }),
+        };
         if !positions.is_empty() {
             out.push(PedTruth {
                 id: 1000 * block as u64 + u64::from(j),
@@ -448,6 +512,7 @@ fn scripted(
                 first_step,
                 positions,
                 noise: noise.clone(),
+                reactive,
             });
         }
     }
@@ -500,8 +565,11 @@ fn replayed(
 ) -> Result<(), SampleError> {
     let noise = noise_indices(plan, &s.noise)?;
     let dt = plan.world.dt_s;
-    let w0 = sample_dist(&s.window_start_s, rng)?;
+    // `window_start` counts from the recording's first frame.
+    let (first_s, last_s) = data.time_range();
+    let w0 = first_s + sample_dist(&s.window_start_s, rng)?;
     let window_end = w0 + s.window_duration_s;
+    let before = out.len();
     let offset = Vector2::new(s.offset_m[0], s.offset_m[1]);
     // Tracks present at some time in the window, in data order.
     let mut chosen: Vec<&DataTrack> = data
@@ -564,6 +632,16 @@ fn replayed(
             draws,
         );
         if let Some(first_step) = first_step {
+            let reactive = match &s.behavior {
+                Behavior::Scripted => None,
+                Behavior::Reactive(r) => Some(Reactive {
+                    behavior: draw_model(&r.model, rng)?,
+                    sees_robot: r.sees_robot,
+                    avoids_pedestrians: r.avoids_pedestrians,
+                    max_speed_m_s: replay_max_speed(&positions, dt),
+                    driver: Driver::Recording,
+                }),
+            };
             out.push(PedTruth {
                 id: 1_000_000 * (block as u64 + 1) + t.id,
                 group: s.name.clone(),
@@ -571,10 +649,74 @@ fn replayed(
                 first_step,
                 positions,
                 noise: noise.clone(),
+                reactive,
             });
         }
     }
+    if out.len() == before {
+        return Err(SampleError::EmptyWindow {
+            name: s.name.clone(),
+            file: source_name(&s.source),
+            start_s: w0 - first_s,
+            end_s: window_end - first_s,
+            span_s: last_s - first_s,
+        });
+    }
     Ok(())
+}
+
+/// A short name of a replay's data source for messages.
+pub fn source_name(src: &crate::scenario::DatasetSource) -> String {
+    use crate::scenario::DatasetSource;
+    match src {
+        DatasetSource::EthUcy { file, .. } => format!("ethucy/{file}"),
+        DatasetSource::Hermes { file } => format!("hermes/{file}"),
+        DatasetSource::Generic { path, .. } => path.clone(),
+    }
+}
+
+/// The slowest a reactive replayed pedestrian may be capped at (m/s), so that one
+/// recorded standing still can still step aside and return.
+pub const REPLAY_MIN_MAX_SPEED_M_S: f64 = 1.0;
+
+/// Speed cap of a reactive replayed pedestrian: [`MAX_SPEED_FACTOR`] times its fastest
+/// recorded step, and at least [`REPLAY_MIN_MAX_SPEED_M_S`].
+fn replay_max_speed(positions: &[Vector2<f64>], dt_s: f64) -> f64 {
+    let fastest = positions
+        .windows(2)
+        .map(|w| (w[1] - w[0]).norm() / dt_s)
+        .fold(0.0, f64::max);
+    (MAX_SPEED_FACTOR * fastest).max(REPLAY_MIN_MAX_SPEED_M_S)
+}
+
+/// Draw one pedestrian's crowd-model parameters.
+fn draw_model(m: &CrowdModel, rng: &mut ChaCha8Rng) -> Result<crowd::Behavior, SampleError> {
+    Ok(match m {
+        CrowdModel::SocialForce {
+            tau_s,
+            a_m_s2,
+            b_m,
+            lambda,
+            wall_a_m_s2,
+            wall_b_m,
+        } => crowd::Behavior::SocialForce(SocialForceParams {
+            tau_s: sample_dist(tau_s, rng)?,
+            a_m_s2: sample_dist(a_m_s2, rng)?,
+            b_m: sample_dist(b_m, rng)?,
+            lambda: sample_dist(lambda, rng)?,
+            wall_a_m_s2: sample_dist(wall_a_m_s2, rng)?,
+            wall_b_m: sample_dist(wall_b_m, rng)?,
+        }),
+        CrowdModel::Orca {
+            time_horizon_s,
+            wall_time_horizon_s,
+            neighbour_distance_m,
+        } => crowd::Behavior::Orca(OrcaParams {
+            time_horizon_s: sample_dist(time_horizon_s, rng)?,
+            wall_time_horizon_s: sample_dist(wall_time_horizon_s, rng)?,
+            neighbour_distance_m: sample_dist(neighbour_distance_m, rng)?,
+        }),
+    })
 }
 
 /// Linear interpolation of a data track at data time `time`.

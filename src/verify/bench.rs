@@ -30,6 +30,43 @@ pub struct BenchMcSettings {
     /// [`DEFAULT_MODELS`] that exists.
     pub model: Option<String>,
     pub data_dir: Option<PathBuf>,
+    /// How the 20 pedestrians move (scripted, or a crowd model with its defaults).
+    pub behavior: Behavior,
+}
+
+/// A reactive behaviour with every parameter at its default, by model name
+/// (`scripted`, `social_force`, `orca`), as `bench mc --crowd` names it.
+pub fn default_behavior(name: &str) -> Option<Behavior> {
+    use crate::sim::crowd::{OrcaParams, SocialForceParams};
+    let f = Dist::fixed;
+    let model = match name {
+        "scripted" => return Some(Behavior::Scripted),
+        "social_force" => {
+            let d = SocialForceParams::default();
+            CrowdModel::SocialForce {
+                tau_s: f(d.tau_s),
+                a_m_s2: f(d.a_m_s2),
+                b_m: f(d.b_m),
+                lambda: f(d.lambda),
+                wall_a_m_s2: f(d.wall_a_m_s2),
+                wall_b_m: f(d.wall_b_m),
+            }
+        }
+        "orca" => {
+            let d = OrcaParams::default();
+            CrowdModel::Orca {
+                time_horizon_s: f(d.time_horizon_s),
+                wall_time_horizon_s: f(d.wall_time_horizon_s),
+                neighbour_distance_m: f(d.neighbour_distance_m),
+            }
+        }
+        _ => return None,
+    };
+    Some(Behavior::Reactive(Reaction {
+        model,
+        sees_robot: true,
+        avoids_pedestrians: true,
+    }))
 }
 
 impl BenchMcSettings {
@@ -87,7 +124,7 @@ impl BenchMcReport {
 
 /// The benchmark scene: an open area, the robot crossing it, 20 pedestrians walking between
 /// random points.
-pub fn bench_plan(predictor: PredictorKind, pedestrians: u32) -> ScenarioPlan {
+pub fn bench_plan(predictor: PredictorKind, pedestrians: u32, behavior: &Behavior) -> ScenarioPlan {
     let u = |low: f64, high: f64| Dist::Uniform { low, high };
     let peds = (0..pedestrians)
         .map(|i| {
@@ -111,6 +148,7 @@ pub fn bench_plan(predictor: PredictorKind, pedestrians: u32) -> ScenarioPlan {
                     },
                 ],
                 noise: vec![],
+                behavior: behavior.clone(),
             })
         })
         .collect();
@@ -168,8 +206,12 @@ fn pool(threads: usize) -> Result<rayon::ThreadPool, String> {
         .map_err(|e| e.to_string())
 }
 
-fn prepared(kind: PredictorKind, data_dir: Option<&PathBuf>) -> Result<Prepared, String> {
-    let plan = bench_plan(kind, 20);
+fn prepared(
+    kind: PredictorKind,
+    data_dir: Option<&PathBuf>,
+    behavior: &Behavior,
+) -> Result<Prepared, String> {
+    let plan = bench_plan(kind, 20, behavior);
     prepare(
         &plan,
         std::path::Path::new("."),
@@ -193,6 +235,7 @@ pub fn bench_mc(s: &BenchMcSettings) -> Result<BenchMcReport, String> {
             model: model.clone(),
         },
         s.data_dir.as_ref(),
+        &s.behavior,
     ) {
         Ok(p) => (p, format!("ensemble ({model})")),
         Err(e) => {
@@ -200,7 +243,11 @@ pub fn bench_mc(s: &BenchMcSettings) -> Result<BenchMcReport, String> {
                 "note: ensemble unavailable ({e}); timing the constant-velocity predictor instead"
             );
             (
-                prepared(PredictorKind::ConstantVelocity, s.data_dir.as_ref())?,
+                prepared(
+                    PredictorKind::ConstantVelocity,
+                    s.data_dir.as_ref(),
+                    &s.behavior,
+                )?,
                 "constant velocity (ensemble unavailable)".to_string(),
             )
         }

@@ -223,7 +223,9 @@ pub type EventFn = Box<dyn Fn(&crate::sim::EpisodeMetrics) -> bool>;
 
 pub fn bad_event(kind: &ExpectationKind) -> (f64, EventFn) {
     match *kind {
-        ExpectationKind::CollisionProbability { below } => (below, Box::new(|m| m.collision)),
+        ExpectationKind::CollisionProbability { below, filter } => {
+            (below, Box::new(move |m| m.collided(&filter)))
+        }
         ExpectationKind::GoalReached { at_least } => {
             (1.0 - at_least, Box::new(|m| !m.goal_reached))
         }

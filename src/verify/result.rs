@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::runner::{RunOutcome, RunRecord};
 use super::stats::{self, Claim, Decision, QuantileSide};
-use crate::scenario::{Expectation, ExpectationKind, ScenarioPlan};
+use crate::scenario::{CollisionBy, CollisionWith, Expectation, ExpectationKind, ScenarioPlan};
 use crate::sim::Timing;
 
 /// The verdict of one expectation.
@@ -134,6 +134,17 @@ pub struct MetricSummary {
     pub unsolved_steps: u64,
     /// Accepted scenes / scene draws (1 = the assumptions never rejected a draw).
     pub acceptance_rate: f64,
+    /// Collisions by kind and cause: with a pedestrian, caused by the robot / by the
+    /// pedestrian; with a wall.
+    #[serde(default)]
+    pub collisions_robot_caused: u64,
+    #[serde(default)]
+    pub collisions_pedestrian_caused: u64,
+    #[serde(default)]
+    pub collisions_wall: u64,
+    /// Smallest wall clearance of any run (negative = into a wall); `None` without walls.
+    #[serde(default)]
+    pub min_wall_clearance_m_min: Option<f64>,
 }
 
 /// Wall-clock summary (not deterministic; excluded from golden files and comparisons).
@@ -216,8 +227,12 @@ impl CheckResult {
 /// The per-episode event an expectation counts, and whether the event is favourable.
 fn event_of(kind: &ExpectationKind) -> (&'static str, String) {
     match kind {
-        ExpectationKind::CollisionProbability { below } => {
-            ("collision", format!("P(collision) < {below}"))
+        ExpectationKind::CollisionProbability { below, filter } => {
+            let what = collision_words(filter);
+            (
+                if filter.is_any() { "collision" } else { what },
+                format!("P({what}) < {below}"),
+            )
         }
         ExpectationKind::GoalReached { at_least } => {
             ("goal reached", format!("P(goal reached) >= {at_least}"))
@@ -236,6 +251,26 @@ fn event_of(kind: &ExpectationKind) -> (&'static str, String) {
             "time to goal <= threshold",
             format!("q{} of time to goal <= {at_most_s} s", fmt_q(*quantile)),
         ),
+    }
+}
+
+/// The event a collision filter counts, in words.
+fn collision_words(f: &crate::scenario::CollisionFilter) -> &'static str {
+    use crate::scenario::{CollisionBy, CollisionWith};
+    match (f.with, f.by) {
+        (None, None) => "collision",
+        (Some(CollisionWith::Pedestrian), None) => "collision with a pedestrian",
+        (Some(CollisionWith::Wall), None) => "collision with a wall",
+        (None | Some(CollisionWith::Pedestrian), Some(CollisionBy::Robot)) => {
+            "collision caused by the robot"
+        }
+        (None | Some(CollisionWith::Pedestrian), Some(CollisionBy::Pedestrian)) => {
+            "collision caused by a pedestrian"
+        }
+        (Some(CollisionWith::Wall), Some(CollisionBy::Robot)) => "collision with a wall",
+        (Some(CollisionWith::Wall), Some(CollisionBy::Pedestrian)) => {
+            "collision with a wall caused by a pedestrian"
+        }
     }
 }
 
@@ -274,10 +309,10 @@ pub(crate) fn evaluate(
     let mut quantile = None;
     // `bad(m)` = this run counts against the claim.
     let (outcome, failing): (stats::ClaimOutcome, Vec<&RunRecord>) = match &exp.kind {
-        ExpectationKind::CollisionProbability { below } => {
+        ExpectationKind::CollisionProbability { below, filter } => {
             let bad: Vec<_> = ok
                 .iter()
-                .filter(|(_, m)| m.collision)
+                .filter(|(_, m)| m.collided(filter))
                 .map(|(r, _)| *r)
                 .collect();
             let o = stats::decide(
@@ -414,6 +449,21 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     };
     s.goal_rate = mean(&|m| f64::from(u8::from(m.goal_reached)));
     s.collision_rate = mean(&|m| f64::from(u8::from(m.collision)));
+    let count = |with: CollisionWith, by: Option<CollisionBy>| {
+        ok.iter()
+            .filter(|m| {
+                m.collision_with == Some(with) && by.is_none_or(|b| m.collision_by == Some(b))
+            })
+            .count() as u64
+    };
+    s.collisions_robot_caused = count(CollisionWith::Pedestrian, Some(CollisionBy::Robot));
+    s.collisions_pedestrian_caused =
+        count(CollisionWith::Pedestrian, Some(CollisionBy::Pedestrian));
+    s.collisions_wall = count(CollisionWith::Wall, None);
+    s.min_wall_clearance_m_min = ok
+        .iter()
+        .filter_map(|m| m.min_wall_clearance_m)
+        .reduce(f64::min);
     s.success_rate = mean(&|m| f64::from(u8::from(m.success)));
     s.path_length_m_mean = mean(&|m| m.path_length_m);
     let times: Vec<f64> = ok.iter().filter_map(|m| m.time_to_goal_s).collect();

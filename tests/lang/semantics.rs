@@ -68,7 +68,7 @@ fn degrees_percent_and_compound_units() {
     assert_eq!(s.expectations[0].confidence, 0.99);
     assert!(
         (match s.expectations[0].kind {
-            ExpectationKind::CollisionProbability { below } => below,
+            ExpectationKind::CollisionProbability { below, .. } => below,
             _ => 0.0,
         } - 0.1)
             .abs()
@@ -163,14 +163,20 @@ fn minimum_runs_known_answers() {
     // the numbers
     assert_eq!(
         min_runs(&e(
-            ExpectationKind::CollisionProbability { below: 0.05 },
+            ExpectationKind::CollisionProbability {
+                below: 0.05,
+                filter: Default::default()
+            },
             0.95
         )),
         59
     );
     assert_eq!(
         min_runs(&e(
-            ExpectationKind::CollisionProbability { below: 0.01 },
+            ExpectationKind::CollisionProbability {
+                below: 0.01,
+                filter: Default::default()
+            },
             0.95
         )),
         299
@@ -194,7 +200,10 @@ fn minimum_runs_known_answers() {
     // closed form check: with n_min runs and k = 0 the upper bound is below delta, with one fewer it is not
     for (delta, conf) in [(0.05, 0.95), (0.01, 0.95), (0.1, 0.99), (0.2, 0.9)] {
         let n = min_runs(&e(
-            ExpectationKind::CollisionProbability { below: delta },
+            ExpectationKind::CollisionProbability {
+                below: delta,
+                filter: Default::default(),
+            },
             conf,
         )) as f64;
         let upper = |n: f64| 1.0 - (1.0 - conf).powf(1.0 / n);
@@ -563,4 +572,127 @@ fn an_ensemble_replayed_on_a_scene_it_was_trained_on_is_refused() {
         x.message
     );
     assert_eq!(x.line, 13, "at the source");
+}
+
+#[test]
+fn pedestrian_behaviours_compile_with_their_defaults_and_values() {
+    use crowdspec::sim::crowd::{OrcaParams, SocialForceParams};
+    let s = one(
+        "  pedestrian a {\n    waypoints [(10 m, 0.5 m), (0 m, 0.5 m)]\n    behavior social_force {\n      tau 0.4 s\n      anisotropy uniform(0.2, 0.5)\n    }\n  }\n  pedestrian b {\n    waypoints [(10 m, -0.5 m), (0 m, -0.5 m)]\n    behavior orca\n    sees_robot false\n  }\n  pedestrian c {\n    waypoints [(10 m, 1 m), (0 m, 1 m)]\n    behavior scripted\n  }",
+    );
+    let behaviour = |i: usize| match &s.pedestrians[i] {
+        PedestrianSpec::Scripted(p) => p.behavior.clone(),
+        other => panic!("{other:?}"),
+    };
+    let d = SocialForceParams::default();
+    let Behavior::Reactive(a) = behaviour(0) else {
+        panic!("a is reactive")
+    };
+    assert!(a.sees_robot && a.avoids_pedestrians);
+    assert_eq!(
+        a.model,
+        CrowdModel::SocialForce {
+            tau_s: Dist::fixed(0.4),
+            a_m_s2: Dist::fixed(d.a_m_s2),
+            b_m: Dist::fixed(d.b_m),
+            lambda: Dist::Uniform {
+                low: 0.2,
+                high: 0.5
+            },
+            wall_a_m_s2: Dist::fixed(d.wall_a_m_s2),
+            wall_b_m: Dist::fixed(d.wall_b_m),
+        }
+    );
+    let o = OrcaParams::default();
+    let Behavior::Reactive(b) = behaviour(1) else {
+        panic!("b is reactive")
+    };
+    assert!(!b.sees_robot);
+    assert_eq!(
+        b.model,
+        CrowdModel::Orca {
+            time_horizon_s: Dist::fixed(o.time_horizon_s),
+            wall_time_horizon_s: Dist::fixed(o.wall_time_horizon_s),
+            neighbour_distance_m: Dist::fixed(o.neighbour_distance_m),
+        }
+    );
+    assert_eq!(behaviour(2), Behavior::Scripted);
+}
+
+#[test]
+fn behaviour_mistakes_are_located_errors_with_hints() {
+    let e = fails(
+        "  pedestrian a {\n    waypoints [(10 m, 0 m), (0 m, 0 m)]\n    behavior social_forc\n  }",
+    );
+    assert!(
+        e.contains("unknown pedestrian behaviour `social_forc`"),
+        "{e}"
+    );
+    assert!(e.contains("social_force"), "{e}");
+    let e = fails(
+        "  pedestrian a {\n    waypoints [(10 m, 0 m), (0 m, 0 m)]\n    sees_robot true\n  }",
+    );
+    assert!(
+        e.contains("`sees_robot` needs a reactive pedestrian"),
+        "{e}"
+    );
+    let e = fails(
+        "  pedestrian a {\n    waypoints [(10 m, 0 m), (0 m, 0 m)]\n    behavior social_force { anisotropy 1.5 }\n  }",
+    );
+    assert!(e.contains("`anisotropy` must lie in [0, 1]"), "{e}");
+    let e = fails(
+        "  pedestrian a {\n    waypoints [(10 m, 0 m), (0 m, 0 m)]\n    behavior orca { time_horizon -1 s }\n  }",
+    );
+    assert!(e.contains("time_horizon"), "{e}");
+    let e = fails(
+        "  pedestrian a {\n    waypoints [(10 m, 0 m), (0 m, 0 m)]\n    behavior social_force { tau 0.5 m }\n  }",
+    );
+    assert!(e.contains("tau"), "{e}");
+    let e = fails(
+        "  pedestrian a {\n    waypoints [(10 m, 0 m), (0 m, 0 m)]\n    behavior orca { wobble 1 }\n  }",
+    );
+    assert!(e.contains("wobble"), "{e}");
+}
+
+#[test]
+fn collision_expectations_name_a_kind_and_a_cause() {
+    let s = one(
+        "  expect collision(with: wall) below 5 percent\n  expect collision(by: robot) below 6 percent\n  expect collision(with: pedestrian, by: pedestrian) below 7 percent",
+    );
+    let ids: Vec<&str> = s.expectations.iter().map(|x| x.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        [
+            "collision",
+            "collision_with_wall",
+            "collision_by_robot",
+            "collision_with_pedestrian_by_pedestrian"
+        ]
+    );
+    assert_eq!(
+        s.expectations[1].kind,
+        ExpectationKind::CollisionProbability {
+            below: 0.05,
+            filter: CollisionFilter {
+                with: Some(CollisionWith::Wall),
+                by: None
+            }
+        }
+    );
+    let e = fails("  expect collision(with: walls) below 1 percent");
+    assert!(
+        e.contains("unknown `with` value") && e.contains("wall"),
+        "{e}"
+    );
+    let e = fails("  expect collision(with: wall, by: pedestrian) below 1 percent");
+    assert!(e.contains("a wall collision is always the robot's"), "{e}");
+    let e = fails("  expect collision() below 1 percent");
+    assert!(e.contains("names no kind of collision"), "{e}");
+    let e = fails(
+        "  expect collision(by: robot) below 1 percent\n  expect collision(by: robot) below 2 percent",
+    );
+    assert!(
+        e.contains("duplicate expectation `collision_by_robot`"),
+        "{e}"
+    );
 }

@@ -175,6 +175,7 @@ pub fn plan(name: &str, runs: u32, seed: u64) -> ScenarioPlan {
                 },
                 waypoints: vec![wp(11.5, 0.2), wp(0.0, 0.2)],
                 noise: vec!["walk".into()],
+                behavior: Default::default(),
             }),
             PedestrianSpec::Scripted(ScriptedPedestrians {
                 name: "crossers".into(),
@@ -188,6 +189,7 @@ pub fn plan(name: &str, runs: u32, seed: u64) -> ScenarioPlan {
                 speed_m_s: Dist::fixed(0.8),
                 waypoints: vec![wp(5.0, -1.4), wp(5.0, 1.4)],
                 noise: vec!["walk".into()],
+                behavior: Default::default(),
             }),
         ],
         noise: vec![noise],
@@ -212,7 +214,10 @@ pub fn plan(name: &str, runs: u32, seed: u64) -> ScenarioPlan {
         expectations: vec![
             Expectation {
                 id: "collision".into(),
-                kind: ExpectationKind::CollisionProbability { below: 0.3 },
+                kind: ExpectationKind::CollisionProbability {
+                    below: 0.3,
+                    filter: Default::default(),
+                },
                 confidence: 0.95,
             },
             Expectation {

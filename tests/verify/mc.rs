@@ -202,6 +202,7 @@ fn bench_mc_rejects_zero_runs_or_steps() {
             steps,
             model: None,
             data_dir: None,
+            behavior: Default::default(),
         };
         let e = bench_mc(&s).expect_err("nothing to time");
         assert!(e.contains("--runs and --steps must be at least 1"), "{e}");
@@ -211,6 +212,7 @@ fn bench_mc_rejects_zero_runs_or_steps() {
         steps: 1,
         model: None,
         data_dir: None,
+        behavior: Default::default(),
     };
     assert!(ok.validate().is_ok());
 }

@@ -5,3 +5,4 @@ mod mc;
 mod quick;
 mod reports;
 mod sim;
+mod world;
