@@ -63,6 +63,32 @@ impl Scene {
     pub fn num_steps(&self) -> usize {
         self.tracks.iter().map(Track::end_step).max().unwrap_or(0)
     }
+
+    /// Times of the first and last position of any track (0, 0 when empty).
+    pub fn time_range_s(&self) -> (f64, f64) {
+        let tracks = self.tracks.iter().filter(|t| !t.positions.is_empty());
+        let first = tracks.clone().map(|t| t.start_step).min().unwrap_or(0);
+        let last = tracks.map(|t| t.end_step() - 1).max().unwrap_or(first);
+        (first as f64 * self.dt_s, last as f64 * self.dt_s)
+    }
+}
+
+/// Load a replay's recording. `data_dir` is needed for ETH/UCY and HERMES sources; a
+/// generic file's path is as compiled (resolved against its scenario file).
+pub fn load_source(
+    src: &crate::scenario::DatasetSource,
+    data_dir: Option<&Path>,
+) -> Result<Scene, DataError> {
+    use crate::scenario::DatasetSource;
+    let dir =
+        || data_dir.ok_or_else(|| DataError::Settings("no data directory is set".to_string()));
+    match src {
+        DatasetSource::EthUcy { file, .. } => load_ethucy_raw(dir()?, file),
+        DatasetSource::Hermes { file } => load_hermes(dir()?, file),
+        DatasetSource::Generic { path, dt_s, unit_m } => {
+            load_generic(Path::new(path), *dt_s, *unit_m)
+        }
+    }
 }
 
 /// What went wrong reading trajectory data.

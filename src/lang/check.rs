@@ -131,6 +131,7 @@ const ORCA: Schema = &[
     ("neighbour_distance", false),
 ];
 const REPLAY: Schema = &[
+    ("source", false),
     ("window_start", false),
     ("window", false),
     ("max_count", false),
@@ -1844,6 +1845,11 @@ impl<'a> Checker<'a> {
         });
         let nrefs = self.noise_refs(&f, noise, used);
         let behavior = self.behavior(&f, "react", false);
+        if let (Some(src), Some(src_entry), Some(ws), Some(b)) =
+            (&source, f.one("source"), &window_start, &behavior)
+        {
+            self.replay_window(src, src_entry, ws, f.one("window_start"), b, f.one("react"))?;
+        }
         Some(PedestrianSpec::Replay(ReplayPedestrians {
             name: name.to_string(),
             source: source?,
@@ -1855,6 +1861,59 @@ impl<'a> Checker<'a> {
             noise: nrefs?,
             behavior: behavior?,
         }))
+    }
+
+    /// A replay's window and `react` against its recording: a `window_start` whose whole
+    /// support lies past the recording's end, and a reactive replay of a recording without
+    /// two frames of any pedestrian, are errors (`window_start` counts from its first frame).
+    fn replay_window(
+        &mut self,
+        src: &DatasetSource,
+        src_entry: &Entry,
+        window_start: &Dist,
+        ws_entry: Option<&Entry>,
+        behavior: &Behavior,
+        react: Option<&Entry>,
+    ) -> Option<()> {
+        let loaded = crate::data::load_source(src, self.opts.data_dir.as_deref());
+        let scene = match loaded {
+            Ok(s) => s,
+            Err(e) => {
+                self.err(src_entry.span, format!("cannot read the recording: {e}"));
+                return None;
+            }
+        };
+        let (first, last) = scene.time_range_s();
+        let span_s = last - first;
+        if let Some(e) = ws_entry {
+            let (lo, _) = dist_support(window_start);
+            if lo > span_s {
+                let v = e.values.first().map_or(e.span, |v| v.span);
+                self.err_hint(
+                    v,
+                    format!("`window_start` lies past the end of the recording ({span_s:.1} s from its first frame to its last)"),
+                    format!("`window_start` counts from the recording's first frame: use values in [0 s, {span_s:.1} s]"),
+                );
+                return None;
+            }
+        }
+        let longest = scene
+            .tracks
+            .iter()
+            .map(|t| t.positions.len())
+            .max()
+            .unwrap_or(0);
+        if let (Behavior::Reactive(_), Some(r)) = (behavior, react)
+            && longest < 2
+        {
+            self.err_hint(
+                r.key.span,
+                "`react` needs a recording with at least two frames of one pedestrian (a velocity to follow)",
+                "use a plain replay (remove `react`) or a longer recording",
+            );
+            return None;
+        }
+        Some(())
     }
 
     fn source(&mut self, v: &Value) -> Option<DatasetSource> {

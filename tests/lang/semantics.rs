@@ -691,8 +691,61 @@ fn collision_expectations_name_a_kind_and_a_cause() {
     let e = fails(
         "  expect collision(by: robot) below 1 percent\n  expect collision(by: robot) below 2 percent",
     );
+    assert!(e.contains("duplicate `expect collision(by: robot)`"), "{e}");
+}
+
+/// `window_start` counts from the recording's first frame: a window that starts past its
+/// last frame is an error at the value, and `react` needs two frames of one pedestrian.
+#[test]
+fn replay_windows_and_react_are_checked_against_the_recording() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Frames 100 .. 120, 0.4 s per 10-frame grid step: 0.8 s from its first frame to its last.
+    std::fs::write(
+        dir.path().join("peds.txt"),
+        "100 1 0.0 0.0\n110 1 0.4 0.0\n120 1 0.8 0.0\n",
+    )
+    .expect("write");
+    std::fs::write(dir.path().join("one.txt"), "0 1 0.0 0.0\n0 2 1.0 0.0\n").expect("write");
+    let compile = |body: &str| {
+        let p = dir.path().join("s.crowd");
+        std::fs::write(&p, scenario_with(body)).expect("write");
+        compile_file(&p, &CompileOptions::default())
+    };
+    let ok = "  replay r {\n    source file(\"peds.txt\", dt: 0.4 s)\n    window_start 0.5 s\n    react social_force\n    avoid_pedestrians true\n  }";
+    let c = compile(ok).unwrap_or_else(|d| panic!("{}", d.render(false)));
+    let PedestrianSpec::Replay(r) = &c.scenarios[0].pedestrians[0] else {
+        panic!("replay")
+    };
+    let Behavior::Reactive(re) = &r.behavior else {
+        panic!("reactive")
+    };
+    assert!(re.sees_robot && re.avoids_pedestrians);
+    let e = compile("  replay r {\n    source file(\"peds.txt\", dt: 0.4 s)\n    window_start uniform(2 s, 3 s)\n  }")
+        .expect_err("past the end")
+        .render(false);
     assert!(
-        e.contains("duplicate expectation `collision_by_robot`"),
+        e.contains("`window_start` lies past the end of the recording (0.8 s"),
+        "{e}"
+    );
+    let e = compile("  replay r {\n    source file(\"one.txt\", dt: 0.4 s)\n    react orca\n  }")
+        .expect_err("one frame")
+        .render(false);
+    assert!(
+        e.contains("`react` needs a recording with at least two frames"),
+        "{e}"
+    );
+    let e =
+        compile("  replay r {\n    source file(\"peds.txt\", dt: 0.4 s)\n    react scripted\n  }")
+            .expect_err("scripted is no reaction")
+            .render(false);
+    assert!(e.contains("unknown pedestrian behaviour `scripted`"), "{e}");
+    let e = compile(
+        "  replay r {\n    source file(\"peds.txt\", dt: 0.4 s)\n    avoid_pedestrians true\n  }",
+    )
+    .expect_err("plain replay")
+    .render(false);
+    assert!(
+        e.contains("`avoid_pedestrians` needs a reactive pedestrian"),
         "{e}"
     );
 }
