@@ -253,3 +253,15 @@ pub fn prepared(name: &str, runs: u32, seed: u64, caution_m: f64) -> Prepared {
         stack: stack(caution_m),
     }
 }
+
+/// [`prepared`] with reactive pedestrians: the oncoming one by the social force model, the
+/// crossers by ORCA (every model parameter at its default), all seeing the robot.
+pub fn reactive_prepared(name: &str, runs: u32, seed: u64) -> Prepared {
+    let mut p = prepared(name, runs, seed, 0.8);
+    for (spec, model) in p.plan.pedestrians.iter_mut().zip(["social_force", "orca"]) {
+        if let PedestrianSpec::Scripted(s) = spec {
+            s.behavior = crowdspec::verify::bench::default_behavior(model).expect("a model");
+        }
+    }
+    p
+}

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use crowdspec::plan::Planner;
 use crowdspec::verify::{CheckOptions, CheckOutput, CheckResult, Shard, Verdict, check, merge};
 
-use super::doubles::{SteerToGoal, prepared};
+use super::doubles::{SteerToGoal, prepared, reactive_prepared};
 
 fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()
@@ -22,13 +22,18 @@ fn complete(out: CheckOutput) -> CheckResult {
     }
 }
 
-fn two_scenarios() -> Vec<crowdspec::verify::Prepared> {
-    vec![prepared("a", 24, 7, 0.8), prepared("b", 16, 9, 0.2)]
+/// Two scripted scenarios and one with reactive pedestrians (social force and ORCA).
+fn three_scenarios() -> Vec<crowdspec::verify::Prepared> {
+    vec![
+        prepared("a", 24, 7, 0.8),
+        prepared("b", 16, 9, 0.2),
+        reactive_prepared("c", 12, 5),
+    ]
 }
 
 #[test]
 fn thread_count_never_changes_the_result() {
-    let p = two_scenarios();
+    let p = three_scenarios();
     let r1 = in_pool(1, || complete(check(&p, &CheckOptions::default()).unwrap()));
     let r2 = in_pool(2, || complete(check(&p, &CheckOptions::default()).unwrap()));
     let r8 = in_pool(8, || complete(check(&p, &CheckOptions::default()).unwrap()));
@@ -48,7 +53,7 @@ fn thread_count_never_changes_the_result() {
 
 #[test]
 fn shards_merge_into_the_unsharded_result() {
-    let p = two_scenarios();
+    let p = three_scenarios();
     let whole = complete(check(&p, &CheckOptions::default()).unwrap());
     let tmp = tempfile::tempdir().unwrap();
     let mut dirs = Vec::new();
@@ -74,7 +79,7 @@ fn shards_merge_into_the_unsharded_result() {
 
 #[test]
 fn resume_continues_an_interrupted_check() {
-    let p = two_scenarios();
+    let p = three_scenarios();
     let whole = complete(check(&p, &CheckOptions::default()).unwrap());
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("out");
@@ -113,7 +118,7 @@ fn resume_continues_an_interrupted_check() {
     );
     assert_eq!(whole, resumed);
     // A changed scenario cannot be resumed into the same folder.
-    let mut changed = two_scenarios();
+    let mut changed = three_scenarios();
     changed[0].plan.runs.master_seed = 8;
     let err = check(
         &changed,
