@@ -115,10 +115,14 @@ pub enum GoldenCommand {
         #[arg(long, default_value_t = DEFAULT_DIFF_ALPHA)]
         alpha: f64,
     },
-    /// Write the new results as the golden ones.
+    /// Write the new results as the golden ones (refuses a FAILing claim unless
+    /// --allow-fail), and delete the golden files of removed scenarios.
     Accept {
         #[command(flatten)]
         args: GoldenArgs,
+        /// Accept results with FAILing claims.
+        #[arg(long)]
+        allow_fail: bool,
     },
 }
 
@@ -323,14 +327,31 @@ fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
     }
 }
 
+fn golden_err(e: golden::GoldenError) -> CliError {
+    match e {
+        golden::GoldenError::Refused(_) => CliError {
+            code: EXIT_FAILED,
+            message: e.to_string(),
+        },
+        golden::GoldenError::MissingFolder(_) => CliError::bad_input(e.to_string()),
+        e => CliError::internal(e.to_string()),
+    }
+}
+
 pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
     match c {
-        GoldenCommand::Accept { args } => {
+        GoldenCommand::Accept { args, allow_fail } => {
             let r = results_of(g, &args)?;
-            for gr in golden::golden_of(&r) {
-                let path = golden::write_golden(&args.golden, &gr)
-                    .map_err(|e| CliError::internal(e.to_string()))?;
+            let done = golden::accept(&args.golden, &r, allow_fail).map_err(golden_err)?;
+            for path in &done.written {
                 println!("wrote {}", path.display());
+            }
+            for gone in &done.removed {
+                println!(
+                    "removed {} (scenario `{}` is gone)",
+                    gone.file.display(),
+                    gone.scenario
+                );
             }
             Ok(EXIT_OK)
         }
@@ -346,8 +367,11 @@ pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
                 )));
             }
             let r = results_of(g, &args)?;
-            let d = golden::diff(&args.golden, &golden::golden_of(&r), alpha)
-                .map_err(|e| CliError::internal(e.to_string()))?;
+            let d =
+                golden::diff(&args.golden, &golden::golden_of(&r), alpha).map_err(|e| match e {
+                    golden::DiffError::Golden(e) => golden_err(e),
+                    e => CliError::internal(e.to_string()),
+                })?;
             match format {
                 DiffFormat::Text => print!("{}", crate::report::diff::diff_text(&d)),
                 DiffFormat::Markdown => print!("{}", crate::report::diff::diff_markdown(&d)),

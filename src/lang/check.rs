@@ -1031,8 +1031,13 @@ impl<'a> Checker<'a> {
                 RunMode::Fixed { count } => *count as u64,
                 RunMode::Sequential { max } => *max as u64,
             };
+            let sequential = matches!(mode, RunMode::Sequential { .. });
             for (x, e) in expectations.iter().zip(&exp_entries) {
-                let need = min_runs(x);
+                let need = if sequential {
+                    sequential_min_runs(x)
+                } else {
+                    min_runs(x)
+                };
                 if n < need && need > MAX_RUNS {
                     self.reports.push(
                         Report::new(
@@ -1050,7 +1055,7 @@ impl<'a> Checker<'a> {
                     self.reports.push(
                         Report::new(span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
                             .label(e.span.file, e.span.range(), format!("needs {need} runs at {} confidence", pct(x.confidence)))
-                            .hint(format!("even with {}, {n} runs cannot push the one-sided Clopper-Pearson bound past the threshold; use `runs {need}` or more (Holm correction over several claims may need more)", if matches!(x.kind, ExpectationKind::CollisionProbability { .. }) { "no collision at all" } else { "every run succeeding" })),
+                            .hint(format!("even with {}, {n} runs cannot {}; use `runs {}` or more (Holm correction over several claims may need more)", if matches!(x.kind, ExpectationKind::CollisionProbability { .. }) { "no collision at all" } else { "every run succeeding" }, if sequential { "bring the SPRT's likelihood ratio to its PASS boundary" } else { "push the one-sided Clopper-Pearson bound past the threshold" }, if sequential { format!("sequential(max: {need})") } else { need.to_string() })),
                     );
                 }
             }
@@ -2272,6 +2277,14 @@ pub fn min_runs(x: &Expectation) -> u64 {
         }
     };
     need.unwrap_or(u64::MAX)
+}
+
+/// The fewest runs with which an expectation under `runs sequential(max: N)` can pass alone:
+/// its SPRT on the bad-event rate must reach the PASS boundary with every run free of the bad
+/// event (`verify::sequential::min_runs`, the definition `check` uses). `u64::MAX` if none can.
+pub fn sequential_min_runs(x: &Expectation) -> u64 {
+    let (delta, _) = crate::verify::bad_event(&x.kind);
+    crate::verify::sequential::min_runs(delta, 1.0 - x.confidence).unwrap_or(u64::MAX)
 }
 
 pub fn default_predictor() -> PredictorSpec {

@@ -53,21 +53,36 @@ pub fn junit(r: &CheckResult, opts: JunitOptions) -> String {
         );
         let _ = writeln!(
             o,
-            "    <properties><property name=\"source\" value=\"{}\"/><property name=\"runs\" value=\"{}\"/><property name=\"master_seed\" value=\"{}\"/><property name=\"family_alpha\" value=\"{}\"/></properties>",
+            "    <properties><property name=\"source\" value=\"{}\"/><property name=\"runs\" value=\"{}\"/><property name=\"master_seed\" value=\"{}\"/><property name=\"family_alpha\" value=\"{}\"/><property name=\"scene_acceptance\" value=\"{:.3}\"/><property name=\"scene_draws\" value=\"{}\"/></properties>",
             escape_xml(&s.source),
             s.runs_done,
             s.master_seed,
-            r.family_alpha
+            r.family_alpha,
+            s.metrics.acceptance_rate,
+            s.metrics.scene_draws
         );
+        if !s.warnings.is_empty() {
+            let text: Vec<String> = s.warnings.iter().map(|w| format!("WARNING: {w}")).collect();
+            let _ = writeln!(
+                o,
+                "    <system-err>{}</system-err>",
+                escape_xml(&text.join("\n"))
+            );
+        }
         for e in &s.expectations {
             let detail = format!(
-                "{}: {} with n = {}, k = {}, bound {:.4}, Holm-adjusted p = {:.3e}; failing runs: {}",
+                "{}: {} with n = {}, k = {}, bound {:.4}, Holm-adjusted p = {:.3e}, {}{}; failing runs: {}",
                 e.verdict,
                 e.claim,
                 e.n,
                 e.k,
                 e.bound,
                 e.adjusted_p_pass,
+                crate::report::text::conditioning(s),
+                e.why_inconclusive
+                    .as_ref()
+                    .map(|w| format!("; why INCONCLUSIVE: {}", w.reason))
+                    .unwrap_or_default(),
                 if e.failing_runs.is_empty() {
                     "none".to_string()
                 } else {

@@ -124,6 +124,15 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
     for r in rows {
         let _ = writeln!(o, "{}", line(r.to_vec()));
     }
+    let _ = writeln!(o, "  {}", conditioning(s));
+    for w in &s.warnings {
+        let _ = writeln!(o, "  WARNING: {w}");
+    }
+    for e in &s.expectations {
+        if let Some(why) = &e.why_inconclusive {
+            let _ = writeln!(o, "  {} INCONCLUSIVE: {}", e.id, why.reason);
+        }
+    }
     let m = &s.metrics;
     let _ = writeln!(
         o,
@@ -159,6 +168,22 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
         let _ = writeln!(o, "  ERROR run #{} ({}): {}", e.run, e.seed, e.message);
     }
     o
+}
+
+/// The line that says what the verdicts are conditional on: the scene acceptance rate.
+pub fn conditioning(s: &ScenarioResult) -> String {
+    let m = &s.metrics;
+    if m.scene_draws == 0 || m.scenes_accepted == m.scene_draws {
+        format!(
+            "verdicts over all sampled scenes: scene acceptance {:.3} ({} of {} draws accepted)",
+            m.acceptance_rate, m.scenes_accepted, m.scene_draws
+        )
+    } else {
+        format!(
+            "verdicts conditional on the assumptions: scene acceptance {:.3} ({} of {} draws accepted)",
+            m.acceptance_rate, m.scenes_accepted, m.scene_draws
+        )
+    }
 }
 
 /// The whole check report.
@@ -221,8 +246,8 @@ pub fn check_markdown(r: &CheckResult) -> String {
         let n = s.runs_done as u64 - s.errors.len() as u64;
         let _ = writeln!(
             o,
-            "| `{}` | {n} | {} | {} | {} | {} | {} | {} | {:.1} |",
-            s.name,
+            "| {} | {n} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            md_code(&s.name),
             rate_ci(m.success_rate, n),
             rate_ci(m.collision_rate, n),
             rate_ci(m.goal_rate, n),
@@ -234,14 +259,26 @@ pub fn check_markdown(r: &CheckResult) -> String {
     }
     let _ = writeln!(
         o,
-        "\n| scenario | expectation | claim | n | k | bound | verdict |\n|---|---|---|---|---|---|---|"
+        "\n| scenario | scene acceptance | expectation | claim | n | k | bound | verdict |\n|---|---|---|---|---|---|---|---|"
     );
     for s in &r.scenarios {
         for e in &s.expectations {
             let _ = writeln!(
                 o,
-                "| `{}` | {} | {} | {} | {} | {:.4} | {} |",
-                s.name, e.id, e.claim, e.n, e.k, e.bound, e.verdict
+                "| {} | {:.3}{} | {} | {} | {} | {} | {:.4} | {}{} |",
+                md_code(&s.name),
+                s.metrics.acceptance_rate,
+                if s.warnings.is_empty() { "" } else { " (low)" },
+                md_cell(&e.id),
+                md_cell(&e.claim),
+                e.n,
+                e.k,
+                e.bound,
+                e.verdict,
+                e.why_inconclusive
+                    .as_ref()
+                    .map(|w| format!(": {}", md_cell(&w.reason)))
+                    .unwrap_or_default()
             );
         }
     }
@@ -256,4 +293,37 @@ pub fn check_markdown(r: &CheckResult) -> String {
         r.tally.error
     );
     o
+}
+
+/// Text for a Markdown table cell: `|` escaped, backticks and newlines made harmless.
+pub fn md_cell(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '|' => o.push_str("\\|"),
+            '\\' => o.push_str("\\\\"),
+            '`' => o.push_str("\\`"),
+            '*' | '_' | '[' | ']' | '<' | '>' => {
+                o.push('\\');
+                o.push(c);
+            }
+            '\n' | '\r' => o.push(' '),
+            c => o.push(c),
+        }
+    }
+    o
+}
+
+/// Text as inline code in a Markdown table cell: a fence longer than any backtick run inside
+/// it, `|` escaped (GitHub splits cells on `|` even inside code).
+pub fn md_code(s: &str) -> String {
+    let longest = s.split(|c| c != '`').map(str::len).max().unwrap_or(0);
+    let fence = "`".repeat(longest + 1);
+    let body = s.replace('|', "\\|").replace(['\n', '\r'], " ");
+    let pad = if body.starts_with('`') || body.ends_with('`') {
+        " "
+    } else {
+        ""
+    };
+    format!("{fence}{pad}{body}{pad}{fence}")
 }

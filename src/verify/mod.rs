@@ -8,9 +8,11 @@
 //! exception and are kept apart ([`result::TimingSummary`]).
 
 pub mod bench;
+pub mod explain;
 pub mod golden;
 pub mod result;
 pub mod runner;
+pub mod sequential;
 pub mod stack;
 pub mod stats;
 pub mod store;
@@ -26,14 +28,9 @@ pub use stack::{DataCache, PrepareError, Prepared, prepare};
 
 use crate::scenario::{ExpectationKind, RunMode, ScenarioPlan};
 use result::{Pending, SequentialInfo};
-use stats::{Sprt, SprtSettings, SprtState};
+use sequential::SequentialScenario;
+pub use sequential::{SEQUENTIAL_BATCH, SPRT_BETA, SPRT_RATIO};
 use store::{Manifest, ManifestScenario, OutDir, plan_hash};
-
-/// SPRT settings used in sequential mode besides delta and alpha (documented in the book).
-pub const SPRT_RATIO: f64 = 0.5;
-pub const SPRT_BETA: f64 = 0.1;
-/// Runs computed per parallel batch in sequential mode (does not change any result).
-pub const SEQUENTIAL_BATCH: u32 = 32;
 
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {
@@ -113,8 +110,8 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
         Some(dir) => Some(OutDir::open(dir, &manifest(prepared, opts), opts.resume)?),
         None => None,
     };
-    let family_size: usize = prepared.iter().map(|p| p.plan.expectations.len()).sum();
-    let family_alpha = family_alpha(prepared.iter().map(|p| &p.plan));
+    let (family_alpha, family_size) = family_of(prepared.iter().map(|p| &p.plan));
+    let alpha_each = sequential::sequential_alpha(family_alpha, family_size);
     let mut per_scenario = Vec::with_capacity(prepared.len());
     let (mut shard_runs, mut shard_errors) = (0u64, 0u64);
     for p in prepared {
@@ -140,7 +137,6 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
         };
         let sink: &(dyn Fn(&RunRecord) + Sync) = &sink_fn;
         let records_and_seq = if is_sequential(&p.plan) {
-            let alpha_each = family_alpha / family_size.max(1) as f64;
             run_sequential(p, planned, alpha_each, &done, sink)?
         } else {
             let wanted: Vec<u32> = (0..planned)
@@ -179,9 +175,7 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
             let (mut s, mut pending) = result::scenario_pending(&p.plan, planned, &records)?;
             s.timing.wall_s = t0.elapsed().as_secs_f64();
             if let Some(seq) = seq {
-                for (pe, info) in pending.iter_mut().zip(seq) {
-                    pe.result.sequential = Some(info);
-                }
+                result::attach_sequential(&mut pending, seq);
             }
             per_scenario.push((s, pending));
         }
@@ -246,12 +240,17 @@ pub fn bad_event(kind: &ExpectationKind) -> (f64, EventFn) {
 
 type SeqOut = (Vec<RunRecord>, Option<Vec<SequentialInfo>>);
 
-/// Sequential mode: one SPRT per expectation (H0: bad-event rate >= delta against
-/// H1: rate <= delta/2, each at `alpha_each` = family alpha / family size, Bonferroni, and
-/// beta = 0.1), updated in run order; the scenario stops at the first run after which
-/// every SPRT has stopped, or at `max`. Runs are computed in batches in parallel, but
-/// runs after the stopping point are discarded, so the result does not depend on the
-/// batch size or thread count.
+/// The family level and size of a check (every expectation of every scenario).
+pub fn family_of<'a>(plans: impl Iterator<Item = &'a ScenarioPlan> + Clone) -> (f64, usize) {
+    let size = plans.clone().map(|p| p.expectations.len()).sum();
+    (family_alpha(plans), size)
+}
+
+/// Sequential mode (see [`sequential`]): one SPRT per expectation at `alpha_each`, fed in run
+/// order; the scenario stops at the first run after which every SPRT has stopped, or at
+/// `max`. Runs are computed in parallel batches, but the records past the stopping point are
+/// neither fed nor returned (they may be in `--out`, where `merge` and `--resume` stop reading
+/// at the same run), so the result does not depend on the batch size or thread count.
 fn run_sequential(
     p: &Prepared,
     max: u32,
@@ -259,24 +258,10 @@ fn run_sequential(
     done: &BTreeMap<u32, RunRecord>,
     sink: &(dyn Fn(&RunRecord) + Sync),
 ) -> Result<SeqOut, VerifyError> {
-    let mut tests = Vec::new();
-    let mut events = Vec::new();
-    for e in &p.plan.expectations {
-        let (delta, ev) = bad_event(&e.kind);
-        tests.push(Sprt::new(SprtSettings {
-            delta,
-            ratio: SPRT_RATIO,
-            alpha: alpha_each,
-            beta: SPRT_BETA,
-            max_runs: u64::from(max.max(1)),
-        })?);
-        events.push(ev);
-    }
-    let mut decided_at: Vec<Option<u32>> = vec![None; tests.len()];
+    let mut seq = SequentialScenario::new(&p.plan, max, alpha_each)?;
     let mut records = Vec::new();
     let mut next = 0u32;
-    let mut stopped = tests.is_empty();
-    while !stopped && next < max {
+    while !seq.stopped() && next < max {
         let end = (next + SEQUENTIAL_BATCH).min(max);
         let todo: Vec<u32> = (next..end).filter(|r| !done.contains_key(r)).collect();
         let fresh = run_many(&p.plan, &p.replay, &p.stack, &todo, Some(sink));
@@ -286,44 +271,35 @@ fn run_sequential(
         for rec in fresh {
             batch.insert(rec.run, rec);
         }
-        for (run, rec) in batch {
-            records.push(rec.clone());
-            // An errored run stops nothing: it makes the verdict ERROR at the end.
-            if let Some(m) = rec.metrics() {
-                for (i, t) in tests.iter_mut().enumerate() {
-                    if t.state() == SprtState::Continue {
-                        let s = t.update(events[i](m));
-                        if s != SprtState::Continue {
-                            decided_at[i] = Some(run + 1);
-                        }
-                    }
-                }
-            }
-            if tests.iter().all(|t| t.state() != SprtState::Continue) {
-                stopped = true;
+        for rec in batch.into_values() {
+            let stop = seq.feed(&rec);
+            records.push(rec);
+            if stop {
                 break;
             }
         }
         next = end;
     }
-    let info = tests
-        .iter()
-        .zip(decided_at)
-        .map(|(t, at)| SequentialInfo {
-            state: match t.state() {
-                SprtState::AcceptH1 => "AcceptH1",
-                SprtState::AcceptH0 => "AcceptH0",
-                SprtState::Truncated => "Truncated",
-                // Ran out of runs (errored runs do not count) before max_runs updates.
-                SprtState::Continue => "Truncated",
-            }
-            .to_string(),
-            decided_at: at,
-            p0: t.settings().delta,
-            p1: t.p1(),
-        })
-        .collect();
-    Ok((records, Some(info)))
+    Ok((records, Some(seq.infos())))
+}
+
+/// The stored records of a sequential scenario fed in run order until it stops: the records
+/// read, its SPRT records, or the first missing run (an unfinished check).
+fn replay_sequential(
+    mut seq: SequentialScenario,
+    max: u32,
+    all: &BTreeMap<u32, RunRecord>,
+) -> Result<(Vec<RunRecord>, Vec<SequentialInfo>), u32> {
+    let mut records = Vec::new();
+    for run in 0..max {
+        if seq.stopped() {
+            break;
+        }
+        let rec = all.get(&run).ok_or(run)?;
+        seq.feed(rec);
+        records.push(rec.clone());
+    }
+    Ok((records, seq.infos()))
 }
 
 /// Merge the records of shard folders into the unsharded result.
@@ -357,6 +333,8 @@ pub fn merge(dirs: &[PathBuf]) -> Result<CheckResult, VerifyError> {
             )));
         }
     }
+    let (fam_alpha, fam_size) = family_of(first.scenarios.iter().map(|s| &s.plan));
+    let alpha_each = sequential::sequential_alpha(fam_alpha, fam_size);
     let mut per_scenario = Vec::new();
     for s in &first.scenarios {
         let mut all: BTreeMap<u32, RunRecord> = BTreeMap::new();
@@ -365,18 +343,37 @@ pub fn merge(dirs: &[PathBuf]) -> Result<CheckResult, VerifyError> {
                 all.entry(run).or_insert(rec);
             }
         }
-        let missing: Vec<u32> = (0..s.runs_planned)
-            .filter(|r| !all.contains_key(r))
-            .collect();
-        if !missing.is_empty() && !s.sequential {
+        let unfinished = |missing: &[u32]| {
             let shown: Vec<String> = missing.iter().take(10).map(|r| r.to_string()).collect();
-            return Err(VerifyError::Input(format!(
+            VerifyError::Input(format!(
                 "merge: scenario `{}` lacks {} of {} runs (e.g. runs {}): a shard is missing or unfinished (finish it with --resume)",
                 s.name,
                 missing.len(),
                 s.runs_planned,
                 shown.join(", ")
-            )));
+            ))
+        };
+        if s.sequential {
+            // The SPRT's own stopping point, read in run order: runs computed past it (in
+            // the last parallel batch) are not read.
+            let seq = SequentialScenario::new(&s.plan, s.runs_planned, alpha_each)?;
+            let (records, infos) = replay_sequential(seq, s.runs_planned, &all).map_err(|run| {
+                unfinished(
+                    &(run..s.runs_planned)
+                        .filter(|r| !all.contains_key(r))
+                        .collect::<Vec<_>>(),
+                )
+            })?;
+            let (sr, mut pending) = result::scenario_pending(&s.plan, s.runs_planned, &records)?;
+            result::attach_sequential(&mut pending, infos);
+            per_scenario.push((sr, pending));
+            continue;
+        }
+        let missing: Vec<u32> = (0..s.runs_planned)
+            .filter(|r| !all.contains_key(r))
+            .collect();
+        if !missing.is_empty() {
+            return Err(unfinished(&missing));
         }
         let records: Vec<RunRecord> = all
             .into_values()

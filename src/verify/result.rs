@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::runner::{RunOutcome, RunRecord};
+use super::sequential::{self, Member, decide_members, holm_levels};
 use super::stats::{self, Claim, Decision, QuantileSide};
 use crate::scenario::{Expectation, ExpectationKind, ScenarioPlan};
 use crate::sim::Timing;
@@ -63,6 +64,23 @@ pub struct SequentialInfo {
     pub decided_at: Option<u32>,
     pub p0: f64,
     pub p1: f64,
+    /// Anytime-valid p-value of "the claim is false" (`1 / max Λ`), the one Holm sees.
+    #[serde(default = "one")]
+    pub p_value: f64,
+    /// Log-likelihood ratio at the end and the boundaries `b < a` it had to reach.
+    #[serde(default)]
+    pub llr: f64,
+    #[serde(default)]
+    pub lower: f64,
+    #[serde(default)]
+    pub upper: f64,
+    /// Fewest runs with which this SPRT can PASS (all runs free of the bad event).
+    #[serde(default)]
+    pub min_runs: u64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -98,6 +116,9 @@ pub struct ExpectationResult {
     pub min_runs: u64,
     pub quantile: Option<QuantileMargin>,
     pub sequential: Option<SequentialInfo>,
+    /// Why the verdict is INCONCLUSIVE, and about how many runs would decide it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub why_inconclusive: Option<super::explain::Inconclusive>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -132,9 +153,22 @@ pub struct MetricSummary {
     pub fallbacks: u64,
     pub control_steps: u64,
     pub unsolved_steps: u64,
-    /// Accepted scenes / scene draws (1 = the assumptions never rejected a draw).
+    /// Accepted scenes / scene draws (1 = the assumptions never rejected a draw). The draws
+    /// include those of runs that errored because the assumptions rejected every draw
+    /// ([`crate::sim::sample::MAX_SCENE_ATTEMPTS`] in a row). Every verdict is conditional on
+    /// the assumptions: it is about the accepted scenes only.
     pub acceptance_rate: f64,
+    /// Scene draws, and the draws accepted (one per finished run).
+    #[serde(default)]
+    pub scene_draws: u64,
+    #[serde(default)]
+    pub scenes_accepted: u64,
 }
+
+/// Scene acceptance below this is a warning in the text and JUnit outputs (the assumptions
+/// then reject most draws, so the verdicts are about a minority of the scenes the scenario
+/// describes).
+pub const LOW_ACCEPTANCE_RATE: f64 = 0.5;
 
 /// Wall-clock summary (not deterministic; excluded from golden files and comparisons).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -173,6 +207,53 @@ pub struct ScenarioResult {
     pub expectations: Vec<ExpectationResult>,
     pub metrics: MetricSummary,
     pub timing: TimingSummary,
+    /// Content hash of the compiled plan ([`super::store::plan_hash`]): tells a changed
+    /// scenario from changed behaviour in `golden diff`.
+    #[serde(default)]
+    pub plan_hash: String,
+    /// Per-run values of the metrics `golden diff` pairs by seed.
+    #[serde(default)]
+    pub per_run: PerRunMetrics,
+    /// Warnings about the verdicts (a low scene acceptance rate).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
+
+/// Per-run values of the metrics that `golden diff` compares run by run (seed-paired), for
+/// the runs that finished, in run order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct PerRunMetrics {
+    pub runs: Vec<u32>,
+    /// `None`: no pedestrian was ever present.
+    pub min_distance_m: Vec<Option<f64>>,
+    pub path_length_m: Vec<f64>,
+    /// `None`: the goal was missed.
+    pub time_to_goal_s: Vec<Option<f64>>,
+    pub unsolved_steps: Vec<u32>,
+}
+
+impl PerRunMetrics {
+    fn of(records: &[RunRecord]) -> Self {
+        let mut p = PerRunMetrics::default();
+        for (r, m) in records.iter().filter_map(|r| r.metrics().map(|m| (r, m))) {
+            p.runs.push(r.run);
+            p.min_distance_m.push(m.min_distance_m);
+            p.path_length_m.push(m.path_length_m);
+            p.time_to_goal_s.push(m.time_to_goal_s);
+            p.unsolved_steps.push(m.unsolved_steps);
+        }
+        p
+    }
+}
+
+/// The warning for a scenario whose assumptions reject most scene draws (`None` if not).
+pub fn acceptance_warning(m: &MetricSummary) -> Option<String> {
+    (m.scene_draws > 0 && m.acceptance_rate < LOW_ACCEPTANCE_RATE).then(|| {
+        format!(
+            "the assumptions accepted only {} of {} scene draws ({:.3}, below {LOW_ACCEPTANCE_RATE}): every verdict is about the accepted scenes only, not about the scenes the scenario describes",
+            m.scenes_accepted, m.scene_draws, m.acceptance_rate
+        )
+    })
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -378,6 +459,7 @@ pub(crate) fn evaluate(
             min_runs,
             quantile,
             sequential: None,
+            why_inconclusive: None,
         },
         outcome,
         errored,
@@ -400,6 +482,23 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     let n = ok.len() as f64;
     let mut s = MetricSummary::default();
     let mut t = TimingSummary::default();
+    let rejected: u64 = records
+        .iter()
+        .map(|r| match &r.outcome {
+            RunOutcome::Error {
+                rejected_draws: Some(d),
+                ..
+            } => u64::from(*d),
+            _ => 0,
+        })
+        .sum();
+    s.scenes_accepted = ok.len() as u64;
+    s.scene_draws = ok.iter().map(|m| u64::from(m.scene_attempts)).sum::<u64>() + rejected;
+    s.acceptance_rate = if s.scene_draws == 0 {
+        1.0
+    } else {
+        s.scenes_accepted as f64 / s.scene_draws as f64
+    };
     if ok.is_empty() {
         return (s, t);
     }
@@ -433,8 +532,6 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     s.fallbacks = ok.iter().map(|m| u64::from(m.fallbacks)).sum();
     s.control_steps = ok.iter().map(|m| u64::from(m.steps)).sum();
     s.unsolved_steps = ok.iter().map(|m| u64::from(m.unsolved_steps)).sum();
-    let attempts: u64 = ok.iter().map(|m| u64::from(m.scene_attempts)).sum();
-    s.acceptance_rate = n / attempts.max(1) as f64;
     let timing: Vec<&Timing> = ok.iter().map(|m| &m.timing).collect();
     t.solve_ms_mean = timing.iter().map(|x| x.solve_ms_mean).sum::<f64>() / n;
     let mut med: Vec<f64> = timing.iter().map(|x| x.solve_ms_median).collect();
@@ -462,7 +559,7 @@ pub(crate) fn scenario_pending(
     let errors = records
         .iter()
         .filter_map(|r| match &r.outcome {
-            RunOutcome::Error { message } => Some(RunError {
+            RunOutcome::Error { message, .. } => Some(RunError {
                 run: r.run,
                 seed: r.seed.clone(),
                 message: message.clone(),
@@ -489,8 +586,11 @@ pub(crate) fn scenario_pending(
                 .map(|r| r.run)
                 .collect(),
             expectations: vec![],
+            warnings: acceptance_warning(&metrics).into_iter().collect(),
+            per_run: PerRunMetrics::of(records),
             metrics,
             timing,
+            plan_hash: super::store::plan_hash(plan),
         },
         pending,
     ))
@@ -510,13 +610,14 @@ pub(crate) fn finish(
     } else {
         0.05
     };
-    let outcomes: Vec<stats::ClaimOutcome> = all.iter().map(|p| p.outcome).collect();
-    let family = if outcomes.is_empty() {
+    let members: Vec<Member> = all.iter().map(|p| member(p)).collect();
+    let family = if members.is_empty() {
         vec![]
     } else {
-        stats::decide_family(&outcomes, family_alpha)?
+        decide_members(&members, family_alpha)?
     };
-    let family_size = outcomes.len();
+    let levels = holm_levels(&members, family_alpha);
+    let family_size = members.len();
     let mut i = 0;
     let mut tally = Tally::default();
     let mut out = Vec::with_capacity(scenarios.len());
@@ -527,14 +628,25 @@ pub(crate) fn finish(
             i += 1;
             r.adjusted_p_pass = not_nan(f.adjusted_p_pass);
             r.adjusted_p_fail = not_nan(f.adjusted_p_fail);
+            // Sequential expectations are decided by their SPRT (`decide_members`).
             r.verdict = if p.errored {
                 Verdict::Error
-            } else if let Some(seq) = &r.sequential {
-                // Sequential expectations are decided by their SPRT (see `sequential`).
-                sequential_verdict(seq)
             } else {
                 Verdict::from(f.decision)
             };
+            if r.verdict == Verdict::Inconclusive {
+                r.why_inconclusive = if r.sequential.is_some() {
+                    super::explain::sequential(&r, family_alpha, family_size)
+                } else {
+                    Some(super::explain::fixed(
+                        &r,
+                        &p.outcome,
+                        (levels.0[i - 1], levels.1[i - 1]),
+                        family_alpha,
+                        family_size,
+                    ))
+                };
+            }
             match r.verdict {
                 Verdict::Pass => tally.pass += 1,
                 Verdict::Fail => tally.fail += 1,
@@ -555,10 +667,34 @@ pub(crate) fn finish(
 }
 
 fn sequential_verdict(seq: &SequentialInfo) -> Verdict {
-    match seq.state.as_str() {
-        "AcceptH1" => Verdict::Pass,
-        "AcceptH0" => Verdict::Fail,
-        _ => Verdict::Inconclusive,
+    Verdict::from(
+        sequential::state_of(&seq.state)
+            .decision()
+            .unwrap_or(Decision::Inconclusive),
+    )
+}
+
+/// How a pending expectation enters the family correction.
+fn member(p: &Pending) -> Member {
+    match &p.result.sequential {
+        _ if p.errored => Member::Errored,
+        Some(seq) => Member::Sequential {
+            state: sequential::state_of(&seq.state),
+            p_value: seq.p_value,
+        },
+        None => Member::Fixed(p.outcome),
+    }
+}
+
+/// Records each expectation's SPRT: its verdict alone is the SPRT's, and so is the fewest
+/// runs it could pass with.
+pub(crate) fn attach_sequential(pending: &mut [Pending], infos: Vec<SequentialInfo>) {
+    for (pe, info) in pending.iter_mut().zip(infos) {
+        if !pe.errored {
+            pe.result.verdict_alone = sequential_verdict(&info);
+        }
+        pe.result.min_runs = info.min_runs;
+        pe.result.sequential = Some(info);
     }
 }
 

@@ -9,15 +9,24 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::ScenarioPlan;
+use crate::sim::sample::SampleError;
 use crate::sim::seed::run_seed_hex;
-use crate::sim::{EpisodeMetrics, ReplayData, Stack, run_episode};
+use crate::sim::{EpisodeError, EpisodeMetrics, ReplayData, Stack, run_episode};
 
 /// The outcome of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum RunOutcome {
-    Ok { metrics: EpisodeMetrics },
-    Error { message: String },
+    Ok {
+        metrics: EpisodeMetrics,
+    },
+    Error {
+        message: String,
+        /// Scene draws the assumptions rejected before the run gave up (the run errored
+        /// because no draw was accepted); counted in the scenario's acceptance rate.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rejected_draws: Option<u32>,
+    },
 }
 
 /// One run's record, as written to `--out DIR/runs/*.jsonl` (one JSON object per line).
@@ -48,6 +57,10 @@ pub fn run_one(plan: &ScenarioPlan, replay: &ReplayData, stack: &Stack, run: u32
         Ok(Ok(metrics)) => RunOutcome::Ok { metrics },
         Ok(Err(e)) => RunOutcome::Error {
             message: e.to_string(),
+            rejected_draws: match e {
+                EpisodeError::Sample(SampleError::Rejected(n)) => Some(n),
+                _ => None,
+            },
         },
         Err(panic) => {
             let what = panic
@@ -57,6 +70,7 @@ pub fn run_one(plan: &ScenarioPlan, replay: &ReplayData, stack: &Stack, run: u32
                 .unwrap_or_else(|| "unknown panic".into());
             RunOutcome::Error {
                 message: format!("panic: {what}"),
+                rejected_draws: None,
             }
         }
     };

@@ -210,11 +210,12 @@ fn minimum_runs_known_answers() {
         .expect_err("58 < 59")
         .render(false);
     assert!(d.contains("at least 59 are needed"), "{d}");
-    let text = scenario_with("").replace("runs 100", "runs sequential(max: 40)");
+    // A sequential plan needs the SPRT's minimum (116 for 5 % at 95 %), not the fixed one.
+    let text = scenario_with("").replace("runs 100", "runs sequential(max: 100)");
     let d = compile_str("t.crowd", &text, &CompileOptions::default())
-        .expect_err("40 < 59")
+        .expect_err("100 < 116")
         .render(false);
-    assert!(d.contains("at least 59 are needed"), "{d}");
+    assert!(d.contains("at least 116 are needed"), "{d}");
     let text = scenario_with("").replace("runs 100", "runs sequential(max: 400)");
     let c = compile_str("t.crowd", &text, &CompileOptions::default()).expect("ok");
     assert_eq!(c.scenarios[0].runs.mode, RunMode::Sequential { max: 400 });
@@ -487,7 +488,7 @@ fn every_construct_compiles_to_known_values() {
     assert_eq!(
         s.runs,
         RunPlan {
-            mode: RunMode::Sequential { max: 400 },
+            mode: RunMode::Sequential { max: 500 },
             master_seed: u64::MAX
         }
     );

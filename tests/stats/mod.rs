@@ -4,6 +4,7 @@ mod clopper_pearson;
 mod compare;
 mod decide;
 mod holm;
+mod meta;
 mod props;
 mod rounding;
 mod sprt;

@@ -2,7 +2,7 @@
 //! does not; an unchanged rerun shows no difference at all.
 
 use crowdspec::report::diff::{diff_html, diff_markdown, diff_text};
-use crowdspec::verify::golden::{diff_scenario, golden_of, read_golden, write_golden};
+use crowdspec::verify::golden::{GoldenDiff, diff_scenario, golden_of, read_golden, write_golden};
 use crowdspec::verify::{CheckOptions, CheckOutput, CheckResult, Prepared, check};
 
 use super::doubles::prepared;
@@ -36,23 +36,15 @@ fn planted_regression_is_significant_and_a_seed_change_is_not() {
     let coll = d.rates.iter().find(|r| r.rate == "collision").unwrap();
     assert!(coll.comparison.significant, "{coll:?}");
     assert!(!coll.only_new.is_empty());
-    let text = diff_text(&crowdspec::verify::golden::GoldenDiff {
-        alpha: 0.05,
-        scenarios: vec![d.clone()],
-    });
+    let one = GoldenDiff::new(0.05, vec![d.clone()], vec![]);
+    let text = diff_text(&one);
     assert!(
         text.contains("collision") && text.contains("EXCEEDS Monte Carlo noise"),
         "{text}"
     );
-    let md = diff_markdown(&crowdspec::verify::golden::GoldenDiff {
-        alpha: 0.05,
-        scenarios: vec![d.clone()],
-    });
+    let md = diff_markdown(&one);
     assert!(md.contains("**yes**"));
-    let html = diff_html(&crowdspec::verify::golden::GoldenDiff {
-        alpha: 0.05,
-        scenarios: vec![d],
-    });
+    let html = diff_html(&one);
     assert!(html.contains("<svg") && html.contains("class=\"sig\""));
 
     // A change of master seed alone: a different sample, judged by Fisher. Over several

@@ -214,3 +214,45 @@ fn bench_mc_rejects_zero_runs_or_steps() {
     };
     assert!(ok.validate().is_ok());
 }
+
+/// Sequential mode end to end: `check --out`, `merge` of that folder, `--resume` of it and the
+/// golden file all give the SPRT's verdict on the same runs, although the folder holds runs
+/// computed past the stopping point (the rest of the last parallel batch).
+#[test]
+fn sequential_check_merge_resume_and_golden_agree() {
+    use crowdspec::scenario::RunMode;
+    use crowdspec::verify::golden::golden_of;
+    use crowdspec::verify::store::read_records;
+    let mut p = prepared("seq", 0, 3, 0.8);
+    p.plan.runs.mode = RunMode::Sequential { max: 400 };
+    p.plan.expectations.truncate(1);
+    let ps = vec![p];
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("res");
+    let opts = |resume| CheckOptions {
+        out: Some(out.clone()),
+        resume,
+        ..Default::default()
+    };
+    let r = complete(check(&ps, &opts(false)).unwrap());
+    let stop = r.scenarios[0].runs_done;
+    let stored = read_records(&out, "seq").unwrap().len() as u32;
+    assert!(
+        stored > stop,
+        "the folder holds runs past the stop: {stored} stored, stopped at {stop}"
+    );
+    let e = &r.scenarios[0].expectations[0];
+    let seq = e.sequential.as_ref().unwrap();
+    // The SPRT decided (this planner collides often: it accepts H0, a FAIL) at the stop.
+    assert_eq!((e.verdict, seq.state.as_str()), (Verdict::Fail, "AcceptH0"));
+    assert_eq!(e.verdict_alone, e.verdict);
+    assert_eq!((e.n, seq.decided_at), (u64::from(stop), Some(stop)));
+    assert_eq!(
+        merge(std::slice::from_ref(&out)).unwrap().without_timing(),
+        r
+    );
+    assert_eq!(complete(check(&ps, &opts(true)).unwrap()), r);
+    let g = &golden_of(&r)[0].expectations[0];
+    assert_eq!((g.verdict, g.n), (Verdict::Fail, u64::from(stop)));
+    assert_eq!(g.sequential.as_deref(), Some("AcceptH0"));
+}

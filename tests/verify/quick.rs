@@ -54,7 +54,12 @@ fn quick_profile_matches_golden() {
         CheckOutput::Shard { .. } => unreachable!(),
     };
     let golden_dir = root().join("golden/results");
-    for g in golden_of(&r) {
+    // Timing is information only and varies run to run: kept out of the snapshots.
+    for mut g in golden_of(&r.without_timing()) {
+        // The plan hash and version move with any change to the plan types or the crate
+        // version; `golden diff` reports them, the quick snapshot leaves them out.
+        g.plan_hash = None;
+        g.crowdspec_version = None;
         insta::with_settings!({
             snapshot_path => root().join("golden/quick"),
             prepend_module_to_snapshot => false,

@@ -27,7 +27,12 @@ fn text_junit_and_golden_snapshots() {
         "check_markdown",
         crowdspec::report::text::check_markdown(&r)
     );
-    insta::assert_yaml_snapshot!("golden_doubles_b", golden_of(&r)[1]);
+    let mut g = golden_of(&r)[1].clone();
+    // Hash and version move with the plan types and the crate version: not snapshotted.
+    assert_eq!(g.plan_hash.as_ref().map(String::len), Some(64));
+    g.plan_hash = None;
+    g.crowdspec_version = None;
+    insta::assert_yaml_snapshot!("golden_doubles_b", g);
     // JUnit: inconclusive counts as a failure unless asked otherwise.
     let inconclusive = r
         .scenarios
@@ -101,7 +106,7 @@ fn cli_bad_input_exit_codes() {
 
 #[test]
 fn cli_golden_accept_diff_and_merge_on_stored_results() {
-    use crowdspec::cli::{EXIT_FAILED, EXIT_OK};
+    use crowdspec::cli::{EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK};
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("res");
     let golden = tmp.path().join("golden");
@@ -116,8 +121,29 @@ fn cli_golden_accept_diff_and_merge_on_stored_results() {
         unreachable!()
     };
     let (o, g) = (out.to_str().unwrap(), golden.to_str().unwrap());
+    // The result has FAILing claims: accept refuses it (exit 1, nothing written) unless
+    // --allow-fail.
+    assert!(!crowdspec::verify::golden::failing_claims(&r).is_empty());
     assert_eq!(
         cli(&["golden", "accept", "--results", o, "--golden", g]),
+        EXIT_FAILED
+    );
+    assert!(!golden.exists());
+    // A missing golden folder is bad input, not "every scenario is new".
+    assert_eq!(
+        cli(&["golden", "diff", "--results", o, "--golden", g]),
+        EXIT_BAD_INPUT
+    );
+    assert_eq!(
+        cli(&[
+            "golden",
+            "accept",
+            "--results",
+            o,
+            "--golden",
+            g,
+            "--allow-fail"
+        ]),
         EXIT_OK
     );
     assert!(golden.join("cli.yaml").is_file());
@@ -146,4 +172,65 @@ fn cli_golden_accept_diff_and_merge_on_stored_results() {
     ]);
     assert_eq!(code, EXIT_FAILED);
     assert!(std::fs::read_to_string(&html).unwrap().contains("<svg"));
+}
+
+/// Every INCONCLUSIVE says why: the Holm level is the family level over the remaining ranks,
+/// and the run count it gives is the smallest that decides the claim at the observed rate.
+#[test]
+fn every_inconclusive_is_explained_with_the_runs_that_would_decide_it() {
+    use crowdspec::verify::stats::{Claim, Decision, decide};
+    let r = result();
+    let mut explained = 0;
+    for e in r.scenarios.iter().flat_map(|s| &s.expectations) {
+        assert_eq!(
+            e.verdict == Verdict::Inconclusive,
+            e.why_inconclusive.is_some(),
+            "{}: {:?}",
+            e.id,
+            e.why_inconclusive
+        );
+        let Some(why) = &e.why_inconclusive else {
+            continue;
+        };
+        explained += 1;
+        assert_eq!(why.family_size, r.family_size);
+        // α / (m - rank) for some rank.
+        let ranks = r.family_alpha / why.level;
+        assert!(
+            (ranks - ranks.round()).abs() < 1e-9 && ranks >= 1.0,
+            "{}",
+            why.level
+        );
+        assert!(why.reason.contains("Holm level"), "{}", why.reason);
+        let (Some(n), Some(v)) = (why.runs_to_decide, why.would_be) else {
+            continue;
+        };
+        let claim = match e.bound_side {
+            crowdspec::verify::result::BoundSide::Upper => Claim::RateBelow {
+                delta: why.threshold,
+            },
+            crowdspec::verify::result::BoundSide::Lower => Claim::RateAtLeast { p0: why.threshold },
+        };
+        let rate = e.k as f64 / e.n as f64;
+        assert_eq!(rate, why.rate);
+        let at = |runs: u64| {
+            let k = (rate * runs as f64).round() as u64;
+            decide(claim, k, runs, 1.0 - why.level).unwrap().decision
+        };
+        let want = if v == Verdict::Pass {
+            Decision::Pass
+        } else {
+            Decision::Fail
+        };
+        assert_eq!(at(n), want, "{}: {n} runs", e.id);
+        assert!(
+            n <= e.n || at(n - 1) != want,
+            "{}: {n} is not the smallest",
+            e.id
+        );
+    }
+    assert!(
+        explained >= 2,
+        "the double scenarios have INCONCLUSIVE claims"
+    );
 }

@@ -137,3 +137,45 @@ pub fn unpaired_change(
         significant: p_value < alpha,
     })
 }
+
+/// The exact sign test of paired values, with effect sizes.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SignTest {
+    /// Pairs compared (both values present).
+    pub pairs: u64,
+    /// Pairs whose value rose / fell (ties carry no information and are dropped).
+    pub increased: u64,
+    pub decreased: u64,
+    /// Median and mean of `after - before` over all pairs (0 without pairs).
+    pub median_change: f64,
+    pub mean_change: f64,
+    /// Two-sided exact p-value of "a rise and a fall are equally likely": the McNemar formula
+    /// on the rises and falls, `min(1, 2 P(Bin(r + f, 1/2) ≤ min(r, f)))`.
+    pub p_value: f64,
+}
+
+/// The exact sign test on seed-paired values `(before, after)`.
+pub fn sign_test(pairs: &[(f64, f64)]) -> SignTest {
+    let increased = pairs.iter().filter(|(a, b)| b > a).count() as u64;
+    let decreased = pairs.iter().filter(|(a, b)| b < a).count() as u64;
+    let mut d: Vec<f64> = pairs.iter().map(|(a, b)| b - a).collect();
+    d.sort_by(f64::total_cmp);
+    let median_change = match d.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => d[n / 2],
+        n => 0.5 * (d[n / 2 - 1] + d[n / 2]),
+    };
+    let mean_change = if d.is_empty() {
+        0.0
+    } else {
+        d.iter().sum::<f64>() / d.len() as f64
+    };
+    SignTest {
+        pairs: pairs.len() as u64,
+        increased,
+        decreased,
+        median_change,
+        mean_change,
+        p_value: mcnemar_exact(increased, decreased),
+    }
+}

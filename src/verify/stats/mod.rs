@@ -11,6 +11,7 @@
 //! - [`decide`]: claims (`p < δ`, `p ≥ p0`, quantile claims), the [`Decision`] rule, p-values,
 //!   and the order-statistic bound reported as the margin of a quantile claim;
 //! - [`holm`]: Holm-Bonferroni over a family of expectations;
+//! - [`bh`]: Benjamini-Hochberg over the tests of one `golden diff`;
 //! - [`sprt`]: Wald's sequential probability ratio test for a Bernoulli rate, with exact and
 //!   approximate (Wald) operating characteristic and expected sample size;
 //! - [`compare`]: exact McNemar (paired seeds) and Fisher (2x2) tests for `golden diff`;
@@ -32,6 +33,7 @@
 //! (0, 1) and `α = 1 - c`. All functions are pure and deterministic; inputs that could come from
 //! a user (a confidence, a threshold) are validated and give a [`StatsError`], never a panic.
 
+pub mod bh;
 pub mod binomial;
 pub mod clopper_pearson;
 pub mod compare;
@@ -40,11 +42,13 @@ pub mod holm;
 pub mod rounding;
 pub mod sprt;
 
+pub use bh::benjamini_hochberg;
 pub use clopper_pearson::{
     Interval, lower_bound, min_runs_all_success, min_runs_zero_failures, two_sided, upper_bound,
 };
 pub use compare::{
-    ChangeTest, Comparison, fisher_exact, mcnemar_exact, paired_change, unpaired_change,
+    ChangeTest, Comparison, SignTest, fisher_exact, mcnemar_exact, paired_change, sign_test,
+    unpaired_change,
 };
 pub use decide::{
     Claim, ClaimOutcome, Decision, FamilyDecision, QuantileBound, QuantileOutcome, QuantileSide,

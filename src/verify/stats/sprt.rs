@@ -123,6 +123,8 @@ pub struct Sprt {
     lower: f64,
     runs: u64,
     events: u64,
+    /// Largest log-likelihood ratio seen so far (0 before the first run: `Λ_0 = 1`).
+    max_llr: f64,
     state: SprtState,
 }
 
@@ -169,6 +171,7 @@ impl Sprt {
             },
             runs: 0,
             events: 0,
+            max_llr: 0.0,
             state: SprtState::Continue,
         })
     }
@@ -216,13 +219,39 @@ impl Sprt {
         }
         self.runs += 1;
         self.events += u64::from(event);
+        let value = llr(self.events, self.runs, self.step_event, self.step_clean);
+        self.max_llr = self.max_llr.max(value);
         self.state = classify(
-            llr(self.events, self.runs, self.step_event, self.step_clean),
+            value,
             self.lower,
             self.upper,
             self.runs >= self.settings.max_runs,
         );
         self.state
+    }
+
+    /// The anytime-valid p-value of H0 (`p ≥ δ`) after the runs seen so far:
+    /// `min(1, 1 / max_{n' ≤ n} Λ_{n'})`. Under H0 the likelihood ratio is a nonnegative
+    /// supermartingale with `Λ_0 = 1`, so by Ville's inequality `P(p-value ≤ t) ≤ t` for every
+    /// `t`, whatever the stopping rule: it can enter Holm's correction next to fixed-sample
+    /// p-values. It is at most `α` exactly when the test accepted H1 (with the default
+    /// [`Boundaries::Guaranteed`]).
+    pub fn p_value(&self) -> f64 {
+        (-self.max_llr).exp().min(1.0)
+    }
+
+    /// The fewest runs after which this test can accept H1 (PASS): that many runs without
+    /// the event, the most favourable outcome. It ignores `max_runs`, so a caller can compare
+    /// the two (a `max_runs` below it can never PASS).
+    pub fn min_runs_to_pass(&self) -> u64 {
+        // n · step_clean ≥ a, evaluated with the same arithmetic as `update`.
+        let guess = (self.upper / self.step_clean).ceil().max(1.0) as u64;
+        let passes = |n: u64| llr(0, n, self.step_event, self.step_clean) >= self.upper;
+        let mut n = guess.saturating_sub(2).max(1);
+        while !passes(n) {
+            n += 1;
+        }
+        n
     }
 }
 
