@@ -95,3 +95,39 @@ fn a_pedestrian_standing_on_the_path_is_a_collision() {
     assert!(m.time_below_safety_s > 0.0 && m.time_intimate_s >= m.time_below_safety_s);
     assert!(m.time_personal_s >= m.time_intimate_s);
 }
+
+/// The verdicts are conditional on the assumptions, and every output says so: the scene
+/// acceptance rate counts every draw, including the 1000 of a run that errored because no
+/// draw was accepted; below the documented level it is a warning in the text and JUnit.
+#[test]
+fn acceptance_rate_counts_every_draw_and_warns_when_low() {
+    use crowdspec::report::{JunitOptions, check_text, junit};
+    use crowdspec::verify::result::LOW_ACCEPTANCE_RATE;
+    use crowdspec::verify::{CheckOptions, CheckOutput, check};
+    let run = |p: crowdspec::verify::Prepared| match check(&[p], &CheckOptions::default()).unwrap()
+    {
+        CheckOutput::Complete(r) => r,
+        CheckOutput::Shard { .. } => unreachable!(),
+    };
+    let mut p = prepared("cond", 12, 3, 0.8);
+    p.plan.assumptions = vec![Assumption::MinGoalClearance { distance_m: 0.6 }];
+    let r = run(p);
+    let m = &r.scenarios[0].metrics;
+    assert_eq!(m.scenes_accepted, 12);
+    assert!(m.scene_draws > 12, "some draws were rejected: {}", m.scene_draws);
+    assert_eq!(m.acceptance_rate, 12.0 / m.scene_draws as f64);
+    assert!(check_text(&r, false).contains("verdicts conditional on the assumptions"));
+    // Every draw rejected: each run errors after 1000 draws, and the rate says 0 of 3000.
+    let mut p = prepared("never", 3, 3, 0.8);
+    p.plan.assumptions = vec![Assumption::MinGoalClearance { distance_m: 1e9 }];
+    let r = run(p);
+    let s = &r.scenarios[0];
+    assert_eq!((s.metrics.scenes_accepted, s.metrics.scene_draws), (0, 3000));
+    assert!(s.metrics.acceptance_rate < LOW_ACCEPTANCE_RATE);
+    assert_eq!(s.warnings.len(), 1, "{:?}", s.warnings);
+    let text = check_text(&r, false);
+    assert!(text.contains("WARNING: the assumptions accepted only 0 of 3000"), "{text}");
+    let xml = junit(&r, JunitOptions::default());
+    assert!(xml.contains("<system-err>WARNING: the assumptions accepted only 0 of 3000"), "{xml}");
+    assert!(xml.contains("<property name=\"scene_acceptance\" value=\"0.000\"/>"));
+}
