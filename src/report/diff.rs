@@ -484,7 +484,7 @@ fn replay_links(s: &ScenarioDiff, runs: &[u32]) -> String {
         .join(" ")
 }
 
-const HTML_HEAD: &str = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>crowdspec golden diff</title>\n<style>body{font-family:sans-serif;max-width:72em;margin:2em auto;background:#fff;color:#222}table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;vertical-align:top}.sig{color:#c33;font-weight:bold}#summary{border:2px solid #c33;padding:0.5em 1em;background:#fdf3f3}#summary.clean{border-color:#3a3;background:#f3fdf3}code{background:#f4f4f4}</style></head><body>\n<h1>crowdspec golden diff</h1>\n";
+const HTML_HEAD: &str = "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>crowdspec golden diff</title>\n<style>body{font-family:sans-serif;max-width:72em;margin:2em auto;background:#fff;color:#222}table{border-collapse:collapse;margin:0.5em 0;max-width:100%}td,th{border:1px solid #ccc;padding:2px 6px;vertical-align:top;overflow-wrap:anywhere}.sig{color:#c33;font-weight:bold}#summary{border:2px solid #c33;padding:0.5em 1em;background:#fdf3f3}#summary.clean{border-color:#3a3;background:#f3fdf3}code{background:#f4f4f4}</style></head><body>\n<h1>crowdspec golden diff</h1>\n";
 
 fn html_summary(o: &mut String, d: &GoldenDiff) {
     let significant: Vec<&ScenarioDiff> = d.scenarios.iter().filter(|s| s.significant()).collect();

@@ -102,12 +102,19 @@ fn diff_tells_scenario_from_behaviour_and_tests_metrics_and_added_runs() {
     use crowdspec::verify::golden::{Cause, RunSet};
     let golden = &golden_of(&run(prepared("reg", 60, 11, 0.8)))[0];
     assert_eq!(golden.plan_hash.as_ref().map(String::len), Some(64));
-    assert_eq!(golden.crowdspec_version.as_deref(), Some(env!("CARGO_PKG_VERSION")));
+    assert_eq!(
+        golden.crowdspec_version.as_deref(),
+        Some(env!("CARGO_PKG_VERSION"))
+    );
     // Same plan, regressed planner (the stack is code, not scenario): behaviour changed.
     let bad = &golden_of(&run(prepared("reg", 60, 11, 0.0)))[0];
     let d = diff_scenario(Some(golden), bad, 0.05).unwrap();
     assert_eq!(d.cause, Cause::BehaviourChanged);
-    let dist = d.metrics.iter().find(|m| m.metric == "min distance (m)").unwrap();
+    let dist = d
+        .metrics
+        .iter()
+        .find(|m| m.metric == "min distance (m)")
+        .unwrap();
     assert!(dist.significant, "{dist:?}");
     assert!(dist.test.median_change < 0.0 && dist.test.decreased > dist.test.increased);
     assert!(dist.adjusted_p >= dist.test.p_value);
@@ -117,14 +124,26 @@ fn diff_tells_scenario_from_behaviour_and_tests_metrics_and_added_runs() {
     let more = &golden_of(&run(prepared("reg", 120, 11, 0.8)))[0];
     let d = diff_scenario(Some(golden), more, 0.05).unwrap();
     assert_eq!(d.cause, Cause::ScenarioChanged);
-    let shared = d.rates.iter().find(|r| r.rate == "collision" && r.runs == RunSet::Shared).unwrap();
+    let shared = d
+        .rates
+        .iter()
+        .find(|r| r.rate == "collision" && r.runs == RunSet::Shared)
+        .unwrap();
     assert_eq!((shared.golden_n, shared.new_n), (60, 60));
     assert!(shared.only_new.is_empty() && shared.only_golden.is_empty());
-    let added = d.rates.iter().find(|r| r.rate == "collision" && r.runs == RunSet::Added).unwrap();
+    let added = d
+        .rates
+        .iter()
+        .find(|r| r.rate == "collision" && r.runs == RunSet::Added)
+        .unwrap();
     assert_eq!((added.golden_n, added.new_n), (60, 60));
     assert!(added.only_new.iter().all(|r| *r >= 60));
     assert!(!added.comparison.significant, "same planner: {added:?}");
-    assert!(d.metrics.iter().all(|m| m.test.increased + m.test.decreased == 0));
+    assert!(
+        d.metrics
+            .iter()
+            .all(|m| m.test.increased + m.test.decreased == 0)
+    );
     assert!(d.timing.new.is_some(), "timing is shown");
 }
 
@@ -135,7 +154,12 @@ fn old_golden_files_still_diff() {
     use crowdspec::verify::golden::{Cause, read_all};
     let new = &golden_of(&run(prepared("reg", 40, 11, 0.8)))[0];
     let mut old = new.clone();
-    (old.plan_hash, old.crowdspec_version, old.per_run, old.timing) = (None, None, None, None);
+    (
+        old.plan_hash,
+        old.crowdspec_version,
+        old.per_run,
+        old.timing,
+    ) = (None, None, None, None);
     old.metrics.scene_draws = None;
     let tmp = tempfile::tempdir().unwrap();
     let text = old.to_yaml();
@@ -160,11 +184,16 @@ fn removed_scenarios_are_listed_and_accept_deletes_them() {
     let dir = tmp.path().join("golden");
     assert!(matches!(
         diff(&dir, &[], 0.05),
-        Err(crowdspec::verify::golden::DiffError::Golden(GoldenError::MissingFolder(_)))
+        Err(crowdspec::verify::golden::DiffError::Golden(
+            GoldenError::MissingFolder(_)
+        ))
     ));
     let r = run(prepared("old_name", 20, 11, 0.8));
     assert!(!failing_claims(&r).is_empty());
-    assert!(matches!(accept(&dir, &r, false), Err(GoldenError::Refused(_))));
+    assert!(matches!(
+        accept(&dir, &r, false),
+        Err(GoldenError::Refused(_))
+    ));
     accept(&dir, &r, true).unwrap();
     let mut other = golden_of(&r)[0].clone();
     other.scenario = "elsewhere".into();
@@ -182,7 +211,10 @@ fn removed_scenarios_are_listed_and_accept_deletes_them() {
     assert_eq!(d.removed[0].renamed_to, ["new_name"]);
     assert!(!d.is_empty());
     let text = diff_text(&d);
-    assert!(text.contains("old_name: REMOVED") && text.contains("perhaps renamed to new_name"), "{text}");
+    assert!(
+        text.contains("old_name: REMOVED") && text.contains("perhaps renamed to new_name"),
+        "{text}"
+    );
     let done = accept(&dir, &renamed, true).unwrap();
     assert_eq!(done.removed.len(), 2);
     assert!(!dir.join("old_name.yaml").exists() && !dir.join("vanished.yaml").exists());

@@ -1,6 +1,7 @@
 //! Integration tests for the verify stage.
 mod doubles;
 mod golden;
+mod html;
 mod mc;
 mod quick;
 mod reports;

@@ -114,7 +114,11 @@ fn acceptance_rate_counts_every_draw_and_warns_when_low() {
     let r = run(p);
     let m = &r.scenarios[0].metrics;
     assert_eq!(m.scenes_accepted, 12);
-    assert!(m.scene_draws > 12, "some draws were rejected: {}", m.scene_draws);
+    assert!(
+        m.scene_draws > 12,
+        "some draws were rejected: {}",
+        m.scene_draws
+    );
     assert_eq!(m.acceptance_rate, 12.0 / m.scene_draws as f64);
     assert!(check_text(&r, false).contains("verdicts conditional on the assumptions"));
     // Every draw rejected: each run errors after 1000 draws, and the rate says 0 of 3000.
@@ -122,12 +126,21 @@ fn acceptance_rate_counts_every_draw_and_warns_when_low() {
     p.plan.assumptions = vec![Assumption::MinGoalClearance { distance_m: 1e9 }];
     let r = run(p);
     let s = &r.scenarios[0];
-    assert_eq!((s.metrics.scenes_accepted, s.metrics.scene_draws), (0, 3000));
+    assert_eq!(
+        (s.metrics.scenes_accepted, s.metrics.scene_draws),
+        (0, 3000)
+    );
     assert!(s.metrics.acceptance_rate < LOW_ACCEPTANCE_RATE);
     assert_eq!(s.warnings.len(), 1, "{:?}", s.warnings);
     let text = check_text(&r, false);
-    assert!(text.contains("WARNING: the assumptions accepted only 0 of 3000"), "{text}");
+    assert!(
+        text.contains("WARNING: the assumptions accepted only 0 of 3000"),
+        "{text}"
+    );
     let xml = junit(&r, JunitOptions::default());
-    assert!(xml.contains("<system-err>WARNING: the assumptions accepted only 0 of 3000"), "{xml}");
+    assert!(
+        xml.contains("<system-err>WARNING: the assumptions accepted only 0 of 3000"),
+        "{xml}"
+    );
     assert!(xml.contains("<property name=\"scene_acceptance\" value=\"0.000\"/>"));
 }
