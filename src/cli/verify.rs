@@ -77,6 +77,13 @@ pub struct ReplayArgs {
     /// (default: start, 1/3, 2/3 and end of the episode).
     #[arg(long, value_delimiter = ',')]
     pub times: Vec<f64>,
+    /// Forecast ellipses for at most this many pedestrians per snapshot, the nearest to the
+    /// robot (0: none).
+    #[arg(long, default_value_t = crate::report::svg::PictureSettings::default().ellipses)]
+    pub ellipses: usize,
+    /// Also write the still picture as PNG (rendered by resvg), e.g. for CI artefacts.
+    #[arg(long)]
+    pub png: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -455,10 +462,19 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
         std::fs::write(path, text)
             .map_err(|e| CliError::internal(format!("{}: {e}", path.display())))
     };
-    write(
-        &still,
-        crate::report::svg::replay_svg(&p.plan.world, &trace, &title, &steps),
-    )?;
+    let settings = crate::report::svg::PictureSettings {
+        steps,
+        ellipses: a.ellipses,
+    };
+    let still_svg = crate::report::svg::replay_svg(&p.plan.world, &trace, &title, &settings);
+    if a.png {
+        let png = dir.join(format!("{stem}-run{}.png", a.run));
+        let bytes = crate::report::png::svg_to_png(&still_svg).map_err(CliError::internal)?;
+        std::fs::write(&png, bytes)
+            .map_err(|e| CliError::internal(format!("{}: {e}", png.display())))?;
+        println!("wrote {}", png.display());
+    }
+    write(&still, still_svg)?;
     write(
         &anim,
         crate::report::svg::replay_animation_svg(&p.plan.world, &trace, &title),

@@ -4,6 +4,7 @@
 
 pub mod diff;
 pub mod junit;
+pub mod png;
 pub mod svg;
 pub mod text;
 

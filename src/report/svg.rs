@@ -1,6 +1,9 @@
-//! Replay pictures: a still SVG (robot path, pedestrian paths, robot and pedestrians at
-//! chosen times with the forecast's mean paths and 1- and 2-sigma ellipses) and an animated
-//! SVG (SMIL: robot, pedestrians and the current plan move in simulated time).
+//! Replay pictures: a still SVG (walls, goal and its tolerance, the robot's path with time
+//! ticks, pedestrian paths faded by their distance to the robot, robot and pedestrians at
+//! chosen times with the planned trajectory, the forecast's mean paths and 1- and 2-sigma
+//! ellipses of the nearest pedestrians, the collision mark, a legend and a scale bar) and
+//! an animated SVG (SMIL: robot, pedestrians and the current plan move in simulated time,
+//! with a clock bar; a viewer without animation shows the start).
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -8,9 +11,35 @@ use std::fmt::Write;
 use nalgebra::Vector2;
 
 use super::escape_xml;
+use crate::scenario::CollisionWith;
 use crate::scenario::{Obstacle, World, WorldShape};
 use crate::sim::Trace;
 use crate::sim::episode::ellipse_axes;
+
+/// Settings of the still picture.
+#[derive(Debug, Clone)]
+pub struct PictureSettings {
+    /// Control steps at which the robot, the pedestrians, the plan and the forecast are drawn.
+    pub steps: Vec<usize>,
+    /// Forecast ellipses for at most this many pedestrians per snapshot, the nearest to the
+    /// robot (0: none). Default 8, the planner's default `max_pedestrians`.
+    pub ellipses: usize,
+}
+
+impl Default for PictureSettings {
+    fn default() -> Self {
+        PictureSettings {
+            steps: vec![0],
+            ellipses: 8,
+        }
+    }
+}
+
+/// Space at the top of a picture for its legend, pixels.
+const LEGEND_H: f64 = 58.0;
+/// Pedestrian paths fade out with their smallest distance to the robot's path: full
+/// opacity next to it, the floor from this distance on (m).
+const FADE_DISTANCE_M: f64 = 5.0;
 
 struct View {
     xmin: f64,
@@ -46,15 +75,15 @@ impl View {
             ymax,
             scale,
             margin,
-            width: (xmax - xmin) * scale + 2.0 * margin,
-            height: (ymax - ymin) * scale + 2.0 * margin + 20.0,
+            width: ((xmax - xmin) * scale + 2.0 * margin).max(560.0),
+            height: (ymax - ymin) * scale + 2.0 * margin + 20.0 + LEGEND_H,
         }
     }
     fn x(&self, x: f64) -> f64 {
         (x - self.xmin) * self.scale + self.margin
     }
     fn y(&self, y: f64) -> f64 {
-        (self.ymax - y) * self.scale + self.margin
+        (self.ymax - y) * self.scale + self.margin + LEGEND_H
     }
     fn r(&self, r: f64) -> f64 {
         r * self.scale
@@ -152,110 +181,276 @@ const PED_COLOURS: [&str; 6] = [
     "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
 ];
 
-/// The still picture, with snapshots at the given control steps.
-pub fn replay_svg(world: &World, t: &Trace, title: &str, steps: &[usize]) -> String {
-    let v = view_of(world, t);
-    let mut o = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{:.0}\" height=\"{:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n",
+fn header(v: &View) -> String {
+    format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{:.0}\" height=\"{:.0}\" font-family=\"DejaVu Sans, sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n",
         v.width, v.height
-    );
-    let _ = writeln!(
-        o,
-        "<text x=\"{:.1}\" y=\"{:.1}\">{}</text>",
-        v.margin,
-        v.height - 6.0,
-        escape_xml(title)
-    );
-    draw_world(&mut o, &v, world);
-    let paths = ped_paths(t);
-    for (i, (_, path)) in paths.iter().enumerate() {
+    )
+}
+
+/// The legend (top) and a scale bar (bottom right).
+fn draw_legend(o: &mut String, v: &View, ellipses: usize) {
+    let items: [(&str, String); 8] = [
+        ("robot path (dots every 1 s)", line_sample("#d62728", "", 2.0, 1.0)),
+        ("planned trajectory", line_sample("#ff7f0e", "", 1.5, 1.0)),
+        ("pedestrian path (faded: far from the robot)", line_sample("#1f77b4", "", 1.5, 0.5)),
+        ("forecast mean", line_sample("#1f77b4", "4 3", 1.0, 1.0)),
+        (
+            if ellipses > 0 { "1 and 2 sigma (nearest pedestrians)" } else { "ellipses off" },
+            "<ellipse cx=\"14\" cy=\"0\" rx=\"12\" ry=\"5\" fill=\"none\" stroke=\"#1f77b4\"/>".to_string(),
+        ),
+        ("robot / pedestrian at a snapshot", "<circle cx=\"6\" cy=\"0\" r=\"6\" fill=\"#d62728\" fill-opacity=\"0.3\" stroke=\"#d62728\"/><circle cx=\"20\" cy=\"0\" r=\"4\" fill=\"#1f77b4\" fill-opacity=\"0.6\"/>".to_string()),
+        ("goal and its tolerance", "<circle cx=\"14\" cy=\"0\" r=\"6\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\" stroke-dasharray=\"3 2\"/>".to_string()),
+        ("collision", cross(14.0, 0.0, 6.0)),
+    ];
+    let col_w = (v.width - 2.0 * v.margin) / 3.0;
+    for (i, (label, sample)) in items.iter().enumerate() {
+        let x = v.margin + (i % 3) as f64 * col_w;
+        let y = 14.0 + (i / 3) as f64 * 17.0;
         let _ = writeln!(
             o,
-            "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-opacity=\"0.35\" stroke-width=\"1.5\"/>",
-            polyline(&v, path),
-            PED_COLOURS[i % PED_COLOURS.len()]
+            "<g transform=\"translate({x:.1} {y:.1})\">{sample}<text x=\"34\" y=\"4\" font-size=\"11\">{label}</text></g>"
         );
     }
+    let metres = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0]
+        .into_iter()
+        .find(|m| m * v.scale >= 50.0)
+        .unwrap_or(50.0);
+    let (x1, y) = (v.width - v.margin, v.height - 10.0);
+    let x0 = x1 - metres * v.scale;
+    let _ = writeln!(
+        o,
+        "<line x1=\"{x0:.1}\" y1=\"{y:.1}\" x2=\"{x1:.1}\" y2=\"{y:.1}\" stroke=\"black\" stroke-width=\"2\"/><line x1=\"{x0:.1}\" y1=\"{:.1}\" x2=\"{x0:.1}\" y2=\"{y:.1}\" stroke=\"black\"/><line x1=\"{x1:.1}\" y1=\"{:.1}\" x2=\"{x1:.1}\" y2=\"{y:.1}\" stroke=\"black\"/><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{metres} m</text>",
+        y - 5.0,
+        y - 5.0,
+        0.5 * (x0 + x1),
+        y - 7.0
+    );
+}
+
+fn line_sample(colour: &str, dash: &str, width: f64, opacity: f64) -> String {
+    format!(
+        "<line x1=\"0\" y1=\"0\" x2=\"28\" y2=\"0\" stroke=\"{colour}\" stroke-width=\"{width}\" stroke-opacity=\"{opacity}\" stroke-dasharray=\"{dash}\"/>"
+    )
+}
+
+fn cross(x: f64, y: f64, r: f64) -> String {
+    format!(
+        "<path d=\"M{:.1} {:.1} L{:.1} {:.1} M{:.1} {:.1} L{:.1} {:.1}\" stroke=\"black\" stroke-width=\"3\"/>",
+        x - r,
+        y - r,
+        x + r,
+        y + r,
+        x - r,
+        y + r,
+        x + r,
+        y - r
+    )
+}
+
+fn draw_goal(o: &mut String, v: &View, t: &Trace) {
+    let _ = writeln!(
+        o,
+        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\" stroke-dasharray=\"3 2\"/><circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2\" fill=\"#2ca02c\"/><text x=\"{:.1}\" y=\"{:.1}\">goal</text>",
+        v.x(t.goal[0]),
+        v.y(t.goal[1]),
+        v.r(t.goal_tolerance_m).max(3.0),
+        v.x(t.goal[0]),
+        v.y(t.goal[1]),
+        v.x(t.goal[0]) + v.r(t.goal_tolerance_m).max(3.0) + 3.0,
+        v.y(t.goal[1]) + 4.0
+    );
+}
+
+/// The robot's path with a dot every second and a label every 5 s.
+fn draw_robot_path(o: &mut String, v: &View, t: &Trace) {
     let robot: Vec<Vector2<f64>> = t.robot.iter().map(|x| Vector2::new(x[0], x[1])).collect();
     let _ = writeln!(
         o,
         "<polyline points=\"{}\" fill=\"none\" stroke=\"#d62728\" stroke-width=\"2\"/>",
-        polyline(&v, &robot)
+        polyline(v, &robot)
     );
+    let per_s = (1.0 / t.dt_s).round().max(1.0) as usize;
+    for (k, p) in robot.iter().enumerate().step_by(per_s) {
+        let sec = (k as f64 * t.dt_s).round() as i64;
+        let _ = write!(
+            o,
+            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2.5\" fill=\"#d62728\"/>",
+            v.x(p.x),
+            v.y(p.y)
+        );
+        if sec % 5 == 0 && k > 0 {
+            let _ = write!(
+                o,
+                "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\" fill=\"#d62728\">{sec} s</text>",
+                v.x(p.x) + 4.0,
+                v.y(p.y) + 12.0
+            );
+        }
+    }
+    o.push('\n');
+}
+
+/// Each pedestrian's path, its opacity falling with its smallest distance to the robot.
+fn draw_ped_paths(o: &mut String, v: &View, t: &Trace, colour_of: &BTreeMap<u64, &str>) {
+    let robot: Vec<Vector2<f64>> = t.robot.iter().map(|x| Vector2::new(x[0], x[1])).collect();
+    for (id, path) in ped_paths(t) {
+        let d = path
+            .iter()
+            .flat_map(|p| robot.iter().map(move |r| (p - r).norm()))
+            .fold(f64::INFINITY, f64::min);
+        let opacity = (0.7 * (1.0 - d / FADE_DISTANCE_M)).clamp(0.12, 0.7);
+        let _ = writeln!(
+            o,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-opacity=\"{opacity:.2}\" stroke-width=\"1.5\"/>",
+            polyline(v, &path),
+            colour_of.get(&id).copied().unwrap_or("#555")
+        );
+    }
+}
+
+fn draw_contact(o: &mut String, v: &View, t: &Trace) {
+    let Some(c) = t.contact else { return };
+    let what = match c.with {
+        CollisionWith::Wall => "wall".to_string(),
+        CollisionWith::Pedestrian => format!(
+            "pedestrian, {}-caused",
+            match c.by {
+                crate::scenario::CollisionBy::Robot => "robot",
+                crate::scenario::CollisionBy::Pedestrian => "pedestrian",
+            }
+        ),
+    };
+    let (x, y) = (v.x(c.robot.x), v.y(c.robot.y));
+    o.push_str(&cross(x, y, 7.0));
     let _ = writeln!(
         o,
-        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"5\" fill=\"none\" stroke=\"#d62728\" stroke-width=\"2\"/><text x=\"{:.1}\" y=\"{:.1}\">goal</text>",
-        v.x(t.goal[0]),
-        v.y(t.goal[1]),
-        v.x(t.goal[0]) + 7.0,
-        v.y(t.goal[1]) - 7.0
+        "<text x=\"{:.1}\" y=\"{:.1}\" font-weight=\"bold\">collision ({what}) by t = {:.1} s</text>",
+        x + 9.0,
+        y - 9.0,
+        c.time_s
     );
-    let colour_of: BTreeMap<u64, &str> = paths
+}
+
+/// The still picture, with snapshots at the chosen control steps.
+pub fn replay_svg(world: &World, t: &Trace, title: &str, settings: &PictureSettings) -> String {
+    let v = view_of(world, t);
+    let mut o = header(&v);
+    let _ = writeln!(
+        o,
+        "<text x=\"{:.1}\" y=\"{:.1}\">{} ({:.1} s)</text>",
+        v.margin,
+        v.height - 6.0,
+        escape_xml(title),
+        t.robot.len().saturating_sub(1) as f64 * t.dt_s
+    );
+    draw_legend(&mut o, &v, settings.ellipses);
+    draw_world(&mut o, &v, world);
+    let colour_of: BTreeMap<u64, &str> = ped_paths(t)
         .keys()
         .enumerate()
         .map(|(i, id)| (*id, PED_COLOURS[i % PED_COLOURS.len()]))
         .collect();
-    for &k in steps {
-        let Some(x) = t.robot.get(k) else { continue };
-        let _ = writeln!(
-            o,
-            "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"#d62728\" fill-opacity=\"0.3\" stroke=\"#d62728\"/><text x=\"{:.1}\" y=\"{:.1}\">t={:.1}s</text>",
-            v.x(x[0]),
-            v.y(x[1]),
-            v.r(t.robot_radius_m),
-            v.x(x[0]),
-            v.y(x[1]) - v.r(t.robot_radius_m) - 3.0,
-            k as f64 * t.dt_s
-        );
-        if let Some(peds) = t.pedestrians.get(k) {
-            for (id, p, r) in peds {
-                let _ = writeln!(
-                    o,
-                    "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"{}\" fill-opacity=\"0.6\"/>",
-                    v.x(p.x),
-                    v.y(p.y),
-                    v.r(*r),
-                    colour_of.get(id).copied().unwrap_or("#555")
-                );
-            }
-        }
-        if let Some(f) = t.forecasts.get(k) {
-            for i in 0..f.num_pedestrians() {
-                let colour = colour_of.get(&f.ids[i]).copied().unwrap_or("#555");
-                let means: Vec<Vector2<f64>> = (0..f.steps).map(|s| f.mean_at(i, s)).collect();
-                let _ = writeln!(
-                    o,
-                    "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-dasharray=\"4 3\"/>",
-                    polyline(&v, &means)
-                );
-                for s in 0..f.steps {
-                    let m = f.mean_at(i, s);
-                    let (a, b, ang) = ellipse_axes(&f.cov_at(i, s));
-                    for (sigma, op) in [(1.0, 0.5), (2.0, 0.25)] {
-                        let _ = writeln!(
-                            o,
-                            "<ellipse cx=\"0\" cy=\"0\" rx=\"{:.2}\" ry=\"{:.2}\" transform=\"translate({:.1} {:.1}) rotate({:.1})\" fill=\"none\" stroke=\"{colour}\" stroke-opacity=\"{op}\"/>",
-                            v.r(a * sigma).max(0.5),
-                            v.r(b * sigma).max(0.5),
-                            v.x(m.x),
-                            v.y(m.y),
-                            -ang.to_degrees()
-                        );
-                    }
-                }
-            }
-        }
-        if let Some(plan) = t.plans.get(k) {
-            let pts: Vec<Vector2<f64>> = plan.iter().map(|x| Vector2::new(x[0], x[1])).collect();
+    draw_ped_paths(&mut o, &v, t, &colour_of);
+    draw_goal(&mut o, &v, t);
+    draw_robot_path(&mut o, &v, t);
+    for &k in &settings.steps {
+        draw_snapshot(&mut o, &v, t, k, settings.ellipses, &colour_of);
+    }
+    draw_contact(&mut o, &v, t);
+    o.push_str("</svg>\n");
+    o
+}
+
+/// Robot, pedestrians, plan and forecast at control step `k`.
+fn draw_snapshot(
+    o: &mut String,
+    v: &View,
+    t: &Trace,
+    k: usize,
+    ellipses: usize,
+    colour_of: &BTreeMap<u64, &str>,
+) {
+    let Some(x) = t.robot.get(k) else { return };
+    let robot = Vector2::new(x[0], x[1]);
+    let _ = writeln!(
+        o,
+        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"#d62728\" fill-opacity=\"0.3\" stroke=\"#d62728\"/><text x=\"{:.1}\" y=\"{:.1}\">t={:.1}s</text>",
+        v.x(x[0]),
+        v.y(x[1]),
+        v.r(t.robot_radius_m),
+        v.x(x[0]),
+        v.y(x[1]) - v.r(t.robot_radius_m) - 3.0,
+        k as f64 * t.dt_s
+    );
+    if let Some(peds) = t.pedestrians.get(k) {
+        for (id, p, r) in peds {
             let _ = writeln!(
                 o,
-                "<polyline points=\"{}\" fill=\"none\" stroke=\"#ff7f0e\" stroke-width=\"1.5\"/>",
-                polyline(&v, &pts)
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"{}\" fill-opacity=\"0.6\"/>",
+                v.x(p.x),
+                v.y(p.y),
+                v.r(*r),
+                colour_of.get(id).copied().unwrap_or("#555")
             );
         }
     }
-    o.push_str("</svg>\n");
-    o
+    if let Some(f) = t.forecasts.get(k) {
+        draw_forecast(o, v, f, robot, ellipses, colour_of);
+    }
+    if let Some(plan) = t.plans.get(k) {
+        let pts: Vec<Vector2<f64>> = plan.iter().map(|x| Vector2::new(x[0], x[1])).collect();
+        let _ = writeln!(
+            o,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"#ff7f0e\" stroke-width=\"1.5\"/>",
+            polyline(v, &pts)
+        );
+    }
+}
+
+/// Forecast means of every pedestrian; ellipses for the `ellipses` nearest to the robot.
+fn draw_forecast(
+    o: &mut String,
+    v: &View,
+    f: &crate::predict::Forecast,
+    robot: Vector2<f64>,
+    ellipses: usize,
+    colour_of: &BTreeMap<u64, &str>,
+) {
+    if f.steps == 0 {
+        return;
+    }
+    let mut by_distance: Vec<(f64, usize)> = (0..f.num_pedestrians())
+        .map(|i| ((f.mean_at(i, 0) - robot).norm(), i))
+        .collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (rank, &(_, i)) in by_distance.iter().enumerate() {
+        let colour = colour_of.get(&f.ids[i]).copied().unwrap_or("#555");
+        let means: Vec<Vector2<f64>> = (0..f.steps).map(|s| f.mean_at(i, s)).collect();
+        let _ = writeln!(
+            o,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-dasharray=\"4 3\"/>",
+            polyline(v, &means)
+        );
+        if rank >= ellipses {
+            continue;
+        }
+        for s in 0..f.steps {
+            let m = f.mean_at(i, s);
+            let (a, b, ang) = ellipse_axes(&f.cov_at(i, s));
+            for (sigma, op) in [(1.0, 0.5), (2.0, 0.25)] {
+                let _ = writeln!(
+                    o,
+                    "<ellipse cx=\"0\" cy=\"0\" rx=\"{:.2}\" ry=\"{:.2}\" transform=\"translate({:.1} {:.1}) rotate({:.1})\" fill=\"none\" stroke=\"{colour}\" stroke-opacity=\"{op}\"/>",
+                    v.r(a * sigma).max(0.5),
+                    v.r(b * sigma).max(0.5),
+                    v.x(m.x),
+                    v.y(m.y),
+                    -ang.to_degrees()
+                );
+            }
+        }
+    }
 }
 
 /// The animation (SMIL), one frame per control step, looping.
@@ -263,10 +458,7 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
     let v = view_of(world, t);
     let frames = t.robot.len().max(1);
     let dur = frames as f64 * t.dt_s;
-    let mut o = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{:.0}\" height=\"{:.0}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n",
-        v.width, v.height
-    );
+    let mut o = header(&v);
     let _ = writeln!(
         o,
         "<text x=\"{:.1}\" y=\"{:.1}\">{} ({:.1} s, looping)</text>",
@@ -275,7 +467,10 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
         escape_xml(title),
         dur
     );
+    draw_legend(&mut o, &v, 0);
     draw_world(&mut o, &v, world);
+    draw_goal(&mut o, &v, t);
+    draw_clock(&mut o, &v, frames, dur);
     let anim = |o: &mut String, attr: &str, values: &[String]| {
         let _ = writeln!(
             o,
@@ -303,11 +498,15 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
             cx.push(format!("{:.1}", v.x(last.x)));
             cy.push(format!("{:.1}", v.y(last.y)));
         }
+        // Static attributes: what a viewer without animation shows (the first frame).
         let _ = writeln!(
             o,
-            "<circle r=\"{:.1}\" fill=\"{}\" opacity=\"0\">",
+            "<circle cx=\"{}\" cy=\"{}\" r=\"{:.1}\" fill=\"{}\" opacity=\"{}\">",
+            cx[0],
+            cy[0],
             v.r(radius),
-            PED_COLOURS[i % PED_COLOURS.len()]
+            PED_COLOURS[i % PED_COLOURS.len()],
+            op[0]
         );
         anim(&mut o, "cx", &cx);
         anim(&mut o, "cy", &cy);
@@ -344,11 +543,55 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
         .collect();
     let _ = writeln!(
         o,
-        "<circle r=\"{:.1}\" fill=\"#d62728\" fill-opacity=\"0.5\" stroke=\"#d62728\">",
+        "<circle cx=\"{}\" cy=\"{}\" r=\"{:.1}\" fill=\"#d62728\" fill-opacity=\"0.5\" stroke=\"#d62728\">",
+        cx.first().map_or("0", String::as_str),
+        cy.first().map_or("0", String::as_str),
         v.r(t.robot_radius_m)
     );
     anim(&mut o, "cx", &cx);
     anim(&mut o, "cy", &cy);
-    o.push_str("</circle>\n</svg>\n");
+    o.push_str("</circle>\n");
+    if let Some(c) = t.contact {
+        // The collision mark appears at its frame.
+        let frame = ((c.time_s / t.dt_s).round() as usize).min(frames - 1);
+        let vis: Vec<&str> = (0..frames)
+            .map(|k| if k >= frame { "1" } else { "0" })
+            .collect();
+        let _ = writeln!(
+            o,
+            "<g opacity=\"0\">{}",
+            cross(v.x(c.robot.x), v.y(c.robot.y), 7.0)
+        );
+        let _ = writeln!(
+            o,
+            "  <animate attributeName=\"opacity\" values=\"{}\" dur=\"{dur:.2}s\" calcMode=\"discrete\" repeatCount=\"indefinite\"/></g>",
+            vis.join(";")
+        );
+    }
+    o.push_str("</svg>\n");
     o
+}
+
+/// A clock for the animation: a bar filling from 0 s to the episode's end.
+fn draw_clock(o: &mut String, v: &View, frames: usize, dur: f64) {
+    let (x0, y, w) = (
+        v.margin + 260.0,
+        v.height - 16.0,
+        (v.width - 2.0 * v.margin - 340.0).max(60.0),
+    );
+    let widths: Vec<String> = (0..frames)
+        .map(|k| format!("{:.1}", w * (k + 1) as f64 / frames as f64))
+        .collect();
+    let _ = writeln!(
+        o,
+        "<rect x=\"{x0:.1}\" y=\"{:.1}\" width=\"{w:.1}\" height=\"8\" fill=\"none\" stroke=\"#999\"/><rect x=\"{x0:.1}\" y=\"{:.1}\" width=\"{}\" height=\"8\" fill=\"#999\">\n  <animate attributeName=\"width\" values=\"{}\" dur=\"{dur:.2}s\" calcMode=\"discrete\" repeatCount=\"indefinite\"/></rect><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\">0 s</text><text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\">{dur:.1} s</text>",
+        y,
+        y,
+        widths[0],
+        widths.join(";"),
+        x0 - 22.0,
+        y + 8.0,
+        x0 + w + 4.0,
+        y + 8.0
+    );
 }

@@ -172,6 +172,22 @@ pub struct Trace {
     pub plans: Vec<Vec<State>>,
     /// Wall time of each control step (predict + plan + simulate), milliseconds.
     pub step_ms: Vec<f64>,
+    pub goal_tolerance_m: f64,
+    /// Where the episode's collision happened, if it had one.
+    pub contact: Option<TraceContact>,
+}
+
+/// A collision as pictures mark it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceContact {
+    /// Time of the contact (s from the episode start).
+    pub time_s: f64,
+    /// Robot centre at the contact.
+    pub robot: Vector2<f64>,
+    /// The pedestrian's centre at the contact (pedestrian collisions).
+    pub pedestrian: Option<Vector2<f64>>,
+    pub with: CollisionWith,
+    pub by: CollisionBy,
 }
 
 fn empty_forecast(steps: usize, dt_s: f64) -> Forecast {
@@ -212,6 +228,7 @@ pub fn simulate(
         t.dt_s = ep.dt;
         t.robot_radius_m = ep.r_robot;
         t.goal = scene.goal;
+        t.goal_tolerance_m = plan.robot.goal_tolerance_m;
     }
     ep.measure_start(trace.as_deref_mut());
     let mut step = 0;
@@ -235,6 +252,15 @@ pub fn simulate(
             t.step_ms.push(ms);
         }
     }
+    if let (Some(t), Some(c)) = (trace.as_deref_mut(), ep.contact) {
+        t.contact = Some(TraceContact {
+            time_s: step as f64 * ep.dt,
+            robot: c.robot_at,
+            pedestrian: c.pedestrian_at,
+            with: c.with,
+            by: c.by,
+        });
+    }
     Ok(ep.finish(step))
 }
 
@@ -244,6 +270,9 @@ struct Contact {
     with: CollisionWith,
     by: CollisionBy,
     pedestrian: Option<u64>,
+    /// Robot and pedestrian centres at the contact.
+    robot_at: Vector2<f64>,
+    pedestrian_at: Option<Vector2<f64>>,
 }
 
 /// The state of one episode between control steps.
@@ -436,12 +465,7 @@ impl<'a> Episode<'a> {
             }
         };
         if let Some(tau) = self.walls.first_contact(&p0, &p1, self.r_robot) {
-            let c = Contact {
-                with: CollisionWith::Wall,
-                by: CollisionBy::Robot,
-                pedestrian: None,
-            };
-            keep(tau, c);
+            keep(tau, wall_contact(p0 + (p1 - p0) * tau));
         }
         let v_robot = (p1 - p0) / self.dt;
         let scene = self.crowd.scene();
@@ -453,8 +477,9 @@ impl<'a> Episode<'a> {
             let d = closest_approach(&d0, &d1, sum_r);
             self.m.min_distance_m = Some(self.m.min_distance_m.map_or(d, |v| v.min(d)));
             if let Some(tau) = first_overlap(&d0, &d1, sum_r) {
-                let towards = d0 + (d1 - d0) * tau;
-                keep(tau, pedestrian_contact(ped.id, v_robot, towards));
+                let robot_at = p0 + (p1 - p0) * tau;
+                let ped_at = q0 + (q1 - q0) * tau;
+                keep(tau, pedestrian_contact(ped.id, v_robot, robot_at, ped_at));
             }
         }
         if let Some((_, c)) = first {
@@ -472,7 +497,7 @@ impl<'a> Episode<'a> {
             let d = (p - q).norm() - self.r_robot - ped.radius_m;
             if d < 0.0 && self.contact.is_none() {
                 // Overlapping at a step it was not present at before (it just entered).
-                self.contact = Some(pedestrian_contact(ped.id, Vector2::zeros(), q - p));
+                self.contact = Some(pedestrian_contact(ped.id, Vector2::zeros(), p, q));
             }
             dmin = Some(dmin.map_or(d, |v| v.min(d)));
             peds.push((ped.id, q, ped.radius_m));
@@ -503,11 +528,7 @@ impl<'a> Episode<'a> {
     fn measure_start(&mut self, trace: Option<&mut Trace>) {
         let p = self.position();
         if self.walls.first_contact(&p, &p, self.r_robot).is_some() {
-            self.contact = Some(Contact {
-                with: CollisionWith::Wall,
-                by: CollisionBy::Robot,
-                pedestrian: None,
-            });
+            self.contact = Some(wall_contact(p));
         }
         self.measure_point(trace);
     }
@@ -565,11 +586,28 @@ pub fn attribute(v_robot: Vector2<f64>, towards: Vector2<f64>) -> CollisionBy {
     }
 }
 
-fn pedestrian_contact(id: u64, v_robot: Vector2<f64>, towards: Vector2<f64>) -> Contact {
+fn pedestrian_contact(
+    id: u64,
+    v_robot: Vector2<f64>,
+    robot_at: Vector2<f64>,
+    ped_at: Vector2<f64>,
+) -> Contact {
     Contact {
         with: CollisionWith::Pedestrian,
-        by: attribute(v_robot, towards),
+        by: attribute(v_robot, ped_at - robot_at),
         pedestrian: Some(id),
+        robot_at,
+        pedestrian_at: Some(ped_at),
+    }
+}
+
+fn wall_contact(robot_at: Vector2<f64>) -> Contact {
+    Contact {
+        with: CollisionWith::Wall,
+        by: CollisionBy::Robot,
+        pedestrian: None,
+        robot_at,
+        pedestrian_at: None,
     }
 }
 

@@ -12,6 +12,6 @@ pub mod seed;
 
 pub use episode::{
     Dynamics, EndReason, EpisodeError, EpisodeMetrics, PlannerFactory, Stack, Timing, Trace,
-    run_episode, simulate,
+    TraceContact, run_episode, simulate,
 };
 pub use sample::{ReplayData, SampledScene, TrackSet, sample_scene};

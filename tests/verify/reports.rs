@@ -64,13 +64,45 @@ fn replay_pictures_show_robot_pedestrians_and_forecasts() {
     let m = crowdspec::sim::run_episode(&p.plan, &p.replay, &p.stack, 0, Some(&mut trace)).unwrap();
     assert_eq!(trace.robot.len(), m.steps as usize + 1);
     assert_eq!(trace.forecasts.len(), m.steps as usize);
-    let still = crowdspec::report::svg::replay_svg(&p.plan.world, &trace, "pic", &[0, 5]);
+    let settings = crowdspec::report::svg::PictureSettings {
+        steps: vec![0, 5],
+        ellipses: 8,
+    };
+    let still = crowdspec::report::svg::replay_svg(&p.plan.world, &trace, "pic", &settings);
     assert!(still.starts_with("<svg") && still.trim_end().ends_with("</svg>"));
     assert!(still.contains("<ellipse"), "forecast ellipses drawn");
     assert!(still.contains("t=2.0s"));
     let anim = crowdspec::report::svg::replay_animation_svg(&p.plan.world, &trace, "pic");
     assert!(anim.contains("<animate attributeName=\"cx\""));
     assert!(anim.contains("repeatCount=\"indefinite\""));
+    // Legend, scale bar, goal tolerance; a viewer without animation sees the robot at its start.
+    for text in [
+        "robot path",
+        "planned trajectory",
+        "goal and its tolerance",
+        " m</text>",
+    ] {
+        assert!(still.contains(text), "{text}");
+    }
+    let x0 = trace.robot[0][0];
+    assert!(x0 > 0.0);
+    assert!(
+        !anim.contains("<circle r="),
+        "every circle has a static position"
+    );
+    // No ellipses when asked for none; a collision is marked where it happened.
+    let none = crowdspec::report::svg::PictureSettings {
+        steps: vec![0, 5],
+        ellipses: 0,
+    };
+    let plain = crowdspec::report::svg::replay_svg(&p.plan.world, &trace, "pic", &none);
+    assert!(!plain.contains("<ellipse cx=\"0\""));
+    assert_eq!(still.contains("collision ("), m.collision);
+    // The PNG renders, and is not blank.
+    let png = crowdspec::report::png::svg_to_png(&still).expect("renders");
+    assert!(png.starts_with(b"\x89PNG"));
+    let px = crowdspec::report::png::non_white_fraction(&still).expect("renders");
+    assert!(px > 0.01 && px < 0.9, "{px}");
 }
 
 fn cli(args: &[&str]) -> i32 {
