@@ -162,6 +162,9 @@ pub fn run_compile(g: &GlobalArgs, a: CompileArgs) -> CliResult {
             return Ok(EXIT_BAD_INPUT);
         }
     };
+    for w in lang::check::holm_warnings(&compiled.scenarios) {
+        eprintln!("warning: {w}");
+    }
     let out = match a.emit {
         Emit::Json => {
             serde_json::to_string_pretty(&compiled)

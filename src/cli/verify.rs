@@ -186,7 +186,12 @@ pub fn load(g: &GlobalArgs, paths: &[PathBuf]) -> Result<Vec<Prepared>, CliError
         match crate::lang::compile_file(f, &opts) {
             // The compiler resolves model and data-file paths (relative to the scenario file
             // or its parents) into paths relative to the working directory.
-            Ok(c) => plans.extend(c.scenarios.into_iter().map(|s| (s, PathBuf::from(".")))),
+            Ok(c) => {
+                for w in crate::lang::check::holm_warnings(&c.scenarios) {
+                    eprintln!("warning: {}: {w}", f.display());
+                }
+                plans.extend(c.scenarios.into_iter().map(|s| (s, PathBuf::from("."))));
+            }
             Err(d) => {
                 eprint!("{}", d.render(use_color(g)));
                 failed = true;

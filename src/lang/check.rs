@@ -2287,6 +2287,54 @@ pub fn sequential_min_runs(x: &Expectation) -> u64 {
     crate::verify::sequential::min_runs(delta, 1.0 - x.confidence).unwrap_or(u64::MAX)
 }
 
+/// Warnings for expectations whose declared runs cannot pass at the Holm level of the file's
+/// family (every expectation of `plans`, the scenarios of one file): the first Holm step
+/// tests at `alpha/m`, and a sequential expectation's SPRT always runs at `alpha/m`. A fixed
+/// one below that minimum can still pass, but only if every claim with a smaller p-value
+/// passes first; a sequential one cannot pass at all. Checked together with other files the
+/// family is larger still. (Below the minimum for the claim alone is an error instead.)
+pub fn holm_warnings(plans: &[crate::scenario::ScenarioPlan]) -> Vec<String> {
+    let (alpha, m) = crate::verify::family_of(plans.iter());
+    if m < 2 {
+        return vec![];
+    }
+    let level = alpha / m as f64;
+    let mut out = Vec::new();
+    for p in plans {
+        let (n, sequential) = match p.runs.mode {
+            RunMode::Fixed { count } => (u64::from(count), false),
+            RunMode::Sequential { max } => (u64::from(max), true),
+        };
+        for x in &p.expectations {
+            let at_level = Expectation {
+                confidence: 1.0 - level,
+                ..x.clone()
+            };
+            let (alone, need) = if sequential {
+                (sequential_min_runs(x), sequential_min_runs(&at_level))
+            } else {
+                (min_runs(x), min_runs(&at_level))
+            };
+            if n < alone || n >= need {
+                continue;
+            }
+            out.push(format!(
+                "scenario `{}`: {n} runs {} expectation `{}` at the Holm level of this file's family ({} expectations, alpha {alpha}: first step at {level:.3e}); it needs {need} runs{}",
+                p.name,
+                if sequential { "can never pass" } else { "may not pass" },
+                x.id,
+                m,
+                if sequential {
+                    " (its SPRT runs at alpha/m)".to_string()
+                } else {
+                    " unless every claim with a smaller p-value passes first".to_string()
+                }
+            ));
+        }
+    }
+    out
+}
+
 pub fn default_predictor() -> PredictorSpec {
     PredictorSpec {
         kind: PredictorKind::ConstantVelocity,

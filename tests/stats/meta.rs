@@ -189,3 +189,30 @@ fn mixed_family_false_pass_rate() {
     }
     at_most("mixed family P(any false PASS)", any_pass, reps, ALPHA);
 }
+
+/// The operating characteristic the book quotes for sequential mode (exact, by dynamic
+/// programming; print it with `-- --nocapture`): P(FAIL) rises with the rate, is at most β at
+/// `p1` and far above α inside the indifference region.
+#[test]
+fn sequential_fail_probability_table() {
+    for m in [1_usize, 12] {
+        let alpha_each = ALPHA / m as f64;
+        let test = Sprt::new(settings(DELTA, alpha_each, 1_000)).unwrap();
+        let mut last_fail = 0.0;
+        for p in [0.0, 0.0125, 0.025, 0.03, 0.035, 0.04, 0.045, 0.05] {
+            let c = exact_characteristics(&test, p).unwrap();
+            eprintln!(
+                "m = {m:2} (alpha/m = {alpha_each:.5}), p = {p:.4}: P(PASS) = {:.4}, P(FAIL) = {:.4}, P(INCONCLUSIVE) = {:.4}, E[runs] = {:.0}",
+                c.accept_h1, c.accept_h0, c.truncated, c.expected_runs
+            );
+            assert!(c.accept_h0 >= last_fail - 1e-12, "P(FAIL) rises with p");
+            last_fail = c.accept_h0;
+            if p <= test.p1() {
+                assert!(c.accept_h0 <= SPRT_BETA);
+            }
+            if p == DELTA {
+                assert!(c.accept_h1 <= alpha_each);
+            }
+        }
+    }
+}

@@ -234,3 +234,46 @@ fn every_inconclusive_is_explained_with_the_runs_that_would_decide_it() {
         "the double scenarios have INCONCLUSIVE claims"
     );
 }
+
+/// The compiler's warning for runs that pass alone but not at the Holm level of the file's
+/// family: 59 runs pass `collision below 5 percent` alone (an error below), but in a family of
+/// two the first Holm step needs 72; a sequential claim's SPRT at alpha/2 needs 143, not 116.
+#[test]
+fn holm_family_warning_names_the_runs_needed() {
+    use crowdspec::lang::check::holm_warnings;
+    use crowdspec::lang::{CompileOptions, compile_str};
+    let scenario = |name: &str, runs: &str| {
+        format!(
+            "scenario {name} {{\n  world {{\n    corridor {{ length 12 m; width 3 m }}\n  }}\n  robot {{\n    start (1 m, 0 m)\n    goal (11 m, 0 m)\n  }}\n  runs {runs}\n  expect collision below 5 percent\n}}\n"
+        )
+    };
+    let compile = |a: &str, b: &str| {
+        let text = format!("crowdspec 1\n{}{}", scenario("a", a), scenario("b", b));
+        compile_str("t.crowd", &text, &CompileOptions::default())
+            .unwrap_or_else(|d| panic!("{}", d.render(false)))
+            .scenarios
+    };
+    let w = holm_warnings(&compile("59", "72"));
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("scenario `a`: 59 runs may not pass") && w[0].contains("needs 72 runs"),
+        "{}",
+        w[0]
+    );
+    assert!(holm_warnings(&compile("72", "72")).is_empty());
+    let w = holm_warnings(&compile("sequential(max: 120)", "100"));
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].contains("120 runs can never pass") && w[0].contains("needs 143 runs"),
+        "{}",
+        w[0]
+    );
+    // A single claim has no family to correct for.
+    let one = compile_str(
+        "t.crowd",
+        &format!("crowdspec 1\n{}", scenario("a", "59")),
+        &CompileOptions::default(),
+    )
+    .unwrap();
+    assert!(holm_warnings(&one.scenarios).is_empty());
+}
