@@ -2267,7 +2267,7 @@ fn pct(c: f64) -> String {
 pub fn min_runs(x: &Expectation) -> u64 {
     use crate::verify::stats::{min_runs_all_success, min_runs_zero_failures};
     let need = match x.kind {
-        ExpectationKind::CollisionProbability { below } => {
+        ExpectationKind::CollisionProbability { below, .. } => {
             min_runs_zero_failures(below, x.confidence)
         }
         ExpectationKind::GoalReached { at_least: p }

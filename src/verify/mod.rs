@@ -217,7 +217,7 @@ pub type EventFn = Box<dyn Fn(&crate::sim::EpisodeMetrics) -> bool>;
 
 pub fn bad_event(kind: &ExpectationKind) -> (f64, EventFn) {
     match *kind {
-        ExpectationKind::CollisionProbability { below } => (below, Box::new(|m| m.collision)),
+        ExpectationKind::CollisionProbability { below, .. } => (below, Box::new(|m| m.collision)),
         ExpectationKind::GoalReached { at_least } => {
             (1.0 - at_least, Box::new(|m| !m.goal_reached))
         }

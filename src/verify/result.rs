@@ -297,7 +297,7 @@ impl CheckResult {
 /// The per-episode event an expectation counts, and whether the event is favourable.
 fn event_of(kind: &ExpectationKind) -> (&'static str, String) {
     match kind {
-        ExpectationKind::CollisionProbability { below } => {
+        ExpectationKind::CollisionProbability { below, .. } => {
             ("collision", format!("P(collision) < {below}"))
         }
         ExpectationKind::GoalReached { at_least } => {
@@ -355,7 +355,7 @@ pub(crate) fn evaluate(
     let mut quantile = None;
     // `bad(m)` = this run counts against the claim.
     let (outcome, failing): (stats::ClaimOutcome, Vec<&RunRecord>) = match &exp.kind {
-        ExpectationKind::CollisionProbability { below } => {
+        ExpectationKind::CollisionProbability { below, .. } => {
             let bad: Vec<_> = ok
                 .iter()
                 .filter(|(_, m)| m.collision)
