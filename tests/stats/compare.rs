@@ -97,3 +97,24 @@ fn paired_and_unpaired_changes() {
     assert!(!unpaired_change(3, 100, 5, 100, 0.05).unwrap().significant);
     assert!(unpaired_change(101, 100, 5, 100, 0.05).is_err());
 }
+
+/// The sign test by hand: 8 rises and 1 fall (one tie dropped) give
+/// `p = 2 (C(9,0) + C(9,1)) / 2^9 = 20/512`; the effect sizes are the median and mean change.
+#[test]
+fn sign_test_by_hand() {
+    use crowdspec::verify::stats::sign_test;
+    let mut pairs: Vec<(f64, f64)> = (0..8).map(|i| (1.0, 1.5 + f64::from(i))).collect();
+    pairs.push((2.0, 1.0));
+    pairs.push((3.0, 3.0));
+    let t = sign_test(&pairs);
+    assert_eq!((t.pairs, t.increased, t.decreased), (10, 8, 1));
+    assert_rel("sign test p", t.p_value, 20.0 / 512.0, 1e-12);
+    // Changes: -1, 0, 0.5, 1.5, ..., 7.5; median of ten = (2.5 + 3.5) / 2.
+    assert_rel("median change", t.median_change, 3.0, 1e-12);
+    assert_rel("mean change", t.mean_change, (32.0 - 1.0) / 10.0, 1e-12);
+    let none = sign_test(&[]);
+    assert_eq!(
+        (none.pairs, none.p_value, none.median_change),
+        (0, 1.0, 0.0)
+    );
+}

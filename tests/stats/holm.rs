@@ -58,3 +58,20 @@ fn edge_cases() {
     assert!(holm(&[1.2], 0.05).is_err());
     assert!(holm(&[0.1], 0.0).is_err());
 }
+
+/// Benjamini-Hochberg on the same four p-values: sorted `m p_(j) / j` = 0.02, 0.02, 0.04, 0.04
+/// with running minima from the top, so (as R's `p.adjust(..., "BH")`) 0.02, 0.04, 0.04, 0.02;
+/// at 0.05 all four are rejected (Holm rejected two).
+#[test]
+fn benjamini_hochberg_worked_example() {
+    use crowdspec::verify::stats::benjamini_hochberg;
+    let r = benjamini_hochberg(&[0.01, 0.04, 0.03, 0.005], 0.05).unwrap();
+    for (a, b) in r.adjusted.iter().zip([0.02, 0.04, 0.04, 0.02]) {
+        assert_rel("BH adjusted", *a, b, 1e-12);
+    }
+    assert_eq!(r.rejected, [true, true, true, true]);
+    let r = benjamini_hochberg(&[0.01, 0.04, 0.03, 0.005], 0.03).unwrap();
+    assert_eq!(r.rejected, [true, false, false, true]);
+    assert!(benjamini_hochberg(&[1.5], 0.05).is_err());
+    assert!(benjamini_hochberg(&[], 0.05).unwrap().adjusted.is_empty());
+}

@@ -300,3 +300,45 @@ fn simulation_against_exact_and_wald() {
         }
     }
 }
+
+/// The anytime p-value `1 / max Λ` and the fewest runs to PASS: 116 clean runs reach
+/// `ln 20` (p-value ≤ 0.05 exactly then), 115 do not; an event afterwards lowers Λ but not the
+/// running maximum, so the p-value never rises.
+#[test]
+fn anytime_p_value_and_min_runs_to_pass() {
+    let t = guaranteed();
+    assert_eq!(t.min_runs_to_pass(), 116);
+    let mut t = Sprt::new(SprtSettings {
+        max_runs: 10_000,
+        ..SprtSettings::default()
+    })
+    .unwrap();
+    assert_eq!(t.p_value(), 1.0);
+    for _ in 0..115 {
+        t.update(false);
+    }
+    assert!(t.p_value() > 0.05, "{}", t.p_value());
+    assert_rel(
+        "p after 115",
+        t.p_value(),
+        (-115.0 * (0.975_f64 / 0.95).ln()).exp(),
+        1e-12,
+    );
+    t.update(false);
+    assert!(t.p_value() <= 0.05 && t.state() == SprtState::AcceptH1);
+    // At α = 0.05/12 the boundary is ln 240: 211 clean runs.
+    let t = Sprt::new(SprtSettings {
+        alpha: 0.05 / 12.0,
+        ..SprtSettings::default()
+    })
+    .unwrap();
+    assert_eq!(
+        t.min_runs_to_pass(),
+        (240_f64.ln() / (0.975_f64 / 0.95).ln()).ceil() as u64
+    );
+    let mut t = guaranteed();
+    t.update(false);
+    let p = t.p_value();
+    t.update(true);
+    assert_eq!(t.p_value(), p, "a lower Λ leaves the running maximum");
+}

@@ -255,4 +255,21 @@ fn sequential_check_merge_resume_and_golden_agree() {
     let g = &golden_of(&r)[0].expectations[0];
     assert_eq!((g.verdict, g.n), (Verdict::Fail, u64::from(stop)));
     assert_eq!(g.sequential.as_deref(), Some("AcceptH0"));
+    // Interrupted after a few runs: `merge` refuses the unfinished folder, `--resume`
+    // finishes it with the same result.
+    let file = out
+        .join("runs")
+        .join(crowdspec::verify::store::records_file("seq"));
+    let text = std::fs::read_to_string(&file).unwrap();
+    let mut kept: Vec<&str> = text.lines().collect();
+    kept.sort_by_key(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["run"].as_u64());
+    kept.truncate(1);
+    std::fs::write(&file, kept.join("\n") + "\n").unwrap();
+    let _ = std::fs::remove_file(out.join("result.json"));
+    assert!(merge(std::slice::from_ref(&out)).is_err(), "unfinished");
+    assert_eq!(complete(check(&ps, &opts(true)).unwrap()), r);
+    assert_eq!(
+        merge(std::slice::from_ref(&out)).unwrap().without_timing(),
+        r
+    );
 }
