@@ -522,8 +522,47 @@ fn html_summary(o: &mut String, d: &GoldenDiff) {
     o.push_str("</section>\n");
 }
 
+/// A small inline plot for the overview row: the shared-run collision and goal-missed rates,
+/// golden (grey) and new (red), with exact 95 % intervals, on a 0-1 axis.
+fn mini_svg(s: &ScenarioDiff) -> String {
+    let (w, left, row) = (220.0, 8.0, 14.0);
+    let x = |p: f64| left + (w - 2.0 * left) * p.clamp(0.0, 1.0);
+    let rates: Vec<&RateChange> = ["collision", "goal missed"]
+        .iter()
+        .filter_map(|n| {
+            s.rates
+                .iter()
+                .find(|r| r.rate == *n && r.runs == RunSet::Shared)
+        })
+        .collect();
+    let h = 6.0 + row * rates.len() as f64;
+    let mut o = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"mini\" width=\"{w}\" height=\"{h}\"><rect width=\"{w}\" height=\"{h}\" fill=\"#fafafa\" stroke=\"#ddd\"/>"
+    );
+    for (i, r) in rates.iter().enumerate() {
+        let y0 = 6.0 + row * i as f64;
+        for (j, (k, n, colour)) in [(r.golden_k, r.golden_n, "#888"), (r.new_k, r.new_n, "#c33")]
+            .into_iter()
+            .enumerate()
+        {
+            let y = y0 + 4.0 * j as f64;
+            if let (true, Ok(ci)) = (n > 0, two_sided(k, n, 0.95)) {
+                let _ = write!(
+                    o,
+                    "<line x1=\"{:.1}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"{colour}\" stroke-width=\"2\"/><circle cx=\"{:.1}\" cy=\"{y:.1}\" r=\"2.5\" fill=\"{colour}\"/>",
+                    x(ci.lower),
+                    x(ci.upper),
+                    x(k as f64 / n as f64)
+                );
+            }
+        }
+    }
+    o.push_str("</svg>");
+    o
+}
+
 fn html_overview(o: &mut String, d: &GoldenDiff) {
-    o.push_str("<h2>Scenarios</h2>\n<table id=\"overview\"><tr><th>scenario</th><th>status</th><th>collision golden -> new</th><th>goal missed golden -> new</th><th>scene acceptance</th></tr>\n");
+    o.push_str("<h2>Scenarios</h2>\n<table id=\"overview\"><tr><th>scenario</th><th>status</th><th>collision golden -> new</th><th>goal missed golden -> new</th><th>rates (grey golden, red new, 95 % intervals)</th><th>scene acceptance</th></tr>\n");
     let rate = |s: &ScenarioDiff, name: &str| {
         s.rates
             .iter()
@@ -542,13 +581,14 @@ fn html_overview(o: &mut String, d: &GoldenDiff) {
     for s in &d.scenarios {
         let _ = writeln!(
             o,
-            "<tr class=\"scenario{}\"><td><a href=\"#s-{}\">{}</a></td><td>{}</td><td>{}</td><td>{}</td><td>{} -> {:.3}</td></tr>",
+            "<tr class=\"scenario{}\"><td><a href=\"#s-{}\">{}</a></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{} -> {:.3}</td></tr>",
             if s.significant() { " sig" } else { "" },
             escape_xml(&file_stem(&s.scenario)),
             escape_xml(&s.scenario),
             escape_xml(status(s)),
             rate(s, "collision"),
             rate(s, "goal missed"),
+            mini_svg(s),
             s.acceptance.0.map_or("-".into(), |a| format!("{a:.3}")),
             s.acceptance.1
         );
@@ -556,7 +596,7 @@ fn html_overview(o: &mut String, d: &GoldenDiff) {
     for r in &d.removed {
         let _ = writeln!(
             o,
-            "<tr class=\"removed\"><td>{}</td><td>removed{}</td><td></td><td></td><td></td></tr>",
+            "<tr class=\"removed\"><td>{}</td><td>removed{}</td><td></td><td></td><td></td><td></td></tr>",
             escape_xml(&r.scenario),
             escape_xml(&if r.renamed_to.is_empty() {
                 String::new()

@@ -91,9 +91,10 @@ fn html_report_renders_in_headless_chromium() {
     );
     assert_eq!(
         dom.matches("<svg").count(),
-        2,
-        "a plot per scenario, inline"
+        4,
+        "a small plot per row and a plot per scenario, inline"
     );
+    assert_eq!(dom.matches("class=\"mini\"").count(), 2);
     // User text stayed text: no script element, the name shown escaped.
     assert!(!dom.contains("<script"), "{dom}");
     assert!(dom.contains("evil&lt;script&gt;alert(1)&lt;/script&gt;|`x`"));
