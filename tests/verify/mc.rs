@@ -273,3 +273,27 @@ fn sequential_check_merge_resume_and_golden_agree() {
         r
     );
 }
+
+/// A sequential claim that runs out of runs is INCONCLUSIVE and says why: where its
+/// likelihood ratio stopped, and about how many runs it would need (Wald's average).
+#[test]
+fn a_truncated_sprt_explains_itself() {
+    use crowdspec::scenario::RunMode;
+    let mut p = prepared("short", 0, 3, 0.8);
+    // P(collision) < 0.3 against p1 = 0.15: three runs cannot reach either boundary
+    // (3 ln(1/2) = -2.08 > ln 0.1, 3 ln(0.85/0.7) = 0.58 < ln 20).
+    p.plan.runs.mode = RunMode::Sequential { max: 3 };
+    p.plan.expectations.truncate(1);
+    let r = complete(check(&[p], &CheckOptions::default()).unwrap());
+    let e = &r.scenarios[0].expectations[0];
+    assert_eq!(e.verdict, Verdict::Inconclusive);
+    assert_eq!(e.sequential.as_ref().unwrap().state, "Truncated");
+    let why = e.why_inconclusive.as_ref().unwrap();
+    assert!(
+        why.reason.contains("the SPRT used all 3 runs"),
+        "{}",
+        why.reason
+    );
+    assert!((why.level - 0.05).abs() < 1e-12, "family of one: alpha");
+    assert!(why.runs_to_decide.is_some_and(|n| n > 3), "{why:?}");
+}
