@@ -210,11 +210,13 @@ pub fn family_alpha<'a>(plans: impl Iterator<Item = &'a ScenarioPlan>) -> f64 {
     }
 }
 
-/// The bad-event rate bound `delta` an expectation amounts to, and whether run `m` had the
-/// bad event: every expectation is a claim "P(bad event) < delta" on an episode indicator.
 /// Whether one episode had an expectation's bad event.
 pub type EventFn = Box<dyn Fn(&crate::sim::EpisodeMetrics) -> bool>;
 
+/// The bad-event rate bound `delta` an expectation amounts to, and whether an episode had the
+/// bad event: every expectation is a claim "P(bad event) < delta" on an episode indicator.
+/// The one definition of each expectation's counted event: the fixed-run verdicts
+/// (`result::evaluate`: its failing runs), sequential mode and the compiler's minimum use it.
 pub fn bad_event(kind: &ExpectationKind) -> (f64, EventFn) {
     match *kind {
         ExpectationKind::CollisionProbability { below, .. } => (below, Box::new(|m| m.collision)),

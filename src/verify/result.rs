@@ -353,52 +353,24 @@ pub(crate) fn evaluate(
     let n = ok.len() as u64;
     let (event, claim_text) = event_of(&exp.kind);
     let mut quantile = None;
-    // `bad(m)` = this run counts against the claim.
-    let (outcome, failing): (stats::ClaimOutcome, Vec<&RunRecord>) = match &exp.kind {
+    // The runs that count against the claim: one definition with sequential mode.
+    let (_, is_bad) = super::bad_event(&exp.kind);
+    let failing: Vec<&RunRecord> = ok
+        .iter()
+        .filter(|(_, m)| is_bad(m))
+        .map(|(r, _)| *r)
+        .collect();
+    let bad = failing.len() as u64;
+    let decide = |claim, k| stats::decide(claim, k, n, exp.confidence);
+    let outcome = match &exp.kind {
         ExpectationKind::CollisionProbability { below, .. } => {
-            let bad: Vec<_> = ok
-                .iter()
-                .filter(|(_, m)| m.collision)
-                .map(|(r, _)| *r)
-                .collect();
-            let o = stats::decide(
-                Claim::RateBelow { delta: *below },
-                bad.len() as u64,
-                n,
-                exp.confidence,
-            )?;
-            (o, bad)
+            decide(Claim::RateBelow { delta: *below }, bad)?
         }
         ExpectationKind::GoalReached { at_least } => {
-            let bad: Vec<_> = ok
-                .iter()
-                .filter(|(_, m)| !m.goal_reached)
-                .map(|(r, _)| *r)
-                .collect();
-            let o = stats::decide(
-                Claim::RateAtLeast { p0: *at_least },
-                n - bad.len() as u64,
-                n,
-                exp.confidence,
-            )?;
-            (o, bad)
+            decide(Claim::RateAtLeast { p0: *at_least }, n - bad)?
         }
-        ExpectationKind::MinDistance {
-            distance_m,
-            fraction,
-        } => {
-            let bad: Vec<_> = ok
-                .iter()
-                .filter(|(_, m)| m.min_distance_m.is_some_and(|d| d < *distance_m))
-                .map(|(r, _)| *r)
-                .collect();
-            let o = stats::decide(
-                Claim::RateAtLeast { p0: *fraction },
-                n - bad.len() as u64,
-                n,
-                exp.confidence,
-            )?;
-            (o, bad)
+        ExpectationKind::MinDistance { fraction, .. } => {
+            decide(Claim::RateAtLeast { p0: *fraction }, n - bad)?
         }
         ExpectationKind::TimeToGoalQuantile {
             quantile: q,
@@ -407,11 +379,6 @@ pub(crate) fn evaluate(
             let sample: Vec<f64> = ok
                 .iter()
                 .map(|(_, m)| m.time_to_goal_s.unwrap_or(f64::INFINITY))
-                .collect();
-            let bad: Vec<_> = ok
-                .iter()
-                .filter(|(_, m)| m.time_to_goal_s.is_none_or(|t| t > *at_most_s))
-                .map(|(r, _)| *r)
                 .collect();
             let qo = stats::decide_quantile(
                 &sample,
@@ -428,7 +395,7 @@ pub(crate) fn evaluate(
                 margin_s: finite(qo.margin),
                 empirical_s: finite(qo.empirical),
             });
-            (qo.outcome, bad)
+            qo.outcome
         }
     };
     let min_runs = outcome.claim.min_runs(exp.confidence)?;
