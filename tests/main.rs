@@ -2,5 +2,6 @@
 mod lang;
 mod plan;
 mod predict;
+mod sim;
 mod stats;
 mod verify;

@@ -13,12 +13,23 @@
 //! is drawn here (per-run variation enters through the parameters, drawn by the sampler).
 
 use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
 
 use super::geometry::Segment;
 
-/// Social force parameters of one pedestrian (SI units; see `social_force.rs` for the
-/// sources and defaults).
-#[derive(Debug, Clone, Copy, PartialEq)]
+pub mod calibrate;
+pub mod guard;
+pub mod orca;
+pub mod params;
+pub mod social_force;
+pub mod tracking;
+
+pub use params::{CrowdParamError, ParamsFile, load_params, save_params};
+
+/// Social force parameters of one pedestrian (SI units; see [`social_force`] for the
+/// model, and its `Default` for the sources of each default).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SocialForceParams {
     /// Relaxation time toward the preferred velocity (s).
     pub tau_s: f64,
@@ -34,8 +45,9 @@ pub struct SocialForceParams {
     pub wall_b_m: f64,
 }
 
-/// ORCA parameters of one pedestrian.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// ORCA parameters of one pedestrian (see [`orca`] and its `Default` for the sources).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OrcaParams {
     /// Time horizon for other agents (s).
     pub time_horizon_s: f64,
@@ -80,17 +92,52 @@ pub struct RobotDisc {
 
 /// Advance the reactive agents by `dt_s`: new velocities from their behaviour, then
 /// positions. Non-reactive agents are left as they are.
+///
+/// The update is synchronous: every reactive agent reacts to where the others are at the
+/// start of the step, so the result does not depend on the order of the slice (beyond the
+/// order of floating-point sums, which is fixed). Non-reactive agents and the robot stay
+/// where the caller put them for the whole step. After its model, every reactive agent's
+/// move passes the contact guard ([`guard`]): it never moves into overlap with a wall, nor
+/// with the robot when it `sees_robot`, nor with another pedestrian when it
+/// `avoids_pedestrians` (guarded in slice order).
 pub fn step(agents: &mut [Agent], robot: Option<&RobotDisc>, walls: &[Segment], dt_s: f64) {
-    // Placeholder until the crowd models land: walk at the preferred velocity.
-    let _ = (robot, walls);
-    for a in agents.iter_mut().filter(|a| a.behavior.is_some()) {
-        let mut v = a.preferred_velocity;
-        let s = v.norm();
-        if s > a.max_speed_m_s && s > 0.0 {
-            v *= a.max_speed_m_s / s;
+    step_with(agents, robot, walls, dt_s, &StepOptions::default());
+}
+
+/// Options of [`step_with`]; the default is what [`step`] does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StepOptions {
+    /// Apply the contact guard ([`guard`]). Off only to measure what the models do alone.
+    pub contact_guard: bool,
+}
+
+impl Default for StepOptions {
+    fn default() -> Self {
+        StepOptions {
+            contact_guard: true,
         }
-        a.velocity = v;
-        a.position += v * dt_s;
+    }
+}
+
+/// [`step`] with explicit options.
+pub fn step_with(
+    agents: &mut [Agent],
+    robot: Option<&RobotDisc>,
+    walls: &[Segment],
+    dt_s: f64,
+    opts: &StepOptions,
+) {
+    if !(dt_s > 0.0 && dt_s.is_finite()) {
+        return;
+    }
+    let orca_moves = orca::velocities(agents, robot, walls, dt_s);
+    social_force::advance(agents, robot, walls, dt_s, opts);
+    let mut bodies = Vec::new();
+    for (i, v) in orca_moves {
+        let d = guard::guarded(agents, i, v * dt_s, robot, walls, opts, &mut bodies);
+        let a = &mut agents[i];
+        a.velocity = d / dt_s;
+        a.position += d;
     }
 }
 

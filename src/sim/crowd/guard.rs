@@ -1,0 +1,273 @@
+//! The contact guard: a reactive pedestrian never *moves into* overlap with a wall, with
+//! the robot it sees, or with another pedestrian it avoids.
+//!
+//! Neither crowd model guarantees this by itself. The social force is a soft repulsion that
+//! a strong enough drive (or a coarse step) overcomes, and ORCA's guarantee is for agents
+//! that all follow ORCA in continuous time, with a velocity that is then held for a whole
+//! discrete step. So after its model has chosen a move `d` from `from`, each reactive agent
+//! keeps the longest prefix `t d` (`t` in `[0, 1]`) that stays clear of every wall and of
+//! the robot's disc. The distance to a segment (a disc is a segment of length 0 widened by
+//! its radius) is convex along a straight move, so the clear prefix is one interval and
+//! the constraints can be applied one after another. An agent that already overlaps (the
+//! robot drove into it, or a replay started inside a wall) keeps only the part of its move
+//! that does not point toward what it overlaps.
+//!
+//! The guard only shortens moves (or drops the inward part of a move that starts in
+//! contact), and it does nothing when the model's move is clear; it is the minimal change
+//! that makes "a pedestrian never walks into a robot standing still" (nor into a wall, nor
+//! into another pedestrian) true by construction. Pedestrians are guarded one after the
+//! other in slice order against where the others are at that moment (already moved or
+//! not), so at the end of a step no two guarded pedestrians overlap that did not overlap
+//! before.
+
+use nalgebra::Vector2;
+
+use super::RobotDisc;
+use crate::sim::geometry::Segment;
+
+/// Bisection steps for the contact time against a segment (2^-40 of the move).
+const BISECTION_STEPS: usize = 40;
+
+/// A disc the moving agent must not move into: its centre and radius (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    pub centre: Vector2<f64>,
+    pub radius_m: f64,
+}
+
+/// The part of the move `d` from `from` that a disc of `radius_m` may make without
+/// moving into overlap with `robot` (if given), any of `bodies` (other pedestrians) or any
+/// of `walls`.
+pub fn limit_step(
+    from: Vector2<f64>,
+    d: Vector2<f64>,
+    radius_m: f64,
+    robot: Option<&RobotDisc>,
+    bodies: &[Body],
+    walls: &[Segment],
+) -> Vector2<f64> {
+    let robot = robot.map(|r| Body {
+        centre: r.position,
+        radius_m: r.radius_m,
+    });
+    let mut d = d;
+    // A slide along something the agent already touches may turn the move toward
+    // something else: a second pass catches that.
+    for _ in 0..2 {
+        for b in robot.iter().chain(bodies) {
+            let reach = radius_m + b.radius_m;
+            if (from - b.centre).norm() <= reach + d.norm() {
+                let point = Segment {
+                    a: b.centre,
+                    b: b.centre,
+                };
+                d = limit_against(from, d, reach, &point);
+            }
+        }
+        for w in walls {
+            d = limit_against(from, d, radius_m, w);
+        }
+    }
+    d
+}
+
+/// The move `d` of agent `i` after the guard (unchanged when `opts` switch it off);
+/// `bodies` is scratch space.
+pub fn guarded(
+    agents: &[super::Agent],
+    i: usize,
+    d: Vector2<f64>,
+    robot: Option<&RobotDisc>,
+    walls: &[Segment],
+    opts: &super::StepOptions,
+    bodies: &mut Vec<Body>,
+) -> Vector2<f64> {
+    if !opts.contact_guard {
+        return d;
+    }
+    bodies_near(agents, i, d.norm(), bodies);
+    let a = &agents[i];
+    let seen = robot.filter(|_| a.sees_robot);
+    limit_step(a.position, d, a.radius_m, seen, bodies, walls)
+}
+
+/// The other pedestrians agent `i` could touch in a move of length `travel_m`, as
+/// [`Body`]s in `out` (none when it does not avoid pedestrians).
+pub fn bodies_near(agents: &[super::Agent], i: usize, travel_m: f64, out: &mut Vec<Body>) {
+    out.clear();
+    let a = &agents[i];
+    if !a.avoids_pedestrians {
+        return;
+    }
+    for (j, b) in agents.iter().enumerate() {
+        let reach = a.radius_m + b.radius_m + travel_m;
+        if j != i && (a.position - b.position).norm_squared() <= reach * reach {
+            out.push(Body {
+                centre: b.position,
+                radius_m: b.radius_m,
+            });
+        }
+    }
+}
+
+/// Shorten `d` so that the distance from `from + t d` to `seg` stays at least `reach` for
+/// all `t` in `[0, 1]`; when `from` is already within `reach`, drop the part of `d` that
+/// points toward `seg` instead (the agent may slide along it or leave).
+fn limit_against(from: Vector2<f64>, d: Vector2<f64>, reach: f64, seg: &Segment) -> Vector2<f64> {
+    let start = seg.distance(&from);
+    if start < reach {
+        let c = seg.closest_point(&from);
+        let away = from - c;
+        let n = away.norm();
+        if n < 1e-12 {
+            return d;
+        }
+        let normal = away / n;
+        let inward = d.dot(&normal);
+        return if inward < 0.0 { d - normal * inward } else { d };
+    }
+    let (t_worst, worst) = closest_approach(from, d, seg);
+    if worst >= reach {
+        return d;
+    }
+    // Clear on [0, t*), in overlap at t_worst: by convexity the boundary lies between.
+    let (mut lo, mut hi) = (0.0_f64, t_worst);
+    for _ in 0..BISECTION_STEPS {
+        let mid = 0.5 * (lo + hi);
+        if seg.distance(&(from + d * mid)) >= reach {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    d * lo
+}
+
+/// The move parameter `t` in `[0, 1]` at which `from + t d` is closest to `seg`, and that
+/// distance. For two segments the closest pair is at a crossing or involves an endpoint.
+fn closest_approach(from: Vector2<f64>, d: Vector2<f64>, seg: &Segment) -> (f64, f64) {
+    let move_seg = Segment {
+        a: from,
+        b: from + d,
+    };
+    let along = |q: Vector2<f64>| {
+        let l2 = d.norm_squared();
+        if l2 <= 0.0 {
+            0.0
+        } else {
+            ((q - from).dot(&d) / l2).clamp(0.0, 1.0)
+        }
+    };
+    let mut candidates = [0.0, 1.0, along(seg.a), along(seg.b), 0.0];
+    if let Some(t) = crossing(&move_seg, seg) {
+        candidates[4] = t;
+    }
+    candidates
+        .iter()
+        .map(|&t| (t, seg.distance(&(from + d * t))))
+        .fold(
+            (0.0, f64::INFINITY),
+            |best, c| if c.1 < best.1 { c } else { best },
+        )
+}
+
+/// Parameter along `m` where it crosses `s`, if the two segments cross.
+fn crossing(m: &Segment, s: &Segment) -> Option<f64> {
+    let r = m.b - m.a;
+    let q = s.b - s.a;
+    let denom = r.perp(&q);
+    if denom.abs() < 1e-15 {
+        return None;
+    }
+    let w = s.a - m.a;
+    let t = w.perp(&q) / denom;
+    let u = w.perp(&r) / denom;
+    ((0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&u)).then_some(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot_at(x: f64, y: f64) -> RobotDisc {
+        RobotDisc {
+            position: Vector2::new(x, y),
+            velocity: Vector2::zeros(),
+            radius_m: 0.3,
+        }
+    }
+
+    #[test]
+    fn a_move_into_the_robot_stops_at_contact() {
+        let r = robot_at(1.0, 0.0);
+        // A move straight through the robot to a clear point beyond it.
+        let d = limit_step(
+            Vector2::zeros(),
+            Vector2::new(2.0, 0.0),
+            0.2,
+            Some(&r),
+            &[],
+            &[],
+        );
+        // Contact at centre distance 0.5, i.e. x = 0.5.
+        assert!((d.x - 0.5).abs() < 1e-9, "{d}");
+        assert!((d - r.position).norm() >= 0.5);
+    }
+
+    #[test]
+    fn a_clear_move_is_untouched_and_an_overlapping_agent_may_leave() {
+        let r = robot_at(1.0, 0.0);
+        let d = Vector2::new(0.0, 0.4);
+        assert_eq!(limit_step(Vector2::zeros(), d, 0.2, Some(&r), &[], &[]), d);
+        // Inside the robot's reach: moving away is allowed, moving closer is not.
+        let p = Vector2::new(0.8, 0.0);
+        let away = Vector2::new(-0.3, 0.0);
+        assert_eq!(limit_step(p, away, 0.2, Some(&r), &[], &[]), away);
+        let closer = limit_step(p, Vector2::new(0.1, 0.1), 0.2, Some(&r), &[], &[]);
+        assert_eq!(
+            closer,
+            Vector2::new(0.0, 0.1),
+            "only the sideways part is kept"
+        );
+    }
+
+    #[test]
+    fn a_move_into_another_pedestrian_stops_at_contact() {
+        let other = Body {
+            centre: Vector2::new(0.0, 1.0),
+            radius_m: 0.2,
+        };
+        let d = limit_step(
+            Vector2::zeros(),
+            Vector2::new(0.0, 1.0),
+            0.2,
+            None,
+            &[other],
+            &[],
+        );
+        assert!((d.y - 0.6).abs() < 1e-9, "{d}");
+    }
+
+    #[test]
+    fn a_move_through_a_wall_stops_at_the_radius() {
+        let wall = Segment {
+            a: Vector2::new(-5.0, 1.0),
+            b: Vector2::new(5.0, 1.0),
+        };
+        let d = limit_step(
+            Vector2::zeros(),
+            Vector2::new(0.0, 3.0),
+            0.25,
+            None,
+            &[],
+            &[wall],
+        );
+        assert!((d.y - 0.75).abs() < 1e-9, "{d}");
+        // A move past the end of the wall is untouched.
+        let past = Vector2::new(0.0, 3.0);
+        assert_eq!(
+            limit_step(Vector2::new(6.0, 0.0), past, 0.25, None, &[], &[wall]),
+            past
+        );
+    }
+}

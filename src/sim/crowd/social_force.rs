@@ -1,0 +1,245 @@
+//! The social force model: Helbing & Molnár (1995) with the circular interaction and the
+//! anisotropy of Helbing, Farkas & Vicsek (2000).
+//!
+//! Each reactive pedestrian `i` accelerates as
+//!
+//! ```text
+//! dv_i/dt = (v0_i - v_i) / tau                                         (drive)
+//!         + sum_j  A exp((r_ij - d_ij) / B) w(phi_ij) (n_ij + k max(cos phi_ij, 0) t_i)
+//!         + sum_W  A_w exp(-d_iW / B_w) n_iW                             (walls)
+//! w(phi)  = lambda + (1 - lambda) (1 + cos phi) / 2
+//! ```
+//!
+//! with `v0_i` its preferred velocity (set by the driver), `d_ij` the centre distance,
+//! `r_ij` the sum of radii, `n_ij` the unit vector from `j` to `i`, `phi_ij` the angle
+//! between `i`'s walking direction and the direction to `j` (so `w = 1` straight ahead
+//! and `lambda` straight behind), `d_iW` the distance from `i`'s centre to wall `W` and
+//! `n_iW` the unit vector from the wall's closest point to `i`; `t_i` is the unit vector
+//! to the right of the walking direction and `k` = [`RIGHT_HAND_BIAS`] a small preference
+//! for evading to the right (which breaks the exact head-on standstill). The robot is one more `j`
+//! (with its own radius) when `sees_robot`; the other pedestrians, reactive or not, count
+//! when `avoids_pedestrians`. The speed never exceeds `max_speed_m_s`.
+//!
+//! Integration: the step `dt` is split into substeps of at most [`MAX_SUBSTEP_S`]; in each,
+//! the drive is integrated exactly (`v0 + (v - v0) exp(-h / tau)`, stable for any `tau`),
+//! the forces as constant accelerations, and the position with the new velocity
+//! (semi-implicit Euler), then the move passes the contact guard ([`super::guard`]).
+//! Everything another agent exerts is evaluated at the start of the substep, for all
+//! agents at once. Non-reactive agents and the robot stay where they are for the step.
+//!
+//! Interactions weaker than [`NEGLIGIBLE_ACCEL_M_S2`] even at the closest approach
+//! possible within the step are skipped (a neighbour list built once per step).
+
+use nalgebra::Vector2;
+
+use super::{Agent, Behavior, RobotDisc, SocialForceParams, StepOptions, guard};
+use crate::sim::geometry::Segment;
+
+/// Longest substep of the integration (s). At 1.3 m/s a pedestrian moves 0.13 m in one
+/// substep, under half the default interaction range `B`.
+pub const MAX_SUBSTEP_S: f64 = 0.1;
+/// Interactions below this acceleration (m/s^2) at the closest possible approach within
+/// the step are left out.
+pub const NEGLIGIBLE_ACCEL_M_S2: f64 = 1e-3;
+/// Sideways share of the repulsion from a body ahead, to the right of the walking
+/// direction (dimensionless, times `cos phi`): the preference for evading to the right that
+/// Helbing & Molnár (1995) name as the cause of lane formation. Without it two pedestrians
+/// exactly head-on meet only longitudinal forces and stop face to face (measured: they
+/// halted 0.37 m short of each other's start line and never passed).
+pub const RIGHT_HAND_BIAS: f64 = 0.1;
+/// Below this speed (m/s) the walking direction for the anisotropy is the preferred
+/// velocity's (and with neither, the pedestrian weighs every direction fully).
+const DIRECTION_MIN_SPEED_M_S: f64 = 1e-3;
+
+impl Default for SocialForceParams {
+    /// Literature defaults.
+    ///
+    /// - `tau_s` = 0.5 s: relaxation time of Helbing & Molnár (1995), also used by Helbing
+    ///   et al. (2000).
+    /// - `a_m_s2` = 7.0 m/s^2 and `b_m` = 0.3 m: the strength `V0 / sigma` (2.1 m^2/s^2 /
+    ///   0.3 m) and range `sigma` of Helbing & Molnár's (1995) pedestrian potential, here in
+    ///   the circular form of Helbing et al. (2000), measured from the body surfaces.
+    /// - `lambda` = 0.5: the weight Helbing & Molnár (1995) give to what is outside the field
+    ///   of view (their `c`), as the weight straight behind in the smooth anisotropy of
+    ///   Helbing et al. (2000).
+    /// - `wall_a_m_s2` = 50 m/s^2 and `wall_b_m` = 0.2 m: the wall potential of Helbing &
+    ///   Molnár (1995), `U0 = 10 m^2/s^2` and `R = 0.2 m`, as the force `U0 / R exp(-d / R)`.
+    fn default() -> Self {
+        SocialForceParams {
+            tau_s: 0.5,
+            a_m_s2: 7.0,
+            b_m: 0.3,
+            lambda: 0.5,
+            wall_a_m_s2: 50.0,
+            wall_b_m: 0.2,
+        }
+    }
+}
+
+/// Per-step state of the social force agents: who they are and whom each may feel.
+struct SfStep {
+    /// Indices (into the agent slice) of the social force agents.
+    movers: Vec<usize>,
+    /// Their parameters, in the order of `movers`.
+    params: Vec<SocialForceParams>,
+    /// Neighbour list: `neighbours[starts[k]..starts[k + 1]]` for mover `k`.
+    starts: Vec<usize>,
+    neighbours: Vec<usize>,
+    /// Forces of the current substep, in the order of `movers`.
+    accel: Vec<Vector2<f64>>,
+}
+
+/// Move every social force agent by `dt_s` (see the module documentation).
+pub(super) fn advance(
+    agents: &mut [Agent],
+    robot: Option<&RobotDisc>,
+    walls: &[Segment],
+    dt_s: f64,
+    opts: &StepOptions,
+) {
+    let Some(mut st) = SfStep::new(agents, dt_s) else {
+        return;
+    };
+    let substeps = (dt_s / MAX_SUBSTEP_S).ceil().max(1.0) as usize;
+    let h = dt_s / substeps as f64;
+    let mut bodies = Vec::new();
+    for _ in 0..substeps {
+        st.forces(agents, robot, walls);
+        st.integrate(agents, robot, walls, h, opts, &mut bodies);
+    }
+}
+
+impl SfStep {
+    fn new(agents: &[Agent], dt_s: f64) -> Option<Self> {
+        let mut movers = Vec::new();
+        let mut params = Vec::new();
+        for (i, a) in agents.iter().enumerate() {
+            if let Some(Behavior::SocialForce(p)) = a.behavior {
+                movers.push(i);
+                params.push(p);
+            }
+        }
+        if movers.is_empty() {
+            return None;
+        }
+        let mut starts = Vec::with_capacity(movers.len() + 1);
+        let mut neighbours = Vec::new();
+        starts.push(0);
+        for (&i, p) in movers.iter().zip(&params) {
+            let a = &agents[i];
+            if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
+                let range = p.b_m * (p.a_m_s2 / NEGLIGIBLE_ACCEL_M_S2).ln();
+                for (j, b) in agents.iter().enumerate() {
+                    let reach = range + a.radius_m + b.radius_m + travel(a, b, dt_s);
+                    if j != i && (a.position - b.position).norm_squared() < reach * reach {
+                        neighbours.push(j);
+                    }
+                }
+            }
+            starts.push(neighbours.len());
+        }
+        let accel = vec![Vector2::zeros(); movers.len()];
+        Some(SfStep {
+            movers,
+            params,
+            starts,
+            neighbours,
+            accel,
+        })
+    }
+
+    /// Interaction and wall forces on every mover, from the positions at this instant.
+    fn forces(&mut self, agents: &[Agent], robot: Option<&RobotDisc>, walls: &[Segment]) {
+        for (k, &i) in self.movers.iter().enumerate() {
+            let a = &agents[i];
+            let p = &self.params[k];
+            let dir = walking_direction(a);
+            let mut f = Vector2::zeros();
+            for &j in &self.neighbours[self.starts[k]..self.starts[k + 1]] {
+                let b = &agents[j];
+                f += repulsion(a, dir, b.position, a.radius_m + b.radius_m, p);
+            }
+            if let Some(r) = robot.filter(|_| a.sees_robot) {
+                f += repulsion(a, dir, r.position, a.radius_m + r.radius_m, p);
+            }
+            for w in walls {
+                let away = a.position - w.closest_point(&a.position);
+                let d = away.norm();
+                if d > 1e-12 {
+                    f += away / d * (p.wall_a_m_s2 * (-d / p.wall_b_m).exp());
+                }
+            }
+            self.accel[k] = f;
+        }
+    }
+
+    /// One substep of length `h` for every mover.
+    fn integrate(
+        &self,
+        agents: &mut [Agent],
+        robot: Option<&RobotDisc>,
+        walls: &[Segment],
+        h: f64,
+        opts: &StepOptions,
+        bodies: &mut Vec<guard::Body>,
+    ) {
+        for (k, &i) in self.movers.iter().enumerate() {
+            let a = &agents[i];
+            let p = &self.params[k];
+            let v0 = a.preferred_velocity;
+            let mut v = v0 + (a.velocity - v0) * (-h / p.tau_s).exp() + self.accel[k] * h;
+            let s = v.norm();
+            if s > a.max_speed_m_s {
+                v *= a.max_speed_m_s / s;
+            }
+            let d = guard::guarded(agents, i, v * h, robot, walls, opts, bodies);
+            let a = &mut agents[i];
+            a.velocity = d / h;
+            a.position += d;
+        }
+    }
+}
+
+/// How far two agents can close in on each other within a step of `dt_s`.
+fn travel(a: &Agent, b: &Agent, dt_s: f64) -> f64 {
+    let vb = if b.behavior.is_some() {
+        b.max_speed_m_s
+    } else {
+        0.0
+    };
+    (a.max_speed_m_s + vb) * dt_s
+}
+
+/// Unit walking direction of `a`, if it has one.
+fn walking_direction(a: &Agent) -> Option<Vector2<f64>> {
+    [a.velocity, a.preferred_velocity]
+        .into_iter()
+        .find(|v| v.norm() > DIRECTION_MIN_SPEED_M_S)
+        .map(|v| v.normalize())
+}
+
+/// Acceleration on `a` (walking along `dir`) from a body at `other` with sum of radii
+/// `r_ij`.
+fn repulsion(
+    a: &Agent,
+    dir: Option<Vector2<f64>>,
+    other: Vector2<f64>,
+    r_ij: f64,
+    p: &SocialForceParams,
+) -> Vector2<f64> {
+    let diff = a.position - other;
+    let d = diff.norm();
+    if d < 1e-12 {
+        return Vector2::zeros();
+    }
+    let n = diff / d;
+    let Some(e) = dir else {
+        return n * (p.a_m_s2 * ((r_ij - d) / p.b_m).exp());
+    };
+    // cos(phi) between the walking direction and the direction to `other` (-n).
+    let cos_phi = -e.dot(&n);
+    let w = p.lambda + (1.0 - p.lambda) * 0.5 * (1.0 + cos_phi);
+    let f = p.a_m_s2 * ((r_ij - d) / p.b_m).exp() * w;
+    let right = Vector2::new(e.y, -e.x);
+    n * f + right * (RIGHT_HAND_BIAS * f * cos_phi.max(0.0))
+}

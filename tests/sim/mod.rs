@@ -1,0 +1,2 @@
+//! Simulation stages outside the episode loop: the crowd models.
+mod crowd;
