@@ -174,28 +174,3 @@ pub fn tracking_velocity(
 /// A reactive pedestrian walks at most this many times its preferred speed (Helbing et al.
 /// 2000 use `v_max = 1.3 v_0`).
 pub const MAX_SPEED_FACTOR: f64 = 1.3;
-
-impl Default for SocialForceParams {
-    /// Placeholder values until the models land (see `social_force.rs`).
-    fn default() -> Self {
-        SocialForceParams {
-            tau_s: 0.5,
-            a_m_s2: 2.1,
-            b_m: 0.3,
-            lambda: 0.35,
-            wall_a_m_s2: 10.0,
-            wall_b_m: 0.2,
-        }
-    }
-}
-
-impl Default for OrcaParams {
-    /// Placeholder values until the models land (see `orca.rs`).
-    fn default() -> Self {
-        OrcaParams {
-            time_horizon_s: 2.0,
-            wall_time_horizon_s: 1.0,
-            neighbour_distance_m: 5.0,
-        }
-    }
-}
