@@ -333,7 +333,7 @@ impl<'a> Episode<'a> {
             walls: Walls::new(&plan.world, plan.robot.radius_m),
             planner,
             x: State::from_column_slice(&[sx, sy, sh, 0.0, 0.0, 0.0, 0.0]),
-            crowd: Crowd::new(scene),
+            crowd: Crowd::new(scene, plan.world.dt_s),
             observed: scene.pedestrians.iter().map(|_| Vec::new()).collect(),
             sense_rngs,
             half_planes: Vec::new(),

@@ -36,7 +36,7 @@ pub struct Crowd<'s> {
 
 impl<'s> Crowd<'s> {
     /// The crowd at step 0.
-    pub fn new(scene: &'s SampledScene) -> Self {
+    pub fn new(scene: &'s SampledScene, dt_s: f64) -> Self {
         let n = scene.pedestrians.len();
         let mut c = Crowd {
             scene,
@@ -50,6 +50,7 @@ impl<'s> Crowd<'s> {
         };
         for (i, p) in scene.pedestrians.iter().enumerate() {
             c.positions[i] = p.at(0);
+            c.velocities[i] = entry_velocity(p, 0, dt_s);
         }
         c
     }
@@ -113,9 +114,11 @@ impl<'s> Crowd<'s> {
                 Some(_) => {}
             }
         }
-        for i in 0..new_pos.len() {
+        for (i, p) in scene.pedestrians.iter().enumerate() {
             self.velocities[i] = match (self.positions[i], new_pos[i]) {
                 (Some(a), Some(b)) => (b - a) / dt_s,
+                // It enters walking as its script or recording does.
+                (None, Some(_)) => entry_velocity(p, next, dt_s),
                 _ => Vector2::zeros(),
             };
         }
@@ -208,5 +211,14 @@ impl<'s> Crowd<'s> {
                 }
             }
         }
+    }
+}
+
+/// The velocity of a pedestrian's script or recording at `step` (zero where it has no next
+/// position): how a reactive pedestrian is moving when it enters.
+fn entry_velocity(p: &PedTruth, step: usize, dt_s: f64) -> Vector2<f64> {
+    match (p.at(step), p.at(step + 1)) {
+        (Some(a), Some(b)) => (b - a) / dt_s,
+        _ => Vector2::zeros(),
     }
 }
