@@ -15,6 +15,7 @@
 pub mod cli;
 pub mod data;
 pub mod lang;
+pub mod lsp;
 pub mod plan;
 pub mod predict;
 pub mod report;

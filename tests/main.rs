@@ -1,5 +1,6 @@
 //! The one integration-test binary. Each stage adds a module here.
 mod lang;
+mod lsp;
 mod plan;
 mod predict;
 mod stats;

@@ -1,4 +1,4 @@
-//! `crowdspec fmt` and `crowdspec compile`.
+//! `crowdspec fmt`, `crowdspec compile` and `crowdspec lsp`.
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
@@ -173,5 +173,13 @@ pub fn run_compile(g: &GlobalArgs, a: CompileArgs) -> CliResult {
         }
     };
     print!("{out}");
+    Ok(EXIT_OK)
+}
+
+pub fn run_lsp(g: &GlobalArgs) -> CliResult {
+    let opts = CompileOptions {
+        data_dir: g.data_dir.clone(),
+    };
+    crate::lsp::run_stdio(opts).map_err(|e| CliError::internal(e.to_string()))?;
     Ok(EXIT_OK)
 }

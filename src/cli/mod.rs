@@ -79,6 +79,8 @@ pub enum Command {
     /// Compare check results with the golden outputs, or accept new ones.
     #[command(subcommand)]
     Golden(verify::GoldenCommand),
+    /// Language server for editors (LSP over standard input and output).
+    Lsp,
 }
 
 #[derive(Debug, Subcommand)]
@@ -156,5 +158,6 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Merge(a) => verify::run_merge(g, a),
         Command::Replay(a) => verify::run_replay(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
+        Command::Lsp => lang::run_lsp(g),
     }
 }

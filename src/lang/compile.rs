@@ -17,6 +17,19 @@ pub const MAX_SWEEP_MEMBERS: usize = 1000;
 pub enum Root<'a> {
     File(&'a Path),
     Text(&'a str, &'a str),
+    /// Text not yet saved to the file at this path (an editor's buffer): imports and
+    /// relative paths resolve against the path's folder.
+    Buffer(&'a Path, &'a str),
+}
+
+/// Compile the unsaved `text` of the file at `path` (what `crowdspec lsp` checks as the
+/// user types): the same checks as [`super::compile_file`] on the saved file.
+pub fn compile_buffer(
+    path: &Path,
+    text: &str,
+    opts: &CompileOptions,
+) -> Result<Compiled, Diagnostics> {
+    compile_root(Root::Buffer(path, text), opts)
 }
 
 struct Decl {
@@ -61,6 +74,10 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
         Root::Text(name, text) => {
             let id = l.map.add(SourceFile::new(name, None, text.to_string()));
             (l.load_text(id, PathBuf::from(".")), name.to_string())
+        }
+        Root::Buffer(p, text) => {
+            let name = p.to_string_lossy().replace('\\', "/");
+            (l.load_buffer(p, name.clone(), text), name)
         }
     };
     let Some(root_idx) = root_idx else {
@@ -167,6 +184,24 @@ impl Loader {
             return None;
         }
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        self.stack.push((canon.clone(), display));
+        let r = self.load_text(id, dir);
+        self.stack.pop();
+        if let Some(i) = r {
+            self.by_path.insert(canon, i);
+        }
+        r
+    }
+
+    /// The root file given as text (its path names it and anchors relative paths).
+    fn load_buffer(&mut self, path: &Path, display: String, text: &str) -> Option<usize> {
+        let id = self.map.add(SourceFile::new(
+            display.clone(),
+            Some(path.to_path_buf()),
+            text.to_string(),
+        ));
+        let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let canon = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
         self.stack.push((canon.clone(), display));
         let r = self.load_text(id, dir);
         self.stack.pop();
