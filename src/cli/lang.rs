@@ -183,3 +183,43 @@ pub fn run_lsp(g: &GlobalArgs) -> CliResult {
     crate::lsp::run_stdio(opts).map_err(|e| CliError::internal(e.to_string()))?;
     Ok(EXIT_OK)
 }
+
+#[derive(Debug, clap::Args)]
+pub struct BenchLangArgs {
+    /// Report format.
+    #[arg(long, default_value = "text")]
+    pub format: BenchFormat,
+    /// Pedestrian counts of the scaling series (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "1000,2000,4000,8000")]
+    pub pedestrians: Vec<usize>,
+    /// Compiles per size (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Skip the 10 MB file.
+    #[arg(long)]
+    pub no_large: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchFormat {
+    Text,
+    Json,
+}
+
+pub fn run_bench_lang(a: BenchLangArgs) -> CliResult {
+    let settings = crate::lang::bench::BenchLangSettings {
+        pedestrians: a.pedestrians,
+        repeats: a.repeats,
+        large: !a.no_large,
+    };
+    settings.validate().map_err(CliError::bad_input)?;
+    let report = crate::lang::bench::bench_lang(&settings).map_err(CliError::internal)?;
+    if a.format == BenchFormat::Json {
+        let json =
+            serde_json::to_string_pretty(&report).map_err(|e| CliError::internal(e.to_string()))?;
+        println!("{json}");
+    } else {
+        print!("{}", report.text());
+    }
+    Ok(EXIT_OK)
+}

@@ -91,6 +91,8 @@ pub enum BenchCommand {
     Predictor(predict::BenchPredictorArgs),
     /// Monte Carlo throughput and thread speed-up.
     Mc(verify::BenchMcArgs),
+    /// Compile time and memory of large scenario files (linear growth).
+    Lang(lang::BenchLangArgs),
 }
 
 /// An error that ends a command: its message is printed to stderr and its code returned.
@@ -154,6 +156,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Bench(BenchCommand::Planner(a)) => plan::run_bench_planner(g, a),
         Command::Bench(BenchCommand::Predictor(a)) => predict::run_bench_predictor(g, a),
         Command::Bench(BenchCommand::Mc(a)) => verify::run_bench_mc(g, a),
+        Command::Bench(BenchCommand::Lang(a)) => lang::run_bench_lang(a),
         Command::Check(a) => verify::run_check(g, a),
         Command::Merge(a) => verify::run_merge(g, a),
         Command::Replay(a) => verify::run_replay(g, a),

@@ -117,7 +117,10 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
     Ok(Compiled::new(plans))
 }
 
-fn identity(e: &Entry) -> (String, Option<String>) {
+/// What names an entry when merging: its key, and for labelled keys its first value.
+type Identity = (String, Option<String>);
+
+fn identity(e: &Entry) -> Identity {
     let labelled = LABELLED.contains(&e.key.name.as_str()) || e.key.name == "sweep";
     let label = if labelled {
         e.values.first().map(format::value)
@@ -401,7 +404,7 @@ impl Loader {
         let ext = decl.extends.clone();
         let before = self.reports.len();
         let result = match ext {
-            None => Some(self.merge(Vec::new(), &own, None)),
+            None => Some(self.merge(Vec::new(), own, None)),
             Some((path, span)) => {
                 let target = self.find(m, &path, span);
                 match target {
@@ -409,7 +412,7 @@ impl Loader {
                         let base = self.resolve(tm, td, visiting);
                         base.map(|b| {
                             let name = path.join(".");
-                            self.merge(b, &own, Some(&name))
+                            self.merge(b, own, Some(&name))
                         })
                     }
                     None => None,
@@ -481,70 +484,48 @@ impl Loader {
         }
     }
 
-    fn merge(&mut self, base: Vec<Entry>, child: &[Entry], base_name: Option<&str>) -> Vec<Entry> {
+    /// The entries of `base` with `child`'s merged in: an entry with the identity of a
+    /// base entry replaces it (`override`) or merges into its block; any other is added.
+    /// Identities are looked up in a hash index, so merging is linear in the entries.
+    fn merge(
+        &mut self,
+        base: Vec<Entry>,
+        child: Vec<Entry>,
+        base_name: Option<&str>,
+    ) -> Vec<Entry> {
         let mut out = base;
-        for c in child {
-            let mut c2 = c.clone();
-            c2.is_override = false;
+        let mut index: HashMap<Identity, usize> = HashMap::with_capacity(out.len() + child.len());
+        for (i, e) in out.iter().enumerate() {
+            index.entry(identity(e)).or_insert(i);
+        }
+        for mut c in child {
+            let is_override = std::mem::replace(&mut c.is_override, false);
             if c.key.name == "obstacle" {
-                if c.is_override {
+                if is_override {
                     self.report(
                         c.key.span,
                         "`override` does not apply to `obstacle`",
                         "obstacles are added to the base's; remove `override`",
                     );
                 }
-                out.push(c2);
+                out.push(c);
                 continue;
             }
-            let id = identity(c);
-            if c.is_override && base_name.is_none() {
+            let id = identity(&c);
+            if is_override && base_name.is_none() {
                 self.report(
                     c.key.span,
                     format!("`override {}` in a scenario that extends nothing", id.0),
                     "remove `override`",
                 );
-                out.push(c2);
+                index.entry(id).or_insert(out.len());
+                out.push(c);
                 continue;
             }
-            match out.iter().position(|e| identity(e) == id) {
-                Some(j) => {
-                    if c.is_override {
-                        out[j] = c2;
-                    } else if let (Some(cb), Some(bb)) = (&c.block, &out[j].block)
-                        && c.values == out[j].values
-                        && base_name.is_some()
-                    {
-                        let bname = base_name.unwrap_or_default().to_string();
-                        let merged = self.merge(bb.entries.clone(), &cb.entries, Some(&bname));
-                        if let Some(b) = out[j].block.as_mut() {
-                            b.entries = merged;
-                        }
-                    } else {
-                        let what = match &id.1 {
-                            Some(l) => format!("{} {l}", id.0),
-                            None => id.0.clone(),
-                        };
-                        let prev = out[j].key.span;
-                        let (msg, hint) = match base_name {
-                            Some(b) => (
-                                format!("`{what}` is already set by `{b}`"),
-                                format!("write `override {what} ...` to replace it"),
-                            ),
-                            None => (
-                                format!("duplicate `{what}`"),
-                                format!("`{what}` may appear once; remove one of them"),
-                            ),
-                        };
-                        self.reports.push(
-                            Report::new(c.key.span.file, c.key.span.range(), msg)
-                                .label(prev.file, prev.range(), "set here")
-                                .hint(hint),
-                        );
-                    }
-                }
+            match index.get(&id).copied() {
+                Some(j) => self.merge_into(&mut out[j], c, is_override, &id, base_name),
                 None => {
-                    if c.is_override {
+                    if is_override {
                         let msg = match base_name {
                             Some(b) => {
                                 format!("`override {}`: `{b}` does not set `{}`", id.0, id.0)
@@ -555,11 +536,57 @@ impl Loader {
                         };
                         self.report(c.key.span, msg, "remove `override`");
                     }
-                    out.push(c2);
+                    index.insert(id, out.len());
+                    out.push(c);
                 }
             }
         }
         out
+    }
+
+    /// The child entry `c` (its `override` already taken off) meets the entry `target`
+    /// of the same identity.
+    fn merge_into(
+        &mut self,
+        target: &mut Entry,
+        c: Entry,
+        is_override: bool,
+        id: &Identity,
+        base_name: Option<&str>,
+    ) {
+        if is_override {
+            *target = c;
+            return;
+        }
+        if c.values == target.values
+            && let Some(bname) = base_name
+            && let (Some(cb), Some(tb)) = (&c.block, target.block.as_mut())
+        {
+            let base_entries = std::mem::take(&mut tb.entries);
+            let child_entries = cb.entries.clone();
+            tb.entries = self.merge(base_entries, child_entries, Some(bname));
+            return;
+        }
+        let what = match &id.1 {
+            Some(l) => format!("{} {l}", id.0),
+            None => id.0.clone(),
+        };
+        let prev = target.key.span;
+        let (msg, hint) = match base_name {
+            Some(b) => (
+                format!("`{what}` is already set by `{b}`"),
+                format!("write `override {what} ...` to replace it"),
+            ),
+            None => (
+                format!("duplicate `{what}`"),
+                format!("`{what}` may appear once; remove one of them"),
+            ),
+        };
+        self.reports.push(
+            Report::new(c.key.span.file, c.key.span.range(), msg)
+                .label(prev.file, prev.range(), "set here")
+                .hint(hint),
+        );
     }
 
     fn expand(

@@ -40,6 +40,7 @@
 //! ```
 
 pub mod ast;
+pub mod bench;
 pub mod check;
 pub mod compile;
 pub mod diagnostic;
