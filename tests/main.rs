@@ -1,4 +1,5 @@
 //! The one integration-test binary. Each stage adds a module here.
+mod cli;
 mod lang;
 mod lsp;
 mod plan;

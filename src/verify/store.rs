@@ -64,12 +64,16 @@ pub struct Manifest {
     pub scenarios: Vec<ManifestScenario>,
 }
 
-/// File name of a scenario's records: its name with every character outside
-/// `[A-Za-z0-9._-]` replaced by `_`, plus a short hash of the full name (sweep members
-/// differ only in their bracketed part).
-pub fn records_file(name: &str) -> String {
-    let clean: String = name
-        .chars()
+/// Longest file-name stem written for a scenario (bytes). File systems allow 255 bytes
+/// per name; the stem leaves room for a suffix such as `.jsonl` or `.yaml`. A longer
+/// name (a sweep over many keys) becomes a readable prefix plus a hash of the full name;
+/// the full name is always inside the file.
+pub const MAX_STEM_BYTES: usize = 200;
+/// Hex digits of the full name's hash in a shortened stem.
+const LONG_HASH_HEX: usize = 16;
+
+fn sanitise(name: &str) -> String {
+    name.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') {
                 c
@@ -77,22 +81,43 @@ pub fn records_file(name: &str) -> String {
                 '_'
             }
         })
-        .collect();
-    let h = hex::encode(&Sha256::digest(name.as_bytes())[..4]);
-    format!("{clean}-{h}.jsonl")
+        .collect()
+}
+
+fn name_hash(name: &str, hex_digits: usize) -> String {
+    let h = hex::encode(Sha256::digest(name.as_bytes()));
+    h[..hex_digits].to_string()
+}
+
+/// `clean` (ASCII) cut so that `clean-HASH` fits [`MAX_STEM_BYTES`], with a longer hash
+/// when it had to be cut.
+fn bounded(clean: &str, name: &str, short_hash: usize) -> String {
+    if clean.len() + 1 + short_hash <= MAX_STEM_BYTES {
+        return format!("{clean}-{}", name_hash(name, short_hash));
+    }
+    let keep = MAX_STEM_BYTES - 1 - LONG_HASH_HEX;
+    format!("{}-{}", &clean[..keep], name_hash(name, LONG_HASH_HEX))
+}
+
+/// File name of a scenario's records: its name with every character outside
+/// `[A-Za-z0-9._-]` replaced by `_`, plus a short hash of the full name (sweep members
+/// differ only in their bracketed part); at most [`MAX_STEM_BYTES`] before `.jsonl`.
+pub fn records_file(name: &str) -> String {
+    format!("{}.jsonl", bounded(&sanitise(name), name, 8))
 }
 
 /// A file-name stem for a scenario: the name itself when it is made of `[A-Za-z0-9._-]`
-/// only, else [`records_file`]'s sanitised name with its hash.
+/// only and fits [`MAX_STEM_BYTES`], else [`records_file`]'s sanitised name with its hash.
 pub fn file_stem(name: &str) -> String {
     if !name.is_empty()
+        && name.len() <= MAX_STEM_BYTES
         && name
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
     {
         name.to_string()
     } else {
-        records_file(name).trim_end_matches(".jsonl").to_string()
+        bounded(&sanitise(name), name, 8)
     }
 }
 
@@ -251,5 +276,53 @@ mod tests {
         let b = records_file("paper/table1[constraint=cbf]");
         assert_ne!(a, b);
         assert!(a.starts_with("paper_table1_constraint_hard_-"));
+    }
+
+    #[test]
+    fn short_names_keep_their_file_names() {
+        // the names golden results and record folders already use do not move
+        assert_eq!(file_stem("crossing"), "crossing");
+        let h = hex::encode(&Sha256::digest(b"s[a=1]")[..4]);
+        assert_eq!(file_stem("s[a=1]"), format!("s_a_1_-{h}"));
+        assert_eq!(records_file("s[a=1]"), format!("s_a_1_-{h}.jsonl"));
+    }
+
+    #[test]
+    fn long_sweep_member_names_are_bounded_and_distinct() {
+        let member = |v: &str| {
+            let keys: Vec<String> = (0..40)
+                .map(|k| format!("pedestrian.p{k}.speed={v}"))
+                .collect();
+            format!("crowd[{}]", keys.join(","))
+        };
+        let (a, b) = (member("1.2 m/s"), member("1.3 m/s"));
+        assert!(a.len() > 1000);
+        for name in [&a, &b] {
+            let stem = file_stem(name);
+            assert_eq!(stem.len(), MAX_STEM_BYTES, "{stem}");
+            assert!(stem.starts_with("crowd_pedestrian.p0.speed_1."), "{stem}");
+            assert!(records_file(name).len() <= MAX_STEM_BYTES + ".jsonl".len());
+        }
+        // the members differ only past the cut: the hash tells them apart
+        assert_ne!(file_stem(&a), file_stem(&b));
+        assert_ne!(records_file(&a), records_file(&b));
+        // a plain name that is too long is shortened too
+        let plain = "x".repeat(300);
+        assert_eq!(file_stem(&plain).len(), MAX_STEM_BYTES);
+    }
+
+    #[test]
+    fn a_long_name_round_trips_through_a_real_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let name = format!(
+            "s[{}]",
+            (0..60)
+                .map(|i| format!("k{i}=v{i}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        );
+        let path = dir.path().join(records_file(&name));
+        std::fs::write(&path, "x").expect("a bounded name can be created");
+        assert!(path.is_file());
     }
 }
