@@ -1,8 +1,7 @@
 //! `crowdspec fmt`, `crowdspec compile` and `crowdspec lsp`.
-use std::io::IsTerminal;
 use std::path::PathBuf;
 
-use super::{CliError, CliResult, ColorChoice, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, GlobalArgs};
+use super::{CliError, CliResult, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, GlobalArgs, stderr_color};
 use crate::lang::{self, CompileOptions, Diagnostics};
 
 #[derive(Debug, clap::Args)]
@@ -29,17 +28,6 @@ pub struct CompileArgs {
     pub file: PathBuf,
     #[arg(long, default_value = "json")]
     pub emit: Emit,
-}
-
-/// Whether diagnostics on stderr get colour.
-pub fn stderr_color(g: &GlobalArgs) -> bool {
-    match g.color {
-        ColorChoice::Always => true,
-        ColorChoice::Never => false,
-        ColorChoice::Auto => {
-            std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none()
-        }
-    }
 }
 
 fn print_diags(g: &GlobalArgs, d: &Diagnostics) {

@@ -55,6 +55,31 @@ pub enum ColorChoice {
     Never,
 }
 
+/// Whether output to a stream gets colour: `always` and `never` decide; `auto` colours a
+/// terminal unless `NO_COLOR` is set to a non-empty value (the no-color.org convention:
+/// an empty `NO_COLOR=` does not disable colour).
+pub fn color_enabled(
+    choice: ColorChoice,
+    is_terminal: bool,
+    no_color: Option<&std::ffi::OsStr>,
+) -> bool {
+    match choice {
+        ColorChoice::Always => true,
+        ColorChoice::Never => false,
+        ColorChoice::Auto => is_terminal && no_color.is_none_or(|v| v.is_empty()),
+    }
+}
+
+/// [`color_enabled`] for standard error, reading `NO_COLOR` from the environment.
+pub fn stderr_color(g: &GlobalArgs) -> bool {
+    use std::io::IsTerminal;
+    color_enabled(
+        g.color,
+        std::io::stderr().is_terminal(),
+        std::env::var_os("NO_COLOR").as_deref(),
+    )
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print scenario files in canonical form (or check that they are).

@@ -4,10 +4,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
 
-use super::{
-    CliError, CliResult, ColorChoice, EXIT_ERROR, EXIT_FAILED, EXIT_INCONCLUSIVE, EXIT_OK,
-    GlobalArgs,
-};
+use super::{CliError, CliResult, EXIT_ERROR, EXIT_FAILED, EXIT_INCONCLUSIVE, EXIT_OK, GlobalArgs};
 use crate::report::{JunitOptions, check_text, junit};
 use crate::verify::golden::{self, DEFAULT_DIFF_ALPHA};
 use crate::verify::{
@@ -41,10 +38,10 @@ pub struct CheckArgs {
     /// Continue an interrupted check in --out DIR (finished runs are kept, not rerun).
     #[arg(long)]
     pub resume: bool,
-    /// JUnit: report INCONCLUSIVE as passing (default: as a failure).
+    /// Treat INCONCLUSIVE as passing: in the JUnit report and in the exit code (0, not 3).
     #[arg(long)]
     pub inconclusive_ok: bool,
-    /// Run at most this many runs per scenario (a quick look; verdicts then rarely pass).
+    /// Run at most this many runs per scenario, at least 1 (a quick look; verdicts then rarely pass).
     #[arg(long)]
     pub max_runs: Option<u32>,
 }
@@ -55,7 +52,7 @@ pub struct MergeArgs {
     pub dirs: Vec<PathBuf>,
     #[arg(long, default_value = "text")]
     pub format: Format,
-    /// JUnit: report INCONCLUSIVE as passing.
+    /// Treat INCONCLUSIVE as passing: in the JUnit report and in the exit code (0, not 3).
     #[arg(long)]
     pub inconclusive_ok: bool,
 }
@@ -148,11 +145,7 @@ fn verify_err(e: VerifyError) -> CliError {
 }
 
 fn use_color(g: &GlobalArgs) -> bool {
-    match g.color {
-        ColorChoice::Always => true,
-        ColorChoice::Never => false,
-        ColorChoice::Auto => std::io::stderr().is_terminal(),
-    }
+    super::stderr_color(g)
 }
 
 /// Compile and prepare every scenario of `paths` (default `scenarios/`).
@@ -220,8 +213,14 @@ fn pool<T: Send>(jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T,
 
 /// Exit code of a complete result.
 pub fn exit_code(r: &CheckResult) -> i32 {
+    exit_code_with(r, false)
+}
+
+/// Exit code of a complete result; with `inconclusive_ok` an inconclusive result exits 0.
+pub fn exit_code_with(r: &CheckResult, inconclusive_ok: bool) -> i32 {
     match r.overall() {
         Verdict::Pass => EXIT_OK,
+        Verdict::Inconclusive if inconclusive_ok => EXIT_OK,
         Verdict::Inconclusive => EXIT_INCONCLUSIVE,
         Verdict::Fail => EXIT_FAILED,
         Verdict::Error => EXIT_ERROR,
@@ -258,6 +257,11 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
     if a.resume && a.out.is_none() {
         return Err(CliError::bad_input("--resume needs --out DIR"));
     }
+    if a.max_runs == Some(0) {
+        return Err(CliError::bad_input(
+            "--max-runs must be at least 1 (leave it out to run every planned run)",
+        ));
+    }
     let prepared = load(g, &a.paths)?;
     let opts = CheckOptions {
         shard,
@@ -270,7 +274,7 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
     match out {
         CheckOutput::Complete(r) => {
             print_result(&r, a.format, a.inconclusive_ok);
-            Ok(exit_code(&r))
+            Ok(exit_code_with(&r, a.inconclusive_ok))
         }
         CheckOutput::Shard {
             shard,
@@ -278,10 +282,29 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
             errors,
         } => {
             let dir = a.out.as_deref().unwrap_or(Path::new("."));
-            println!(
+            let line = format!(
                 "shard {shard}: {runs} runs ({errors} errored) written to {}; combine the shards with `crowdspec merge DIR...`",
                 dir.display()
             );
+            // stdout carries only the asked-for format: a shard has no verdicts yet, so
+            // JSON gets a summary object and JUnit / Markdown get nothing (the note goes
+            // to stderr); `merge` writes their reports
+            match a.format {
+                Format::Text => println!("{line}"),
+                Format::Json => {
+                    let summary = serde_json::json!({
+                        "shard": shard.to_string(),
+                        "runs": runs,
+                        "errored_runs": errors,
+                        "out": dir.display().to_string(),
+                    });
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&summary).unwrap_or_default()
+                    );
+                }
+                Format::Junit | Format::Markdown => eprintln!("{line}"),
+            }
             Ok(EXIT_OK)
         }
     }
@@ -293,7 +316,7 @@ pub fn run_merge(_g: &GlobalArgs, a: MergeArgs) -> CliResult {
     }
     let r = crate::verify::merge(&a.dirs).map_err(verify_err)?;
     print_result(&r, a.format, a.inconclusive_ok);
-    Ok(exit_code(&r))
+    Ok(exit_code_with(&r, a.inconclusive_ok))
 }
 
 fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
@@ -386,6 +409,15 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
             .first()
             .ok_or_else(|| CliError::bad_input("no scenario in the file"))?,
     };
+    let planned = crate::verify::planned_runs(&p.plan, None);
+    if a.run >= planned {
+        return Err(CliError::bad_input(format!(
+            "--run {}: scenario `{}` plans {planned} runs, numbered 0 to {}",
+            a.run,
+            p.plan.name,
+            planned.saturating_sub(1)
+        )));
+    }
     let mut trace = crate::sim::Trace::default();
     let m = crate::sim::run_episode(&p.plan, &p.replay, &p.stack, a.run, Some(&mut trace))
         .map_err(|e| CliError {

@@ -1,3 +1,5 @@
-//! Command-line behaviour across stages: long sweep member names end to end.
+//! Command-line behaviour across stages: conventions and rough edges, long sweep member
+//! names end to end.
 
+mod conventions;
 mod long_names;

@@ -1,0 +1,148 @@
+//! CLI conventions: colour (`--color`, `NO_COLOR`), bad input for impossible run numbers,
+//! `--inconclusive-ok` in the exit code, and a shard's stdout in machine formats.
+
+use std::process::{Command, Output};
+
+use crowdspec::cli::{ColorChoice, EXIT_BAD_INPUT, EXIT_INCONCLUSIVE, EXIT_OK, color_enabled};
+
+fn crowdspec(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_crowdspec"))
+        .args(args)
+        .env_remove("NO_COLOR")
+        .output()
+        .expect("run crowdspec")
+}
+
+/// An empty corridor: no collision is possible, so a short check is inconclusive.
+fn scenario(dir: &std::path::Path) -> String {
+    let path = dir.join("empty.crowd");
+    std::fs::write(&path, crate::lang::scenario_with("")).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+#[test]
+fn no_color_means_a_non_empty_value() {
+    use std::ffi::OsStr;
+    let auto = ColorChoice::Auto;
+    assert!(color_enabled(auto, true, None));
+    assert!(
+        color_enabled(auto, true, Some(OsStr::new(""))),
+        "an empty NO_COLOR= keeps colour"
+    );
+    assert!(!color_enabled(auto, true, Some(OsStr::new("1"))));
+    assert!(!color_enabled(auto, false, None), "not a terminal");
+    assert!(color_enabled(
+        ColorChoice::Always,
+        false,
+        Some(OsStr::new("1"))
+    ));
+    assert!(!color_enabled(ColorChoice::Never, true, None));
+}
+
+#[test]
+fn diagnostics_of_check_and_compile_follow_the_same_colour_rule() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.crowd");
+    std::fs::write(
+        &bad,
+        crate::lang::scenario_with("").replace("width 3 m", "width 3"),
+    )
+    .unwrap();
+    let bad = bad.to_str().unwrap();
+    for cmd in ["check", "compile"] {
+        let always = crowdspec(&["--color", "always", cmd, bad]);
+        assert_eq!(always.status.code(), Some(EXIT_BAD_INPUT));
+        assert!(
+            String::from_utf8_lossy(&always.stderr).contains("\u{1b}["),
+            "{cmd}: coloured"
+        );
+        let never = crowdspec(&["--color", "never", cmd, bad]);
+        assert!(
+            !String::from_utf8_lossy(&never.stderr).contains("\u{1b}["),
+            "{cmd}: plain"
+        );
+    }
+}
+
+#[test]
+fn impossible_run_numbers_are_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = scenario(dir.path());
+    let out = crowdspec(&["check", &f, "--max-runs", "0"]);
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-runs must be at least 1"));
+    let pics = dir.path().join("pics");
+    let pics = pics.to_str().unwrap();
+    let past = crowdspec(&["replay", &f, "--run", "100", "--out", pics]);
+    assert_eq!(past.status.code(), Some(EXIT_BAD_INPUT));
+    assert!(
+        String::from_utf8_lossy(&past.stderr).contains("plans 100 runs, numbered 0 to 99"),
+        "{}",
+        String::from_utf8_lossy(&past.stderr)
+    );
+    let last = crowdspec(&["replay", &f, "--run", "99", "--out", pics]);
+    assert_eq!(
+        last.status.code(),
+        Some(EXIT_OK),
+        "{}",
+        String::from_utf8_lossy(&last.stderr)
+    );
+}
+
+#[test]
+fn inconclusive_ok_is_also_the_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = scenario(dir.path());
+    let plain = crowdspec(&["check", &f, "--max-runs", "5", "--format", "junit"]);
+    assert_eq!(plain.status.code(), Some(EXIT_INCONCLUSIVE));
+    let ok = crowdspec(&[
+        "check",
+        &f,
+        "--max-runs",
+        "5",
+        "--format",
+        "junit",
+        "--inconclusive-ok",
+    ]);
+    assert_eq!(ok.status.code(), Some(EXIT_OK));
+    let xml = String::from_utf8_lossy(&ok.stdout);
+    assert!(
+        xml.starts_with("<?xml") && xml.contains("failures=\"0\""),
+        "{xml}"
+    );
+}
+
+#[test]
+fn a_shard_prints_only_its_format_on_stdout() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = scenario(dir.path());
+    let run = |format: &str, k: &str| {
+        let out = dir.path().join(format!("{format}-{k}"));
+        crowdspec(&[
+            "check",
+            &f,
+            "--shard",
+            &format!("{k}/2"),
+            "--out",
+            out.to_str().unwrap(),
+            "--format",
+            format,
+            "--max-runs",
+            "4",
+        ])
+    };
+    let junit = run("junit", "1");
+    assert_eq!(junit.status.code(), Some(EXIT_OK));
+    assert_eq!(
+        String::from_utf8_lossy(&junit.stdout),
+        "",
+        "no text line where XML is expected"
+    );
+    assert!(String::from_utf8_lossy(&junit.stderr).contains("shard 1/2: 2 runs"));
+    let json = run("json", "2");
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).expect("JSON on stdout");
+    assert_eq!(v["shard"], "2/2");
+    assert_eq!(v["runs"], 2);
+    let text = run("text", "1");
+    assert!(String::from_utf8_lossy(&text.stdout).starts_with("shard 1/2: 2 runs"));
+}
