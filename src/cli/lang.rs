@@ -1,8 +1,7 @@
-//! `crowdspec fmt` and `crowdspec compile`.
-use std::io::IsTerminal;
+//! `crowdspec fmt`, `crowdspec compile` and `crowdspec lsp`.
 use std::path::PathBuf;
 
-use super::{CliError, CliResult, ColorChoice, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, GlobalArgs};
+use super::{CliError, CliResult, EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, GlobalArgs, stderr_color};
 use crate::lang::{self, CompileOptions, Diagnostics};
 
 #[derive(Debug, clap::Args)]
@@ -29,17 +28,6 @@ pub struct CompileArgs {
     pub file: PathBuf,
     #[arg(long, default_value = "json")]
     pub emit: Emit,
-}
-
-/// Whether diagnostics on stderr get colour.
-pub fn stderr_color(g: &GlobalArgs) -> bool {
-    match g.color {
-        ColorChoice::Always => true,
-        ColorChoice::Never => false,
-        ColorChoice::Auto => {
-            std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none()
-        }
-    }
 }
 
 fn print_diags(g: &GlobalArgs, d: &Diagnostics) {
@@ -176,5 +164,53 @@ pub fn run_compile(g: &GlobalArgs, a: CompileArgs) -> CliResult {
         }
     };
     print!("{out}");
+    Ok(EXIT_OK)
+}
+
+pub fn run_lsp(g: &GlobalArgs) -> CliResult {
+    let opts = CompileOptions {
+        data_dir: g.data_dir.clone(),
+    };
+    crate::lsp::run_stdio(opts).map_err(|e| CliError::internal(e.to_string()))?;
+    Ok(EXIT_OK)
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BenchLangArgs {
+    /// Report format.
+    #[arg(long, default_value = "text")]
+    pub format: BenchFormat,
+    /// Pedestrian counts of the scaling series (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "1000,2000,4000,8000")]
+    pub pedestrians: Vec<usize>,
+    /// Compiles per size (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Skip the 10 MB file.
+    #[arg(long)]
+    pub no_large: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchFormat {
+    Text,
+    Json,
+}
+
+pub fn run_bench_lang(a: BenchLangArgs) -> CliResult {
+    let settings = crate::lang::bench::BenchLangSettings {
+        pedestrians: a.pedestrians,
+        repeats: a.repeats,
+        large: !a.no_large,
+    };
+    settings.validate().map_err(CliError::bad_input)?;
+    let report = crate::lang::bench::bench_lang(&settings).map_err(CliError::internal)?;
+    if a.format == BenchFormat::Json {
+        let json =
+            serde_json::to_string_pretty(&report).map_err(|e| CliError::internal(e.to_string()))?;
+        println!("{json}");
+    } else {
+        print!("{}", report.text());
+    }
     Ok(EXIT_OK)
 }

@@ -55,6 +55,31 @@ pub enum ColorChoice {
     Never,
 }
 
+/// Whether output to a stream gets colour: `always` and `never` decide; `auto` colours a
+/// terminal unless `NO_COLOR` is set to a non-empty value (the no-color.org convention:
+/// an empty `NO_COLOR=` does not disable colour).
+pub fn color_enabled(
+    choice: ColorChoice,
+    is_terminal: bool,
+    no_color: Option<&std::ffi::OsStr>,
+) -> bool {
+    match choice {
+        ColorChoice::Always => true,
+        ColorChoice::Never => false,
+        ColorChoice::Auto => is_terminal && no_color.is_none_or(|v| v.is_empty()),
+    }
+}
+
+/// [`color_enabled`] for standard error, reading `NO_COLOR` from the environment.
+pub fn stderr_color(g: &GlobalArgs) -> bool {
+    use std::io::IsTerminal;
+    color_enabled(
+        g.color,
+        std::io::stderr().is_terminal(),
+        std::env::var_os("NO_COLOR").as_deref(),
+    )
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print scenario files in canonical form (or check that they are).
@@ -79,6 +104,8 @@ pub enum Command {
     /// Compare check results with the golden outputs, or accept new ones.
     #[command(subcommand)]
     Golden(verify::GoldenCommand),
+    /// Language server for editors (LSP over standard input and output).
+    Lsp,
 }
 
 #[derive(Debug, Subcommand)]
@@ -89,6 +116,8 @@ pub enum BenchCommand {
     Predictor(predict::BenchPredictorArgs),
     /// Monte Carlo throughput and thread speed-up.
     Mc(verify::BenchMcArgs),
+    /// Compile time and memory of large scenario files (linear growth).
+    Lang(lang::BenchLangArgs),
 }
 
 /// An error that ends a command: its message is printed to stderr and its code returned.
@@ -152,9 +181,11 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Bench(BenchCommand::Planner(a)) => plan::run_bench_planner(g, a),
         Command::Bench(BenchCommand::Predictor(a)) => predict::run_bench_predictor(g, a),
         Command::Bench(BenchCommand::Mc(a)) => verify::run_bench_mc(g, a),
+        Command::Bench(BenchCommand::Lang(a)) => lang::run_bench_lang(a),
         Command::Check(a) => verify::run_check(g, a),
         Command::Merge(a) => verify::run_merge(g, a),
         Command::Replay(a) => verify::run_replay(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
+        Command::Lsp => lang::run_lsp(g),
     }
 }
