@@ -12,8 +12,8 @@ use crate::lang::units;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KeyDoc {
     /// The block it belongs in: `file` (top level), `scenario` (also `base`), `world`,
-    /// `corridor`, `robot`, `limits`, `pedestrian`, `replay`, `noise`, `predictor`,
-    /// `planner` or `weights`.
+    /// `corridor`, `robot`, `limits`, `pedestrian`, `replay`, `social_force`, `orca`,
+    /// `noise`, `predictor`, `planner` or `weights`.
     pub block: &'static str,
     pub key: &'static str,
     /// How the entry is written.
@@ -343,6 +343,72 @@ pub const KEYS: &[KeyDoc] = &[
         "Noise models applied to this pedestrian [none].",
     ),
     k(
+        "pedestrian",
+        "behavior",
+        "behavior scripted | social_force { ... } | orca { ... }",
+        "How the group moves: its script exactly, or reactively by a crowd model toward its next waypoint [scripted].",
+    ),
+    k(
+        "pedestrian",
+        "sees_robot",
+        "sees_robot B",
+        "Whether a reactive pedestrian avoids the robot (only with a reactive behavior) [true].",
+    ),
+    k(
+        "social_force",
+        "tau",
+        "tau T",
+        "Relaxation time toward the preferred velocity, a time or a distribution.",
+    ),
+    k(
+        "social_force",
+        "strength",
+        "strength A",
+        "Repulsion of pedestrians and the robot at contact, an acceleration.",
+    ),
+    k(
+        "social_force",
+        "range",
+        "range B",
+        "Decay length of that repulsion.",
+    ),
+    k(
+        "social_force",
+        "anisotropy",
+        "anisotropy L",
+        "Weight of what is behind the pedestrian, in [0, 1] (1: isotropic).",
+    ),
+    k(
+        "social_force",
+        "wall_strength",
+        "wall_strength A",
+        "Repulsion of the walls at contact, an acceleration.",
+    ),
+    k(
+        "social_force",
+        "wall_range",
+        "wall_range B",
+        "Decay length of the walls' repulsion.",
+    ),
+    k(
+        "orca",
+        "time_horizon",
+        "time_horizon T",
+        "How far ahead other agents are avoided, a time.",
+    ),
+    k(
+        "orca",
+        "wall_time_horizon",
+        "wall_time_horizon T",
+        "How far ahead walls are avoided, a time.",
+    ),
+    k(
+        "orca",
+        "neighbour_distance",
+        "neighbour_distance D",
+        "Agents farther away than this are ignored.",
+    ),
+    k(
         "replay",
         "source",
         "source ethucy(scene: S) | hermes(\"F\") | file(\"P\", dt: T)",
@@ -383,6 +449,24 @@ pub const KEYS: &[KeyDoc] = &[
         "noise",
         "noise [NAME, ...]",
         "Noise models applied to the replayed pedestrians [none].",
+    ),
+    k(
+        "replay",
+        "react",
+        "react social_force { ... } | orca { ... }",
+        "The recorded pedestrians follow their recording as a moving target and step aside for the robot [plain replay].",
+    ),
+    k(
+        "replay",
+        "sees_robot",
+        "sees_robot B",
+        "Whether reactive replayed pedestrians avoid the robot (only with react) [true].",
+    ),
+    k(
+        "replay",
+        "avoid_pedestrians",
+        "avoid_pedestrians B",
+        "Whether reactive replayed pedestrians also avoid each other (only with react) [false].",
     ),
     k(
         "noise",

@@ -354,8 +354,9 @@ pub fn replay_svg(world: &World, t: &Trace, title: &str, settings: &PictureSetti
     draw_ped_paths(&mut o, &v, t, &colour_of);
     draw_goal(&mut o, &v, t);
     draw_robot_path(&mut o, &v, t);
-    for &k in &settings.steps {
-        draw_snapshot(&mut o, &v, t, k, settings.ellipses, &colour_of);
+    for (n, &k) in settings.steps.iter().enumerate() {
+        // Alternate labels above and below the disc, so close snapshots stay legible.
+        draw_snapshot(&mut o, &v, t, (k, n % 2 == 1), settings.ellipses, &colour_of);
     }
     draw_contact(&mut o, &v, t);
     o.push_str("</svg>\n");
@@ -367,20 +368,26 @@ fn draw_snapshot(
     o: &mut String,
     v: &View,
     t: &Trace,
-    k: usize,
+    (k, label_below): (usize, bool),
     ellipses: usize,
     colour_of: &BTreeMap<u64, &str>,
 ) {
     let Some(x) = t.robot.get(k) else { return };
     let robot = Vector2::new(x[0], x[1]);
+    let r_px = v.r(t.robot_radius_m);
+    let label_y = if label_below {
+        v.y(x[1]) + r_px + 12.0
+    } else {
+        v.y(x[1]) - r_px - 3.0
+    };
     let _ = writeln!(
         o,
         "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{:.1}\" fill=\"#d62728\" fill-opacity=\"0.3\" stroke=\"#d62728\"/><text x=\"{:.1}\" y=\"{:.1}\">t={:.1}s</text>",
         v.x(x[0]),
         v.y(x[1]),
-        v.r(t.robot_radius_m),
-        v.x(x[0]),
-        v.y(x[1]) - v.r(t.robot_radius_m) - 3.0,
+        r_px,
+        v.x(x[0]) - r_px,
+        label_y,
         k as f64 * t.dt_s
     );
     if let Some(peds) = t.pedestrians.get(k) {

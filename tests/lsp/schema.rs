@@ -69,6 +69,18 @@ fn every_block_documents_exactly_the_checkers_keys() {
                 "  replay r {{\n    source file(\"x.txt\", dt: 0.4 s)\n    {bogus}\n  }}"
             )),
         ),
+        (
+            "social_force",
+            base(&format!(
+                "  pedestrian p {{\n    waypoints [(2 m, 0 m), (9 m, 0 m)]\n    behavior social_force {{ {bogus} }}\n  }}"
+            )),
+        ),
+        (
+            "orca",
+            base(&format!(
+                "  pedestrian p {{\n    waypoints [(2 m, 0 m), (9 m, 0 m)]\n    behavior orca {{ {bogus} }}\n  }}"
+            )),
+        ),
         ("noise", base(&format!("  noise n {{ {bogus} }}"))),
         ("predictor", base(&format!("  predictor {{ {bogus} }}"))),
         ("planner", base(&format!("  planner {{ {bogus} }}"))),
