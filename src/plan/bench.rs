@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::export::ExportEpisode;
+use super::export::{ExportEpisode, OcpInstance};
 use super::{Mpc, MpcSettings, PlanError, PlanRequest, Planner, SolveStatus, State};
 use crate::predict::Forecast;
 use crate::scenario::{ConstraintSpec, SolverMode};
@@ -134,10 +134,9 @@ pub fn run_episode(
     scene: &BenchScene,
     max_steps: usize,
     goal_tolerance_m: f64,
-    mut export: Option<&mut Vec<super::export::OcpInstance>>,
+    mut export: Option<&mut Vec<OcpInstance>>,
 ) -> Result<Episode, PlanError> {
     let mut mpc = Mpc::new(settings.clone())?;
-    mpc.set_recording(export.is_some());
     let dt = settings.dt_s;
     let mut x = State::zeros();
     x[0] = scene.robot_start[0];
@@ -161,6 +160,9 @@ pub fn run_episode(
         let before = mpc.qp_counters();
         let out = mpc.step(&req);
         let after = mpc.qp_counters();
+        if let (Some(e), Some(report)) = (export.as_mut(), mpc.last_report()) {
+            e.push(OcpInstance::from_step(step, settings, &out, report));
+        }
         // the counters restart when the step had to build a new QP solver (a new layout)
         let (qp_solves, ipm_iterations) = if after.0 >= before.0 && after.1 >= before.1 {
             (after.0 - before.0, after.1 - before.1)
@@ -189,9 +191,6 @@ pub fn run_episode(
             reached = true;
             break;
         }
-    }
-    if let Some(e) = export.as_mut() {
-        e.extend(mpc.take_instances());
     }
     let p = Vector2::new(x[0], x[1]);
     Ok(Episode {

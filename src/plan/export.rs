@@ -3,10 +3,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::SolveStatus;
-use super::mpc::{Iterate, KktResidual};
-use super::problem::{Problem, Track};
+use super::problem::Track;
 use super::settings::MpcSettings;
+use super::sqp::{KktResidual, SolveReport};
+use super::{SolveStatus, StepOutcome};
 
 /// Version of the export schema.
 pub const EXPORT_SCHEMA_VERSION: u32 = 1;
@@ -54,19 +54,16 @@ pub struct OcpInstance {
 }
 
 impl OcpInstance {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
+    /// The instance of control step `step` from what the planner returned and reported.
+    pub fn from_step(
         step: usize,
         s: &MpcSettings,
-        prob: &Problem,
-        selected: &[usize],
-        it: &Iterate,
-        cost: f64,
-        status: SolveStatus,
-        sqp_iterations: u32,
-        kkt: &KktResidual,
+        outcome: &StepOutcome,
+        report: &SolveReport,
     ) -> OcpInstance {
         let st = |x: &super::State| std::array::from_fn(|i| x[i]);
+        let prob = &report.problem;
+        let it = &report.iterate;
         OcpInstance {
             step,
             settings: s.clone(),
@@ -79,7 +76,7 @@ impl OcpInstance {
             delta_max: prob.delta_hi.clone(),
             delta_min: prob.delta_lo.clone(),
             pedestrians: prob.tracks.clone(),
-            selected: selected.to_vec(),
+            selected: report.selected.clone(),
             half_planes: prob
                 .walls
                 .iter()
@@ -89,10 +86,10 @@ impl OcpInstance {
                 states: it.xs.iter().map(st).collect(),
                 inputs: it.us.iter().map(|u| [u[0], u[1]]).collect(),
                 slack: it.slack.clone(),
-                cost,
-                status,
-                sqp_iterations,
-                kkt: *kkt,
+                cost: report.cost,
+                status: outcome.status,
+                sqp_iterations: outcome.sqp_iterations,
+                kkt: report.kkt,
             },
         }
     }

@@ -76,11 +76,11 @@ pub mod bench;
 pub mod constraints;
 pub mod dynamics;
 pub mod export;
-pub mod mpc;
 pub mod problem;
 pub mod qp;
 pub mod settings;
+pub mod sqp;
 
 pub use dynamics::BicycleParams;
-pub use mpc::{Iterate, KktResidual, Mpc, SolveReport};
 pub use settings::{MpcSettings, PlanError};
+pub use sqp::{Iterate, KktResidual, Mpc, SolveReport};

@@ -38,7 +38,7 @@ impl Track {
 }
 
 /// The resampled OCP data of one control step.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Problem {
     pub n: usize,
     pub dt_s: f64,

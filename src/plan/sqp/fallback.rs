@@ -1,0 +1,143 @@
+//! What a control step applies when the solve did not give a usable plan: the previous plan
+//! shifted by one step when it is feasible, else braking; and the feasibility check of a
+//! rolled-out plan.
+
+use super::super::dynamics;
+use super::super::problem::Problem;
+use super::super::settings::MpcSettings;
+use super::super::{Input, SolveStatus, State, Violation};
+use super::iterate::{Iterate, pos};
+use super::warm::PreviousPlan;
+
+/// The input that brakes towards standstill within one step (bounded), steering held.
+pub(super) fn brake_input(s: &MpcSettings, x: &State) -> Input {
+    let b = &s.bicycle;
+    let vx = if x[3].is_finite() { x[3] } else { 0.0 };
+    let f = (-b.mass_kg * vx / s.dt_s).clamp(-b.max_force_n, b.max_force_n);
+    b.clamp_input(&Input::new(f, 0.0))
+}
+
+/// Braking over the horizon from `x0`.
+pub(super) fn brake_plan(s: &MpcSettings, x0: &State) -> PreviousPlan {
+    let mut xs = vec![*x0];
+    let mut us = Vec::new();
+    let mut x = *x0;
+    for _ in 0..s.horizon_steps {
+        let u = brake_input(s, &x);
+        x = dynamics::rk4_step(&x, &u, s.dt_s, &s.bicycle);
+        us.push(u);
+        xs.push(x);
+    }
+    (xs, us)
+}
+
+/// The previous solution shifted by one step (inputs), rolled out from `x0`.
+pub(super) fn shifted_previous(
+    s: &MpcSettings,
+    warm: Option<&PreviousPlan>,
+    x0: &State,
+) -> Option<PreviousPlan> {
+    let (_, us) = warm?;
+    let n = s.horizon_steps;
+    let mut shifted: Vec<Input> = us.iter().skip(1).copied().collect();
+    let last = us.last().copied().unwrap_or_else(Input::zeros);
+    while shifted.len() < n {
+        shifted.push(last);
+    }
+    let shifted: Vec<Input> = shifted.iter().map(|u| s.bicycle.clamp_input(u)).collect();
+    let xs = dynamics::rollout(x0, &shifted, s.dt_s, &s.bicycle);
+    Some((xs, shifted))
+}
+
+/// Violated constraints of a rolled-out plan, over every pedestrian and step, and the largest
+/// wall violation (m, may be negative).
+pub(super) fn violations(s: &MpcSettings, prob: &Problem, xs: &[State]) -> (Vec<Violation>, f64) {
+    let mut out = Vec::new();
+    let mut wall_violation: f64 = 0.0;
+    for k in 1..=prob.n {
+        let pk = pos(&xs[k]);
+        let pkm1 = pos(&xs[k - 1]);
+        for t in &prob.tracks {
+            let r = prob.collision_row(s, t, k, &pk, &pkm1);
+            if r.value < -s.violation_tol_m {
+                out.push(Violation {
+                    pedestrian: t.index,
+                    step: k,
+                    amount_m: -r.value,
+                });
+            }
+        }
+        for w in &prob.walls {
+            wall_violation = wall_violation.max(w.normal.dot(&pk) - w.offset);
+        }
+    }
+    (out, wall_violation)
+}
+
+/// No constraint of the rolled-out plan is violated beyond the tolerance.
+pub(super) fn feasible(s: &MpcSettings, prob: &Problem, xs: &[State]) -> bool {
+    let (v, w) = violations(s, prob, xs);
+    v.is_empty() && w <= s.violation_tol_m
+}
+
+/// The plan a control step applies, with its status.
+pub(super) struct Applied {
+    pub status: SolveStatus,
+    /// The iterate kept for the warm start and the report.
+    pub it: Iterate,
+    /// The applied plan (rolled out with clamped inputs).
+    pub xs: Vec<State>,
+    pub us: Vec<Input>,
+}
+
+impl Applied {
+    fn of_plan(status: SolveStatus, (xs, us): PreviousPlan) -> Applied {
+        Applied {
+            status,
+            it: Iterate::without_slack(xs.clone(), us.clone()),
+            xs,
+            us,
+        }
+    }
+}
+
+/// The plan to apply after the solve ended with `it`: the shifted previous plan when the solve
+/// failed (braking when that is not finite either); else the solution rolled out with clamped
+/// inputs, replaced by the shifted previous plan when it needed slack or hit the iteration
+/// limit infeasible and the previous plan is feasible.
+pub(super) fn decide(
+    s: &MpcSettings,
+    prob: &Problem,
+    warm: Option<&PreviousPlan>,
+    it: Iterate,
+    converged: bool,
+    failed: bool,
+) -> Applied {
+    let x0 = prob.x0;
+    if failed || !it.all_finite() {
+        return match shifted_previous(s, warm, &x0) {
+            Some(p) if p.0.iter().all(|x| x.iter().all(|v| v.is_finite())) => {
+                Applied::of_plan(SolveStatus::Fallback, p)
+            }
+            _ => Applied::of_plan(SolveStatus::NumericalError, brake_plan(s, &x0)),
+        };
+    }
+    let us: Vec<Input> = it.us.iter().map(|u| s.bicycle.clamp_input(u)).collect();
+    let xs = dynamics::rollout(&x0, &us, s.dt_s, &s.bicycle);
+    let status = if !converged {
+        SolveStatus::IterationLimit
+    } else if it.max_slack() > s.slack_tol_m {
+        SolveStatus::SolvedWithSlack
+    } else {
+        SolveStatus::Solved
+    };
+    let needs_fallback = status == SolveStatus::SolvedWithSlack
+        || (status == SolveStatus::IterationLimit && !feasible(s, prob, &xs));
+    let fallback = needs_fallback
+        .then(|| shifted_previous(s, warm, &x0).filter(|(pxs, _)| feasible(s, prob, pxs)))
+        .flatten();
+    match fallback {
+        Some(p) => Applied::of_plan(SolveStatus::Fallback, p),
+        None => Applied { status, it, xs, us },
+    }
+}

@@ -1,0 +1,248 @@
+//! The SQP / RTI nonlinear MPC on clarabel QPs.
+//!
+//! Each control step: resample the forecast onto the grid ([`Problem`]), shift the previous
+//! solution as the warm start, pick the K most relevant pedestrians, then iterate
+//! linearise -> QP -> weighted L1-merit line search until the KKT conditions of the NLP hold
+//! (stationarity, primal feasibility, complementarity, with the QP's multipliers), or take one
+//! full QP step (RTI). The Hessian is the cost's (exact: the cost is quadratic) plus the
+//! curvature of the dynamics and collision rows weighted by the last multipliers, projected per
+//! stage block onto the positive semi-definite cone so that the QP stays convex (see
+//! `book/src/planner.md`). After each QP an active-set Newton step may take over: the exact
+//! Hessian, equality-constrained on the rows the QP made active, solved by a sparse LDL'
+//! factorisation and kept only with the right inertia and a merit decrease
+//! ([`MpcSettings::active_set_newton`]); it converges fast where the convexified QPs crawl.
+//!
+//! Files: [`step`] holds the per-step state and the loop; [`iterate`] the iterate and
+//! multiplier types; [`assemble`] the QP's rows, [`hessian`] its `P`, [`kkt`] the stopping
+//! test, [`merit`] the merit function and line search, [`newton`] the active-set Newton step,
+//! [`warm`] the warm start, [`fallback`] what is applied when the solve gives no usable plan.
+
+mod assemble;
+mod fallback;
+mod hessian;
+mod iterate;
+mod kkt;
+mod merit;
+mod newton;
+mod step;
+mod warm;
+
+use std::time::Instant;
+
+use super::problem::Problem;
+use super::qp::{Layout, Pattern, QpSolver};
+use super::settings::{MpcSettings, PlanError};
+use super::{Input, PlanRequest, Planner, SolveStatus, State, StepOutcome};
+use fallback::Applied;
+use iterate::PreviousMultipliers;
+pub use iterate::{Iterate, KktResidual};
+use step::StepState;
+use warm::PreviousPlan;
+
+/// Details of the last control step, beyond [`StepOutcome`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveReport {
+    /// The step's OCP as the solver saw it (resampled forecast, bounds, walls).
+    pub problem: Problem,
+    /// The problem's cost at the returned iterate (without the slack penalty).
+    pub cost: f64,
+    /// Largest slack of the returned iterate (m).
+    pub max_slack_m: f64,
+    /// KKT residuals at the returned iterate (zeros when never checked, e.g. in RTI).
+    pub kkt: KktResidual,
+    /// Whether the KKT test passed (SQP) or the QP solved (RTI).
+    pub converged: bool,
+    /// Forecast indices of the pedestrians in the QP.
+    pub selected: Vec<usize>,
+    /// The iterate (multiple-shooting states and inputs, slacks).
+    pub iterate: Iterate,
+    /// Per SQP iteration: the KKT residual before the QP and the accepted step length.
+    pub trace: Vec<(KktResidual, f64)>,
+    /// Accepted active-set Newton steps (not counted as QPs in `StepOutcome::sqp_iterations`).
+    pub newton_steps: u32,
+}
+
+/// What one control step leaves for the next: the plan for the warm start, the applied input
+/// (the rate cost's `u_{-1}`) and the final multipliers.
+struct Memory {
+    warm: Option<PreviousPlan>,
+    u_prev: Input,
+    multipliers: PreviousMultipliers,
+}
+
+impl Memory {
+    fn new() -> Memory {
+        Memory {
+            warm: None,
+            u_prev: Input::zeros(),
+            multipliers: PreviousMultipliers::default(),
+        }
+    }
+}
+
+/// The sparsity patterns of one layout's QP: the cost's Hessian and the constraint matrix
+/// (values are overwritten each iteration).
+struct Patterns {
+    layout: Layout,
+    cost: Pattern,
+    rows: Pattern,
+}
+
+/// Nonlinear MPC. One instance per episode: it keeps the warm start and the clarabel solver.
+pub struct Mpc {
+    s: MpcSettings,
+    qp: Option<QpSolver>,
+    memory: Memory,
+    patterns: Option<Patterns>,
+    last: Option<SolveReport>,
+}
+
+impl std::fmt::Debug for Mpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mpc")
+            .field("settings", &self.s)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Mpc {
+    pub fn new(settings: MpcSettings) -> Result<Self, PlanError> {
+        settings.validate()?;
+        Ok(Mpc {
+            s: settings,
+            qp: None,
+            memory: Memory::new(),
+            patterns: None,
+            last: None,
+        })
+    }
+
+    pub fn settings(&self) -> &MpcSettings {
+        &self.s
+    }
+
+    /// Forget the warm start and the previous input (a new episode); keeps the solver.
+    pub fn reset(&mut self) {
+        self.memory = Memory::new();
+        self.last = None;
+    }
+
+    /// `(QP solves, interior-point iterations)` of this instance's current clarabel solver.
+    pub fn qp_counters(&self) -> (u64, u64) {
+        self.qp
+            .as_ref()
+            .map(|q| (q.solves, q.ipm_iterations))
+            .unwrap_or((0, 0))
+    }
+
+    /// Details of the last step (none when it could not be planned: a non-finite state).
+    pub fn last_report(&self) -> Option<&SolveReport> {
+        self.last.as_ref()
+    }
+
+    /// The OCP cost of an iterate (stage 0 included, slack penalty excluded).
+    pub fn cost(&self, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
+        merit::cost(&self.s, prob, xs, us)
+    }
+
+    /// Brake (a non-finite state: nothing can be planned).
+    fn brake_outcome(&mut self, x0: &State, t0: Instant) -> StepOutcome {
+        let u = fallback::brake_input(&self.s, x0);
+        let plan = if x0.iter().all(|v| v.is_finite()) {
+            fallback::brake_plan(&self.s, x0).0
+        } else {
+            Vec::new()
+        };
+        self.memory.warm = None;
+        self.memory.u_prev = u;
+        self.last = None;
+        StepOutcome {
+            input: u,
+            status: SolveStatus::NumericalError,
+            sqp_iterations: 0,
+            solve_time_s: t0.elapsed().as_secs_f64(),
+            qp_time_s: 0.0,
+            plan,
+            violations: Vec::new(),
+        }
+    }
+
+    /// Set up the step, solve, decide what to apply, keep what the next step needs.
+    fn step_impl(&mut self, req: &PlanRequest<'_>) -> StepOutcome {
+        let t0 = Instant::now();
+        if !req.x0.iter().all(|v| v.is_finite()) {
+            return self.brake_outcome(&req.x0, t0);
+        }
+        let patterns = self.patterns.take();
+        let mut st = StepState::new(&self.s, req, &self.memory, patterns, &mut self.qp);
+        st.solve(&self.s, &mut self.qp);
+        let it = std::mem::take(&mut st.it);
+        let applied = fallback::decide(
+            &self.s,
+            &st.prob,
+            self.memory.warm.as_ref(),
+            it,
+            st.converged,
+            st.failed,
+        );
+        self.finish(st, applied, t0)
+    }
+
+    /// Keep the multipliers, warm start, patterns and report of a finished step.
+    fn finish(&mut self, st: StepState, applied: Applied, t0: Instant) -> StepOutcome {
+        let s = &self.s;
+        let (violations, _) = fallback::violations(s, &st.prob, &applied.xs);
+        let input = s.bicycle.clamp_input(&applied.us[0]);
+        let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
+        let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
+        let selected: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();
+        let full = match &st.y {
+            Some(y) if !st.failed && y.len() == l.num_rows() => {
+                Some((l, selected.clone(), y.clone()))
+            }
+            _ => None,
+        };
+        let curvature = match (&st.curvature.dynamics, &st.curvature.collision) {
+            (Some(d), Some(c)) if !st.failed => {
+                Some((d.clone(), warm::keyed_collision(l.n, c, prob, slots)))
+            }
+            _ => None,
+        };
+        self.memory = Memory {
+            warm: Some((applied.it.xs.clone(), applied.it.us.clone())),
+            u_prev: input,
+            multipliers: PreviousMultipliers { curvature, full },
+        };
+        self.patterns = Some(Patterns {
+            layout: l,
+            cost: st.cost_p,
+            rows: st.rows.a,
+        });
+        self.last = Some(SolveReport {
+            problem: st.prob,
+            cost,
+            max_slack_m: applied.it.max_slack(),
+            kkt: st.kkt,
+            converged: st.converged,
+            selected,
+            iterate: applied.it,
+            trace: st.trace,
+            newton_steps: st.newton_steps,
+        });
+        StepOutcome {
+            input,
+            status: applied.status,
+            sqp_iterations: st.qps,
+            solve_time_s: t0.elapsed().as_secs_f64(),
+            qp_time_s: st.qp_time_s,
+            plan: applied.xs,
+            violations,
+        }
+    }
+}
+
+impl Planner for Mpc {
+    fn step(&mut self, req: &PlanRequest<'_>) -> StepOutcome {
+        self.step_impl(req)
+    }
+}

@@ -1,0 +1,450 @@
+//! One control step: its state ([`StepState`]) and the SQP / RTI loop over it.
+//!
+//! A step starts from the warm start and the previous step's multipliers, then repeats:
+//! the KKT test at the iterate (stop when it passes), an active-set Newton attempt (kept
+//! when it decreases the merit), a QP step with a line search (or, in RTI, the full QP step
+//! and stop). What the step leaves for the next one is in [`super::Memory`].
+
+use std::time::Instant;
+
+use super::super::PlanRequest;
+use super::super::problem::Problem;
+use super::super::qp::{Layout, Pattern, QpOutcome, QpSolver};
+use super::super::settings::MpcSettings;
+use super::assemble::{self, Rows};
+use super::hessian::{self, RawBlock};
+use super::iterate::{CurvatureMultipliers, Iterate, KktResidual};
+use super::merit::{self, Merit};
+use super::newton::{self, MAX_NEWTON_REJECTS, MAX_NEWTON_TRIES, NewtonInput};
+use super::{Memory, Patterns, kkt, warm};
+use crate::scenario::{ConstraintSpec, SolverMode};
+
+/// Everything one control step works on. Built by [`StepState::new`], advanced by
+/// [`StepState::solve`], consumed by the step's report.
+pub(super) struct StepState {
+    /// The step's OCP, resampled onto the planner's grid.
+    pub prob: Problem,
+    /// Indices into `prob.tracks` of the pedestrians in the QP, in slot order.
+    pub slots: Vec<usize>,
+    pub layout: Layout,
+    /// One QP and stop (real-time iteration) instead of a converged SQP.
+    pub rti: bool,
+    /// QPs allowed in this step.
+    pub max_qps: u32,
+    /// Whether active-set Newton steps are tried.
+    pub newton: bool,
+    /// The QP's linear cost (slack penalty included) and the cost's Hessian (upper triangle).
+    pub q: Vec<f64>,
+    pub cost_p: Pattern,
+    /// The QP Hessian's values of the current iteration (same pattern as `cost_p`).
+    pub hess_p: Pattern,
+    /// The constraint rows linearised at `it`, and `it` as the QP's variable vector.
+    pub rows: Rows,
+    pub z: Vec<f64>,
+    /// The current iterate.
+    pub it: Iterate,
+    /// The multipliers of all rows at `it` (none before the first QP).
+    pub y: Option<Vec<f64>>,
+    /// The previous step's multipliers carried onto this step's rows, for a KKT test at the
+    /// warm start (taken by the first test).
+    pub carried_y: Option<Vec<f64>>,
+    /// The multipliers that weight the constraint curvature of the next Hessian.
+    pub curvature: CurvatureMultipliers,
+    /// The L1 merit's penalty weights, one per dynamics, collision and wall row.
+    pub merit_weights: Vec<f64>,
+    /// The last KKT residual computed.
+    pub kkt: KktResidual,
+    pub converged: bool,
+    /// A QP failed or the iterate stopped being finite.
+    pub failed: bool,
+    /// Solve the remaining QPs to `qp_tol_strict` (set after a failed line search).
+    pub strict_qp: bool,
+    /// QPs solved (the SQP iterations), and the time spent inside clarabel (s).
+    pub qps: u32,
+    pub qp_time_s: f64,
+    /// Active-set Newton attempts, rejected attempts and accepted steps.
+    pub newton_tries: u32,
+    pub newton_rejected: u32,
+    pub newton_steps: u32,
+    /// Per QP: the KKT residual before it and the accepted step length.
+    pub trace: Vec<(KktResidual, f64)>,
+}
+
+impl StepState {
+    /// The step's problem, warm start, pedestrian selection, cost and first linearisation.
+    /// Drops `qp` when its layout differs; uses `patterns` when they match the layout.
+    pub fn new(
+        s: &MpcSettings,
+        req: &PlanRequest<'_>,
+        memory: &Memory,
+        patterns: Option<Patterns>,
+        qp: &mut Option<QpSolver>,
+    ) -> StepState {
+        let prob = Problem::new(req, memory.u_prev, s);
+        let mut it = warm::warm_start(s, memory.warm.as_ref(), &req.x0);
+        warm::clamp_to_bounds(&prob, &mut it);
+        let kslots = s.max_pedestrians.min(prob.tracks.len());
+        let slots = prob.select(s, &it.xs, kslots);
+        warm::nudge(s, &prob, &slots, &mut it);
+        let layout = Layout {
+            n: prob.n,
+            k: kslots,
+            h: prob.walls.len(),
+            cbf: matches!(s.constraint, ConstraintSpec::Cbf { .. }),
+        };
+        if qp.as_ref().is_some_and(|qp| qp.layout != layout) {
+            *qp = None;
+        }
+        let rti = s.mode == SolverMode::Rti;
+        let curvature = match &memory.multipliers.curvature {
+            Some((pd, pc)) => warm::shifted_curvature(prob.n, pd, pc, &prob, &slots),
+            None => CurvatureMultipliers::default(),
+        };
+        let carried_y = match &memory.multipliers.full {
+            Some((pl, ids, py)) if !rti && *pl == layout && py.len() == layout.num_rows() => {
+                Some(warm::carry_multipliers(&layout, ids, py, &prob, &slots))
+            }
+            _ => None,
+        };
+        let lin = assemble::linearize(s, &prob, &slots, &it);
+        let (mut trip, mut b) = (Vec::new(), Vec::new());
+        assemble::assemble(s, &layout, &prob, &lin, &it, &mut trip, &mut b);
+        let (cost_p, a) = match patterns {
+            Some(p) if p.layout == layout => (p.cost, p.rows),
+            _ => (
+                cost_pattern(s, &layout, &prob, &it, &slots),
+                Pattern::from_triplets(layout.num_rows(), layout.num_vars(), &trip),
+            ),
+        };
+        let mut rows = Rows { trip, b, a };
+        rows.a.set_values(&rows.trip);
+        StepState {
+            q: assemble::linear_cost(s, &layout, &prob),
+            hess_p: cost_p.clone(),
+            cost_p,
+            z: it.to_z(&layout),
+            rows,
+            merit_weights: vec![1.0; layout.num_dyn_rows() + layout.n * (layout.k + layout.h)],
+            max_qps: if rti { 1 } else { s.max_sqp_iterations },
+            newton: s.active_set_newton && !rti,
+            prob,
+            slots,
+            layout,
+            rti,
+            it,
+            y: None,
+            carried_y,
+            curvature,
+            kkt: KktResidual::default(),
+            converged: false,
+            failed: false,
+            strict_qp: false,
+            qps: 0,
+            qp_time_s: 0.0,
+            newton_tries: 0,
+            newton_rejected: 0,
+            newton_steps: 0,
+            trace: Vec::new(),
+        }
+    }
+
+    /// Iterate until the KKT test passes, the QP budget is spent, or a QP fails.
+    pub fn solve(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>) {
+        loop {
+            if self.stop_test(s) {
+                self.converged = true;
+                return;
+            }
+            let attempt = self.newton_allowed();
+            if !attempt && self.qps >= self.max_qps {
+                return;
+            }
+            // the exact stage blocks at this iterate: the Newton attempt's Hessian, and
+            // convexified the next QP's
+            let raw = hessian::hessian_blocks(
+                s,
+                &self.layout,
+                &self.prob,
+                &self.it,
+                &self.slots,
+                &self.curvature,
+            );
+            if attempt && self.newton_step(s, &raw) {
+                self.relinearise(s);
+                continue;
+            }
+            if self.qps >= self.max_qps || !self.qp_step(s, qp, &raw) {
+                return;
+            }
+            self.relinearise(s);
+        }
+    }
+
+    /// Linearise and assemble the constraint rows at the current iterate.
+    fn relinearise(&mut self, s: &MpcSettings) {
+        let lin = assemble::linearize(s, &self.prob, &self.slots, &self.it);
+        assemble::assemble(
+            s,
+            &self.layout,
+            &self.prob,
+            &lin,
+            &self.it,
+            &mut self.rows.trip,
+            &mut self.rows.b,
+        );
+        self.rows.a.set_values(&self.rows.trip);
+        self.z = self.it.to_z(&self.layout);
+    }
+
+    /// The KKT test: first with the carried multipliers (the warm start may already be a KKT
+    /// point, e.g. a robot parked at its goal: then no QP is solved), then, in SQP mode, with
+    /// the last multipliers.
+    fn stop_test(&mut self, s: &MpcSettings) -> bool {
+        if let Some(y0) = self.carried_y.take() {
+            let r = kkt::residual(
+                &self.layout,
+                &self.cost_p,
+                &self.q,
+                &self.rows,
+                &self.z,
+                &y0,
+            );
+            if kkt::accepts(s, &r) {
+                self.kkt = r;
+                self.y = Some(y0);
+                return true;
+            }
+        }
+        match (&self.y, self.rti) {
+            (Some(y), false) => {
+                self.kkt =
+                    kkt::residual(&self.layout, &self.cost_p, &self.q, &self.rows, &self.z, y);
+                kkt::accepts(s, &self.kkt)
+            }
+            _ => false,
+        }
+    }
+
+    /// After a QP, an active-set Newton step may finish the job (a fast local phase).
+    fn newton_allowed(&self) -> bool {
+        self.newton
+            && self.y.is_some()
+            && self.qps >= 1
+            && self.newton_tries < MAX_NEWTON_TRIES
+            && self.newton_rejected < MAX_NEWTON_REJECTS
+    }
+
+    fn merit<'a>(&'a self, s: &'a MpcSettings) -> Merit<'a> {
+        Merit {
+            s,
+            l: &self.layout,
+            prob: &self.prob,
+            slots: &self.slots,
+            cost_p: &self.cost_p,
+            q: &self.q,
+        }
+    }
+
+    /// An active-set Newton attempt ([`newton::candidates`]); its first candidate that does not
+    /// increase the merit becomes the iterate. Returns whether one was accepted.
+    fn newton_step(&mut self, s: &MpcSettings, raw: &[RawBlock]) -> bool {
+        self.newton_tries += 1;
+        let Some(y) = self.y.as_deref() else {
+            return false;
+        };
+        let cands = newton::candidates(&NewtonInput {
+            s,
+            l: &self.layout,
+            prob: &self.prob,
+            it: &self.it,
+            slots: &self.slots,
+            cost_p: &self.cost_p,
+            q: &self.q,
+            rows: &self.rows,
+            z: &self.z,
+            y,
+            raw,
+        });
+        let accepted = {
+            let m = self.merit(s);
+            let w = &self.merit_weights;
+            let mut pz = vec![0.0; self.layout.num_vars()];
+            let m0 = (!cands.is_empty()).then(|| m.value(&self.z, &self.it, w, &mut pz));
+            m0.and_then(|m0| {
+                cands.into_iter().find_map(|(zn, yn)| {
+                    let trial = Iterate::from_z(&self.layout, &zn, &self.prob.x0);
+                    let mt = m.value(&zn, &trial, w, &mut pz);
+                    (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && trial.all_finite())
+                        .then_some((trial, yn))
+                })
+            })
+        };
+        match accepted {
+            Some((trial, yn)) => {
+                self.newton_steps += 1;
+                self.it = trial;
+                self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yn);
+                self.y = Some(yn);
+                true
+            }
+            None => {
+                self.newton_rejected += 1;
+                false
+            }
+        }
+    }
+
+    /// The QP's linear cost centred at the iterate: the QP is in absolute variables, so
+    /// `q_qp = q - (P_qp - P_cost) z`. Sets `hess_p` to `p_trip`.
+    fn centred_cost(&mut self, p_trip: &[(usize, usize, f64)]) -> Vec<f64> {
+        let nv = self.layout.num_vars();
+        let mut pz = vec![0.0; nv];
+        self.hess_p.set_values(p_trip);
+        self.hess_p.mul_sym_upper(&self.z, &mut pz);
+        let mut q_qp = self.q.clone();
+        for j in 0..nv {
+            q_qp[j] -= pz[j];
+        }
+        self.cost_p.mul_sym_upper(&self.z, &mut pz);
+        for j in 0..nv {
+            q_qp[j] += pz[j];
+        }
+        q_qp
+    }
+
+    /// Solve the QP (building the solver on first use) to the tolerance the step is at;
+    /// `(z, y)` with the slack tightened, none when it failed.
+    fn solve_qp(
+        &mut self,
+        s: &MpcSettings,
+        qp: &mut Option<QpSolver>,
+        p_trip: &[(usize, usize, f64)],
+        q_qp: &[f64],
+    ) -> Option<(Vec<f64>, Vec<f64>)> {
+        let tol = match (self.rti, self.strict_qp) {
+            (true, _) => s.rti_qp_tol,
+            (false, false) => s.qp_tol,
+            (false, true) => s.qp_tol_strict,
+        };
+        if let Some(qp) = qp.as_mut() {
+            qp.set_tolerance(tol);
+        }
+        let (mut zq, mut yq) = (Vec::new(), Vec::new());
+        let (trip, b) = (&self.rows.trip, &self.rows.b);
+        let tq = Instant::now();
+        let outcome = match qp.as_mut() {
+            Some(qp) => qp.solve(trip, p_trip, q_qp, b, &mut zq, &mut yq),
+            None => match QpSolver::new(self.layout, s, trip, p_trip, q_qp, b) {
+                Ok(mut fresh) => {
+                    fresh.set_tolerance(tol);
+                    let o = fresh.solve_current(&mut zq, &mut yq);
+                    *qp = Some(fresh);
+                    o
+                }
+                Err(_) => QpOutcome::Failed(clarabel::solver::SolverStatus::NumericalError),
+            },
+        };
+        self.qp_time_s += tq.elapsed().as_secs_f64();
+        self.qps += 1;
+        if outcome != QpOutcome::Solved {
+            return None;
+        }
+        assemble::tighten_slack(&self.layout, &self.rows, &mut zq);
+        Some((zq, yq))
+    }
+
+    /// One QP step: solve the QP, then take its full step (RTI) or search along it on the
+    /// merit. Returns whether the loop goes on.
+    fn qp_step(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>, raw: &[RawBlock]) -> bool {
+        let p_trip = hessian::qp_hessian(s, &self.layout, raw);
+        let q_qp = self.centred_cost(&p_trip);
+        let Some((zq, yq)) = self.solve_qp(s, qp, &p_trip, &q_qp) else {
+            self.failed = true;
+            return false;
+        };
+        if self.rti {
+            self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
+            self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
+            self.converged = true;
+            return false;
+        }
+        merit::raise_weights(&mut self.merit_weights, &yq);
+        let mut soc_time_s = 0.0;
+        let search = {
+            let trip = &self.rows.trip;
+            let mut soc = |bsoc: &[f64]| -> Option<(Vec<f64>, Vec<f64>)> {
+                let qp = qp.as_mut()?;
+                let (mut zs, mut ys) = (Vec::new(), Vec::new());
+                let tq = Instant::now();
+                let o = qp.solve(trip, &p_trip, &q_qp, bsoc, &mut zs, &mut ys);
+                soc_time_s += tq.elapsed().as_secs_f64();
+                (o == QpOutcome::Solved).then_some((zs, ys))
+            };
+            let soc_ref: Option<&mut dyn FnMut(&[f64]) -> Option<(Vec<f64>, Vec<f64>)>> =
+                if s.second_order_correction {
+                    Some(&mut soc)
+                } else {
+                    None
+                };
+            let m = self.merit(s);
+            merit::line_search(
+                &m,
+                &self.it,
+                &self.z,
+                &zq,
+                &self.rows,
+                &self.merit_weights,
+                soc_ref,
+            )
+        };
+        self.qp_time_s += soc_time_s;
+        self.trace.push((self.kkt, search.alpha));
+        self.accept(search, yq)
+    }
+
+    /// Take a line search's result: the accepted iterate (after a failed search, the last
+    /// trial point) and the multipliers following the step. Returns whether the loop goes on.
+    fn accept(&mut self, search: merit::Search, yq: Vec<f64>) -> bool {
+        let ls_ok = search.accepted.is_some();
+        // no merit decrease along this QP's step: solve the next QPs of this control step
+        // more accurately
+        self.strict_qp |= !ls_ok;
+        let yq = search.soc_multipliers.unwrap_or(yq);
+        let alpha = search.alpha;
+        self.it = match search.accepted {
+            Some(t) => t,
+            None => Iterate::from_z(&self.layout, &search.last_z, &self.prob.x0),
+        };
+        // multipliers follow the step; after a failed line search (no progress in z) the QP's
+        // multipliers are the best estimate at the unchanged iterate
+        let y = match self.y.take() {
+            Some(mut y) if y.len() == yq.len() && alpha < 1.0 && ls_ok => {
+                for (a, b) in y.iter_mut().zip(&yq) {
+                    *a += alpha * (b - *a);
+                }
+                y
+            }
+            _ => yq,
+        };
+        self.curvature = CurvatureMultipliers::of_qp(&self.layout, &y);
+        self.y = Some(y);
+        if !self.it.all_finite() {
+            self.failed = true;
+            return false;
+        }
+        true
+    }
+}
+
+/// The cost's Hessian alone (no multipliers): the sparsity pattern of every QP's `P`.
+fn cost_pattern(
+    s: &MpcSettings,
+    l: &Layout,
+    prob: &Problem,
+    it: &Iterate,
+    slots: &[usize],
+) -> Pattern {
+    let raw = hessian::hessian_blocks(s, l, prob, it, slots, &CurvatureMultipliers::default());
+    let t = hessian::qp_hessian(s, l, &raw);
+    Pattern::from_triplets(l.num_vars(), l.num_vars(), &t)
+}
