@@ -156,6 +156,7 @@ pub fn run_episode(
             forecast: &forecast,
             pedestrian_radius_m: &radii,
             half_planes: &[],
+            wall_segments: &[],
         };
         let before = mpc.qp_counters();
         let out = mpc.step(&req);

@@ -9,7 +9,7 @@ use super::sqp::{KktResidual, SolveReport};
 use super::{SolveStatus, StepOutcome};
 
 /// Version of the export schema.
-pub const EXPORT_SCHEMA_VERSION: u32 = 1;
+pub const EXPORT_SCHEMA_VERSION: u32 = 2;
 
 /// Our solution of one instance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -18,8 +18,11 @@ pub struct ExportSolution {
     pub states: Vec<[f64; 7]>,
     /// `u_0 .. u_{N-1}`.
     pub inputs: Vec<[f64; 2]>,
-    /// Slack `s_1 .. s_N` (m).
+    /// Collision slack `s_1 .. s_N` (m).
     pub slack: Vec<f64>,
+    /// Wall slack `w_1 .. w_N` (m; zeros without walls). Schema 2.
+    #[serde(default)]
+    pub wall_slack: Vec<f64>,
     /// Cost of `states`/`inputs` (stage 0 included, slack penalty excluded).
     pub cost: f64,
     pub status: SolveStatus,
@@ -48,8 +51,13 @@ pub struct OcpInstance {
     pub pedestrians: Vec<Track>,
     /// Forecast indices of the pedestrians that were in our QP (the K most relevant).
     pub selected: Vec<usize>,
-    /// Walls `[nx, ny, offset]`: `nx px + ny py <= offset`, unit normal.
+    /// Walls `[nx, ny, offset]`: `nx px + ny py <= offset`, unit normal (robot radius
+    /// included).
     pub half_planes: Vec<[f64; 3]>,
+    /// Wall segments `[ax, ay, bx, by]` (robot radius not included): at every step `k`,
+    /// `dist(p_k, segment) >= robot_radius_m` on the side the robot comes from. Schema 2.
+    #[serde(default)]
+    pub wall_segments: Vec<[f64; 4]>,
     pub solution: ExportSolution,
 }
 
@@ -82,10 +90,16 @@ impl OcpInstance {
                 .iter()
                 .map(|w| [w.normal[0], w.normal[1], w.offset])
                 .collect(),
+            wall_segments: prob
+                .segments
+                .iter()
+                .map(|g| [g.a[0], g.a[1], g.b[0], g.b[1]])
+                .collect(),
             solution: ExportSolution {
                 states: it.xs.iter().map(st).collect(),
                 inputs: it.us.iter().map(|u| [u[0], u[1]]).collect(),
                 slack: it.slack.clone(),
+                wall_slack: it.wall_slack.clone(),
                 cost: report.cost,
                 status: outcome.status,
                 sqp_iterations: outcome.sqp_iterations,

@@ -38,8 +38,13 @@ pub struct PlanRequest<'a> {
     pub forecast: &'a crate::predict::Forecast,
     /// Radius of each pedestrian in `forecast` order (metres).
     pub pedestrian_radius_m: &'a [f64],
-    /// Static linear constraints on the robot centre (walls), robot radius already included.
+    /// Static linear constraints on the robot centre (corridor walls), robot radius already
+    /// included.
     pub half_planes: &'a [HalfPlane],
+    /// Wall segments as given (room edges, obstacle faces; robot radius not included): the
+    /// robot's disc keeps clear of each at every horizon step, each segment linearised at that
+    /// step's position of the current iterate, on the side of the segment the robot is on now.
+    pub wall_segments: &'a [crate::sim::geometry::Segment],
 }
 
 /// A constraint that is violated in the returned plan (after the solve).
@@ -65,6 +70,10 @@ pub struct StepOutcome {
     /// Planned states `x_0 .. x_N`.
     pub plan: Vec<State>,
     pub violations: Vec<Violation>,
+    /// Largest penetration of the robot's disc into a wall (half-plane or segment) over the
+    /// applied plan (m; 0 when none). Positive only when no wall-respecting plan was found: the
+    /// wall rows have their own slack with `MpcSettings::wall_slack_penalty`.
+    pub wall_violation_m: f64,
 }
 
 /// A closed-loop planner. One instance per episode (it keeps its warm start).

@@ -9,6 +9,7 @@ use super::settings::MpcSettings;
 use super::{HalfPlane, Input, PlanRequest, State};
 use crate::predict::Forecast;
 use crate::scenario::ConstraintSpec;
+use crate::sim::geometry::Segment;
 
 /// Covariance entries are clamped to this magnitude (m^2).
 const MAX_COV_M2: f64 = 1e6;
@@ -47,8 +48,11 @@ pub struct Problem {
     pub xref: State,
     pub u_prev: Input,
     pub tracks: Vec<Track>,
-    /// Walls with unit normals (`normal . p <= offset`).
+    /// Fixed walls with unit normals (`normal . p <= offset`, robot radius included; the rows
+    /// use them through [`Self::wall_plane`], which adds `MpcSettings::wall_margin_m`).
     pub walls: Vec<HalfPlane>,
+    /// Wall segments (robot radius not included), linearised per step by [`Self::wall_plane`].
+    pub segments: Vec<Segment>,
     /// `vx` and `delta` bounds per step `k = 1..=N` (index `k - 1`), widened where the
     /// current state lies outside the nominal box so that the QP stays feasible.
     pub vx_hi: Vec<f64>,
@@ -114,6 +118,108 @@ pub fn wrap_angle(a: f64) -> f64 {
     if w.is_finite() { w } else { 0.0 }
 }
 
+/// Every usable pedestrian of the request's forecast resampled onto the grid (finite means,
+/// within [`IGNORE_DISTANCE_M`] of the robot at some step).
+fn tracks_of(req: &PlanRequest<'_>, s: &MpcSettings, p0: &Vector2<f64>) -> Vec<Track> {
+    let n = s.horizon_steps;
+    let dt = s.dt_s;
+    let f = req.forecast;
+    let mut tracks = Vec::new();
+    let np = f.num_pedestrians();
+    if f.steps > 0 && f.mean.len() >= np * f.steps && f.cov.len() >= np * f.steps {
+        for p in 0..np {
+            let ok = (0..f.steps).all(|j| finite2(&f.mean_at(p, j)));
+            if !ok {
+                continue;
+            }
+            let radius_m = match req.pedestrian_radius_m.get(p) {
+                Some(&r) if r.is_finite() && r >= 0.0 => r.min(1e3),
+                _ => s.default_pedestrian_radius_m,
+            };
+            let mut mean = Vec::with_capacity(n + 1);
+            let mut cov = Vec::with_capacity(n + 1);
+            let mut near = false;
+            for k in 0..=n {
+                let (m, c) = forecast_at(f, p, k as f64 * dt);
+                if !finite2(&m) {
+                    near = false;
+                    break;
+                }
+                near |= (m - *p0).norm() < IGNORE_DISTANCE_M;
+                mean.push([m[0], m[1]]);
+                cov.push([c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]]);
+            }
+            if near && mean.len() == n + 1 {
+                tracks.push(Track {
+                    index: p,
+                    radius_m,
+                    mean,
+                    cov,
+                });
+            }
+        }
+    }
+    tracks
+}
+
+/// The request's wall segments with finite end points.
+fn segments_of(segs: &[Segment]) -> Vec<Segment> {
+    segs.iter()
+        .filter(|g| finite2(&g.a) && finite2(&g.b))
+        .copied()
+        .collect()
+}
+
+/// The unit normal pointing from the line of segment `g` to the side of `p` (to the left of
+/// `a -> b` when `p` is on the line or `g` is a point).
+fn side_normal(g: &Segment, p: &Vector2<f64>) -> Vector2<f64> {
+    let e = g.b - g.a;
+    let len = e.norm();
+    if !(len.is_finite() && len > 1e-12) {
+        return Vector2::new(1.0, 0.0);
+    }
+    let left = Vector2::new(-e[1], e[0]) / len;
+    if left.dot(&(p - g.a)) < 0.0 {
+        -left
+    } else {
+        left
+    }
+}
+
+/// `(b - a) x (p - a)`: positive when `p` is to the left of `a -> b`.
+fn orientation(a: &Vector2<f64>, b: &Vector2<f64>, p: &Vector2<f64>) -> f64 {
+    let (e, d) = (b - a, p - a);
+    e[0] * d[1] - e[1] * d[0]
+}
+
+/// Whether the path from `p` to `q` properly crosses segment `g` (touching does not count).
+fn crosses(g: &Segment, p: &Vector2<f64>, q: &Vector2<f64>) -> bool {
+    orientation(&g.a, &g.b, p) * orientation(&g.a, &g.b, q) < 0.0
+        && orientation(p, q, &g.a) * orientation(p, q, &g.b) < 0.0
+}
+
+/// The wall row of segment `g` at the robot position `p` (the previous horizon step's
+/// position being `p_prev`), as the half-plane `normal . p <= offset` on the robot centre:
+/// `kappa . (p - c) >= r` with `c` the point of `g` closest to `p`. Where the path from
+/// `p_prev` to `p` crosses the segment (or `p` is on it), `kappa` is the segment's normal
+/// towards `p_prev`'s side, so that the row's value is minus the distance and the row pushes
+/// `p` back to the side it came from; elsewhere `kappa = (p - c) / |p - c|`, the gradient of
+/// the distance to the segment (exact linearisation of `dist(p, g) >= r`).
+pub fn segment_plane(g: &Segment, p: &Vector2<f64>, p_prev: &Vector2<f64>, r: f64) -> HalfPlane {
+    let c = g.closest_point(p);
+    let d = p - c;
+    let dist = d.norm();
+    let kappa = if crosses(g, p_prev, p) || !(dist.is_finite() && dist > 1e-9) {
+        side_normal(g, p_prev)
+    } else {
+        d / dist
+    };
+    HalfPlane {
+        normal: -kappa,
+        offset: -kappa.dot(&c) - r,
+    }
+}
+
 impl Problem {
     /// Resample a request. `x0` must be finite (the caller checks).
     pub fn new(req: &PlanRequest<'_>, u_prev: Input, s: &MpcSettings) -> Problem {
@@ -132,43 +238,8 @@ impl Problem {
             x0[2]
         };
 
-        let f = req.forecast;
-        let mut tracks = Vec::new();
-        let np = f.num_pedestrians();
-        if f.steps > 0 && f.mean.len() >= np * f.steps && f.cov.len() >= np * f.steps {
-            for p in 0..np {
-                let ok = (0..f.steps).all(|j| finite2(&f.mean_at(p, j)));
-                if !ok {
-                    continue;
-                }
-                let radius_m = match req.pedestrian_radius_m.get(p) {
-                    Some(&r) if r.is_finite() && r >= 0.0 => r.min(1e3),
-                    _ => s.default_pedestrian_radius_m,
-                };
-                let mut mean = Vec::with_capacity(n + 1);
-                let mut cov = Vec::with_capacity(n + 1);
-                let mut near = false;
-                for k in 0..=n {
-                    let (m, c) = forecast_at(f, p, k as f64 * dt);
-                    if !finite2(&m) {
-                        near = false;
-                        break;
-                    }
-                    near |= (m - p0).norm() < IGNORE_DISTANCE_M;
-                    mean.push([m[0], m[1]]);
-                    cov.push([c[(0, 0)], c[(0, 1)], c[(1, 0)], c[(1, 1)]]);
-                }
-                if near && mean.len() == n + 1 {
-                    tracks.push(Track {
-                        index: p,
-                        radius_m,
-                        mean,
-                        cov,
-                    });
-                }
-            }
-        }
-
+        let tracks = tracks_of(req, s, &p0);
+        let segments = segments_of(req.wall_segments);
         let walls = req
             .half_planes
             .iter()
@@ -210,10 +281,41 @@ impl Problem {
             u_prev: s.bicycle.clamp_input(&u_prev),
             tracks,
             walls,
+            segments,
             vx_hi,
             vx_lo,
             delta_hi,
             delta_lo,
+        }
+    }
+
+    /// Wall rows per step: the fixed half-planes, then the segments.
+    pub fn num_walls(&self) -> usize {
+        self.walls.len() + self.segments.len()
+    }
+
+    /// Wall row `h` (fixed half-planes first, then segments) of a horizon step as a
+    /// half-plane on the robot centre, a segment linearised at the step's robot position `p`
+    /// with `p_prev` that of the step before ([`segment_plane`]). Its nonlinear value at `p`
+    /// is `normal . p - offset` (positive: the disc is in the wall).
+    pub fn wall_plane(
+        &self,
+        s: &MpcSettings,
+        h: usize,
+        p: &Vector2<f64>,
+        p_prev: &Vector2<f64>,
+    ) -> HalfPlane {
+        match self.walls.get(h) {
+            Some(w) => HalfPlane {
+                normal: w.normal,
+                offset: w.offset - s.wall_margin_m,
+            },
+            None => segment_plane(
+                &self.segments[h - self.walls.len()],
+                p,
+                p_prev,
+                s.robot_radius_m + s.wall_margin_m,
+            ),
         }
     }
 

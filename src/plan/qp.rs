@@ -1,10 +1,12 @@
 //! The sparse multiple-shooting QP of one SQP iteration, with a fixed sparsity pattern so
 //! that one clarabel solver per episode is updated in place (`update_P/q/A/b`).
 //!
-//! Variables `z = [u_0, x_1, u_1, x_2, .., u_{N-1}, x_N, s_1 .. s_N]` (`x_0` is fixed and
-//! eliminated; `s_k >= 0` is the slack shared by the collision and wall rows of step `k`).
+//! Variables `z = [u_0, x_1, u_1, x_2, .., u_{N-1}, x_N, s_1 .. s_N, w_1 .. w_N]` (`x_0` is
+//! fixed and eliminated; `s_k >= 0` is the slack of the collision rows of step `k`, `w_k >= 0`
+//! that of its wall rows, present only when there are walls).
 //! Rows: `7N` linearised dynamics (zero cone), then in the non-negative cone `K N` collision
-//! rows, `H N` wall rows, `4N` input bounds, `4N` bounds on `vx` and `delta`, `N` slack signs.
+//! rows, `H N` wall rows, `4N` input bounds, `4N` bounds on `vx` and `delta`, `N` slack signs,
+//! and with walls `N` wall-slack signs.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -21,15 +23,22 @@ pub struct Layout {
     pub n: usize,
     /// Collision rows per step (pedestrian slots).
     pub k: usize,
-    /// Wall rows per step.
+    /// Wall rows per step (fixed half-planes, then segments).
     pub h: usize,
     /// CBF rows couple steps k-1 and k.
     pub cbf: bool,
 }
 
 impl Layout {
+    /// Whether the wall rows (and so the wall slacks) exist.
+    pub fn has_walls(&self) -> bool {
+        self.h > 0
+    }
+    fn wall_slacks(&self) -> usize {
+        if self.has_walls() { self.n } else { 0 }
+    }
     pub fn num_vars(&self) -> usize {
-        10 * self.n
+        10 * self.n + self.wall_slacks()
     }
     /// Column of input component `i` at step `k` (0..N).
     pub fn u(&self, k: usize, i: usize) -> usize {
@@ -42,6 +51,10 @@ impl Layout {
     /// Column of the slack of step `k` (1..=N).
     pub fn s(&self, k: usize) -> usize {
         9 * self.n + k - 1
+    }
+    /// Column of the wall slack of step `k` (1..=N; only with walls).
+    pub fn w(&self, k: usize) -> usize {
+        10 * self.n + k - 1
     }
     pub fn num_dyn_rows(&self) -> usize {
         7 * self.n
@@ -61,8 +74,12 @@ impl Layout {
     pub fn slack_row(&self, k: usize) -> usize {
         self.num_dyn_rows() + self.n * (self.k + self.h + 8) + k - 1
     }
+    /// Row of the sign of the wall slack of step `k` (1..=N; only with walls).
+    pub fn wall_slack_row(&self, k: usize) -> usize {
+        self.num_dyn_rows() + self.n * (self.k + self.h + 9) + k - 1
+    }
     pub fn num_rows(&self) -> usize {
-        self.num_dyn_rows() + self.n * (self.k + self.h + 9)
+        self.num_dyn_rows() + self.n * (self.k + self.h + 9) + self.wall_slacks()
     }
 }
 

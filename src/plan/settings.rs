@@ -41,8 +41,18 @@ pub struct MpcSettings {
     pub default_pedestrian_radius_m: f64,
     /// Bicycle model and bounds.
     pub bicycle: BicycleParams,
-    /// Exact-penalty weight on the per-step slack of the collision and wall rows. Default 1e4.
+    /// Exact-penalty weight on the per-step slack of the collision rows. Default 1e4.
     pub slack_penalty: f64,
+    /// Exact-penalty weight on the per-step slack of the wall rows (half-planes and segments),
+    /// a slack of their own: used only when no plan respects the walls. Default 1e6 (a wall
+    /// multiplier is a force-like price of the wall; 1e6 is two orders above the collision
+    /// penalty, so a plan never trades a wall violation for a pedestrian one).
+    pub wall_slack_penalty: f64,
+    /// Extra clearance the plan keeps from every wall beyond the robot radius (m). Default 1e-4
+    /// (`violation_tol_m`): with the QP solved to 1e-6 and dynamics defects up to
+    /// `kkt_primal_tol`, a plan that touches a wall exactly would leave executed states up to
+    /// ~1e-8 m inside it by round-off (measured in the head-on corridor).
+    pub wall_margin_m: f64,
     /// SQP iteration cap (QPs per control step). Default 40.
     pub max_sqp_iterations: u32,
     /// Stationarity tolerance of the KKT stopping test, relative to `1 + |grad f|_inf`. Default 1e-3
@@ -79,6 +89,12 @@ pub struct MpcSettings {
     /// slack (measured: 1e-4 is 10 % faster at 20 pedestrians but at 100 pedestrians gives 36
     /// instead of 5 slack steps with the CBF and a closest approach of 0 m instead of 0.34 m).
     pub rti_qp_tol: f64,
+    /// QPs an RTI step may take: after its QP, another full QP step is taken (relinearised at
+    /// the new iterate) only while the plan it gives puts the robot's disc into a wall by more
+    /// than `violation_tol_m` (a safeguard; 1 = plain RTI). Default 3 (measured in
+    /// `book/src/planner.md`: in the L-shaped room one step of 14 takes a second QP, none a
+    /// third; scenes without walls never take one).
+    pub rti_max_qps: u32,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
     /// Weight (m/s) of the time of closest approach in the relevance score. Default 0.25.
@@ -100,6 +116,8 @@ impl Default for MpcSettings {
             default_pedestrian_radius_m: 0.15,
             bicycle: BicycleParams::default(),
             slack_penalty: 1e4,
+            wall_slack_penalty: 1e6,
+            wall_margin_m: 1e-4,
             max_sqp_iterations: 40,
             kkt_stationarity_tol: 1e-3,
             kkt_primal_tol: 1e-5,
@@ -111,6 +129,7 @@ impl Default for MpcSettings {
             qp_tol: 1e-6,
             qp_tol_strict: 1e-8,
             rti_qp_tol: 1e-5,
+            rti_max_qps: 3,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,
@@ -217,6 +236,8 @@ impl MpcSettings {
         positive("bicycle.max_speed_m_s", b.max_speed_m_s)?;
         non_negative("bicycle.max_reverse_speed_m_s", b.max_reverse_speed_m_s)?;
         positive("slack_penalty", self.slack_penalty)?;
+        positive("wall_slack_penalty", self.wall_slack_penalty)?;
+        non_negative("wall_margin_m", self.wall_margin_m)?;
         if self.max_sqp_iterations == 0 {
             return Err(bad("max_sqp_iterations", 0.0, "must be >= 1"));
         }
@@ -228,6 +249,9 @@ impl MpcSettings {
         positive("qp_tol", self.qp_tol)?;
         positive("rti_qp_tol", self.rti_qp_tol)?;
         positive("qp_tol_strict", self.qp_tol_strict)?;
+        if self.rti_max_qps == 0 {
+            return Err(bad("rti_max_qps", 0.0, "must be >= 1"));
+        }
         if self.qp_max_iterations == 0 {
             return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));
         }

@@ -315,6 +315,7 @@ pub fn simulate(
             forecast: &forecast,
             pedestrian_radius_m: &radii,
             half_planes: &half_planes,
+            wall_segments: &[],
         };
         let out = planner.step(&request);
         if !out.input.iter().all(|v| v.is_finite()) {

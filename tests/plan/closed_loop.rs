@@ -45,6 +45,7 @@ fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
             forecast: &f,
             pedestrian_radius_m: &radii,
             half_planes: &[],
+            wall_segments: &[],
         };
         let out = mpc.step(&req);
         let r = mpc.last_report().expect("report");
@@ -222,6 +223,7 @@ fn corridor_walls_are_respected_while_passing_a_pedestrian() {
             forecast: &f,
             pedestrian_radius_m: &[0.15],
             half_planes: &walls,
+            wall_segments: &[],
         };
         let out = mpc.step(&req);
         assert_ne!(out.status, SolveStatus::SolvedWithSlack, "step {step}");
@@ -314,6 +316,7 @@ fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
                 forecast: &f,
                 pedestrian_radius_m: &radii,
                 half_planes: &[],
+                wall_segments: &[],
             };
             let oa = a.step(&req);
             let ob = b.step(&req);

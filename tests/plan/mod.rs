@@ -4,3 +4,4 @@ mod constraints;
 mod dynamics;
 mod reference;
 mod robustness;
+mod walls;

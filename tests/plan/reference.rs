@@ -193,6 +193,7 @@ fn converged_sqp_matches_independent_nlp_solver() {
         forecast: &forecast,
         pedestrian_radius_m: &[0.15],
         half_planes: &[],
+        wall_segments: &[],
     };
     let _ = mpc.step(&req);
     let rep = mpc.last_report().expect("report");

@@ -147,6 +147,7 @@ proptest! {
                 forecast: &f,
                 pedestrian_radius_m: &radii,
                 half_planes: &walls,
+                wall_segments: &[],
             };
             let out = mpc.step(&req);
             check_outcome(&st, &out)?;
@@ -181,6 +182,10 @@ fn non_finite_input_gives_braking_not_nan() {
         half_planes: &[HalfPlane {
             normal: Vector2::zeros(),
             offset: 1.0,
+        }],
+        wall_segments: &[crowdspec::sim::geometry::Segment {
+            a: Vector2::new(f64::NAN, 0.0),
+            b: Vector2::new(1.0, f64::INFINITY),
         }],
     };
     let out = mpc.step(&req);
@@ -218,6 +223,7 @@ fn robot_inside_a_disc_is_reported_and_escapes() {
         forecast: &f,
         pedestrian_radius_m: &[0.15],
         half_planes: &[],
+        wall_segments: &[],
     };
     let out = mpc.step(&req);
     assert_eq!(out.status, SolveStatus::SolvedWithSlack);
@@ -445,6 +451,10 @@ fn extreme_finite_inputs_stay_finite() {
                 half_planes: &[HalfPlane {
                     normal: Vector2::new(1e-300, 1e300),
                     offset: 1e300,
+                }],
+                wall_segments: &[crowdspec::sim::geometry::Segment {
+                    a: Vector2::new(-1e300, 1e-300),
+                    b: Vector2::new(1e300, 1e300),
                 }],
             };
             for _ in 0..2 {

@@ -93,6 +93,7 @@ impl Planner for SteerToGoal {
             qp_time_s: 0.0,
             plan: vec![r.x0],
             violations: vec![],
+            wall_violation_m: 0.0,
         }
     }
 }

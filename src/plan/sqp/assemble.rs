@@ -79,17 +79,39 @@ pub(super) fn assemble(
     b.resize(l.num_rows(), 0.0);
     dynamics_rows(l, lin, it, trip, b);
     collision_rows(l, lin, it, trip, b);
-    // walls: n.p_k - s_k <= offset
+    wall_rows(s, l, prob, it, trip, b);
+    bound_rows(s, l, prob, trip, b);
+}
+
+/// Walls: `n.p_k - w_k <= offset`, segments linearised at the iterate's `p_k` (and `p_{k-1}`
+/// for the side), then the wall slacks' signs.
+fn wall_rows(
+    s: &MpcSettings,
+    l: &Layout,
+    prob: &Problem,
+    it: &Iterate,
+    trip: &mut Vec<(usize, usize, f64)>,
+    b: &mut [f64],
+) {
+    if !l.has_walls() {
+        return;
+    }
     for k in 1..=l.n {
-        for (h, w) in prob.walls.iter().enumerate() {
+        let (pk, pkm1) = (pos(&it.xs[k]), pos(&it.xs[k - 1]));
+        for h in 0..l.h {
+            let w = prob.wall_plane(s, h, &pk, &pkm1);
             let row = l.wall_row(k, h);
             trip.push((row, l.x(k, 0), w.normal[0]));
             trip.push((row, l.x(k, 1), w.normal[1]));
-            trip.push((row, l.s(k), -1.0));
+            trip.push((row, l.w(k), -1.0));
             b[row] = w.offset;
         }
     }
-    bound_rows(s, l, prob, trip, b);
+    for k in 1..=l.n {
+        let row = l.wall_slack_row(k);
+        trip.push((row, l.w(k), -1.0));
+        b[row] = 0.0;
+    }
 }
 
 /// Dynamics: `x_{k+1} - A x_k - B u_k = f(xbar, ubar) - A xbar - B ubar`.
@@ -203,12 +225,16 @@ pub(super) fn linear_cost(s: &MpcSettings, l: &Layout, prob: &Problem) -> Vec<f6
             q[l.x(k, i)] = -2.0 * scale * w.q[i] * prob.xref[i];
         }
         q[l.s(k)] = s.slack_penalty;
+        if l.has_walls() {
+            q[l.w(k)] = s.wall_slack_penalty;
+        }
     }
     q
 }
 
 /// Nonlinear values, in the QP's `A z - b` form, of the dynamics rows
-/// (`x_{k+1} - F(x_k, u_k)`) and collision rows (`-(g + s_k)`) at an iterate.
+/// (`x_{k+1} - F(x_k, u_k)`), collision rows (`-(g + s_k)`) and segment wall rows
+/// (`n.p_k - offset - w_k` with the segment linearised at `p_k`) at an iterate.
 pub(super) fn nonlinear_rows(
     s: &MpcSettings,
     l: &Layout,
@@ -230,31 +256,37 @@ pub(super) fn nonlinear_rows(
             let r = prob.collision_row(s, &prob.tracks[t], k, &pk, &pkm1);
             out.push((l.coll_row(k, j), -(r.value + it.slack[k - 1])));
         }
+        for h in prob.walls.len()..l.h {
+            let w = prob.wall_plane(s, h, &pk, &pkm1);
+            let v = w.normal.dot(&pk) - w.offset - it.wall_slack[k - 1];
+            out.push((l.wall_row(k, h), v));
+        }
     }
     out
 }
 
-/// Replace each step's slack in a QP solution by the least value its collision and wall rows
-/// need at the solution's positions, `s_k = max(0, max_rows (A_row z - b_row) + s_k)`: the exact
-/// minimiser over `s_k` of the QP with the other variables fixed (the penalty is increasing in
-/// `s_k`). An interior-point solution keeps every slack strictly positive, of the order of its
-/// tolerance even where no row needs it; this removes that artefact.
+/// Replace each step's slacks in a QP solution by the least values their rows need at the
+/// solution's positions, `s_k = max(0, max_rows (A_row z - b_row) + s_k)` over the collision
+/// rows and likewise `w_k` over the wall rows: the exact minimiser over each slack of the QP
+/// with the other variables fixed (the penalty is increasing in it). An interior-point
+/// solution keeps every slack strictly positive, of the order of its tolerance even where no
+/// row needs it; this removes that artefact.
 pub(super) fn tighten_slack(l: &Layout, rows: &Rows, z: &mut [f64]) {
     if z.len() != l.num_vars() || rows.b.len() != l.num_rows() {
         return;
     }
     let az = rows.a_times(z);
-    for k in 1..=l.n {
-        let sk = z[l.s(k)];
-        let mut need = 0.0f64;
-        let idx = (0..l.k)
-            .map(|j| l.coll_row(k, j))
-            .chain((0..l.h).map(|h| l.wall_row(k, h)));
-        for row in idx {
-            need = need.max(az[row] + sk - rows.b[row]);
-        }
+    let least = |col: usize, idx: &mut dyn Iterator<Item = usize>, z: &mut [f64]| {
+        let sk = z[col];
+        let need = idx.fold(0.0f64, |m, row| m.max(az[row] + sk - rows.b[row]));
         if need.is_finite() {
-            z[l.s(k)] = need;
+            z[col] = need;
+        }
+    };
+    for k in 1..=l.n {
+        least(l.s(k), &mut (0..l.k).map(|j| l.coll_row(k, j)), z);
+        if l.has_walls() {
+            least(l.w(k), &mut (0..l.h).map(|h| l.wall_row(k, h)), z);
         }
     }
 }

@@ -50,7 +50,7 @@ pub(super) fn shifted_previous(
 }
 
 /// Violated constraints of a rolled-out plan, over every pedestrian and step, and the largest
-/// wall violation (m, may be negative).
+/// penetration of the robot's disc into a wall (m; 0 when the plan keeps clear).
 pub(super) fn violations(s: &MpcSettings, prob: &Problem, xs: &[State]) -> (Vec<Violation>, f64) {
     let mut out = Vec::new();
     let mut wall_violation: f64 = 0.0;
@@ -67,11 +67,21 @@ pub(super) fn violations(s: &MpcSettings, prob: &Problem, xs: &[State]) -> (Vec<
                 });
             }
         }
-        for w in &prob.walls {
-            wall_violation = wall_violation.max(w.normal.dot(&pk) - w.offset);
+        for h in 0..prob.num_walls() {
+            let w = prob.wall_plane(s, h, &pk, &pkm1);
+            // the rows keep `wall_margin_m` more: the disc's penetration is the rest
+            wall_violation = wall_violation.max(w.normal.dot(&pk) - w.offset - s.wall_margin_m);
         }
     }
     (out, wall_violation)
+}
+
+/// The largest wall violation (m) of the plan the iterate's inputs give (clamped, rolled out
+/// from `x0`).
+pub(super) fn rollout_wall_violation(s: &MpcSettings, prob: &Problem, it: &Iterate) -> f64 {
+    let us: Vec<Input> = it.us.iter().map(|u| s.bicycle.clamp_input(u)).collect();
+    let xs = dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
+    violations(s, prob, &xs).1
 }
 
 /// No constraint of the rolled-out plan is violated beyond the tolerance.
@@ -126,7 +136,7 @@ pub(super) fn decide(
     let xs = dynamics::rollout(&x0, &us, s.dt_s, &s.bicycle);
     let status = if !converged {
         SolveStatus::IterationLimit
-    } else if it.max_slack() > s.slack_tol_m {
+    } else if it.max_slack() > s.slack_tol_m || it.max_wall_slack() > s.slack_tol_m {
         SolveStatus::SolvedWithSlack
     } else {
         SolveStatus::Solved

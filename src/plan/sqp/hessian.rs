@@ -163,6 +163,35 @@ fn add_collision_curvature(
     curved
 }
 
+/// Adds the curvature of the segment wall rows on `p_k` weighted by `yw`: where the closest
+/// point of a segment is an end point `e`, the row is `|p - e| - r >= 0` with curvature
+/// `(I - kappa kappa^T) / |p - e|`; along a segment's interior it is linear. Returns whether it
+/// added any.
+fn add_wall_curvature(
+    blk: &mut Block,
+    l: &Layout,
+    prob: &Problem,
+    it: &Iterate,
+    k: usize,
+    yw: &[f64],
+) -> bool {
+    let mut curved = false;
+    let p = pos(&it.xs[k]);
+    for (g, seg) in prob.segments.iter().enumerate() {
+        let h = prob.walls.len() + g;
+        let yv = yw[(k - 1) * l.h + h];
+        if yv <= 0.0 {
+            continue;
+        }
+        let c = seg.closest_point(&p);
+        if (c == seg.a || c == seg.b) && (p - c).norm() > 1e-9 {
+            add_distance_curvature(blk, &p, &c, -yv);
+            curved = true;
+        }
+    }
+    curved
+}
+
 /// The exact per-stage blocks of the Lagrangian's Hessian before the input-rate term: the
 /// cost's Hessian plus the curvature of the constraints weighted by the multipliers `y`
 /// (dynamics rows, `7N`; collision rows, `K N`). Block `k` is on `(x_k, u_k)` (rows and
@@ -189,6 +218,9 @@ pub(super) fn hessian_blocks(
         }
         if let (Some(yc), true) = (y.collision.as_deref(), k >= 1) {
             curved |= add_collision_curvature(&mut blk, s, l, prob, it, slots, k, yc);
+        }
+        if let (Some(yw), true) = (y.walls.as_deref(), k >= 1) {
+            curved |= add_wall_curvature(&mut blk, l, prob, it, k, yw);
         }
         if k == 0 {
             for a in 0..9 {

@@ -6,12 +6,14 @@ use nalgebra::Vector2;
 use super::super::qp::Layout;
 use super::super::{Input, State};
 
-/// The SQP iterate: `x_0 .. x_N` (`x_0` fixed), `u_0 .. u_{N-1}`, slacks `s_1 .. s_N`.
+/// The SQP iterate: `x_0 .. x_N` (`x_0` fixed), `u_0 .. u_{N-1}`, collision slacks
+/// `s_1 .. s_N` and wall slacks `w_1 .. w_N` (zero when there are no walls).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Iterate {
     pub xs: Vec<State>,
     pub us: Vec<Input>,
     pub slack: Vec<f64>,
+    pub wall_slack: Vec<f64>,
 }
 
 impl Iterate {
@@ -25,6 +27,9 @@ impl Iterate {
                 z[l.x(k + 1, i)] = self.xs[k + 1][i];
             }
             z[l.s(k + 1)] = self.slack[k];
+            if l.has_walls() {
+                z[l.w(k + 1)] = self.wall_slack[k];
+            }
         }
         z
     }
@@ -36,6 +41,7 @@ impl Iterate {
             xs,
             us,
             slack: vec![0.0; n],
+            wall_slack: vec![0.0; n],
         }
     }
 
@@ -45,12 +51,19 @@ impl Iterate {
         xs.push(*x0);
         let mut us = Vec::with_capacity(l.n);
         let mut slack = Vec::with_capacity(l.n);
+        let mut wall_slack = Vec::with_capacity(l.n);
         for k in 0..l.n {
             us.push(Input::new(z[l.u(k, 0)], z[l.u(k, 1)]));
             xs.push(State::from_fn(|i, _| z[l.x(k + 1, i)]));
             slack.push(z[l.s(k + 1)]);
+            wall_slack.push(if l.has_walls() { z[l.w(k + 1)] } else { 0.0 });
         }
-        Iterate { xs, us, slack }
+        Iterate {
+            xs,
+            us,
+            slack,
+            wall_slack,
+        }
     }
 
     /// Every state, input and slack is finite.
@@ -58,11 +71,17 @@ impl Iterate {
         self.xs.iter().all(|x| x.iter().all(|v| v.is_finite()))
             && self.us.iter().all(|u| u.iter().all(|v| v.is_finite()))
             && self.slack.iter().all(|v| v.is_finite())
+            && self.wall_slack.iter().all(|v| v.is_finite())
     }
 
-    /// Largest slack (m), 0 when there is none.
+    /// Largest collision slack (m), 0 when there is none.
     pub(super) fn max_slack(&self) -> f64 {
         self.slack.iter().fold(0.0f64, |m, v| m.max(*v))
+    }
+
+    /// Largest wall slack (m), 0 when there is none.
+    pub(super) fn max_wall_slack(&self) -> f64 {
+        self.wall_slack.iter().fold(0.0f64, |m, v| m.max(*v))
     }
 }
 
@@ -83,12 +102,13 @@ pub struct KktResidual {
 }
 
 /// The multipliers that weight the constraint curvature in the Hessian: dynamics rows (`7N`,
-/// stage-major) and collision rows (`K N`, step-major). Either part may be unknown (no
-/// curvature from it), e.g. at the first step of an episode.
+/// stage-major), collision rows (`K N`, step-major) and wall rows (`H N`, step-major). Any part
+/// may be unknown (no curvature from it), e.g. at the first step of an episode.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(super) struct CurvatureMultipliers {
     pub dynamics: Option<Vec<f64>>,
     pub collision: Option<Vec<f64>>,
+    pub walls: Option<Vec<f64>>,
 }
 
 impl CurvatureMultipliers {
@@ -96,9 +116,11 @@ impl CurvatureMultipliers {
     /// order): the only place where a multiplier vector is split.
     pub fn of_qp(l: &Layout, y: &[f64]) -> Self {
         let nd = l.num_dyn_rows();
+        let nc = nd + l.n * l.k;
         CurvatureMultipliers {
             dynamics: Some(y[..nd].to_vec()),
-            collision: Some(y[nd..nd + l.n * l.k].to_vec()),
+            collision: Some(y[nd..nc].to_vec()),
+            walls: l.has_walls().then(|| y[nc..nc + l.n * l.h].to_vec()),
         }
     }
 }

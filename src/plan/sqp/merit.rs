@@ -89,9 +89,10 @@ impl Merit<'_> {
                 let r = prob.collision_row(s, &prob.tracks[t], k, &pk, &pkm1);
                 v += w[l.coll_row(k, j)] * (-(r.value + it.slack[k - 1])).max(0.0);
             }
-            for (h, wall) in prob.walls.iter().enumerate() {
+            for h in 0..l.h {
+                let wall = prob.wall_plane(s, h, &pk, &pkm1);
                 v += w[l.wall_row(k, h)]
-                    * (wall.normal.dot(&pk) - wall.offset - it.slack[k - 1]).max(0.0);
+                    * (wall.normal.dot(&pk) - wall.offset - it.wall_slack[k - 1]).max(0.0);
             }
         }
         v

@@ -46,8 +46,10 @@ pub struct SolveReport {
     pub problem: Problem,
     /// The problem's cost at the returned iterate (without the slack penalty).
     pub cost: f64,
-    /// Largest slack of the returned iterate (m).
+    /// Largest collision slack of the returned iterate (m).
     pub max_slack_m: f64,
+    /// Largest wall slack of the returned iterate (m).
+    pub max_wall_slack_m: f64,
     /// KKT residuals at the returned iterate (zeros when never checked, e.g. in RTI).
     pub kkt: KktResidual,
     /// Whether the KKT test passed (SQP) or the QP solved (RTI).
@@ -164,6 +166,7 @@ impl Mpc {
             qp_time_s: 0.0,
             plan,
             violations: Vec::new(),
+            wall_violation_m: 0.0,
         }
     }
 
@@ -191,7 +194,7 @@ impl Mpc {
     /// Keep the multipliers, warm start, patterns and report of a finished step.
     fn finish(&mut self, st: StepState, applied: Applied, t0: Instant) -> StepOutcome {
         let s = &self.s;
-        let (violations, _) = fallback::violations(s, &st.prob, &applied.xs);
+        let (violations, wall_violation) = fallback::violations(s, &st.prob, &applied.xs);
         let input = s.bicycle.clamp_input(&applied.us[0]);
         let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
         let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
@@ -222,6 +225,7 @@ impl Mpc {
             problem: st.prob,
             cost,
             max_slack_m: applied.it.max_slack(),
+            max_wall_slack_m: applied.it.max_wall_slack(),
             kkt: st.kkt,
             converged: st.converged,
             selected,
@@ -237,6 +241,7 @@ impl Mpc {
             qp_time_s: st.qp_time_s,
             plan: applied.xs,
             violations,
+            wall_violation_m: wall_violation.max(0.0),
         }
     }
 }

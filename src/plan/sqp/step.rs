@@ -16,7 +16,7 @@ use super::hessian::{self, RawBlock};
 use super::iterate::{CurvatureMultipliers, Iterate, KktResidual};
 use super::merit::{self, Merit};
 use super::newton::{self, MAX_NEWTON_REJECTS, MAX_NEWTON_TRIES, NewtonInput};
-use super::{Memory, Patterns, kkt, warm};
+use super::{Memory, Patterns, fallback, kkt, warm};
 use crate::scenario::{ConstraintSpec, SolverMode};
 
 /// Everything one control step works on. Built by [`StepState::new`], advanced by
@@ -89,7 +89,7 @@ impl StepState {
         let layout = Layout {
             n: prob.n,
             k: kslots,
-            h: prob.walls.len(),
+            h: prob.num_walls(),
             cbf: matches!(s.constraint, ConstraintSpec::Cbf { .. }),
         };
         if qp.as_ref().is_some_and(|qp| qp.layout != layout) {
@@ -125,7 +125,11 @@ impl StepState {
             z: it.to_z(&layout),
             rows,
             merit_weights: vec![1.0; layout.num_dyn_rows() + layout.n * (layout.k + layout.h)],
-            max_qps: if rti { 1 } else { s.max_sqp_iterations },
+            max_qps: if rti {
+                s.rti_max_qps
+            } else {
+                s.max_sqp_iterations
+            },
             newton: s.active_set_newton && !rti,
             prob,
             slots,
@@ -363,10 +367,14 @@ impl StepState {
             return false;
         };
         if self.rti {
+            // the full QP step; another one (up to `rti_max_qps`) only while the plan it
+            // gives puts the disc into a wall
             self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
             self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
             self.converged = true;
-            return false;
+            return self.qps < self.max_qps
+                && self.layout.has_walls()
+                && fallback::rollout_wall_violation(s, &self.prob, &self.it) > s.violation_tol_m;
         }
         merit::raise_weights(&mut self.merit_weights, &yq);
         let mut soc_time_s = 0.0;

@@ -126,6 +126,9 @@ pub(super) fn carry_multipliers(
             y[l.xbound_row(k, i)] = py[l.xbound_row(k, i)];
         }
         y[l.slack_row(k)] = py[l.slack_row(k)];
+        if l.has_walls() {
+            y[l.wall_slack_row(k)] = py[l.wall_slack_row(k)];
+        }
     }
     y
 }
@@ -162,6 +165,7 @@ pub(super) fn shifted_curvature(
     CurvatureMultipliers {
         dynamics,
         collision: Some(c),
+        walls: None,
     }
 }
 
