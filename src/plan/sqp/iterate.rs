@@ -125,12 +125,15 @@ impl CurvatureMultipliers {
     }
 }
 
+/// Collision multipliers keyed by (forecast index, step): `(index, k, y)`.
+pub(super) type KeyedCollision = Vec<(usize, usize, f64)>;
+
 /// The multipliers a control step leaves for the next one.
 #[derive(Debug, Clone, Default)]
 pub(super) struct PreviousMultipliers {
     /// Dynamics multipliers (`7N`) and collision multipliers keyed by (forecast index, step),
     /// for the first Hessian of the next step.
-    pub curvature: Option<(Vec<f64>, Vec<(usize, usize, f64)>)>,
+    pub curvature: Option<(Vec<f64>, KeyedCollision)>,
     /// All final multipliers with their layout and the forecast indices of the pedestrian
     /// slots, for the KKT test at the next step's warm start.
     pub full: Option<(Layout, Vec<usize>, Vec<f64>)>,

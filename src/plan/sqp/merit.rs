@@ -104,6 +104,10 @@ impl Merit<'_> {
     }
 }
 
+/// A second-order-correction solve: the QP with its rows' right-hand side replaced, giving
+/// `(z, y)` when it solved.
+pub(super) type SocSolve<'a> = &'a mut dyn FnMut(&[f64]) -> Option<(Vec<f64>, Vec<f64>)>;
+
 /// The outcome of a line search.
 pub(super) struct Search {
     /// The accepted iterate, none when no trial decreased the merit enough.
@@ -128,7 +132,7 @@ pub(super) fn line_search(
     zq: &[f64],
     rows: &Rows,
     w: &[f64],
-    soc: Option<&mut dyn FnMut(&[f64]) -> Option<(Vec<f64>, Vec<f64>)>>,
+    soc: Option<SocSolve<'_>>,
 ) -> Search {
     let nv = z.len();
     let x0 = it.xs[0];

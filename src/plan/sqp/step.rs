@@ -388,12 +388,11 @@ impl StepState {
                 soc_time_s += tq.elapsed().as_secs_f64();
                 (o == QpOutcome::Solved).then_some((zs, ys))
             };
-            let soc_ref: Option<&mut dyn FnMut(&[f64]) -> Option<(Vec<f64>, Vec<f64>)>> =
-                if s.second_order_correction {
-                    Some(&mut soc)
-                } else {
-                    None
-                };
+            let soc_ref: Option<merit::SocSolve<'_>> = if s.second_order_correction {
+                Some(&mut soc)
+            } else {
+                None
+            };
             let m = self.merit(s);
             merit::line_search(
                 &m,
