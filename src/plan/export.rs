@@ -3,13 +3,13 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::SolveStatus;
-use super::mpc::{Iterate, KktResidual};
-use super::problem::{Problem, Track};
+use super::problem::Track;
 use super::settings::MpcSettings;
+use super::sqp::{KktResidual, SolveReport};
+use super::{SolveStatus, StepOutcome};
 
 /// Version of the export schema.
-pub const EXPORT_SCHEMA_VERSION: u32 = 1;
+pub const EXPORT_SCHEMA_VERSION: u32 = 2;
 
 /// Our solution of one instance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -18,8 +18,11 @@ pub struct ExportSolution {
     pub states: Vec<[f64; 7]>,
     /// `u_0 .. u_{N-1}`.
     pub inputs: Vec<[f64; 2]>,
-    /// Slack `s_1 .. s_N` (m).
+    /// Collision slack `s_1 .. s_N` (m).
     pub slack: Vec<f64>,
+    /// Wall slack `w_1 .. w_N` (m; zeros without walls). Schema 2.
+    #[serde(default)]
+    pub wall_slack: Vec<f64>,
     /// Cost of `states`/`inputs` (stage 0 included, slack penalty excluded).
     pub cost: f64,
     pub status: SolveStatus,
@@ -48,25 +51,27 @@ pub struct OcpInstance {
     pub pedestrians: Vec<Track>,
     /// Forecast indices of the pedestrians that were in our QP (the K most relevant).
     pub selected: Vec<usize>,
-    /// Walls `[nx, ny, offset]`: `nx px + ny py <= offset`, unit normal.
+    /// Walls `[nx, ny, offset]`: `nx px + ny py <= offset`, unit normal (robot radius
+    /// included).
     pub half_planes: Vec<[f64; 3]>,
+    /// Wall segments `[ax, ay, bx, by]` (robot radius not included): at every step `k`,
+    /// `dist(p_k, segment) >= robot_radius_m` on the side the robot comes from. Schema 2.
+    #[serde(default)]
+    pub wall_segments: Vec<[f64; 4]>,
     pub solution: ExportSolution,
 }
 
 impl OcpInstance {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
+    /// The instance of control step `step` from what the planner returned and reported.
+    pub fn from_step(
         step: usize,
         s: &MpcSettings,
-        prob: &Problem,
-        selected: &[usize],
-        it: &Iterate,
-        cost: f64,
-        status: SolveStatus,
-        sqp_iterations: u32,
-        kkt: &KktResidual,
+        outcome: &StepOutcome,
+        report: &SolveReport,
     ) -> OcpInstance {
         let st = |x: &super::State| std::array::from_fn(|i| x[i]);
+        let prob = &report.problem;
+        let it = &report.iterate;
         OcpInstance {
             step,
             settings: s.clone(),
@@ -79,20 +84,26 @@ impl OcpInstance {
             delta_max: prob.delta_hi.clone(),
             delta_min: prob.delta_lo.clone(),
             pedestrians: prob.tracks.clone(),
-            selected: selected.to_vec(),
+            selected: report.selected.clone(),
             half_planes: prob
                 .walls
                 .iter()
                 .map(|w| [w.normal[0], w.normal[1], w.offset])
                 .collect(),
+            wall_segments: prob
+                .segments
+                .iter()
+                .map(|g| [g.a[0], g.a[1], g.b[0], g.b[1]])
+                .collect(),
             solution: ExportSolution {
                 states: it.xs.iter().map(st).collect(),
                 inputs: it.us.iter().map(|u| [u[0], u[1]]).collect(),
                 slack: it.slack.clone(),
-                cost,
-                status,
-                sqp_iterations,
-                kkt: *kkt,
+                wall_slack: it.wall_slack.clone(),
+                cost: report.cost,
+                status: outcome.status,
+                sqp_iterations: outcome.sqp_iterations,
+                kkt: report.kkt,
             },
         }
     }

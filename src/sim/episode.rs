@@ -401,15 +401,14 @@ impl<'a> Episode<'a> {
 
     /// One planner step on `forecast`.
     fn plan(&mut self, forecast: &Forecast, step: usize) -> Result<StepOutcome, EpisodeError> {
-        let p = self.position();
-        self.walls
-            .half_planes(&p, self.r_robot, &mut self.half_planes);
+        self.walls.half_planes(&mut self.half_planes);
         let request = PlanRequest {
             x0: self.x,
             goal: self.goal,
             forecast,
             pedestrian_radius_m: &self.radii,
             half_planes: &self.half_planes,
+            wall_segments: &self.walls.segments,
         };
         let out = self.planner.step(&request);
         if !out.input.iter().all(|v| v.is_finite()) {

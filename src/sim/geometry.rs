@@ -193,24 +193,12 @@ impl Walls {
         &self.crowd
     }
 
-    /// Half-planes for a control step with the robot centre at `p`.
-    pub fn half_planes(&self, p: &Vector2<f64>, robot_radius_m: f64, out: &mut Vec<HalfPlane>) {
+    /// The fixed half-planes of a control step (corridor walls, robot radius included);
+    /// room edges and obstacles reach the planner as [`Walls::segments`], linearised by
+    /// it at every horizon step.
+    pub fn half_planes(&self, out: &mut Vec<HalfPlane>) {
         out.clear();
         out.extend_from_slice(&self.fixed);
-        for s in &self.segments {
-            let c = s.closest_point(p);
-            let d = p - c;
-            let n = d.norm();
-            if n < 1e-9 {
-                continue;
-            }
-            // Robot side: (p - c)/|p - c| . x >= that . c + r, i.e. normal = -(p - c)/|.|.
-            let normal = -d / n;
-            out.push(HalfPlane {
-                normal,
-                offset: normal.dot(&c) - robot_radius_m,
-            });
-        }
     }
 
     /// Signed clearance between a disc of radius `radius_m` at `p` and the walls: the
@@ -324,7 +312,7 @@ mod tests {
         };
         let w = Walls::new(&world, 0.3);
         let mut hp = Vec::new();
-        w.half_planes(&Vector2::new(1.0, 0.0), 0.3, &mut hp);
+        w.half_planes(&mut hp);
         assert_eq!(hp.len(), 2);
         // y <= 1.2 and -y <= 1.2
         assert!((hp[0].offset - 1.2).abs() < 1e-12);
@@ -332,24 +320,37 @@ mod tests {
     }
 
     #[test]
-    fn segment_plane_separates_robot_from_segment() {
+    fn obstacles_reach_the_planner_as_segments_and_clearance_is_signed() {
         let world = World {
             shape: WorldShape::Open,
-            obstacles: vec![Obstacle::Segment {
-                a: [0.0, 1.0],
-                b: [2.0, 1.0],
-            }],
+            obstacles: vec![
+                Obstacle::Segment {
+                    a: [0.0, 1.0],
+                    b: [2.0, 1.0],
+                },
+                Obstacle::Polygon {
+                    vertices: vec![[4.0, 0.0], [6.0, 0.0], [6.0, 2.0], [4.0, 2.0]],
+                },
+            ],
             dt_s: 0.4,
             time_limit_s: 30.0,
         };
         let w = Walls::new(&world, 0.3);
         let mut hp = Vec::new();
-        let p = Vector2::new(1.0, 0.0);
-        w.half_planes(&p, 0.3, &mut hp);
-        assert_eq!(hp.len(), 1);
-        // The robot centre satisfies n.p <= offset, with slack 1 - 0.3.
-        assert!((hp[0].offset - hp[0].normal.dot(&p) - 0.7).abs() < 1e-12);
-        // A point on the segment violates it.
-        assert!(hp[0].normal.dot(&Vector2::new(1.0, 1.0)) > hp[0].offset);
+        w.half_planes(&mut hp);
+        assert!(hp.is_empty(), "no fixed planes in an open world");
+        assert_eq!(w.segments.len(), 5);
+        // 1 m below the segment: 0.7 m of clearance; inside the square, 0.5 m deep from
+        // its nearest edge: -(0.5 + 0.3).
+        assert!((w.clearance(&Vector2::new(1.0, 0.0), 0.3).unwrap() - 0.7).abs() < 1e-12);
+        assert!((w.clearance(&Vector2::new(4.5, 1.0), 0.3).unwrap() + 0.8).abs() < 1e-12);
+        // A move through the square's edge touches it; one beside it does not.
+        let tau = w
+            .first_contact(&Vector2::new(3.0, 1.0), &Vector2::new(5.0, 1.0), 0.3)
+            .expect("contact");
+        assert!((tau - 0.35).abs() < 1e-6, "{tau}");
+        assert!(w
+            .first_contact(&Vector2::new(3.0, 3.0), &Vector2::new(7.0, 3.0), 0.3)
+            .is_none());
     }
 }
