@@ -13,6 +13,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+pub mod crowd;
 pub mod lang;
 pub mod plan;
 pub mod predict;
@@ -79,6 +80,9 @@ pub enum Command {
     /// Compare check results with the golden outputs, or accept new ones.
     #[command(subcommand)]
     Golden(verify::GoldenCommand),
+    /// Fit models to recorded data.
+    #[command(subcommand)]
+    Calibrate(crowd::CalibrateCommand),
 }
 
 #[derive(Debug, Subcommand)]
@@ -89,6 +93,8 @@ pub enum BenchCommand {
     Predictor(predict::BenchPredictorArgs),
     /// Monte Carlo throughput and thread speed-up.
     Mc(verify::BenchMcArgs),
+    /// Crowd-model step time, contact study and reactive-replay fidelity.
+    Crowd(crowd::BenchCrowdArgs),
 }
 
 /// An error that ends a command: its message is printed to stderr and its code returned.
@@ -156,5 +162,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Merge(a) => verify::run_merge(g, a),
         Command::Replay(a) => verify::run_replay(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
+        Command::Calibrate(c) => crowd::run_calibrate(g, c),
+        Command::Bench(BenchCommand::Crowd(a)) => crowd::run_bench_crowd(g, a),
     }
 }

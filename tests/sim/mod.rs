@@ -1,2 +1,3 @@
 //! Simulation stages outside the episode loop: the crowd models.
 mod crowd;
+mod crowd_data;

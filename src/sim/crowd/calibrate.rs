@@ -75,6 +75,8 @@ pub struct Fit {
     pub fitted_error: Displacement,
     pub default_error: Displacement,
     pub constant_velocity_error: Displacement,
+    /// Walking straight to the recorded end at the recorded mean speed, no interaction.
+    pub straight_error: Displacement,
     pub evaluations: usize,
 }
 
@@ -229,6 +231,17 @@ fn decode(kind: ModelKind, x: &[f64]) -> ParamsFile {
     }
 }
 
+/// A social force pedestrian that feels nothing and follows its preferred velocity at
+/// once: the straight walk to the end point.
+fn straight() -> Behavior {
+    Behavior::SocialForce(SocialForceParams {
+        tau_s: 1e-3,
+        a_m_s2: 0.0,
+        wall_a_m_s2: 0.0,
+        ..SocialForceParams::default()
+    })
+}
+
 /// Fit `kind` to `data`.
 pub fn calibrate(data: &[Dataset], kind: ModelKind, s: &CalibrationSettings) -> Fit {
     let objective = |x: &[f64]| goal_displacement(data, decode(kind, x).behavior(), s).mean_m;
@@ -246,6 +259,7 @@ pub fn calibrate(data: &[Dataset], kind: ModelKind, s: &CalibrationSettings) -> 
         fitted_error: goal_displacement(data, fitted.behavior(), s),
         default_error: goal_displacement(data, default.behavior(), s),
         constant_velocity_error: constant_velocity_displacement(data, s),
+        straight_error: goal_displacement(data, straight(), s),
         evaluations,
     }
 }

@@ -64,8 +64,11 @@ pub fn limit_step(
                 d = limit_against(from, d, reach, &point);
             }
         }
+        let travel = d.norm();
         for w in walls {
-            d = limit_against(from, d, radius_m, w);
+            if w.distance(&from) <= radius_m + travel {
+                d = limit_against(from, d, radius_m, w);
+            }
         }
     }
     d
@@ -82,10 +85,26 @@ pub fn guarded(
     opts: &super::StepOptions,
     bodies: &mut Vec<Body>,
 ) -> Vector2<f64> {
+    guarded_among(agents, i, d, robot, walls, opts, bodies, None)
+}
+
+/// [`guarded`], looking for other pedestrians only among `candidates` when given (a
+/// neighbour list known to hold every pedestrian within reach).
+#[allow(clippy::too_many_arguments)]
+pub fn guarded_among(
+    agents: &[super::Agent],
+    i: usize,
+    d: Vector2<f64>,
+    robot: Option<&RobotDisc>,
+    walls: &[Segment],
+    opts: &super::StepOptions,
+    bodies: &mut Vec<Body>,
+    candidates: Option<&[usize]>,
+) -> Vector2<f64> {
     if !opts.contact_guard {
         return d;
     }
-    bodies_near(agents, i, d.norm(), bodies);
+    bodies_near(agents, i, d.norm(), bodies, candidates);
     let a = &agents[i];
     let seen = robot.filter(|_| a.sees_robot);
     limit_step(a.position, d, a.radius_m, seen, bodies, walls)
@@ -93,13 +112,20 @@ pub fn guarded(
 
 /// The other pedestrians agent `i` could touch in a move of length `travel_m`, as
 /// [`Body`]s in `out` (none when it does not avoid pedestrians).
-pub fn bodies_near(agents: &[super::Agent], i: usize, travel_m: f64, out: &mut Vec<Body>) {
+pub fn bodies_near(
+    agents: &[super::Agent],
+    i: usize,
+    travel_m: f64,
+    out: &mut Vec<Body>,
+    candidates: Option<&[usize]>,
+) {
     out.clear();
     let a = &agents[i];
     if !a.avoids_pedestrians {
         return;
     }
-    for (j, b) in agents.iter().enumerate() {
+    let mut consider = |j: usize| {
+        let b = &agents[j];
         let reach = a.radius_m + b.radius_m + travel_m;
         if j != i && (a.position - b.position).norm_squared() <= reach * reach {
             out.push(Body {
@@ -107,6 +133,10 @@ pub fn bodies_near(agents: &[super::Agent], i: usize, travel_m: f64, out: &mut V
                 radius_m: b.radius_m,
             });
         }
+    };
+    match candidates {
+        Some(c) => c.iter().for_each(|&j| consider(j)),
+        None => (0..agents.len()).for_each(consider),
     }
 }
 

@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use super::geometry::Segment;
 
+pub mod bench;
 pub mod calibrate;
 pub mod guard;
 pub mod orca;

@@ -186,8 +186,12 @@ impl OrcaStep {
             .map(|(j, b)| ((b.position - a.position).norm(), j))
             .filter(|&(d, _)| d <= p.neighbour_distance_m)
             .collect();
-        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        near.truncate(MAX_NEIGHBOURS);
+        let order = |x: &(f64, usize), y: &(f64, usize)| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
+        if near.len() > MAX_NEIGHBOURS {
+            near.select_nth_unstable_by(MAX_NEIGHBOURS, order);
+            near.truncate(MAX_NEIGHBOURS);
+        }
+        near.sort_unstable_by(order);
         near.into_iter()
             .map(|(d, j)| {
                 let b = &agents[j];

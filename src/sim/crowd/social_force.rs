@@ -35,9 +35,10 @@ use nalgebra::Vector2;
 use super::{Agent, Behavior, RobotDisc, SocialForceParams, StepOptions, guard};
 use crate::sim::geometry::Segment;
 
-/// Longest substep of the integration (s). At 1.3 m/s a pedestrian moves 0.13 m in one
-/// substep, under half the default interaction range `B`.
-pub const MAX_SUBSTEP_S: f64 = 0.1;
+/// Longest substep of the integration (s). At 1.3 m/s a pedestrian moves 0.26 m in one
+/// substep, under the default interaction range `B` = 0.3 m (0.1 s substeps gave the same
+/// known answers at twice the cost).
+pub const MAX_SUBSTEP_S: f64 = 0.2;
 /// Interactions below this acceleration (m/s^2) at the closest possible approach within
 /// the step are left out.
 pub const NEGLIGIBLE_ACCEL_M_S2: f64 = 1e-3;
@@ -82,6 +83,8 @@ struct SfStep {
     movers: Vec<usize>,
     /// Their parameters, in the order of `movers`.
     params: Vec<SocialForceParams>,
+    /// Surface distance beyond which each one's repulsion is negligible (m).
+    ranges: Vec<f64>,
     /// Neighbour list: `neighbours[starts[k]..starts[k + 1]]` for mover `k`.
     starts: Vec<usize>,
     neighbours: Vec<usize>,
@@ -125,10 +128,10 @@ impl SfStep {
         let mut starts = Vec::with_capacity(movers.len() + 1);
         let mut neighbours = Vec::new();
         starts.push(0);
-        for (&i, p) in movers.iter().zip(&params) {
+        let ranges: Vec<f64> = params.iter().map(interaction_range).collect();
+        for ((&i, p), &range) in movers.iter().zip(&params).zip(&ranges) {
             let a = &agents[i];
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
-                let range = p.b_m * (p.a_m_s2 / NEGLIGIBLE_ACCEL_M_S2).ln();
                 for (j, b) in agents.iter().enumerate() {
                     let reach = range + a.radius_m + b.radius_m + travel(a, b, dt_s);
                     if j != i && (a.position - b.position).norm_squared() < reach * reach {
@@ -142,6 +145,7 @@ impl SfStep {
         Some(SfStep {
             movers,
             params,
+            ranges,
             starts,
             neighbours,
             accel,
@@ -155,9 +159,14 @@ impl SfStep {
             let p = &self.params[k];
             let dir = walking_direction(a);
             let mut f = Vector2::zeros();
+            let range = self.ranges[k];
             for &j in &self.neighbours[self.starts[k]..self.starts[k + 1]] {
                 let b = &agents[j];
-                f += repulsion(a, dir, b.position, a.radius_m + b.radius_m, p);
+                let r_ij = a.radius_m + b.radius_m;
+                let reach = range + r_ij;
+                if (a.position - b.position).norm_squared() < reach * reach {
+                    f += repulsion(a, dir, b.position, r_ij, p);
+                }
             }
             if let Some(r) = robot.filter(|_| a.sees_robot) {
                 f += repulsion(a, dir, r.position, a.radius_m + r.radius_m, p);
@@ -192,11 +201,24 @@ impl SfStep {
             if s > a.max_speed_m_s {
                 v *= a.max_speed_m_s / s;
             }
-            let d = guard::guarded(agents, i, v * h, robot, walls, opts, bodies);
+            // Every pedestrian within reach of this substep's move is in the neighbour
+            // list (built with the whole step's travel), unless the repulsion is off.
+            let list = &self.neighbours[self.starts[k]..self.starts[k + 1]];
+            let candidates = (p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2).then_some(list);
+            let d = guard::guarded_among(agents, i, v * h, robot, walls, opts, bodies, candidates);
             let a = &mut agents[i];
             a.velocity = d / h;
             a.position += d;
         }
+    }
+}
+
+/// Surface distance at which the repulsion falls to [`NEGLIGIBLE_ACCEL_M_S2`] (m).
+fn interaction_range(p: &SocialForceParams) -> f64 {
+    if p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
+        p.b_m * (p.a_m_s2 / NEGLIGIBLE_ACCEL_M_S2).ln()
+    } else {
+        0.0
     }
 }
 

@@ -1,0 +1,174 @@
+//! `crowdspec bench crowd`: the speed of one crowd step, and what the contact guard does.
+//!
+//! - Speed: 50 reactive pedestrians walking both ways in a 3 m wide, 20 m long corridor
+//!   (two wall segments), one model at a time, timed step by step on the calling thread
+//!   (one core). A pedestrian that leaves one end re-enters at the other, so the density
+//!   stays put.
+//! - Contact study: one pedestrian, from a random start 1.5-5 m from a robot standing still
+//!   at the origin, walks toward a random goal behind it (within 0.3 m of the line through
+//!   the robot) at a random speed of 0.8-2.5 m/s, for 20 s; with and without the guard.
+
+use std::time::Instant;
+
+use nalgebra::Vector2;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::{Agent, Behavior, RobotDisc, StepOptions, step_with, waypoint_velocity};
+use crate::sim::geometry::Segment;
+
+/// Corridor of the speed bench (m).
+const CORRIDOR_LENGTH_M: f64 = 20.0;
+const CORRIDOR_WIDTH_M: f64 = 3.0;
+/// Preferred walking speed of the bench pedestrians (m/s; Weidmann's 1.34 m/s rounded).
+const WALK_SPEED_M_S: f64 = 1.3;
+
+/// Timing of one model.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpeedRow {
+    pub model: &'static str,
+    pub pedestrians: usize,
+    pub walls: usize,
+    pub steps: usize,
+    pub median_us: f64,
+    pub p95_us: f64,
+}
+
+/// The corridor's two walls.
+pub fn corridor_walls() -> Vec<Segment> {
+    let h = CORRIDOR_WIDTH_M / 2.0;
+    [h, -h]
+        .iter()
+        .map(|&y| Segment {
+            a: Vector2::new(-CORRIDOR_LENGTH_M / 2.0, y),
+            b: Vector2::new(CORRIDOR_LENGTH_M / 2.0, y),
+        })
+        .collect()
+}
+
+/// `n` pedestrians on a grid in the corridor, alternate ones walking left and right.
+pub fn corridor_crowd(b: Behavior, n: usize) -> Vec<Agent> {
+    let rows = 4;
+    let cols = n.div_ceil(rows);
+    (0..n)
+        .map(|k| {
+            let x = -CORRIDOR_LENGTH_M / 2.0 + (k / rows) as f64 * CORRIDOR_LENGTH_M / cols as f64;
+            let y = -1.05 + (k % rows) as f64 * 0.7;
+            let dir = if k % 2 == 0 { 1.0 } else { -1.0 };
+            Agent {
+                position: Vector2::new(x + 0.2, y),
+                velocity: Vector2::new(dir * WALK_SPEED_M_S, 0.0),
+                radius_m: 0.2,
+                preferred_velocity: Vector2::new(dir * WALK_SPEED_M_S, 0.0),
+                max_speed_m_s: 2.0,
+                behavior: Some(b),
+                sees_robot: true,
+                avoids_pedestrians: true,
+            }
+        })
+        .collect()
+}
+
+/// Time `steps` steps of `n` pedestrians of `b` in the corridor.
+pub fn time_steps(b: Behavior, n: usize, steps: usize, dt_s: f64) -> SpeedRow {
+    let walls = corridor_walls();
+    let mut agents = corridor_crowd(b, n);
+    let dirs: Vec<f64> = agents
+        .iter()
+        .map(|a| a.preferred_velocity.x.signum())
+        .collect();
+    let mut times = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        for (a, &dir) in agents.iter_mut().zip(&dirs) {
+            let end = CORRIDOR_LENGTH_M / 2.0;
+            if a.position.x * dir > end {
+                a.position.x -= dir * CORRIDOR_LENGTH_M;
+            }
+            let target = Vector2::new(dir * (end + 5.0), a.position.y);
+            a.preferred_velocity = waypoint_velocity(a.position, target, WALK_SPEED_M_S, dt_s);
+        }
+        let t0 = Instant::now();
+        step_with(&mut agents, None, &walls, dt_s, &StepOptions::default());
+        times.push(t0.elapsed().as_secs_f64() * 1e6);
+    }
+    times.sort_by(f64::total_cmp);
+    let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    SpeedRow {
+        model: model_name(&b),
+        pedestrians: n,
+        walls: walls.len(),
+        steps,
+        median_us: q(0.5),
+        p95_us: q(0.95),
+    }
+}
+
+pub fn model_name(b: &Behavior) -> &'static str {
+    match b {
+        Behavior::SocialForce(_) => "social_force",
+        Behavior::Orca(_) => "orca",
+    }
+}
+
+/// Result of the contact study for one model and guard setting.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactRow {
+    pub model: &'static str,
+    pub guard: bool,
+    pub draws: usize,
+    /// Draws in which the pedestrian's disc overlapped the robot's at some step.
+    pub in_contact: usize,
+    /// Smallest surface gap over all draws and steps (m; negative = overlap).
+    pub min_gap_m: f64,
+    /// Draws that ended within 0.1 m of their goal.
+    pub arrived: usize,
+}
+
+/// The contact study (see the module documentation).
+pub fn contact_study(b: Behavior, guard: bool, seed: u64, draws: usize, dt_s: f64) -> ContactRow {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let robot = RobotDisc {
+        position: Vector2::zeros(),
+        velocity: Vector2::zeros(),
+        radius_m: 0.3,
+    };
+    let opts = StepOptions {
+        contact_guard: guard,
+    };
+    let mut row = ContactRow {
+        model: model_name(&b),
+        guard,
+        draws,
+        in_contact: 0,
+        min_gap_m: f64::INFINITY,
+        arrived: 0,
+    };
+    for _ in 0..draws {
+        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+        let start = Vector2::new(a.cos(), a.sin()) * rng.random_range(1.5..5.0);
+        let side = Vector2::new(-a.sin(), a.cos()) * rng.random_range(-0.3..0.3);
+        let goal = -start * rng.random_range(0.5..1.5) + side;
+        let speed: f64 = rng.random_range(0.8..2.5);
+        let mut agents = [Agent {
+            position: start,
+            velocity: (goal - start).normalize() * speed,
+            radius_m: 0.2,
+            preferred_velocity: Vector2::zeros(),
+            max_speed_m_s: speed,
+            behavior: Some(b),
+            sees_robot: true,
+            avoids_pedestrians: true,
+        }];
+        let mut gap = f64::INFINITY;
+        for _ in 0..(20.0 / dt_s).ceil() as usize {
+            agents[0].preferred_velocity = waypoint_velocity(agents[0].position, goal, speed, dt_s);
+            step_with(&mut agents, Some(&robot), &[], dt_s, &opts);
+            gap = gap.min((agents[0].position - robot.position).norm() - 0.2 - robot.radius_m);
+        }
+        row.in_contact += usize::from(gap < 0.0);
+        row.min_gap_m = row.min_gap_m.min(gap);
+        row.arrived += usize::from((agents[0].position - goal).norm() < 0.1);
+    }
+    row
+}
