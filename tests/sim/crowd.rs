@@ -1,5 +1,6 @@
 //! Known answers for the crowd models (social force, ORCA) and the contact guard.
 
+use crowdspec::sim::crowd::bench::contact_study;
 use crowdspec::sim::crowd::{
     Agent, Behavior, OrcaParams, RobotDisc, SocialForceParams, step, waypoint_velocity,
 };
@@ -124,41 +125,16 @@ fn a_social_force_pedestrian_at_rest_in_an_empty_world_stays_at_rest() {
     assert_eq!(agents[0].velocity, Vector2::zeros());
 }
 
-/// A pedestrian walking from a random start to a random goal on the far side of a robot
-/// standing still at the origin, `draws` times; the smallest gap to the robot.
-fn never_into_the_robot(b: Behavior, seed: u64, draws: usize) -> (f64, usize) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let robot = RobotDisc {
-        position: Vector2::zeros(),
-        velocity: Vector2::zeros(),
-        radius_m: 0.3,
-    };
-    let mut gap = f64::INFINITY;
-    let mut arrived = 0;
-    for _ in 0..draws {
-        let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-        let r: f64 = rng.random_range(1.5..5.0);
-        let start = Vector2::new(a.cos(), a.sin()) * r;
-        // The goal lies behind the robot, up to 0.5 m off the line through it.
-        let side: f64 = rng.random_range(-0.5..0.5);
-        let goal = -start * rng.random_range(0.5..1.5) + Vector2::new(-a.sin(), a.cos()) * side;
-        let mut agents = vec![walker(b, start)];
-        agents[0].max_speed_m_s = rng.random_range(0.8..2.5);
-        gap = gap.min(walk(&mut agents, &[goal], Some(&robot), &[], 60));
-        if (agents[0].position - goal).norm() < 0.1 {
-            arrived += 1;
-        }
-    }
-    (gap, arrived)
-}
-
 #[test]
 fn a_pedestrian_that_sees_the_robot_never_walks_into_it() {
-    for (name, b) in [("social force", sf()), ("orca", orca())] {
-        let (gap, arrived) = never_into_the_robot(b, 7, 300);
-        assert!(gap >= -1e-9, "{name}: walked into the robot, gap {gap}");
+    // 500 seeded draws toward a goal just behind a robot standing still, at 0.8-2.5 m/s
+    // (without the guard the social force model overlaps the robot in about a quarter).
+    for b in [sf(), orca()] {
+        let r = contact_study(b, true, 7, 500, DT);
+        assert_eq!(r.in_contact, 0, "{r:?}");
+        assert!(r.min_gap_m >= -1e-9, "{r:?}");
         // Not by standing still: nearly every draw gets around the robot to its goal.
-        assert!(arrived >= 285, "{name}: only {arrived} of 300 arrived");
+        assert!(r.arrived >= 475, "{r:?}");
     }
 }
 

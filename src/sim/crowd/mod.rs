@@ -40,9 +40,9 @@ pub struct SocialForceParams {
     pub b_m: f64,
     /// Anisotropy: weight of interactions behind the pedestrian, in [0, 1].
     pub lambda: f64,
-    /// Strength of the wall repulsion (m/s^2).
+    /// Strength of the wall repulsion, at centre distance 0 from the wall (m/s^2).
     pub wall_a_m_s2: f64,
-    /// Range of the wall repulsion (m).
+    /// Range of the wall repulsion, from the pedestrian's centre (m).
     pub wall_b_m: f64,
 }
 
