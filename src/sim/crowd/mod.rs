@@ -168,6 +168,27 @@ pub fn tracking_velocity(
     recorded_next: Vector2<f64>,
     dt_s: f64,
 ) -> Vector2<f64> {
-    let _ = recorded_now;
-    (recorded_next - position) / dt_s.max(1e-9)
+    let dt = dt_s.max(1e-9);
+    // The recording's velocity, plus the gap to the recording closed in one step: a
+    // pedestrian on its recording keeps to it, one that stepped aside heads back at once
+    // (the speed cap of its model limits how fast).
+    (recorded_next - recorded_now) / dt + (recorded_now - position) / dt
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tracking_keeps_to_the_recording_and_returns_to_it() {
+        let (now, next) = (Vector2::new(1.0, 2.0), Vector2::new(1.5, 2.0));
+        let on = tracking_velocity(now, now, next, 0.5);
+        assert!((on - Vector2::new(1.0, 0.0)).norm() < 1e-12, "{on}");
+        // 0.2 m to the side: the pull closes that gap within the step.
+        let off = tracking_velocity(now + Vector2::new(0.0, 0.2), now, next, 0.5);
+        assert!((off - Vector2::new(1.0, -0.4)).norm() < 1e-12, "{off}");
+        // A waypoint closer than one step is reached, not overshot.
+        let w = waypoint_velocity(Vector2::zeros(), Vector2::new(0.2, 0.0), 1.3, 0.4);
+        assert!((w.x - 0.5).abs() < 1e-12, "{w}");
+    }
 }
