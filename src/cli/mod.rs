@@ -13,6 +13,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+pub mod crowd;
 pub mod lang;
 pub mod plan;
 pub mod predict;
@@ -106,6 +107,9 @@ pub enum Command {
     Golden(verify::GoldenCommand),
     /// Language server for editors (LSP over standard input and output).
     Lsp,
+    /// Fit models to recorded data.
+    #[command(subcommand)]
+    Calibrate(crowd::CalibrateCommand),
 }
 
 #[derive(Debug, Subcommand)]
@@ -118,6 +122,8 @@ pub enum BenchCommand {
     Mc(verify::BenchMcArgs),
     /// Compile time and memory of large scenario files (linear growth).
     Lang(lang::BenchLangArgs),
+    /// Crowd-model step time, contact study and reactive-replay fidelity.
+    Crowd(crowd::BenchCrowdArgs),
 }
 
 /// An error that ends a command: its message is printed to stderr and its code returned.
@@ -187,5 +193,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Replay(a) => verify::run_replay(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
         Command::Lsp => lang::run_lsp(g),
+        Command::Calibrate(c) => crowd::run_calibrate(g, c),
+        Command::Bench(BenchCommand::Crowd(a)) => crowd::run_bench_crowd(g, a),
     }
 }

@@ -356,7 +356,14 @@ pub fn replay_svg(world: &World, t: &Trace, title: &str, settings: &PictureSetti
     draw_robot_path(&mut o, &v, t);
     for (n, &k) in settings.steps.iter().enumerate() {
         // Alternate labels above and below the disc, so close snapshots stay legible.
-        draw_snapshot(&mut o, &v, t, (k, n % 2 == 1), settings.ellipses, &colour_of);
+        draw_snapshot(
+            &mut o,
+            &v,
+            t,
+            (k, n % 2 == 1),
+            settings.ellipses,
+            &colour_of,
+        );
     }
     draw_contact(&mut o, &v, t);
     o.push_str("</svg>\n");

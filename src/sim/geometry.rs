@@ -348,9 +348,14 @@ mod tests {
         let tau = w
             .first_contact(&Vector2::new(3.0, 1.0), &Vector2::new(5.0, 1.0), 0.3)
             .expect("contact");
-        assert!((tau - 0.35).abs() < 1e-6, "{tau}");
-        assert!(w
-            .first_contact(&Vector2::new(3.0, 3.0), &Vector2::new(7.0, 3.0), 0.3)
-            .is_none());
+        // The disc touches x = 4 when its centre passes 4 - 0.3 - 1 mm (the contact tolerance).
+        assert!(
+            (tau - (0.7 - WALL_CONTACT_TOLERANCE_M) / 2.0).abs() < 1e-6,
+            "{tau}"
+        );
+        assert!(
+            w.first_contact(&Vector2::new(3.0, 3.0), &Vector2::new(7.0, 3.0), 0.3)
+                .is_none()
+        );
     }
 }
