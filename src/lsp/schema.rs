@@ -345,7 +345,7 @@ pub const KEYS: &[KeyDoc] = &[
     k(
         "pedestrian",
         "behavior",
-        "behavior scripted | social_force { ... } | orca { ... }",
+        "behavior scripted | social_force | orca (parameters in an optional block)",
         "How the group moves: its script exactly, or reactively by a crowd model toward its next waypoint [scripted].",
     ),
     k(
@@ -453,7 +453,7 @@ pub const KEYS: &[KeyDoc] = &[
     k(
         "replay",
         "react",
-        "react social_force { ... } | orca { ... }",
+        "react social_force | orca (parameters in an optional block)",
         "The recorded pedestrians follow their recording as a moving target and step aside for the robot [plain replay].",
     ),
     k(

@@ -34,8 +34,9 @@ fn data_dir() -> Option<PathBuf> {
 }
 
 /// Top-level files need no data; subfolders may.
+/// The top level and `scenarios/crowd/` (reactive crowds, scripted) need no data.
 fn is_data_free(p: &Path) -> bool {
-    p.parent() == Some(Path::new("scenarios"))
+    p.parent() == Some(Path::new("scenarios")) || p.parent() == Some(Path::new("scenarios/crowd"))
 }
 
 #[test]
