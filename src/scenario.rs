@@ -194,6 +194,8 @@ pub struct ScriptedPedestrians {
 /// ([`crate::sim::crowd`]). Every model parameter is a [`Dist`], drawn per pedestrian per run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
+// One per pedestrian block of a plan, never in a hot loop: boxing would only add noise.
+#[allow(clippy::large_enum_variant)]
 pub enum Behavior {
     /// Follows its waypoints (or recording) exactly; reacts to nothing.
     #[default]

@@ -252,7 +252,7 @@ pub fn simulate(
             t.step_ms.push(ms);
         }
     }
-    if let (Some(t), Some(c)) = (trace.as_deref_mut(), ep.contact) {
+    if let (Some(t), Some(c)) = (trace, ep.contact) {
         t.contact = Some(TraceContact {
             time_s: step as f64 * ep.dt,
             robot: c.robot_at,

@@ -175,6 +175,10 @@ pub fn tracking_velocity(
     (recorded_next - recorded_now) / dt + (recorded_now - position) / dt
 }
 
+/// A reactive pedestrian walks at most this many times its preferred speed (Helbing et al.
+/// 2000 use `v_max = 1.3 v_0`).
+pub const MAX_SPEED_FACTOR: f64 = 1.3;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,7 +196,3 @@ mod tests {
         assert!((w.x - 0.5).abs() < 1e-12, "{w}");
     }
 }
-
-/// A reactive pedestrian walks at most this many times its preferred speed (Helbing et al.
-/// 2000 use `v_max = 1.3 v_0`).
-pub const MAX_SPEED_FACTOR: f64 = 1.3;
