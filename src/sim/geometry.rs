@@ -348,9 +348,10 @@ mod tests {
         let tau = w
             .first_contact(&Vector2::new(3.0, 1.0), &Vector2::new(5.0, 1.0), 0.3)
             .expect("contact");
-        // The disc touches x = 4 when its centre passes 4 - 0.3 - 1 mm (the contact tolerance).
+        // The disc overlaps x = 4 by more than the 1 mm tolerance once its centre passes
+        // 4 - 0.3 + 1 mm.
         assert!(
-            (tau - (0.7 - WALL_CONTACT_TOLERANCE_M) / 2.0).abs() < 1e-6,
+            (tau - (0.7 + WALL_CONTACT_TOLERANCE_M) / 2.0).abs() < 1e-6,
             "{tau}"
         );
         assert!(
