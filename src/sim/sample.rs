@@ -491,19 +491,11 @@ fn scripted(
             noise_rngs,
             draws,
         );
-        let reactive = match &s.behavior {
-            Behavior::Scripted => None,
-            Behavior::Reactive(r) => Some(Reactive {
-                behavior: draw_model(&r.model, rng)?,
-                sees_robot: r.sees_robot,
-                avoids_pedestrians: r.avoids_pedestrians,
-                max_speed_m_s: MAX_SPEED_FACTOR * v,
-                driver: Driver::Waypoints {
-                    path: path.clone(),
-                    speed_m_s: v,
-                },
-            }),
+        let driver = || Driver::Waypoints {
+            path: path.clone(),
+            speed_m_s: v,
         };
+        let reactive = reactive(&s.behavior, rng, MAX_SPEED_FACTOR * v, driver)?;
         if !positions.is_empty() {
             out.push(PedTruth {
                 id: 1000 * block as u64 + u64::from(j),
@@ -632,16 +624,8 @@ fn replayed(
             draws,
         );
         if let Some(first_step) = first_step {
-            let reactive = match &s.behavior {
-                Behavior::Scripted => None,
-                Behavior::Reactive(r) => Some(Reactive {
-                    behavior: draw_model(&r.model, rng)?,
-                    sees_robot: r.sees_robot,
-                    avoids_pedestrians: r.avoids_pedestrians,
-                    max_speed_m_s: replay_max_speed(&positions, dt),
-                    driver: Driver::Recording,
-                }),
-            };
+            let cap = replay_max_speed(&positions, dt);
+            let reactive = reactive(&s.behavior, rng, cap, || Driver::Recording)?;
             out.push(PedTruth {
                 id: 1_000_000 * (block as u64 + 1) + t.id,
                 group: s.name.clone(),
@@ -687,6 +671,26 @@ fn replay_max_speed(positions: &[Vector2<f64>], dt_s: f64) -> f64 {
         .map(|w| (w[1] - w[0]).norm() / dt_s)
         .fold(0.0, f64::max);
     (MAX_SPEED_FACTOR * fastest).max(REPLAY_MIN_MAX_SPEED_M_S)
+}
+
+/// A pedestrian's reaction drawn from its behaviour (`None`: scripted), capped at
+/// `max_speed_m_s` and driven by `driver`.
+fn reactive(
+    b: &Behavior,
+    rng: &mut ChaCha8Rng,
+    max_speed_m_s: f64,
+    driver: impl FnOnce() -> Driver,
+) -> Result<Option<Reactive>, SampleError> {
+    let Behavior::Reactive(r) = b else {
+        return Ok(None);
+    };
+    Ok(Some(Reactive {
+        behavior: draw_model(&r.model, rng)?,
+        sees_robot: r.sees_robot,
+        avoids_pedestrians: r.avoids_pedestrians,
+        max_speed_m_s,
+        driver: driver(),
+    }))
 }
 
 /// Draw one pedestrian's crowd-model parameters.
