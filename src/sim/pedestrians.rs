@@ -29,7 +29,11 @@ pub struct Crowd<'s> {
     progress: Vec<Progress>,
     /// Reactive pedestrians that have left the scene (their driver finished).
     gone: Vec<bool>,
-    /// Scratch for the crowd models: the present pedestrians and their scene indices.
+    /// Whether any pedestrian of the scene is reactive (fixed for the episode).
+    reactive: bool,
+    /// Scratch: the next step's positions (kept to reuse its allocation), and for the crowd
+    /// models the present pedestrians and their scene indices.
+    next_positions: Vec<Option<Vector2<f64>>>,
     agents: Vec<Agent>,
     index: Vec<usize>,
 }
@@ -45,6 +49,8 @@ impl<'s> Crowd<'s> {
             velocities: vec![Vector2::zeros(); n],
             progress: vec![Progress::default(); n],
             gone: vec![false; n],
+            reactive: scene.pedestrians.iter().any(|p| p.reactive.is_some()),
+            next_positions: Vec::with_capacity(n),
             agents: Vec::new(),
             index: Vec::new(),
         };
@@ -58,11 +64,6 @@ impl<'s> Crowd<'s> {
     /// The scene these pedestrians come from.
     pub fn scene(&self) -> &'s SampledScene {
         self.scene
-    }
-
-    /// Whether any pedestrian of the scene is reactive.
-    pub fn any_reactive(&self) -> bool {
-        self.scene.pedestrians.iter().any(|p| p.reactive.is_some())
     }
 
     /// Position of pedestrian `i` now, if present.
@@ -99,8 +100,9 @@ impl<'s> Crowd<'s> {
     /// robot now; `walls` are the world's walls as segments.
     pub fn advance(&mut self, robot: &RobotDisc, walls: &[Segment], dt_s: f64) {
         let next = self.step + 1;
-        let mut new_pos: Vec<Option<Vector2<f64>>> = self.positions.clone();
-        if self.any_reactive() {
+        let mut new_pos = std::mem::take(&mut self.next_positions);
+        new_pos.clone_from(&self.positions);
+        if self.reactive {
             self.step_models(robot, walls, dt_s, &mut new_pos);
         }
         let scene = self.scene;
@@ -122,7 +124,7 @@ impl<'s> Crowd<'s> {
                 _ => Vector2::zeros(),
             };
         }
-        self.positions = new_pos;
+        self.next_positions = std::mem::replace(&mut self.positions, new_pos);
         self.step = next;
     }
 

@@ -84,8 +84,11 @@ fn replay_pictures_show_robot_pedestrians_and_forecasts() {
     ] {
         assert!(still.contains(text), "{text}");
     }
-    let x0 = trace.robot[0][0];
-    assert!(x0 > 0.0);
+    // The robot's static position is its first animated value (the start).
+    let robot = &anim[anim.rfind("<circle cx=\"").expect("robot circle")..];
+    let static_cx = robot.split('"').nth(1).expect("cx");
+    let values = &robot[robot.find("values=\"").expect("animated cx") + 8..];
+    assert_eq!(values.split(';').next(), Some(static_cx));
     assert!(
         !anim.contains("<circle r="),
         "every circle has a static position"
