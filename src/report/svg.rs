@@ -188,21 +188,57 @@ fn header(v: &View) -> String {
     )
 }
 
-/// The legend (top) and a scale bar (bottom right).
-fn draw_legend(o: &mut String, v: &View, ellipses: usize) {
-    let items: [(&str, String); 8] = [
-        ("robot path (dots every 1 s)", line_sample("#d62728", "", 2.0, 1.0)),
+fn robot_and_pedestrian_sample() -> String {
+    "<circle cx=\"6\" cy=\"0\" r=\"6\" fill=\"#d62728\" fill-opacity=\"0.3\" stroke=\"#d62728\"/><circle cx=\"20\" cy=\"0\" r=\"4\" fill=\"#1f77b4\" fill-opacity=\"0.6\"/>".to_string()
+}
+
+fn goal_sample() -> String {
+    "<circle cx=\"14\" cy=\"0\" r=\"6\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\" stroke-dasharray=\"3 2\"/>".to_string()
+}
+
+/// What the still picture draws.
+fn still_legend(ellipses: usize) -> Vec<(&'static str, String)> {
+    vec![
+        (
+            "robot path (dots every 1 s)",
+            line_sample("#d62728", "", 2.0, 1.0),
+        ),
         ("planned trajectory", line_sample("#ff7f0e", "", 1.5, 1.0)),
-        ("pedestrian path (faded: far from the robot)", line_sample("#1f77b4", "", 1.5, 0.5)),
+        (
+            "pedestrian path (faded: far from the robot)",
+            line_sample("#1f77b4", "", 1.5, 0.5),
+        ),
         ("forecast mean", line_sample("#1f77b4", "4 3", 1.0, 1.0)),
         (
-            if ellipses > 0 { "1 and 2 sigma (nearest pedestrians)" } else { "ellipses off" },
-            "<ellipse cx=\"14\" cy=\"0\" rx=\"12\" ry=\"5\" fill=\"none\" stroke=\"#1f77b4\"/>".to_string(),
+            if ellipses > 0 {
+                "1 and 2 sigma (nearest pedestrians)"
+            } else {
+                "ellipses off"
+            },
+            "<ellipse cx=\"14\" cy=\"0\" rx=\"12\" ry=\"5\" fill=\"none\" stroke=\"#1f77b4\"/>"
+                .to_string(),
         ),
-        ("robot / pedestrian at a snapshot", "<circle cx=\"6\" cy=\"0\" r=\"6\" fill=\"#d62728\" fill-opacity=\"0.3\" stroke=\"#d62728\"/><circle cx=\"20\" cy=\"0\" r=\"4\" fill=\"#1f77b4\" fill-opacity=\"0.6\"/>".to_string()),
-        ("goal and its tolerance", "<circle cx=\"14\" cy=\"0\" r=\"6\" fill=\"#2ca02c\" fill-opacity=\"0.15\" stroke=\"#2ca02c\" stroke-dasharray=\"3 2\"/>".to_string()),
+        (
+            "robot / pedestrian at a snapshot",
+            robot_and_pedestrian_sample(),
+        ),
+        ("goal and its tolerance", goal_sample()),
         ("collision", cross(14.0, 0.0, 6.0)),
-    ];
+    ]
+}
+
+/// What the animation draws.
+fn animation_legend() -> Vec<(&'static str, String)> {
+    vec![
+        ("robot / pedestrian now", robot_and_pedestrian_sample()),
+        ("current plan", line_sample("#ff7f0e", "", 1.5, 1.0)),
+        ("goal and its tolerance", goal_sample()),
+        ("collision (from its time on)", cross(14.0, 0.0, 6.0)),
+    ]
+}
+
+/// The legend (top, three columns) and a scale bar (bottom right).
+fn draw_legend(o: &mut String, v: &View, items: &[(&str, String)]) {
     let col_w = (v.width - 2.0 * v.margin) / 3.0;
     for (i, (label, sample)) in items.iter().enumerate() {
         let x = v.margin + (i % 3) as f64 * col_w;
@@ -344,7 +380,7 @@ pub fn replay_svg(world: &World, t: &Trace, title: &str, settings: &PictureSetti
         escape_xml(title),
         t.robot.len().saturating_sub(1) as f64 * t.dt_s
     );
-    draw_legend(&mut o, &v, settings.ellipses);
+    draw_legend(&mut o, &v, &still_legend(settings.ellipses));
     draw_world(&mut o, &v, world);
     let colour_of: BTreeMap<u64, &str> = ped_paths(t)
         .keys()
@@ -481,7 +517,7 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
         escape_xml(title),
         dur
     );
-    draw_legend(&mut o, &v, 0);
+    draw_legend(&mut o, &v, &animation_legend());
     draw_world(&mut o, &v, world);
     draw_goal(&mut o, &v, t);
     draw_clock(&mut o, &v, frames, dur);
@@ -588,10 +624,11 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
 
 /// A clock for the animation: a bar filling from 0 s to the episode's end.
 fn draw_clock(o: &mut String, v: &View, frames: usize, dur: f64) {
+    // The legend's free third row: clear of the title and the scale bar at the bottom.
     let (x0, y, w) = (
-        v.margin + 260.0,
-        v.height - 16.0,
-        (v.width - 2.0 * v.margin - 340.0).max(60.0),
+        v.margin + 34.0,
+        44.0,
+        (v.width - 2.0 * v.margin - 100.0).max(60.0),
     );
     let widths: Vec<String> = (0..frames)
         .map(|k| format!("{:.1}", w * (k + 1) as f64 / frames as f64))
