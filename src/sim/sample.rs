@@ -563,33 +563,7 @@ fn replayed(
     let window_end = w0 + s.window_duration_s;
     let before = out.len();
     let offset = Vector2::new(s.offset_m[0], s.offset_m[1]);
-    // Tracks present at some time in the window, in data order.
-    let mut chosen: Vec<&DataTrack> = data
-        .tracks
-        .iter()
-        .filter(|t| {
-            if t.positions.is_empty() {
-                return false;
-            }
-            let a = t.start_step as f64 * data.dt_s;
-            let b = (t.start_step + t.positions.len() - 1) as f64 * data.dt_s;
-            b >= w0 && a <= window_end
-        })
-        .collect();
-    if let Some(max) = s.max_count {
-        let max = max as usize;
-        // Partial Fisher-Yates with the scene stream, then back to data order.
-        let mut idx: Vec<usize> = (0..chosen.len()).collect();
-        let len = idx.len();
-        let keep = max.min(len);
-        for i in 0..keep {
-            let j = i + (rng.random::<f64>() * (len - i) as f64) as usize;
-            idx.swap(i, j.min(len - 1));
-        }
-        idx.truncate(keep);
-        idx.sort_unstable();
-        chosen = idx.into_iter().map(|i| chosen[i]).collect();
-    }
+    let chosen = tracks_in_window(data, w0, window_end, s.max_count, rng);
     for t in chosen {
         let radius_m = sample_dist(&s.radius_m, rng)?.max(0.0);
         let pert = perturbation(&noise, noise_rngs, draws);
@@ -647,6 +621,42 @@ fn replayed(
         });
     }
     Ok(())
+}
+
+/// The tracks present at some time in `[w0, window_end]` (data time), in data order; with
+/// `max_count`, that many of them drawn by a partial Fisher-Yates on the scene stream.
+fn tracks_in_window<'d>(
+    data: &'d TrackSet,
+    w0: f64,
+    window_end: f64,
+    max_count: Option<u32>,
+    rng: &mut ChaCha8Rng,
+) -> Vec<&'d DataTrack> {
+    let chosen: Vec<&DataTrack> = data
+        .tracks
+        .iter()
+        .filter(|t| {
+            if t.positions.is_empty() {
+                return false;
+            }
+            let a = t.start_step as f64 * data.dt_s;
+            let b = (t.start_step + t.positions.len() - 1) as f64 * data.dt_s;
+            b >= w0 && a <= window_end
+        })
+        .collect();
+    let Some(max) = max_count else {
+        return chosen;
+    };
+    let mut idx: Vec<usize> = (0..chosen.len()).collect();
+    let len = idx.len();
+    let keep = (max as usize).min(len);
+    for i in 0..keep {
+        let j = i + (rng.random::<f64>() * (len - i) as f64) as usize;
+        idx.swap(i, j.min(len - 1));
+    }
+    idx.truncate(keep);
+    idx.sort_unstable();
+    idx.into_iter().map(|i| chosen[i]).collect()
 }
 
 /// A short name of a replay's data source for messages.
