@@ -318,7 +318,14 @@ pub struct PredictorSpec {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum PredictorKind {
     ConstantVelocity,
-    Kalman,
+    /// The constant-velocity Kalman filter with the noise fitted on `ethucy/raw/train`.
+    /// `measurement_noise_m` (per axis, standard deviation) is added to the fitted
+    /// measurement noise (`r = r_fit + sigma^2`): the scenario's sensing noise, which the
+    /// smoothed annotations the fit saw do not have. `None`: the fitted value alone.
+    Kalman {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        measurement_noise_m: Option<f64>,
+    },
     /// Deep ensemble; `model` is a model directory (resolved relative to the scenario
     /// file, or `models/<split>` in the crate).
     Ensemble {

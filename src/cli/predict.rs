@@ -5,7 +5,7 @@ use clap::Subcommand;
 
 use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
 use crate::data::{self, ETHUCY_SPLITS, Split, WindowSettings};
-use crate::predict::baseline::{BaselinesFile, ConstantVelocity, Kalman, Oracle};
+use crate::predict::baseline::{BaselinesFile, ConstantVelocity, Kalman, KalmanParams, Oracle};
 use crate::predict::ensemble::{Ensemble, TrainConfig, calibrate};
 use crate::predict::eval::{self, EvalReport, Sample};
 use crate::predict::metrics::EvalMetrics;
@@ -98,6 +98,28 @@ pub enum PredictCommand {
         /// Apply the ensemble's conformal calibration.
         #[arg(long)]
         calibrated: bool,
+        /// Evaluate on recorded files instead of the ETH/UCY test scenes (out-of-distribution
+        /// accuracy), comma separated: `hermes:F` is the data directory's `hermes/F.txt`
+        /// (resampled to 0.4 s, as a replay does), `file:P` a generic `frame id x y` file on
+        /// a grid of `--dt` seconds in units of `--unit` metres. Every 20-step window with at
+        /// least two pedestrians counts, as for ETH/UCY. The predictor is the one of `--split`
+        /// (`all`: the baselines fitted on every training scene; an ensemble needs one split
+        /// or `--model`).
+        #[arg(long, value_delimiter = ',', value_name = "SOURCE")]
+        data: Vec<String>,
+        /// Seconds per grid step of `file:` sources (must be the forecasters' 0.4 s).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Metres per coordinate unit of `file:` sources.
+        #[arg(long, default_value_t = 1.0)]
+        unit: f64,
+        /// Which part of each ETH/UCY split (`test`, `val` or `train`).
+        #[arg(long, default_value = "test")]
+        part: String,
+        /// The Kalman filter's noise instead of the fitted one: the white-noise acceleration
+        /// spectral density (m^2/s^3) and the measurement variance (m^2), e.g. `0.028,1e-3`.
+        #[arg(long, value_delimiter = ',', value_name = "Q,R")]
+        kalman_noise: Option<Vec<f64>>,
     },
     /// Fit the constant-velocity and Kalman parameters on each split's training part (and
     /// `all` on `ethucy/raw/train`) and write them as JSON (shipped as `models/baselines.json`).
@@ -200,6 +222,7 @@ fn eval_predictor(
     model: Option<&Path>,
     many: bool,
     calibrated: bool,
+    kalman_noise: Option<KalmanParams>,
 ) -> Result<Box<dyn Predictor>, CliError> {
     if model.is_some() && name != "ensemble" {
         eprintln!("note: --model is only read by --predictor ensemble; `{name}` ignores it");
@@ -210,6 +233,8 @@ fn eval_predictor(
             let p = b.get(split).map_err(pred_err)?;
             Ok(if name == "cv" {
                 Box::new(ConstantVelocity::new(p).map_err(pred_err)?)
+            } else if let Some(k) = kalman_noise {
+                Box::new(Kalman::with_params(k))
             } else {
                 Box::new(Kalman::new(p).map_err(pred_err)?)
             })
@@ -227,6 +252,90 @@ fn eval_predictor(
         }
         _ => Err(CliError::bad_input(format!(
             "unknown predictor `{name}` (expected cv, kalman, ensemble or oracle)"
+        ))),
+    }
+}
+
+/// The recorded scenes named by `predict eval --data` (`hermes:F`, `file:P`), by name.
+fn eval_scenes(
+    g: &GlobalArgs,
+    sources: &[String],
+    dt: Option<f64>,
+    unit: f64,
+) -> Result<Vec<(String, data::Scene)>, CliError> {
+    let mut scenes = Vec::new();
+    for src in sources {
+        let scene = match src.split_once(':') {
+            Some(("hermes", f)) if !f.is_empty() => {
+                let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+                data::load_hermes(&dir, f).map_err(data_err)?
+            }
+            Some(("file", p)) if !p.is_empty() => {
+                let dt = dt.ok_or_else(|| {
+                    CliError::bad_input(format!("`--data {src}` needs `--dt` (seconds per row)"))
+                })?;
+                if (dt - data::ETHUCY_DT_S).abs() > 1e-9 {
+                    return Err(CliError::bad_input(format!(
+                        "`--dt {dt}`: the forecasters work on a {} s grid; resample the file to \
+                         it first (HERMES files are resampled by `hermes:`)",
+                        data::ETHUCY_DT_S
+                    )));
+                }
+                data::load_generic(Path::new(p), dt, unit).map_err(data_err)?
+            }
+            _ => {
+                return Err(CliError::bad_input(format!(
+                    "`--data {src}`: expected `hermes:FILE` or `file:PATH`"
+                )));
+            }
+        };
+        scenes.push((src.clone(), scene));
+    }
+    Ok(scenes)
+}
+
+/// The predictor of `predict eval --data`: the baselines of `split` (`all`: fitted on every
+/// training scene), or an ensemble of one split (`models/<split>` unless `--model`).
+fn eval_source_predictor(
+    name: &str,
+    split: &str,
+    model: Option<&Path>,
+    calibrated: bool,
+    kalman_noise: Option<KalmanParams>,
+) -> Result<Box<dyn Predictor>, CliError> {
+    if name == "ensemble" && split == "all" && model.is_none() {
+        return Err(CliError::bad_input(
+            "`--predictor ensemble --data ...` needs one `--split` (e.g. zara1) or `--model DIR`",
+        ));
+    }
+    if split != "all" {
+        splits_of(split)?;
+    }
+    eval_predictor(name, split, model, false, calibrated, kalman_noise)
+}
+
+/// `--kalman-noise Q,R` as Kalman parameters (only with `--predictor kalman`).
+fn kalman_override(
+    predictor: &str,
+    noise: Option<&[f64]>,
+) -> Result<Option<KalmanParams>, CliError> {
+    let Some(v) = noise else {
+        return Ok(None);
+    };
+    if predictor != "kalman" {
+        return Err(CliError::bad_input(
+            "`--kalman-noise` is read only by `--predictor kalman`",
+        ));
+    }
+    match v {
+        [q, r] if *q > 0.0 && *r > 0.0 && q.is_finite() && r.is_finite() => {
+            Ok(Some(KalmanParams {
+                accel_psd: *q,
+                meas_var_m2: *r,
+            }))
+        }
+        _ => Err(CliError::bad_input(format!(
+            "`--kalman-noise {v:?}`: expected two positive numbers Q,R"
         ))),
     }
 }
@@ -286,13 +395,19 @@ fn fmt_opt(v: Option<f64>) -> String {
 
 /// The plain-text table of `predict eval`.
 pub fn eval_table(report_rows: &[(String, EvalMetrics)], average: Option<&EvalMetrics>) -> String {
+    let w = report_rows
+        .iter()
+        .map(|(n, _)| n.len())
+        .chain([8])
+        .max()
+        .unwrap_or(8);
     let mut out = format!(
-        "{:<8} {:>6} {:>6} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6}\n",
+        "{:<w$} {:>6} {:>6} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6}\n",
         "scene", "n", "ade", "fde", "nll", "cov1s", "cov2s", "cov95", "mace"
     );
     let mut row = |name: &str, m: &EvalMetrics| {
         out.push_str(&format!(
-            "{:<8} {:>6} {:>6.3} {:>6.3} {:>7} {:>7.3} {:>7.3} {:>7.3} {:>6.3}\n",
+            "{:<w$} {:>6} {:>6.3} {:>6.3} {:>7} {:>7.3} {:>7.3} {:>7.3} {:>6.3}\n",
             name,
             m.n,
             m.ade,
@@ -374,17 +489,54 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             model,
             json,
             calibrated,
+            data: sources,
+            dt,
+            unit,
+            part,
+            kalman_noise,
         } => {
-            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
-            let splits = splits_of(&split)?;
-            let many = splits.len() > 1;
-            let mut rows = Vec::new();
-            for s in splits {
-                let p = eval_predictor(&predictor, s, model.as_deref(), many, calibrated)?;
-                let samples = eval::load_samples(&dir, s, Split::Test).map_err(data_err)?;
-                let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
-                rows.push((s.to_string(), m));
-            }
+            let part = part_of(&part)?;
+            let noise = kalman_override(&predictor, kalman_noise.as_deref())?;
+            let rows = if sources.is_empty() {
+                let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+                let splits = splits_of(&split)?;
+                let many = splits.len() > 1;
+                let mut rows = Vec::new();
+                for s in splits {
+                    let p =
+                        eval_predictor(&predictor, s, model.as_deref(), many, calibrated, noise)?;
+                    let samples = eval::load_samples(&dir, s, part).map_err(data_err)?;
+                    let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
+                    rows.push((s.to_string(), m));
+                }
+                rows
+            } else {
+                let scenes = eval_scenes(g, &sources, dt, unit)?;
+                let p =
+                    eval_source_predictor(&predictor, &split, model.as_deref(), calibrated, noise)?;
+                let mut rows = Vec::new();
+                for (name, scene) in scenes {
+                    let windows = data::scene_windows(&scene, &WindowSettings::default())
+                        .map_err(data_err)?;
+                    let samples = eval::samples(&windows);
+                    if samples.is_empty() {
+                        eprintln!(
+                            "note: {name} left out: no 20-step window with two pedestrians \
+                             (8 observed + 12 predicted steps of {} s)",
+                            data::ETHUCY_DT_S
+                        );
+                        continue;
+                    }
+                    let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
+                    rows.push((name, m));
+                }
+                if rows.is_empty() {
+                    return Err(CliError::bad_input(
+                        "no file of `--data` holds a 20-step window with two pedestrians",
+                    ));
+                }
+                rows
+            };
             let report = EvalReport::new(&predictor, &rows);
             if json {
                 let text = serde_json::to_string_pretty(&report)

@@ -110,10 +110,46 @@ pub fn load_windows_file(path: &Path, settings: &WindowSettings) -> Result<Vec<W
             .or_default()
             .push((frame_index[&r.frame], [r.x, r.y]));
     }
+    Ok(windows_of(&file, &frames, &by_id, settings))
+}
+
+/// All windows of a loaded scene (HERMES, generic files, ETH/UCY raw), with the same rule as
+/// [`load_windows_file`]: the frames are the scene's grid steps `0..num_steps` (every grid
+/// step counts as a frame, so a window spans `SEQ_LEN * dt_s` of the scene), and
+/// `Window::start_frame` is the window's first grid step.
+pub fn scene_windows(
+    scene: &super::Scene,
+    settings: &WindowSettings,
+) -> Result<Vec<Window>, DataError> {
+    settings.validate()?;
+    let frames: Vec<i64> = (0..scene.num_steps() as i64).collect();
+    let mut by_id: BTreeMap<u64, Vec<(usize, [f64; 2])>> = BTreeMap::new();
+    for t in &scene.tracks {
+        let obs = by_id.entry(t.id).or_default();
+        obs.extend(
+            t.positions
+                .iter()
+                .enumerate()
+                .map(|(j, &p)| (t.start_step + j, p)),
+        );
+    }
+    for obs in by_id.values_mut() {
+        obs.sort_by_key(|o| o.0);
+    }
+    Ok(windows_of(&scene.name, &frames, &by_id, settings))
+}
+
+/// The windows over `frames` (sorted, distinct) of the pedestrians `by_id` (per id, the
+/// indices into `frames` where it is present, sorted, with its position there).
+fn windows_of(
+    file: &str,
+    frames: &[i64],
+    by_id: &BTreeMap<u64, Vec<(usize, [f64; 2])>>,
+    settings: &WindowSettings,
+) -> Vec<Window> {
     // For each window start, the pedestrians covering it completely.
-    let n_frames = frames.len();
-    let mut members: Vec<Vec<(u64, [[f64; 2]; SEQ_LEN])>> = vec![Vec::new(); n_frames];
-    for (&id, obs) in &by_id {
+    let mut members: Vec<Vec<(u64, [[f64; 2]; SEQ_LEN])>> = vec![Vec::new(); frames.len()];
+    for (&id, obs) in by_id {
         // runs of consecutive frame indices
         let mut run_start = 0;
         for i in 1..=obs.len() {
@@ -128,10 +164,7 @@ pub fn load_windows_file(path: &Path, settings: &WindowSettings) -> Result<Vec<W
                     if start % settings.stride != 0 {
                         continue;
                     }
-                    let mut track = [[0.0; 2]; SEQ_LEN];
-                    for (t, slot) in track.iter_mut().enumerate() {
-                        *slot = run[off + t].1;
-                    }
+                    let track: [[f64; 2]; SEQ_LEN] = std::array::from_fn(|t| run[off + t].1);
                     members[start].push((id, track));
                 }
             }
@@ -145,13 +178,13 @@ pub fn load_windows_file(path: &Path, settings: &WindowSettings) -> Result<Vec<W
         }
         peds.sort_by_key(|p| p.0);
         windows.push(Window {
-            file: file.clone(),
+            file: file.to_string(),
             start_frame: frames[start],
             ids: peds.iter().map(|p| p.0).collect(),
             tracks: peds.into_iter().map(|p| p.1).collect(),
         });
     }
-    Ok(windows)
+    windows
 }
 
 /// The `.txt` files of `ethucy/<split>/<part>/`, sorted by name.

@@ -2099,14 +2099,31 @@ impl<'a> Checker<'a> {
                 self.err_hint(
                     v.span,
                     "unknown predictor",
-                    "write `cv`, `kalman`, `oracle` or `ensemble(model: \"models/zara1\")`",
+                    "write `cv`, `kalman`, `kalman(measurement_noise: 5 cm)`, `oracle` or `ensemble(model: \"models/zara1\")`",
                 );
                 return None;
             }
         };
         match (name, &v.kind) {
             ("cv", ValueKind::Path(_)) => Some(PredictorKind::ConstantVelocity),
-            ("kalman", ValueKind::Path(_)) => Some(PredictorKind::Kalman),
+            ("kalman", ValueKind::Path(_)) => Some(PredictorKind::Kalman {
+                measurement_noise_m: None,
+            }),
+            ("kalman", ValueKind::Call { args, .. }) => {
+                let b = self.bind(v, "kalman", args, &["measurement_noise"], 1)?;
+                let sigma = self.quantity(b[0]?, units::LENGTH, "`measurement_noise`")?;
+                if sigma < 0.0 {
+                    self.err_hint(
+                        b[0]?.span,
+                        "`measurement_noise` must not be negative",
+                        "the standard deviation of the sensing noise per axis, like `5 cm`",
+                    );
+                    return None;
+                }
+                Some(PredictorKind::Kalman {
+                    measurement_noise_m: Some(sigma),
+                })
+            }
             ("oracle", ValueKind::Path(_)) => Some(PredictorKind::Oracle),
             ("ensemble", ValueKind::Call { args, .. }) => {
                 let b = self.bind(v, "ensemble", args, &["model"], 1)?;

@@ -507,7 +507,7 @@ pub const KEYS: &[KeyDoc] = &[
     k(
         "predictor",
         "kind",
-        "kind cv | kalman | oracle | ensemble(model: \"DIR\")",
+        "kind cv | kalman | kalman(measurement_noise: L) | oracle | ensemble(model: \"DIR\")",
         "The forecaster [cv].",
     ),
     k(
@@ -654,7 +654,7 @@ pub const NAMES: &[NameDoc] = &[
         PredictorKind,
         "kalman",
         "kalman",
-        "Constant-velocity Kalman filter over the noisy observations.",
+        "Constant-velocity Kalman filter over the noisy observations; `kalman(measurement_noise: L)` adds the scenario's sensing noise L (m, per axis) to the fitted measurement noise.",
     ),
     n(
         PredictorKind,

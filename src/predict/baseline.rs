@@ -187,8 +187,16 @@ pub struct Kalman {
 
 impl Kalman {
     pub fn new(params: &BaselineParams) -> Result<Self, PredictError> {
-        let p = params.kalman;
-        if !(p.accel_psd > 0.0 && p.meas_var_m2 > 0.0) {
+        Self::new_with(params.kalman)
+    }
+
+    /// A filter with the given noise (both must be positive and finite).
+    pub fn new_with(p: KalmanParams) -> Result<Self, PredictError> {
+        if !(p.accel_psd > 0.0
+            && p.meas_var_m2 > 0.0
+            && p.accel_psd.is_finite()
+            && p.meas_var_m2.is_finite())
+        {
             return Err(PredictError::Other(
                 "kalman: noise parameters must be positive".into(),
             ));

@@ -142,9 +142,15 @@ pub fn from_spec(
             let b = BaselinesFile::shipped()?;
             Arc::new(ConstantVelocity::new(b.get("all")?)?)
         }
-        PredictorKind::Kalman => {
+        PredictorKind::Kalman {
+            measurement_noise_m,
+        } => {
             let b = BaselinesFile::shipped()?;
-            Arc::new(Kalman::new(b.get("all")?)?)
+            let mut params = b.get("all")?.kalman;
+            if let Some(sigma) = measurement_noise_m {
+                params.meas_var_m2 += sigma * sigma;
+            }
+            Arc::new(Kalman::new_with(params)?)
         }
         PredictorKind::Oracle => Arc::new(Oracle),
         PredictorKind::Ensemble { model } => {

@@ -315,7 +315,12 @@ fn extends_and_imports_compose() {
             width_m: 8.0
         }
     );
-    assert_eq!(s.predictor.kind, PredictorKind::Kalman);
+    assert_eq!(
+        s.predictor.kind,
+        PredictorKind::Kalman {
+            measurement_noise_m: Some(0.05)
+        }
+    );
     assert!(s.predictor.stochastic);
     // the base file compiles to no scenario
     let c = compile_file(
@@ -483,7 +488,9 @@ fn every_construct_compiles_to_known_values() {
     assert_eq!(
         s.predictor,
         PredictorSpec {
-            kind: PredictorKind::Kalman,
+            kind: PredictorKind::Kalman {
+                measurement_noise_m: None
+            },
             stochastic: false,
             horizon_steps: 8,
             calibrated: false
@@ -618,6 +625,23 @@ fn pedestrian_behaviours_compile_with_their_defaults_and_values() {
         }
     );
     assert_eq!(behaviour(2), Behavior::Scripted);
+}
+
+#[test]
+fn kalman_measurement_noise_is_a_non_negative_length() {
+    let s = one("  predictor {\n    kind kalman(measurement_noise: 0.05 m)\n  }");
+    assert_eq!(
+        s.predictor.kind,
+        PredictorKind::Kalman {
+            measurement_noise_m: Some(0.05)
+        }
+    );
+    let e = fails("  predictor {\n    kind kalman(measurement_noise: -1 m)\n  }");
+    assert!(e.contains("must not be negative"), "{e}");
+    let e = fails("  predictor {\n    kind kalman(measurement_noise: 2 s)\n  }");
+    assert!(e.contains("measurement_noise"), "{e}");
+    let e = fails("  predictor {\n    kind kalman(noise: 1 m)\n  }");
+    assert!(e.contains("unknown argument `noise` of `kalman`"), "{e}");
 }
 
 #[test]

@@ -98,12 +98,62 @@ fn bad_observations_are_errors() {
     assert!(cv.predict(&[], 12, 0.0).is_err());
 }
 
+/// `kalman(measurement_noise: s)` is the fitted filter with `s^2` added to its measurement
+/// variance: the same forecast as `Kalman::new_with` of those parameters, and a noisy
+/// observation moves its velocity estimate less than with the fitted noise alone.
+#[test]
+fn kalman_measurement_noise_adds_to_the_fitted_variance() {
+    let dir = std::path::Path::new("/nonexistent");
+    let spec = |m: Option<f64>| PredictorSpec {
+        kind: PredictorKind::Kalman {
+            measurement_noise_m: m,
+        },
+        stochastic: true,
+        horizon_steps: 12,
+        calibrated: false,
+    };
+    let b = BaselinesFile::shipped().expect("shipped");
+    let mut params = b.get("all").expect("all").kalman;
+    params.meas_var_m2 += 0.05 * 0.05;
+    let want = Kalman::new_with(params).expect("kalman");
+    // a straight walk whose last observation is 5 cm off to the side
+    let mut o = walk(1, Vector2::zeros(), Vector2::new(1.0, 0.0), 8, 0.4);
+    o.positions[7].y += 0.05;
+    let noisy = from_spec(&spec(Some(0.05)), dir).expect("builds");
+    let fitted = from_spec(&spec(None), dir).expect("builds");
+    let f = noisy
+        .predict(std::slice::from_ref(&o), 12, 0.4)
+        .expect("predicts");
+    let g = want
+        .predict(std::slice::from_ref(&o), 12, 0.4)
+        .expect("predicts");
+    assert_eq!(f.mean, g.mean);
+    assert_eq!(f.cov, g.cov);
+    let h = fitted
+        .predict(std::slice::from_ref(&o), 12, 0.4)
+        .expect("predicts");
+    // lateral drift after 4.8 s: the fitted filter extrapolates the 5 cm jump as a lateral
+    // velocity (more than the jump itself, its steady-state velocity gain exceeds one), the
+    // noise-aware one much less
+    let (drift_fitted, drift_noisy) = (h.mean[11].y, f.mean[11].y);
+    assert!(drift_fitted > 0.5, "fitted: {drift_fitted}");
+    assert!(
+        drift_noisy < 0.5 * drift_fitted,
+        "noisy {drift_noisy} vs {drift_fitted}"
+    );
+}
+
 #[test]
 fn from_spec_builds_baselines_without_files() {
     let dir = std::path::Path::new("/nonexistent");
     for (kind, name) in [
         (PredictorKind::ConstantVelocity, "cv"),
-        (PredictorKind::Kalman, "kalman"),
+        (
+            PredictorKind::Kalman {
+                measurement_noise_m: None,
+            },
+            "kalman",
+        ),
         (PredictorKind::Oracle, "oracle"),
     ] {
         let spec = PredictorSpec {

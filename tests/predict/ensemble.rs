@@ -382,3 +382,67 @@ fn fast_softplus_and_exp_match_the_f64_formulas() {
         assert!((ge - e).abs() <= 4e-7 * e, "exp({x}) = {ge}, want {e}");
     }
 }
+
+/// The canonical frame makes every predictor equivariant to rotations of the world: a
+/// history rotated about the origin by `a` gives the forecast rotated by `a` (means `R mu`,
+/// covariances `R Sigma R^T`), to 1e-9 m, for the fixture ensemble, constant velocity and the
+/// Kalman filter. (The network sees the same canonical inputs up to f64 rounding, which the
+/// f32 cast of its inputs absorbs for these histories.) A pedestrian standing still has no
+/// direction to align with; its forecast stays in the world frame (not tested here). The
+/// constant-velocity Gaussian's covariance is fitted in world axes (`E[e e^T]` over every
+/// direction of the training scenes), so only its mean is equivariant.
+#[test]
+fn rotated_input_gives_the_rotated_forecast() {
+    use crowdspec::predict::BaselinesFile;
+    use crowdspec::predict::baseline::{ConstantVelocity, Kalman};
+    let (dir, _) = fixture_model();
+    let ens = Ensemble::load(dir.path(), false).expect("loads");
+    let b = BaselinesFile::shipped().expect("shipped baselines");
+    let params = b.get("all").expect("all");
+    let predictors: Vec<Box<dyn Predictor>> = vec![
+        Box::new(ens),
+        Box::new(ConstantVelocity::new(params).expect("cv")),
+        Box::new(Kalman::new(params).expect("kalman")),
+    ];
+    // a curving, accelerating walk and a short one (a standing pedestrian, below 1 cm/s, has
+    // no direction to align the frame with: its forecast is in the world frame)
+    let curve = Observation {
+        id: 1,
+        positions: (0..8)
+            .map(|i| {
+                let t = i as f64 * 0.4;
+                Vector2::new(1.0 + 1.1 * t, 2.0 + 0.3 * t * t - 0.1 * t)
+            })
+            .collect(),
+        future: None,
+    };
+    let obs = [curve, walk(2, Vector2::new(-0.5, 0.7), 3)];
+    for p in &predictors {
+        let f = p.predict(&obs, 12, 0.4).expect("predicts");
+        for a in [0.3f64, 1.0, 2.5, -2.0, std::f64::consts::FRAC_PI_2] {
+            let r = Matrix2::new(a.cos(), -a.sin(), a.sin(), a.cos());
+            let rotated: Vec<Observation> = obs
+                .iter()
+                .map(|o| Observation {
+                    id: o.id,
+                    positions: o.positions.iter().map(|x| r * x).collect(),
+                    future: None,
+                })
+                .collect();
+            let g = p.predict(&rotated, 12, 0.4).expect("predicts");
+            for i in 0..f.mean.len() {
+                let dm = (g.mean[i] - r * f.mean[i]).norm();
+                let dc = if p.name() == "cv" {
+                    0.0
+                } else {
+                    (g.cov[i] - r * f.cov[i] * r.transpose()).norm()
+                };
+                assert!(
+                    dm < 1e-9 && dc < 1e-9,
+                    "{} at {a} rad, entry {i}: mean off by {dm:e} m, covariance by {dc:e} m^2",
+                    p.name()
+                );
+            }
+        }
+    }
+}
