@@ -390,6 +390,21 @@ impl Default for Weights {
 pub struct RunPlan {
     pub mode: RunMode,
     pub master_seed: u64,
+    /// The name the runs' random streams are keyed by, when it is not the plan's own:
+    /// `paired true` gives the scenario's base name (without a sweep member's `[...]`),
+    /// `paired "KEY"` the key. Plans with the same key and master seed see the same sampled
+    /// scene and noise draws in run `i` (common random numbers), so they can be compared run
+    /// by run (`crowdspec compare`). Default `None`: each plan has its own streams.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paired: Option<String>,
+}
+
+impl ScenarioPlan {
+    /// The name the run's random streams are keyed by ([`crate::sim::seed`]): the pairing
+    /// key of `paired`, else the plan's name.
+    pub fn seed_name(&self) -> &str {
+        self.runs.paired.as_deref().unwrap_or(&self.name)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -13,6 +13,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+pub mod compare;
 pub mod crowd;
 pub mod lang;
 pub mod plan;
@@ -102,6 +103,9 @@ pub enum Command {
     Merge(verify::MergeArgs),
     /// Replay one run of a scenario and draw it.
     Replay(verify::ReplayArgs),
+    /// Compare the members of a paired sweep (`paired true`) run by run: exact McNemar tests
+    /// of collision, goal and success rates against a baseline member.
+    Compare(compare::CompareArgs),
     /// Compare check results with the golden outputs, or accept new ones.
     #[command(subcommand)]
     Golden(verify::GoldenCommand),
@@ -191,6 +195,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Check(a) => verify::run_check(g, a),
         Command::Merge(a) => verify::run_merge(g, a),
         Command::Replay(a) => verify::run_replay(g, a),
+        Command::Compare(a) => compare::run_compare(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
         Command::Lsp => lang::run_lsp(g),
         Command::Calibrate(c) => crowd::run_calibrate(g, c),

@@ -489,7 +489,7 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
         "{} run {} (seed {}): {:?}, min distance {} m",
         p.plan.name,
         a.run,
-        crate::sim::seed::run_seed_hex(p.plan.runs.master_seed, &p.plan.name, a.run),
+        crate::sim::seed::run_seed_hex(p.plan.runs.master_seed, p.plan.seed_name(), a.run),
         m.end,
         crate::report::fmt_opt(m.min_distance_m, 2)
     );

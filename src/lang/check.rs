@@ -74,6 +74,7 @@ const SCENARIO: Schema = &[
     ("planner", false),
     ("runs", false),
     ("seed", false),
+    ("paired", false),
     ("confidence", false),
     ("assume", true),
     ("expect", true),
@@ -764,6 +765,23 @@ impl<'a> Checker<'a> {
         }
     }
 
+    /// `paired true|false|"KEY"`: the key the runs' random streams are keyed by.
+    fn pairing(&mut self, v: &Value, base_name: &str) -> Option<Option<String>> {
+        match (&v.kind, v.as_ident()) {
+            (ValueKind::Str(k), _) if !k.is_empty() => Some(Some(k.clone())),
+            (_, Some("true")) => Some(Some(base_name.to_string())),
+            (_, Some("false")) => Some(None),
+            _ => {
+                self.err_hint(
+                    v.span,
+                    "`paired` must be `true`, `false` or a key in double quotes",
+                    "`paired true` pairs the members of this scenario's sweep; `paired \"KEY\"` every scenario with the same key",
+                );
+                None
+            }
+        }
+    }
+
     fn string(&mut self, v: &Value, what: &str) -> Option<String> {
         match &v.kind {
             ValueKind::Str(s) => Some(s.clone()),
@@ -1005,6 +1023,8 @@ impl<'a> Checker<'a> {
             }
         };
         let master_seed = self.get(&f, "seed", 0, |c, v| c.integer(v, 0, u64::MAX, "`seed`"));
+        let base_name = name.split('[').next().unwrap_or(name).to_string();
+        let paired = self.get(&f, "paired", None, |c, v| c.pairing(v, &base_name));
         let confidence = self.get(&f, "confidence", 0.95, |c, v| {
             c.probability(v, "`confidence`", false)
         });
@@ -1138,6 +1158,7 @@ impl<'a> Checker<'a> {
             runs: RunPlan {
                 mode: mode?,
                 master_seed: master_seed?,
+                paired: paired?,
             },
             assumptions,
             expectations,

@@ -161,6 +161,12 @@ pub const KEYS: &[KeyDoc] = &[
     ),
     k(
         "scenario",
+        "paired",
+        "paired true | false | \"KEY\"",
+        "Common random numbers: `true` gives every member of this scenario's sweep the same scenes and noise per run, `\"KEY\"` every scenario with that key; compare them with `crowdspec compare` [false].",
+    ),
+    k(
+        "scenario",
         "confidence",
         "confidence C",
         "Default confidence of the expectations, in (0, 1) [95 percent].",

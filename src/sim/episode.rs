@@ -314,7 +314,7 @@ impl<'a> Episode<'a> {
             .map(|i| {
                 stream_rng(
                     plan.runs.master_seed,
-                    &plan.name,
+                    plan.seed_name(),
                     run,
                     (1u64 << 32) + STREAM_NOISE_BASE + i as u64,
                 )

@@ -244,9 +244,9 @@ pub fn sample_scene(
     run: u32,
 ) -> Result<SampledScene, SampleError> {
     let seed = plan.runs.master_seed;
-    let mut scene_rng = stream_rng(seed, &plan.name, run, STREAM_SCENE);
+    let mut scene_rng = stream_rng(seed, plan.seed_name(), run, STREAM_SCENE);
     let mut noise_rngs: Vec<ChaCha8Rng> = (0..plan.noise.len())
-        .map(|i| stream_rng(seed, &plan.name, run, STREAM_NOISE_BASE + i as u64))
+        .map(|i| stream_rng(seed, plan.seed_name(), run, STREAM_NOISE_BASE + i as u64))
         .collect();
     // Horizon needed beyond the episode for the oracle's ground-truth future.
     let total_steps = episode_steps(plan) + plan.predictor.horizon_steps as usize + 2;

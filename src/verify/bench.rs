@@ -192,6 +192,7 @@ pub fn bench_plan(predictor: PredictorKind, pedestrians: u32, behavior: &Behavio
         runs: RunPlan {
             mode: RunMode::Fixed { count: 0 },
             master_seed: 2024,
+            paired: None,
         },
         assumptions: vec![Assumption::MinStartClearance { distance_m: 0.5 }],
         expectations: vec![],

@@ -10,6 +10,7 @@
 pub mod bench;
 pub mod explain;
 pub mod golden;
+pub mod paired;
 pub mod result;
 pub mod runner;
 pub mod sequential;

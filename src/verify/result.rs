@@ -228,6 +228,15 @@ pub struct ScenarioResult {
     /// Warnings about the verdicts (a low scene acceptance rate).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// With `paired`: the key the runs' random streams are keyed by (shared by every member
+    /// of the sweep, or every scenario naming the same key), so results with the same
+    /// `paired_base` and master seed are paired run by run ([`super::paired`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paired_base: Option<String>,
+    /// Finished runs that were not a success (the study's success: goal reached, no
+    /// collision, never closer than the safety distance), with `paired true` only.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub unsuccessful_runs: Vec<u32>,
 }
 
 /// Per-run values of the metrics that `golden diff` compares run by run (seed-paired), for
@@ -608,6 +617,16 @@ pub(crate) fn scenario_pending(
             metrics,
             timing,
             plan_hash: super::store::plan_hash(plan),
+            paired_base: plan.runs.paired.clone(),
+            unsuccessful_runs: if plan.runs.paired.is_some() {
+                records
+                    .iter()
+                    .filter(|r| r.metrics().is_some_and(|m| !m.success))
+                    .map(|r| r.run)
+                    .collect()
+            } else {
+                Vec::new()
+            },
         },
         pending,
     ))

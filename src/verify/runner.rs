@@ -77,7 +77,7 @@ pub fn run_one(plan: &ScenarioPlan, replay: &ReplayData, stack: &Stack, run: u32
     RunRecord {
         scenario: plan.name.clone(),
         run,
-        seed: run_seed_hex(plan.runs.master_seed, &plan.name, run),
+        seed: run_seed_hex(plan.runs.master_seed, plan.seed_name(), run),
         outcome,
     }
 }

@@ -34,9 +34,16 @@ fn data_dir() -> Option<PathBuf> {
 }
 
 /// Top-level files need no data; subfolders may.
-/// The top level and `scenarios/crowd/` (reactive crowds, scripted) need no data.
+/// The top level, `scenarios/crowd/` (reactive crowds, scripted) and `scenarios/payoff/`
+/// (the forecasters on scripted scenes) need no data.
 fn is_data_free(p: &Path) -> bool {
-    p.parent() == Some(Path::new("scenarios")) || p.parent() == Some(Path::new("scenarios/crowd"))
+    [
+        Path::new("scenarios"),
+        Path::new("scenarios/crowd"),
+        Path::new("scenarios/payoff"),
+    ]
+    .iter()
+    .any(|d| p.parent() == Some(d))
 }
 
 #[test]

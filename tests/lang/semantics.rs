@@ -39,7 +39,8 @@ fn defaults_are_filled_in() {
         s.runs,
         RunPlan {
             mode: RunMode::Fixed { count: 100 },
-            master_seed: 0
+            master_seed: 0,
+            paired: None
         }
     );
     assert_eq!(s.expectations[0].confidence, 0.95);
@@ -505,7 +506,8 @@ fn every_construct_compiles_to_known_values() {
         s.runs,
         RunPlan {
             mode: RunMode::Sequential { max: 500 },
-            master_seed: u64::MAX
+            master_seed: u64::MAX,
+            paired: None
         }
     );
     assert_eq!(s.assumptions.len(), 3);

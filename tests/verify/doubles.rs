@@ -210,6 +210,7 @@ pub fn plan(name: &str, runs: u32, seed: u64) -> ScenarioPlan {
         runs: RunPlan {
             mode: RunMode::Fixed { count: runs },
             master_seed: seed,
+            paired: None,
         },
         assumptions: vec![Assumption::MinStartClearance { distance_m: 0.5 }],
         expectations: vec![

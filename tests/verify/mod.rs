@@ -3,6 +3,7 @@ mod doubles;
 mod golden;
 mod html;
 mod mc;
+mod paired;
 mod quick;
 mod reports;
 mod sim;
