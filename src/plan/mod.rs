@@ -27,6 +27,17 @@ pub enum SolveStatus {
     NumericalError,
 }
 
+/// Why a control step is not [`SolveStatus::Solved`] ([`classify`] says what is proved).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Unsolved {
+    /// Proved: every input violates a row of the first horizon step (a pedestrian's
+    /// collision row or a wall) by more than `MpcSettings::violation_tol_m`.
+    Infeasible,
+    /// Not proved infeasible: the solver ended without a constraint-respecting converged plan.
+    NotConverged,
+}
+
 /// Everything the planner needs for one control step.
 #[derive(Debug, Clone)]
 pub struct PlanRequest<'a> {
@@ -74,6 +85,8 @@ pub struct StepOutcome {
     /// applied plan (m; 0 when none). Positive only when no wall-respecting plan was found: the
     /// wall rows have their own slack with `MpcSettings::wall_slack_penalty`.
     pub wall_violation_m: f64,
+    /// Why the step is unsolved (none when `status` is `Solved`).
+    pub unsolved: Option<Unsolved>,
 }
 
 /// A closed-loop planner. One instance per episode (it keeps its warm start).
@@ -82,9 +95,11 @@ pub trait Planner: Send {
 }
 
 pub mod bench;
+pub mod classify;
 pub mod constraints;
 pub mod dynamics;
 pub mod export;
+pub mod interval;
 pub mod problem;
 pub mod qp;
 pub mod settings;

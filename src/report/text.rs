@@ -147,13 +147,15 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
     );
     let _ = writeln!(
         o,
-        "  per episode: {:.2} s below 0.2 m, {:.2} s intimate (<0.45 m), {:.2} s personal (<1.2 m); {} fallbacks, {} of {} steps not fully solved; scene acceptance {:.3}",
+        "  per episode: {:.2} s below 0.2 m, {:.2} s intimate (<0.45 m), {:.2} s personal (<1.2 m); {} fallbacks, {} of {} steps not fully solved ({} infeasible, {} not converged); scene acceptance {:.3}",
         m.time_below_safety_s_mean,
         m.time_intimate_s_mean,
         m.time_personal_s_mean,
         m.fallbacks,
         m.unsolved_steps,
         m.control_steps,
+        m.infeasible_steps,
+        m.not_converged_steps,
         m.acceptance_rate
     );
     let _ = writeln!(
@@ -249,13 +251,13 @@ fn rate_ci(rate: f64, n: u64) -> String {
 /// then the verdicts.
 pub fn check_markdown(r: &CheckResult) -> String {
     let mut o = String::new();
-    o.push_str("| scenario | n | success | collision | by robot | by pedestrian | wall | goal | length m | time to goal s | min dist m | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    o.push_str("| scenario | n | success | collision | by robot | by pedestrian | wall | goal | length m | time to goal s | min dist m | unsolved steps (infeasible, not converged) | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for s in &r.scenarios {
         let m = &s.metrics;
         let n = s.runs_done as u64 - s.errors.len() as u64;
         let _ = writeln!(
             o,
-            "| {} | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            "| {} | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} of {} ({}, {}) | {:.1} |",
             md_code(&s.name),
             rate_ci(m.success_rate, n),
             rate_ci(m.collision_rate, n),
@@ -266,6 +268,10 @@ pub fn check_markdown(r: &CheckResult) -> String {
             mean_ci(Some(m.path_length_m_mean), Some(m.path_length_m_sd), n),
             mean_ci(m.time_to_goal_s_mean, m.time_to_goal_s_sd, m.goal_runs),
             mean_ci(m.min_distance_m_mean, m.min_distance_m_sd, m.distance_runs),
+            m.unsolved_steps,
+            m.control_steps,
+            m.infeasible_steps,
+            m.not_converged_steps,
             s.timing.solve_ms_mean
         );
     }

@@ -22,7 +22,9 @@ use super::geometry::{Walls, closest_approach, first_overlap};
 use super::pedestrians::Crowd;
 use super::sample::{ReplayData, SampleError, SampledScene, episode_steps, sample_scene};
 use super::seed::{STREAM_NOISE_BASE, stream_rng};
-use crate::plan::{HalfPlane, Input, PlanRequest, Planner, SolveStatus, State, StepOutcome};
+use crate::plan::{
+    HalfPlane, Input, PlanRequest, Planner, SolveStatus, State, StepOutcome, Unsolved,
+};
 use crate::predict::{Forecast, Observation, PredictError, Predictor};
 use crate::scenario::{CollisionBy, CollisionFilter, CollisionWith, PredictorKind, ScenarioPlan};
 
@@ -90,6 +92,12 @@ pub struct EpisodeMetrics {
     pub fallbacks: u32,
     /// Steps whose status was not `Solved`.
     pub unsolved_steps: u32,
+    /// Of those, the steps proved infeasible at the first horizon step and the rest
+    /// ([`crate::plan::Unsolved`]).
+    #[serde(default)]
+    pub infeasible_steps: u32,
+    #[serde(default)]
+    pub not_converged_steps: u32,
     /// Minimum clearance to walls / obstacles (surface; negative = through a wall).
     pub min_wall_clearance_m: Option<f64>,
     /// Scene draws until the assumptions held.
@@ -122,6 +130,8 @@ impl EpisodeMetrics {
             steps: 0,
             fallbacks: 0,
             unsolved_steps: 0,
+            infeasible_steps: 0,
+            not_converged_steps: 0,
             min_wall_clearance_m: None,
             scene_attempts,
             collision_with: None,
@@ -420,6 +430,10 @@ impl<'a> Episode<'a> {
         }
         if out.status != SolveStatus::Solved {
             self.m.unsolved_steps += 1;
+            match out.unsolved {
+                Some(Unsolved::Infeasible) => self.m.infeasible_steps += 1,
+                _ => self.m.not_converged_steps += 1,
+            }
         }
         Ok(out)
     }

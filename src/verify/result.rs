@@ -153,6 +153,12 @@ pub struct MetricSummary {
     pub fallbacks: u64,
     pub control_steps: u64,
     pub unsolved_steps: u64,
+    /// Of those, the steps proved infeasible at the first horizon step and the rest
+    /// (summed [`crate::sim::EpisodeMetrics`] counts).
+    #[serde(default)]
+    pub infeasible_steps: u64,
+    #[serde(default)]
+    pub not_converged_steps: u64,
     /// Accepted scenes / scene draws (1 = the assumptions never rejected a draw). The draws
     /// include those of runs that errored because the assumptions rejected every draw
     /// ([`crate::sim::sample::MAX_SCENE_ATTEMPTS`] in a row). Every verdict is conditional on
@@ -549,6 +555,8 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     s.fallbacks = ok.iter().map(|m| u64::from(m.fallbacks)).sum();
     s.control_steps = ok.iter().map(|m| u64::from(m.steps)).sum();
     s.unsolved_steps = ok.iter().map(|m| u64::from(m.unsolved_steps)).sum();
+    s.infeasible_steps = ok.iter().map(|m| u64::from(m.infeasible_steps)).sum();
+    s.not_converged_steps = ok.iter().map(|m| u64::from(m.not_converged_steps)).sum();
     let timing: Vec<&Timing> = ok.iter().map(|m| &m.timing).collect();
     t.solve_ms_mean = timing.iter().map(|x| x.solve_ms_mean).sum::<f64>() / n;
     let mut med: Vec<f64> = timing.iter().map(|x| x.solve_ms_median).collect();

@@ -1,4 +1,5 @@
 //! Integration tests for the plan stage.
+mod classify;
 mod closed_loop;
 mod constraints;
 mod dynamics;

@@ -94,6 +94,7 @@ impl Planner for SteerToGoal {
             plan: vec![r.x0],
             violations: vec![],
             wall_violation_m: 0.0,
+            unsolved: None,
         }
     }
 }

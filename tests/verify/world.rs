@@ -25,6 +25,7 @@ impl Planner for Fixed {
             plan: vec![r.x0],
             violations: vec![],
             wall_violation_m: 0.0,
+            unsolved: None,
         }
     }
 }

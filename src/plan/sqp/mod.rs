@@ -167,6 +167,7 @@ impl Mpc {
             plan,
             violations: Vec::new(),
             wall_violation_m: 0.0,
+            unsolved: Some(super::Unsolved::NotConverged),
         }
     }
 
@@ -196,6 +197,7 @@ impl Mpc {
         let s = &self.s;
         let (violations, wall_violation) = fallback::violations(s, &st.prob, &applied.xs);
         let input = s.bicycle.clamp_input(&applied.us[0]);
+        let unsolved = super::classify::classify(s, &st.prob, applied.status);
         let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
         let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
         let selected: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();
@@ -242,6 +244,7 @@ impl Mpc {
             plan: applied.xs,
             violations,
             wall_violation_m: wall_violation.max(0.0),
+            unsolved,
         }
     }
 }

@@ -1,0 +1,156 @@
+//! Why a control step is unsolved: [`Unsolved::Infeasible`] when it is proved that no input
+//! meets the first horizon step's constraints, else [`Unsolved::NotConverged`].
+//!
+//! What is proved: for every input `u_0` in the box `|F| <= max_force_n`,
+//! `|ddelta| <= max_steer_rate_rad_s`, the RK4 step from the (fixed) current state gives a
+//! robot position `p_1` at which some row of horizon step 1 is violated by more than
+//! `violation_tol_m`: a pedestrian's collision row (hard, chance or CBF
+//! `h_1(p_1) - (1 - gamma) h_0(p_0)`, every pedestrian of the step's problem, not only the K
+//! in the QP) or a wall row (the disc's penetration into a fixed half-plane or a segment).
+//! Step 1's rows depend on `u_0` alone, so then every plan violates one of them by more than
+//! the tolerance the planner reports violations with, whatever the solver does. The proof
+//! splits the input box until the interval enclosure of `p_1` over each piece
+//! ([`super::interval`]) lies where one row is violated; it fails (not proved) as soon as the
+//! centre of a piece meets every row (a feasible first input exists), or after
+//! [`MAX_BOXES`] pieces. The vx and steering-angle bounds of step 1 are left out (the
+//! enclosure then covers more positions than the problem allows, so the proof stays sound).
+
+use nalgebra::Vector2;
+
+use super::constraints::{self, hard_radius, lambda_max};
+use super::dynamics;
+use super::interval::{self, Interval};
+use super::problem::{Problem, Track};
+use super::settings::MpcSettings;
+use super::{Input, SolveStatus, Unsolved};
+use crate::scenario::ConstraintSpec;
+
+/// Input-box pieces the proof may examine before it gives up (not proved).
+pub const MAX_BOXES: usize = 4096;
+
+/// The class of a step with `status` (none when it is `Solved`).
+pub fn classify(s: &MpcSettings, prob: &Problem, status: SolveStatus) -> Option<Unsolved> {
+    match status {
+        SolveStatus::Solved => None,
+        _ if first_step_infeasible(s, prob) => Some(Unsolved::Infeasible),
+        _ => Some(Unsolved::NotConverged),
+    }
+}
+
+/// Whether it is proved that every input violates some row of horizon step 1 by more than
+/// `violation_tol_m` (see the module documentation).
+pub fn first_step_infeasible(s: &MpcSettings, prob: &Problem) -> bool {
+    if prob.n == 0 || !prob.x0.iter().all(|v| v.is_finite()) {
+        return false;
+    }
+    let b = &s.bicycle;
+    let (fmax, dmax) = (b.max_force_n, b.max_steer_rate_rad_s);
+    let mut stack = vec![[Interval::new(-fmax, fmax), Interval::new(-dmax, dmax)]];
+    let mut examined = 0;
+    while let Some(u) = stack.pop() {
+        examined += 1;
+        if examined > MAX_BOXES || meets_step_one(s, prob, &interval::centre(&u)) {
+            return false;
+        }
+        let e = interval::rk4_step(&prob.x0, &u, prob.dt_s, b);
+        if violated_over(s, prob, &e[0], &e[1]) {
+            continue;
+        }
+        // split the side that is wider relative to the whole box
+        let (i, j) = if u[0].width() / fmax >= u[1].width() / dmax {
+            (0, 1)
+        } else {
+            (1, 0)
+        };
+        let (lo, hi) = u[i].split();
+        let mut a = u;
+        let mut c = u;
+        a[i] = lo;
+        c[i] = hi;
+        debug_assert_eq!(a[j], c[j]);
+        stack.push(a);
+        stack.push(c);
+    }
+    true
+}
+
+fn pos(x: &super::State) -> Vector2<f64> {
+    Vector2::new(x[0], x[1])
+}
+
+/// Whether the input `u` meets every row of step 1 within `violation_tol_m` (the rows as the
+/// planner reports violations: [`Problem::collision_row`], the walls' penetration).
+fn meets_step_one(s: &MpcSettings, prob: &Problem, u: &Input) -> bool {
+    let x1 = dynamics::rk4_step(&prob.x0, u, prob.dt_s, &s.bicycle);
+    let (p1, p0) = (pos(&x1), pos(&prob.x0));
+    let tol = s.violation_tol_m;
+    prob.tracks
+        .iter()
+        .all(|t| prob.collision_row(s, t, 1, &p1, &p0).value >= -tol)
+        && (0..prob.num_walls()).all(|h| {
+            let w = prob.wall_plane(s, h, &p1, &p0);
+            w.normal.dot(&p1) - w.offset - s.wall_margin_m <= tol
+        })
+}
+
+/// The largest distance from `mu` to a point of the box `px x py`.
+fn max_distance(px: &Interval, py: &Interval, mu: &Vector2<f64>) -> f64 {
+    px.max_abs_from(mu[0]).hypot(py.max_abs_from(mu[1]))
+}
+
+/// An upper bound of track `t`'s step-1 collision row over every `p_1` in the box.
+fn collision_upper_bound(
+    s: &MpcSettings,
+    prob: &Problem,
+    t: &Track,
+    px: &Interval,
+    py: &Interval,
+) -> f64 {
+    let (mu, cov) = (t.mean_at(1), t.cov_at(1));
+    let d = max_distance(px, py, &mu);
+    let (r, a0) = (s.robot_radius_m, t.radius_m);
+    match s.constraint {
+        ConstraintSpec::Hard { sigma_multiple } => d - hard_radius(r, a0, &cov, sigma_multiple),
+        ConstraintSpec::Chance { delta } => {
+            // kappa' Sigma kappa lies between the covariance's eigenvalues
+            let z = constraints::normal_quantile_upper(delta);
+            let sym = 0.5 * (cov + cov.transpose());
+            let lmax = lambda_max(&sym);
+            let lmin = (sym[(0, 0)] + sym[(1, 1)] - lmax).max(0.0);
+            let var = if z >= 0.0 { lmin } else { lmax };
+            d - var.sqrt() * z - (r + a0)
+        }
+        ConstraintSpec::Cbf { gamma } => {
+            let h0 = constraints::barrier(&pos(&prob.x0), &t.mean_at(0), &t.cov_at(0), r, a0).0;
+            d - hard_radius(r, a0, &cov, 1.0) - (1.0 - gamma) * h0
+        }
+    }
+}
+
+/// Whether some step-1 row is violated by more than `violation_tol_m` at every `p_1` in the
+/// box `px x py`.
+fn violated_over(s: &MpcSettings, prob: &Problem, px: &Interval, py: &Interval) -> bool {
+    let tol = s.violation_tol_m;
+    let below = |v: f64| v.is_finite() && v < -tol;
+    if prob
+        .tracks
+        .iter()
+        .any(|t| below(collision_upper_bound(s, prob, t, px, py)))
+    {
+        return true;
+    }
+    // a fixed half-plane: the smallest penetration `n . p - offset` over the box
+    let plane = prob.walls.iter().any(|w| {
+        let lo = |n: f64, i: &Interval| if n >= 0.0 { n * i.lo } else { n * i.hi };
+        below(-(lo(w.normal[0], px) + lo(w.normal[1], py) - w.offset))
+    });
+    // a segment: the distance is 1-Lipschitz, so it is at most the centre's plus the
+    // half-diagonal everywhere in the box
+    let centre = Vector2::new(px.mid(), py.mid());
+    let half_diagonal = 0.5 * px.width().hypot(py.width());
+    plane
+        || prob
+            .segments
+            .iter()
+            .any(|g| below(g.distance(&centre) + half_diagonal - s.robot_radius_m))
+}
