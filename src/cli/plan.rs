@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
 use crate::plan::bench::{BenchOptions, BenchReport, BenchResult, run_bench};
 use crate::plan::export::{EXPORT_SCHEMA_VERSION, OcpExport};
+use crate::plan::settings::MULTI_START_ALL;
 
 #[derive(Debug, clap::Args)]
 pub struct BenchPlannerArgs {
@@ -26,6 +27,10 @@ pub struct BenchPlannerArgs {
     /// Switch the planner's active-set Newton phase off (for comparison; it is on by default).
     #[arg(long)]
     pub no_newton: bool,
+    /// Switch the planner's multi-start on with every guess (`MpcSettings::multi_start_max`
+    /// = 5; it is off by default).
+    #[arg(long)]
+    pub multi_start: bool,
 }
 
 /// CPU model and core count, from `/proc/cpuinfo` where there is one.
@@ -126,6 +131,11 @@ pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
         scaling: !a.no_scaling,
         export: a.export.is_some(),
         active_set_newton: !a.no_newton,
+        multi_start_max: if a.multi_start {
+            MULTI_START_ALL
+        } else {
+            BenchOptions::default().multi_start_max
+        },
         ..BenchOptions::default()
     };
     let report = run_bench(machine_description(), &opts)

@@ -392,6 +392,8 @@ pub struct BenchOptions {
     pub export: bool,
     /// The planner's `MpcSettings::active_set_newton`. Default true (the planner's default).
     pub active_set_newton: bool,
+    /// The planner's `MpcSettings::multi_start_max`. Default the planner's default.
+    pub multi_start_max: u32,
 }
 
 impl Default for BenchOptions {
@@ -403,6 +405,7 @@ impl Default for BenchOptions {
             scaling: true,
             export: false,
             active_set_newton: MpcSettings::default().active_set_newton,
+            multi_start_max: MpcSettings::default().multi_start_max,
         }
     }
 }
@@ -451,6 +454,7 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
                         horizon_steps: n,
                         mode,
                         active_set_newton: opts.active_set_newton,
+                        multi_start_max: opts.multi_start_max,
                         ..MpcSettings::default()
                     },
                     scene: scene.clone(),

@@ -3,6 +3,10 @@
 use super::dynamics::BicycleParams;
 use crate::scenario::{ConstraintSpec, PlannerSpec, Robot, SolverMode, Weights};
 
+/// `MpcSettings::multi_start_max` that tries every guess with the default
+/// `multi_start_pedestrians` = 2: the cold roll-out and four passes.
+pub const MULTI_START_ALL: u32 = 5;
+
 /// Bad planner settings (a user error, kept apart from numerical outcomes).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
@@ -95,6 +99,18 @@ pub struct MpcSettings {
     /// `book/src/planner.md`: in the L-shaped room one step of 14 takes a second QP, none a
     /// third; scenes without walls never take one).
     pub rti_max_qps: u32,
+    /// Initial guesses a converged-SQP step tries, in order, after its warm-started solve ends
+    /// with slack above `slack_tol_m` (no constraint-respecting plan found):
+    /// the cold roll-out, then passing each of the `multi_start_pedestrians` most relevant
+    /// pedestrians on the left and on the right, up to this many (0 = off; not used in RTI).
+    /// The first clean solve (converged, no slack) is kept, else the warm-started one.
+    /// Default 0 (off): on, 5 (every guess with two pedestrians) cut the unsolved steps of the
+    /// head-on and following corridors by a third but raised the canonical CBF benchmark's
+    /// QPs per step from 3.06 to 4.54 and its median step time by about 50 %, beyond the
+    /// issue's 10 % (measured in `book/src/planner.md`).
+    pub multi_start_max: u32,
+    /// Pedestrians (most relevant first) whose left and right passes are guesses. Default 2.
+    pub multi_start_pedestrians: usize,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
     /// Weight (m/s) of the time of closest approach in the relevance score. Default 0.25.
@@ -130,6 +146,8 @@ impl Default for MpcSettings {
             qp_tol_strict: 1e-8,
             rti_qp_tol: 1e-5,
             rti_max_qps: 3,
+            multi_start_max: 0,
+            multi_start_pedestrians: 2,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,
@@ -251,6 +269,13 @@ impl MpcSettings {
         positive("qp_tol_strict", self.qp_tol_strict)?;
         if self.rti_max_qps == 0 {
             return Err(bad("rti_max_qps", 0.0, "must be >= 1"));
+        }
+        if self.multi_start_pedestrians > 1000 {
+            return Err(bad(
+                "multi_start_pedestrians",
+                self.multi_start_pedestrians as f64,
+                "must be at most 1000",
+            ));
         }
         if self.qp_max_iterations == 0 {
             return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));

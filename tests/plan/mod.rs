@@ -3,6 +3,7 @@ mod classify;
 mod closed_loop;
 mod constraints;
 mod dynamics;
+mod multistart;
 mod reference;
 mod robustness;
 mod walls;

@@ -23,6 +23,7 @@ mod hessian;
 mod iterate;
 mod kkt;
 mod merit;
+mod multistart;
 mod newton;
 mod step;
 mod warm;
@@ -178,8 +179,11 @@ impl Mpc {
             return self.brake_outcome(&req.x0, t0);
         }
         let patterns = self.patterns.take();
-        let mut st = StepState::new(&self.s, req, &self.memory, patterns, &mut self.qp);
+        let mut st = StepState::new(&self.s, req, &self.memory, patterns, &mut self.qp, None);
         st.solve(&self.s, &mut self.qp);
+        if multistart::wanted(&self.s, &st) {
+            st = self.multi_start(req, st);
+        }
         let it = std::mem::take(&mut st.it);
         let applied = fallback::decide(
             &self.s,
@@ -190,6 +194,34 @@ impl Mpc {
             st.failed,
         );
         self.finish(st, applied, t0)
+    }
+
+    /// Solve again from [`multistart::starts`] in order until one solve is clean; that solve,
+    /// or `first` when none is, with the QPs and QP time of every solve counted.
+    fn multi_start(&mut self, req: &PlanRequest<'_>, first: StepState) -> StepState {
+        let s = &self.s;
+        let starts = multistart::starts(s, &first.prob, &first.slots, &first.start);
+        let (mut qps, mut qp_time_s) = (first.qps, first.qp_time_s);
+        let mut kept = first;
+        for guess in starts {
+            let patterns = Some(Patterns {
+                layout: kept.layout,
+                cost: kept.cost_p.clone(),
+                rows: kept.rows.a.clone(),
+            });
+            let mut cand =
+                StepState::new(s, req, &self.memory, patterns, &mut self.qp, Some(guess));
+            cand.solve(s, &mut self.qp);
+            qps += cand.qps;
+            qp_time_s += cand.qp_time_s;
+            if multistart::clean(s, &cand) {
+                kept = cand;
+                break;
+            }
+        }
+        kept.qps = qps;
+        kept.qp_time_s = qp_time_s;
+        kept
     }
 
     /// Keep the multipliers, warm start, patterns and report of a finished step.

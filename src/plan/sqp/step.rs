@@ -41,7 +41,8 @@ pub(super) struct StepState {
     /// The constraint rows linearised at `it`, and `it` as the QP's variable vector.
     pub rows: Rows,
     pub z: Vec<f64>,
-    /// The current iterate.
+    /// The iterate the solve started from, and the current one.
+    pub start: Iterate,
     pub it: Iterate,
     /// The multipliers of all rows at `it` (none before the first QP).
     pub y: Option<Vec<f64>>,
@@ -79,13 +80,20 @@ impl StepState {
         memory: &Memory,
         patterns: Option<Patterns>,
         qp: &mut Option<QpSolver>,
+        guess: Option<Iterate>,
     ) -> StepState {
         let prob = Problem::new(req, memory.u_prev, s);
-        let mut it = warm::warm_start(s, memory.warm.as_ref(), &req.x0);
+        let warm_started = guess.is_none();
+        let mut it = match guess {
+            Some(g) => g,
+            None => warm::warm_start(s, memory.warm.as_ref(), &req.x0),
+        };
         warm::clamp_to_bounds(&prob, &mut it);
         let kslots = s.max_pedestrians.min(prob.tracks.len());
         let slots = prob.select(s, &it.xs, kslots);
-        warm::nudge(s, &prob, &slots, &mut it);
+        if warm_started {
+            warm::nudge(s, &prob, &slots, &mut it);
+        }
         let layout = Layout {
             n: prob.n,
             k: kslots,
@@ -97,11 +105,15 @@ impl StepState {
         }
         let rti = s.mode == SolverMode::Rti;
         let curvature = match &memory.multipliers.curvature {
-            Some((pd, pc)) => warm::shifted_curvature(prob.n, pd, pc, &prob, &slots),
-            None => CurvatureMultipliers::default(),
+            Some((pd, pc)) if warm_started => {
+                warm::shifted_curvature(prob.n, pd, pc, &prob, &slots)
+            }
+            _ => CurvatureMultipliers::default(),
         };
         let carried_y = match &memory.multipliers.full {
-            Some((pl, ids, py)) if !rti && *pl == layout && py.len() == layout.num_rows() => {
+            Some((pl, ids, py))
+                if warm_started && !rti && *pl == layout && py.len() == layout.num_rows() =>
+            {
                 Some(warm::carry_multipliers(&layout, ids, py, &prob, &slots))
             }
             _ => None,
@@ -135,6 +147,7 @@ impl StepState {
             slots,
             layout,
             rti,
+            start: it.clone(),
             it,
             y: None,
             carried_y,
