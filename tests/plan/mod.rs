@@ -1,7 +1,9 @@
 //! Integration tests for the plan stage.
+mod classify;
 mod closed_loop;
 mod constraints;
 mod dynamics;
+mod multistart;
 mod reference;
 mod robustness;
 mod walls;
