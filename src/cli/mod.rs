@@ -17,6 +17,7 @@ pub mod crowd;
 pub mod lang;
 pub mod plan;
 pub mod predict;
+pub mod progress;
 pub mod verify;
 
 pub const EXIT_OK: i32 = 0;

@@ -1,5 +1,4 @@
 //! `crowdspec check`, `merge`, `replay`, `golden`, `bench mc`.
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
@@ -287,7 +286,7 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
         out: a.out.clone(),
         resume: a.resume,
         max_runs: a.max_runs,
-        progress: a.format == Format::Text && std::io::stderr().is_terminal(),
+        progress: super::progress::reporter(matches!(a.format, Format::Json | Format::Junit)),
     };
     let out = pool(a.jobs, || crate::verify::check(&prepared, &opts))?.map_err(verify_err)?;
     match out {
@@ -338,7 +337,13 @@ pub fn run_merge(_g: &GlobalArgs, a: MergeArgs) -> CliResult {
     Ok(exit_code_with(&r, a.inconclusive_ok))
 }
 
-fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
+/// The check result of `golden diff` / `accept`: read from `--results`, or computed (with
+/// progress on a terminal unless `machine_format`).
+fn results_of(
+    g: &GlobalArgs,
+    a: &GoldenArgs,
+    machine_format: bool,
+) -> Result<CheckResult, CliError> {
     match &a.results {
         Some(dir) => {
             let path = dir.join("result.json");
@@ -353,10 +358,12 @@ fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
         }
         None => {
             let prepared = load(g, &a.paths)?;
-            let out = pool(a.jobs, || {
-                crate::verify::check(&prepared, &CheckOptions::default())
-            })?
-            .map_err(verify_err)?;
+            let opts = CheckOptions {
+                progress: super::progress::reporter(machine_format),
+                ..CheckOptions::default()
+            };
+            let out =
+                pool(a.jobs, || crate::verify::check(&prepared, &opts))?.map_err(verify_err)?;
             match out {
                 CheckOutput::Complete(r) => Ok(r),
                 CheckOutput::Shard { .. } => Err(CliError::internal("unexpected shard output")),
@@ -379,7 +386,7 @@ fn golden_err(e: golden::GoldenError) -> CliError {
 pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
     match c {
         GoldenCommand::Accept { args, allow_fail } => {
-            let r = results_of(g, &args)?;
+            let r = results_of(g, &args, false)?;
             let done = golden::accept(&args.golden, &r, allow_fail).map_err(golden_err)?;
             for path in &done.written {
                 println!("wrote {}", path.display());
@@ -404,7 +411,7 @@ pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
                     "--alpha {alpha}: must lie strictly between 0 and 1"
                 )));
             }
-            let r = results_of(g, &args)?;
+            let r = results_of(g, &args, format == DiffFormat::Json)?;
             let d =
                 golden::diff(&args.golden, &golden::golden_of(&r), alpha).map_err(|e| match e {
                     golden::DiffError::Golden(e) => golden_err(e),

@@ -19,11 +19,11 @@ pub mod store;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 pub use result::{CheckResult, ExpectationResult, ScenarioResult, Verdict};
-pub use runner::{RunOutcome, RunRecord, Shard, run_many, run_one};
+pub use runner::{Progress, RunOutcome, RunRecord, Shard, run_many, run_one};
 pub use stack::{DataCache, PrepareError, Prepared, prepare};
 
 use crate::scenario::{ExpectationKind, RunMode, ScenarioPlan};
@@ -50,8 +50,8 @@ pub struct CheckOptions {
     pub resume: bool,
     /// Run at most this many runs per scenario (a quick profile; verdicts then need not pass).
     pub max_runs: Option<u32>,
-    /// Print a line per finished scenario to stderr.
-    pub progress: bool,
+    /// Told of every scenario and run as the check goes (see [`Progress`]); none: silent.
+    pub progress: Option<Arc<dyn Progress>>,
 }
 
 /// Runs a scenario is asked for (all shards together).
@@ -114,6 +114,14 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
     let alpha_each = sequential::sequential_alpha(family_alpha, family_size);
     let mut per_scenario = Vec::with_capacity(prepared.len());
     let (mut shard_runs, mut shard_errors) = (0u64, 0u64);
+    let progress = opts.progress.as_deref();
+    if let Some(pr) = progress {
+        let total = prepared
+            .iter()
+            .map(|p| runs_in_shard(planned_runs(&p.plan, opts.max_runs), opts.shard))
+            .sum();
+        pr.check_started(prepared.len(), total);
+    }
     for p in prepared {
         let t0 = Instant::now();
         let planned = planned_runs(&p.plan, opts.max_runs);
@@ -121,6 +129,17 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
             (Some(o), true) => store::read_records(&o.root, &p.plan.name)?,
             _ => BTreeMap::new(),
         };
+        if let Some(pr) = progress {
+            let resumed = done
+                .keys()
+                .filter(|r| **r < planned && opts.shard.is_none_or(|s| s.contains(**r)))
+                .count();
+            pr.scenario_started(
+                &p.plan.name,
+                runs_in_shard(planned, opts.shard),
+                resumed as u64,
+            );
+        }
         let writer = match &out {
             Some(o) => Some(Mutex::new(o.writer(&p.plan.name)?)),
             None => None,
@@ -133,6 +152,9 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
                     let mut slot = write_err.lock().unwrap_or_else(|e| e.into_inner());
                     slot.get_or_insert(e);
                 }
+            }
+            if let Some(pr) = progress {
+                pr.run_finished(rec);
             }
         };
         let sink: &(dyn Fn(&RunRecord) + Sync) = &sink_fn;
@@ -163,13 +185,8 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
         let (records, seq) = records_and_seq;
         shard_runs += records.len() as u64;
         shard_errors += records.iter().filter(|r| r.metrics().is_none()).count() as u64;
-        if opts.progress {
-            eprintln!(
-                "  {}: {} runs in {:.1} s",
-                p.plan.name,
-                records.len(),
-                t0.elapsed().as_secs_f64()
-            );
+        if let Some(pr) = progress {
+            pr.scenario_finished(&p.plan.name, records.len(), t0.elapsed().as_secs_f64());
         }
         if opts.shard.is_none() {
             let (mut s, mut pending) = result::scenario_pending(&p.plan, planned, &records)?;
@@ -179,6 +196,9 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
             }
             per_scenario.push((s, pending));
         }
+    }
+    if let Some(pr) = progress {
+        pr.check_finished();
     }
     match opts.shard {
         Some(shard) => Ok(CheckOutput::Shard {
@@ -195,6 +215,14 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
             }
             Ok(CheckOutput::Complete(result))
         }
+    }
+}
+
+/// How many of runs `0..planned` a shard (or the whole check) computes.
+fn runs_in_shard(planned: u32, shard: Option<Shard>) -> u64 {
+    match shard {
+        None => planned as u64,
+        Some(s) => (0..planned).filter(|r| s.contains(*r)).count() as u64,
     }
 }
 

@@ -82,6 +82,25 @@ pub fn run_one(plan: &ScenarioPlan, replay: &ReplayData, stack: &Stack, run: u32
     }
 }
 
+/// What a check reports while it runs, e.g. to draw a progress bar (the CLI's, on a
+/// terminal only). Calls come from the worker threads; every method has an empty default.
+/// Nothing here feeds back into the runs, so a reporter never changes a result.
+pub trait Progress: Send + Sync + std::fmt::Debug {
+    /// The check is about to compute at most `runs` runs (this shard's, over every scenario;
+    /// a sequential scenario counts its maximum).
+    fn check_started(&self, _scenarios: usize, _runs: u64) {}
+    /// Scenario `name` starts: at most `runs` runs of this shard, `resumed` of them already
+    /// stored (not computed again).
+    fn scenario_started(&self, _name: &str, _runs: u64, _resumed: u64) {}
+    /// One run finished (in completion order).
+    fn run_finished(&self, _rec: &RunRecord) {}
+    /// The scenario is done: its result uses `used` runs (fewer than planned when a
+    /// sequential test stopped early), after `wall_s` seconds.
+    fn scenario_finished(&self, _name: &str, _used: usize, _wall_s: f64) {}
+    /// Every scenario is done.
+    fn check_finished(&self) {}
+}
+
 /// Run `runs` in parallel on the current rayon pool; `sink` sees each record as it
 /// finishes (in completion order, e.g. to write it to disk); the returned records are in
 /// the order of `runs`.

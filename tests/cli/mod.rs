@@ -3,3 +3,4 @@
 
 mod conventions;
 mod long_names;
+mod progress;
