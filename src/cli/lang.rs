@@ -34,6 +34,42 @@ fn print_diags(g: &GlobalArgs, d: &Diagnostics) {
     eprint!("{}", d.render(stderr_color(g)));
     let n = d.len();
     eprintln!("error: {n} error{} found", if n == 1 { "" } else { "s" });
+    eprintln!("{}", explain_note(d));
+}
+
+/// The closing line after diagnostics: how to read the longer explanation of their codes.
+pub fn explain_note(d: &Diagnostics) -> String {
+    let first = d.iter().next().map_or("E0001", |x| x.code.as_str());
+    format!("for more about an error, try `crowdspec explain {first}`")
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ExplainArgs {
+    /// A diagnostic code such as `E0016` (as shown in `error[E0016]`); none: list every code.
+    pub code: Option<String>,
+}
+
+/// `crowdspec explain [CODE]`: the longer explanation of a diagnostic code, or the list.
+pub fn run_explain(a: ExplainArgs) -> CliResult {
+    match a.code {
+        None => {
+            for c in lang::Code::ALL {
+                println!("{c}  {}", c.title());
+            }
+            Ok(EXIT_OK)
+        }
+        Some(text) => match lang::Code::parse(&text) {
+            Some(c) => {
+                print!("{}", c.explain());
+                Ok(EXIT_OK)
+            }
+            None => Err(CliError::bad_input(format!(
+                "no diagnostic code `{text}`; the codes run from {} to {} (`crowdspec explain` lists them)",
+                lang::Code::ALL[0],
+                lang::Code::ALL[lang::Code::ALL.len() - 1]
+            ))),
+        },
+    }
 }
 
 /// Every `.crowd` file under `dir`, recursively, in sorted order.

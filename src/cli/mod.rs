@@ -106,6 +106,8 @@ pub enum Command {
     /// Compare check results with the golden outputs, or accept new ones.
     #[command(subcommand)]
     Golden(verify::GoldenCommand),
+    /// Explain a diagnostic code (`crowdspec explain E0016`), or list every code.
+    Explain(lang::ExplainArgs),
     /// Language server for editors (LSP over standard input and output).
     Lsp,
     /// Fit models to recorded data.
@@ -193,6 +195,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Merge(a) => verify::run_merge(g, a),
         Command::Replay(a) => verify::run_replay(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
+        Command::Explain(a) => lang::run_explain(a),
         Command::Lsp => lang::run_lsp(g),
         Command::Calibrate(c) => crowd::run_calibrate(g, c),
         Command::Bench(BenchCommand::Crowd(a)) => crowd::run_bench_crowd(g, a),

@@ -202,7 +202,7 @@ pub fn load(g: &GlobalArgs, paths: &[PathBuf]) -> Result<Vec<Prepared>, CliError
     }
     if failed {
         return Err(CliError::bad_input(
-            "scenario files have errors (see above)",
+            "scenario files have errors (see above); `crowdspec explain CODE` explains a code",
         ));
     }
     let mut cache = DataCache::default();

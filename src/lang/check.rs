@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::CompileOptions;
 use super::ast::*;
-use super::diagnostic::{Report, SourceMap, did_you_mean};
+use super::diagnostic::{Code, Report, SourceMap, did_you_mean};
 use super::format;
 use super::units::{self, Dim};
 use crate::scenario::*;
@@ -203,14 +203,21 @@ impl<'a> Checker<'a> {
         }
     }
 
-    fn err(&mut self, span: Span, msg: impl Into<String>) -> &mut Report {
-        self.reports.push(Report::new(span.file, span.range(), msg));
+    fn err(&mut self, code: Code, span: Span, msg: impl Into<String>) -> &mut Report {
+        self.reports
+            .push(Report::new(code, span.file, span.range(), msg));
         let n = self.reports.len();
         &mut self.reports[n - 1]
     }
-    fn err_hint(&mut self, span: Span, msg: impl Into<String>, hint: impl Into<String>) {
+    fn err_hint(
+        &mut self,
+        code: Code,
+        span: Span,
+        msg: impl Into<String>,
+        hint: impl Into<String>,
+    ) {
         self.reports
-            .push(Report::new(span.file, span.range(), msg).hint(hint));
+            .push(Report::new(code, span.file, span.range(), msg).hint(hint));
     }
 
     fn fields<'e>(&mut self, entries: &'e [Entry], schema: Schema, what: &str) -> Fields<'e> {
@@ -223,6 +230,7 @@ impl<'a> Checker<'a> {
                     if !repeatable && let Some(first) = map[i].1.first() {
                         let first_span = first.key.span;
                         let r = Report::new(
+                            Code::DuplicateKey,
                             e.key.span.file,
                             e.key.span.range(),
                             format!("duplicate `{k}` in {what}"),
@@ -246,6 +254,7 @@ impl<'a> Checker<'a> {
                         .unwrap_or_else(|| format!("{what} takes {}", keys_list(schema)));
                     self.reports.push(
                         Report::new(
+                            Code::UnknownKey,
                             e.key.span.file,
                             e.key.span.range(),
                             format!("unknown key `{}` in {what}", e.key.name),
@@ -260,6 +269,7 @@ impl<'a> Checker<'a> {
 
     fn missing(&mut self, owner: Span, key: &str, what: &str, example: &str) {
         self.err_hint(
+            Code::Missing,
             owner,
             format!("missing `{key}` in {what}"),
             format!("add `{key} {example}`"),
@@ -270,6 +280,7 @@ impl<'a> Checker<'a> {
     fn single<'e>(&mut self, e: &'e Entry) -> Option<&'e Value> {
         if let Some(b) = &e.block {
             self.err_hint(
+                Code::ValueOrBlock,
                 b.span,
                 format!("`{}` takes a value, not a block", e.key.name),
                 format!("write `{} VALUE`", e.key.name),
@@ -280,6 +291,7 @@ impl<'a> Checker<'a> {
             1 => Some(&e.values[0]),
             0 => {
                 self.err_hint(
+                    Code::ValueOrBlock,
                     e.key.span,
                     format!("`{}` needs a value", e.key.name),
                     format!("write `{} VALUE`", e.key.name),
@@ -294,11 +306,35 @@ impl<'a> Checker<'a> {
                         .map(str::to_string)
                         .or_else(|| did_you_mean(w, units::UNIT_HINTS.iter().copied()))
                         .unwrap_or_else(|| format!("units: {}", units::UNIT_HINTS.join(", ")));
-                    self.err_hint(e.values[1].span, format!("unknown unit `{w}`"), hint);
+                    self.err_hint(
+                        Code::Unit,
+                        e.values[1].span,
+                        format!("unknown unit `{w}`"),
+                        hint,
+                    );
+                    return None;
+                }
+                if let Some(f) = e.values[0].as_ident()
+                    && e.values.len() == 2
+                    && matches!(e.values[1].kind, ValueKind::Call { name: None, .. })
+                {
+                    // `truncated_normal (...)`: the space makes a name and a tuple
+                    let gap = Span::new(
+                        e.span.file,
+                        e.values[0].span.end,
+                        e.values[1].span.start + 1,
+                    );
+                    self.err_hint(
+                        Code::Syntax,
+                        gap,
+                        format!("space between `{f}` and `(`"),
+                        format!("remove the space: `{f}(...)` is a call, `{f} (...)` a name and a separate tuple"),
+                    );
                     return None;
                 }
                 let hint = format!("`{}` takes one value", e.key.name);
                 self.err_hint(
+                    Code::ValueOrBlock,
                     extra,
                     format!("unexpected value after `{}`", e.key.name),
                     hint,
@@ -312,6 +348,7 @@ impl<'a> Checker<'a> {
     fn block<'e>(&mut self, e: &'e Entry) -> Option<&'e Block> {
         if let Some(v) = e.values.first() {
             self.err_hint(
+                Code::ValueOrBlock,
                 v.span,
                 format!("`{}` takes a block, not a value", e.key.name),
                 format!("write `{} {{ ... }}`", e.key.name),
@@ -322,6 +359,7 @@ impl<'a> Checker<'a> {
             Some(b) => Some(b),
             None => {
                 self.err_hint(
+                    Code::ValueOrBlock,
                     e.key.span,
                     format!("`{}` needs a block", e.key.name),
                     format!("write `{} {{ ... }}`", e.key.name),
@@ -336,6 +374,7 @@ impl<'a> Checker<'a> {
         let ValueKind::Number { text, unit } = &v.kind else {
             let ex = dim.example_unit();
             self.err_hint(
+                Code::WrongType,
                 v.span,
                 format!("{what} must be {}, found {}", dim.describe(), kind_name(v)),
                 if ex.is_empty() {
@@ -350,6 +389,7 @@ impl<'a> Checker<'a> {
             Ok(x) if x.is_finite() => x,
             _ => {
                 self.err_hint(
+                    Code::NumberOutOfRange,
                     v.span,
                     format!("number `{text}` is out of range"),
                     "numbers must be finite",
@@ -362,7 +402,7 @@ impl<'a> Checker<'a> {
             Some(u) => match units::resolve(u) {
                 Ok(r) => r,
                 Err(name) => {
-                    self.err(u.span, format!("unknown unit `{name}`"));
+                    self.err(Code::Unit, u.span, format!("unknown unit `{name}`"));
                     return None;
                 }
             },
@@ -370,6 +410,7 @@ impl<'a> Checker<'a> {
         if got != dim {
             if unit.is_none() {
                 self.err_hint(
+                    Code::Unit,
                     v.span,
                     format!("{what} needs a unit: it is {}", dim.describe()),
                     format!("write `{text} {}`", dim.example_unit()),
@@ -386,6 +427,7 @@ impl<'a> Checker<'a> {
                     )
                 };
                 self.err_hint(
+                    Code::Unit,
                     v.span,
                     format!(
                         "wrong unit for {what}: `{u}` is {}, expected {}",
@@ -400,6 +442,7 @@ impl<'a> Checker<'a> {
         let si = x * factor;
         if si.abs() > MAX_MAGNITUDE {
             self.err_hint(
+                Code::NumberOutOfRange,
                 v.span,
                 format!(
                     "{what} is out of range: {} is larger than {MAX_MAGNITUDE:e} in SI units",
@@ -425,6 +468,7 @@ impl<'a> Checker<'a> {
                 "at least 0"
             };
             self.err(
+                Code::OutOfRange,
                 v.span,
                 format!("{what} must be {need}, found {}", format::value(v)),
             );
@@ -436,6 +480,7 @@ impl<'a> Checker<'a> {
     fn at_most(&mut self, v: &Value, x: f64, max: f64, what: &str, unit: &str) -> Option<f64> {
         if x > max {
             self.err(
+                Code::OutOfRange,
                 v.span,
                 format!(
                     "{what} must be at most {max} {unit}, found {}",
@@ -472,6 +517,7 @@ impl<'a> Checker<'a> {
                         let hint = did_you_mean(&n.name, params.iter().copied())
                             .unwrap_or_else(|| format!("`{fname}` takes {}", params.join(", ")));
                         self.err_hint(
+                            Code::Distribution,
                             n.span,
                             format!("unknown argument `{}` of `{fname}`", n.name),
                             hint,
@@ -485,6 +531,7 @@ impl<'a> Checker<'a> {
                     next += 1;
                     if i >= params.len() {
                         self.err_hint(
+                            Code::Distribution,
                             a.value.span,
                             format!("too many arguments to `{fname}`"),
                             format!("`{fname}` takes {}", params.join(", ")),
@@ -497,6 +544,7 @@ impl<'a> Checker<'a> {
             };
             if out[idx].is_some() {
                 self.err(
+                    Code::DuplicateKey,
                     a.value.span,
                     format!("argument `{}` of `{fname}` given twice", params[idx]),
                 );
@@ -508,6 +556,7 @@ impl<'a> Checker<'a> {
         for (i, p) in params.iter().enumerate().take(required) {
             if out[i].is_none() {
                 self.err_hint(
+                    Code::Distribution,
                     call.span,
                     format!("`{fname}` is missing its argument `{p}`"),
                     format!("write `{fname}({})`", params[..required].join(", ")),
@@ -536,6 +585,7 @@ impl<'a> Checker<'a> {
                 let high = self.quantity(hv, dim, what)?;
                 if low >= high {
                     self.err(
+                        Code::Distribution,
                         v.span,
                         format!(
                             "uniform needs low < high, found {} and {}",
@@ -552,11 +602,16 @@ impl<'a> Checker<'a> {
                 let mean = self.quantity(b[0]?, dim, what)?;
                 let std = self.quantity(b[1]?, dim, what)?;
                 if std <= 0.0 {
-                    self.err(b[1]?.span, "the standard deviation must be positive");
+                    self.err(
+                        Code::Distribution,
+                        b[1]?.span,
+                        "the standard deviation must be positive",
+                    );
                     return None;
                 }
                 if range != Range::Any {
                     self.err_hint(
+                        Code::Distribution,
                         v.span,
                         format!(
                             "{what} must be {}, but a normal distribution can take any value",
@@ -585,11 +640,19 @@ impl<'a> Checker<'a> {
                 let low = self.quantity(b[2]?, dim, what)?;
                 let high = self.quantity(b[3]?, dim, what)?;
                 if std <= 0.0 {
-                    self.err(b[1]?.span, "the standard deviation must be positive");
+                    self.err(
+                        Code::Distribution,
+                        b[1]?.span,
+                        "the standard deviation must be positive",
+                    );
                     return None;
                 }
                 if low >= high {
-                    self.err(v.span, "truncated_normal needs low < high");
+                    self.err(
+                        Code::Distribution,
+                        v.span,
+                        "truncated_normal needs low < high",
+                    );
                     return None;
                 }
                 support(self, b[2]?, low).then_some(Dist::TruncatedNormal {
@@ -602,6 +665,7 @@ impl<'a> Checker<'a> {
             "choice" => {
                 if args.is_empty() {
                     self.err_hint(
+                        Code::Distribution,
                         v.span,
                         "choice needs at least one option",
                         "write `choice((weight, value), ...)`",
@@ -616,6 +680,7 @@ impl<'a> Checker<'a> {
                     } = &a.value.kind
                     else {
                         self.err_hint(
+                            Code::WrongType,
                             a.value.span,
                             "a choice option is a `(weight, value)` pair",
                             "write `choice((0.7, 1.2 m/s), (0.3, 0.9 m/s))`",
@@ -626,7 +691,11 @@ impl<'a> Checker<'a> {
                         self.bind(&a.value, "a choice option", pair, &["weight", "value"], 2)?;
                     let w = self.quantity(b[0]?, units::NONE, "a choice weight")?;
                     if w <= 0.0 {
-                        self.err(b[0]?.span, "choice weights must be positive");
+                        self.err(
+                            Code::Distribution,
+                            b[0]?.span,
+                            "choice weights must be positive",
+                        );
                         return None;
                     }
                     let x = self.quantity(b[1]?, dim, what)?;
@@ -649,7 +718,12 @@ impl<'a> Checker<'a> {
                     .unwrap_or_else(|| {
                         "distributions: uniform, normal, truncated_normal, choice".into()
                     });
-                self.err_hint(fname.span, format!("unknown distribution `{other}`"), hint);
+                self.err_hint(
+                    Code::Distribution,
+                    fname.span,
+                    format!("unknown distribution `{other}`"),
+                    hint,
+                );
                 None
             }
         }
@@ -660,6 +734,7 @@ impl<'a> Checker<'a> {
             ValueKind::Call { name: None, args } => Some(args),
             _ => {
                 self.err_hint(
+                    Code::WrongType,
                     v.span,
                     format!("{what} must be a point, found {}", kind_name(v)),
                     "write `(x, y)`, e.g. `(1 m, 0 m)`",
@@ -690,6 +765,7 @@ impl<'a> Checker<'a> {
             ValueKind::List(items) => Some(items),
             _ => {
                 self.err_hint(
+                    Code::WrongType,
                     v.span,
                     format!("{what} must be a list, found {}", kind_name(v)),
                     format!("write `{example}`"),
@@ -702,6 +778,7 @@ impl<'a> Checker<'a> {
     fn integer(&mut self, v: &Value, min: u64, max: u64, what: &str) -> Option<u64> {
         let ValueKind::Number { text, unit: None } = &v.kind else {
             self.err_hint(
+                Code::WrongType,
                 v.span,
                 format!("{what} must be a whole number, found {}", kind_name(v)),
                 "write e.g. `12`",
@@ -712,6 +789,7 @@ impl<'a> Checker<'a> {
             Ok(n) => n,
             Err(_) => {
                 self.err_hint(
+                    Code::WrongType,
                     v.span,
                     format!("{what} must be a whole number, found `{text}`"),
                     format!("write a whole number between {min} and {max}"),
@@ -721,6 +799,7 @@ impl<'a> Checker<'a> {
         };
         if n < min || n > max {
             self.err(
+                Code::OutOfRange,
                 v.span,
                 format!("{what} must be between {min} and {max}, found {n}"),
             );
@@ -740,6 +819,7 @@ impl<'a> Checker<'a> {
         if !ok {
             let range = if allow_zero { "[0, 1)" } else { "(0, 1)" };
             self.err_hint(
+                Code::OutOfRange,
                 v.span,
                 format!("{what} must lie in {range}, found {}", format::value(v)),
                 "write a fraction like `0.05` or a percentage like `5 percent`",
@@ -755,6 +835,7 @@ impl<'a> Checker<'a> {
             Some("false") => Some(false),
             _ => {
                 self.err_hint(
+                    Code::WrongType,
                     v.span,
                     format!("{what} must be `true` or `false`"),
                     "write `true` or `false`",
@@ -769,6 +850,7 @@ impl<'a> Checker<'a> {
             ValueKind::Str(s) => Some(s.clone()),
             _ => {
                 self.err_hint(
+                    Code::WrongType,
                     v.span,
                     format!("{what} must be a string, found {}", kind_name(v)),
                     "write it in double quotes",
@@ -786,6 +868,7 @@ impl<'a> Checker<'a> {
                 Some(n) => out.push((n.to_string(), it.span)),
                 None => {
                     self.err(
+                        Code::WrongType,
                         it.span,
                         format!("{what} lists names, found {}", kind_name(it)),
                     );
@@ -825,12 +908,40 @@ impl<'a> Checker<'a> {
         let plan = self.scenario_inner(name, source, sweep, name_span, entries);
         if plan.is_none() && self.reports.len() == before {
             self.err_hint(
+                Code::Internal,
                 name_span,
                 format!("internal error: scenario `{name}` could not be compiled"),
                 "this is a bug in crowdspec; please report it with the file",
             );
         }
         plan
+    }
+
+    /// A noise model no pedestrian of the scenario uses. One inherited from a base is
+    /// reported at the scenario (the base is shared: removing it could break the others).
+    fn unused_noise(&mut self, scenario: &str, name_span: Span, noise: &str, at: Span) {
+        let inherited = at.file != name_span.file || at.start < name_span.start;
+        if !inherited {
+            self.err_hint(
+                Code::UnusedNoiseModel,
+                at,
+                format!("noise model `{noise}` is never used"),
+                "list it in a pedestrian's `noise [...]`, or remove it",
+            );
+            return;
+        }
+        self.reports.push(
+            Report::new(
+                Code::UnusedNoiseModel,
+                name_span.file,
+                name_span.range(),
+                format!("scenario `{scenario}` never uses the noise model `{noise}` it inherits"),
+            )
+            .label(at.file, at.range(), format!("`{noise}` is defined in the base here"))
+            .hint(format!(
+                "list it in a pedestrian's `noise [...]` in `{scenario}`; remove it from the base only if no other scenario extending it uses it"
+            )),
+        );
     }
 
     fn scenario_inner(
@@ -909,6 +1020,7 @@ impl<'a> Checker<'a> {
                 let first = *first;
                 self.reports.push(
                     Report::new(
+                        Code::DuplicateName,
                         e.values[0].span.file,
                         e.values[0].span.range(),
                         format!("duplicate pedestrian name `{label}`"),
@@ -957,11 +1069,7 @@ impl<'a> Checker<'a> {
             .all(|r| !r.message.starts_with("unknown noise model"));
         for (i, u) in used.iter().enumerate() {
             if !u && refs_ok {
-                self.err_hint(
-                    noise_spans[i],
-                    format!("noise model `{}` is never used", noise_names[i]),
-                    "list it in a pedestrian's `noise [...]`, or remove it",
-                );
+                self.unused_noise(name, name_span, &noise_names[i], noise_spans[i]);
             }
         }
         let predictor = match f.one("predictor") {
@@ -979,6 +1087,7 @@ impl<'a> Checker<'a> {
             for (scene, span) in &ethucy_scenes {
                 if *scene != trained {
                     self.err_hint(
+                        Code::Model,
                         *span,
                         format!(
                             "the ensemble `{model}` was trained for split `{trained}`, whose \
@@ -1023,6 +1132,7 @@ impl<'a> Checker<'a> {
                     let first: &Entry = exp_entries[prev];
                     self.reports.push(
                         Report::new(
+                            Code::DuplicateName,
                             e.span.file,
                             e.span.range(),
                             format!("duplicate expectation `{}`", x.id),
@@ -1038,6 +1148,7 @@ impl<'a> Checker<'a> {
         }
         if f.all("expect").is_empty() {
             self.err_hint(
+                Code::Statistics,
                 name_span,
                 format!("{what} has no expectations"),
                 "add e.g. `expect collision below 5 percent`",
@@ -1059,6 +1170,7 @@ impl<'a> Checker<'a> {
                 if n < need && need > MAX_RUNS {
                     self.reports.push(
                         Report::new(
+                            Code::Statistics,
                             e.span.file,
                             e.span.range(),
                             format!(
@@ -1071,7 +1183,7 @@ impl<'a> Checker<'a> {
                 } else if n < need {
                     let span = re.values.first().map(|v| v.span).unwrap_or(re.key.span);
                     self.reports.push(
-                        Report::new(span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
+                        Report::new(Code::Statistics, span.file, span.range(), format!("{n} runs can never pass expectation `{}`: at least {need} are needed", x.id))
                             .label(e.span.file, e.span.range(), format!("needs {need} runs at {} confidence", pct(x.confidence)))
                             .hint(format!("even with {}, {n} runs cannot {}; use `runs {}` or more (Holm correction over several claims may need more)", if matches!(x.kind, ExpectationKind::CollisionProbability { .. }) { "no collision at all" } else { "every run succeeding" }, if sequential { "bring the SPRT's likelihood ratio to its PASS boundary" } else { "push the one-sided Clopper-Pearson bound past the threshold" }, if sequential { format!("sequential(max: {need})") } else { need.to_string() })),
                     );
@@ -1091,6 +1203,7 @@ impl<'a> Checker<'a> {
                 && let Some(span) = entry("radius").or_else(|| f.one("robot").map(|e| e.key.span))
             {
                 self.err_hint(
+                    Code::Placement,
                     span,
                     format!(
                         "the robot ({} m across) does not fit in the corridor ({} m wide)",
@@ -1107,13 +1220,19 @@ impl<'a> Checker<'a> {
                 if let (Some(p), Some(span)) = (p, entry(what))
                     && let Some(msg) = place_problem(w, p, what)
                 {
-                    self.err_hint(span, msg, format!("move the {what} into free space"));
+                    self.err_hint(
+                        Code::Placement,
+                        span,
+                        msg,
+                        format!("move the {what} into free space"),
+                    );
                 }
             }
             if let (Some(g), Some(s0), Some(span)) = (goal, start, entry("goal"))
                 && ((g[0] - s0[0]).powi(2) + (g[1] - s0[1]).powi(2)).sqrt() <= r.goal_tolerance_m
             {
                 self.err_hint(
+                    Code::Placement,
                     span,
                     "the goal is within `goal_tolerance` of the start",
                     "every episode would succeed at once; move the goal",
@@ -1168,6 +1287,7 @@ impl<'a> Checker<'a> {
                     .and_then(|x| x.values.first())
             {
                 self.err_hint(
+                    Code::Placement,
                     v.span,
                     format!(
                         "pedestrian `{label}` starts at {t0} s, not before the time limit ({} s): it never appears",
@@ -1203,6 +1323,7 @@ impl<'a> Checker<'a> {
                         format!("pedestrian `{label}`")
                     };
                     self.err_hint(
+                        Code::Placement,
                         item.span,
                         format!("a waypoint of {who} {msg}"),
                         "move it into free space; pedestrians do not walk through walls",
@@ -1215,6 +1336,7 @@ impl<'a> Checker<'a> {
     fn labelled<'e>(&mut self, e: &'e Entry, kind: &str) -> Option<(&'e str, &'e Block)> {
         let Some(label) = e.label().filter(|_| e.values.len() == 1) else {
             self.err_hint(
+                Code::Missing,
                 e.key.span,
                 format!("`{kind}` needs a name"),
                 format!("write `{kind} NAME {{ ... }}`"),
@@ -1223,6 +1345,7 @@ impl<'a> Checker<'a> {
         };
         let Some(b) = &e.block else {
             self.err_hint(
+                Code::ValueOrBlock,
                 e.span,
                 format!("`{kind} {label}` needs a block"),
                 format!("write `{kind} {label} {{ ... }}`"),
@@ -1241,6 +1364,7 @@ impl<'a> Checker<'a> {
         let mut shape = None;
         match shapes.len() {
             0 => self.err_hint(
+                Code::Missing,
                 e.key.span,
                 "`world` needs a shape",
                 "add `corridor { length 10 m  width 3 m }`, `room [(0 m, 0 m), ...]` or `open`",
@@ -1279,10 +1403,10 @@ impl<'a> Checker<'a> {
                         .map(|vertices| WorldShape::Room { vertices }),
                     _ => {
                         if let Some(v) = s.values.first() {
-                            self.err(v.span, "`open` takes no value");
+                            self.err(Code::ValueOrBlock, v.span, "`open` takes no value");
                             None
                         } else if let Some(b) = &s.block {
-                            self.err(b.span, "`open` takes no block");
+                            self.err(Code::ValueOrBlock, b.span, "`open` takes no block");
                             None
                         } else {
                             Some(WorldShape::Open)
@@ -1292,6 +1416,7 @@ impl<'a> Checker<'a> {
             }
             _ => {
                 let r = Report::new(
+                    Code::ValueOrBlock,
                     shapes[1].key.span.file,
                     shapes[1].key.span.range(),
                     "`world` has more than one shape",
@@ -1332,6 +1457,7 @@ impl<'a> Checker<'a> {
                         }
                     }
                     _ => self.err_hint(
+                        Code::UnknownName,
                         v.span,
                         "unknown obstacle",
                         "write `segment((x, y), (x, y))` or `polygon([(x, y), ...])`",
@@ -1351,7 +1477,11 @@ impl<'a> Checker<'a> {
             && t < d
             && let Some(te) = f.one("time_limit")
         {
-            self.err(te.span, "`time_limit` is shorter than one time step `dt`");
+            self.err(
+                Code::OutOfRange,
+                te.span,
+                "`time_limit` is shorter than one time step `dt`",
+            );
         }
         Some(World {
             shape: shape?,
@@ -1371,6 +1501,7 @@ impl<'a> Checker<'a> {
         let pts = pts?;
         if pts.len() < 3 {
             self.err(
+                Code::Shape,
                 v.span,
                 format!("{what} needs at least 3 vertices, found {}", pts.len()),
             );
@@ -1378,6 +1509,7 @@ impl<'a> Checker<'a> {
         }
         if let Some((i, j)) = self_intersection(&pts) {
             self.err_hint(
+                Code::Shape,
                 v.span,
                 format!("{what} crosses itself (edges {} and {})", i + 1, j + 1),
                 "list the vertices in order around the boundary",
@@ -1387,6 +1519,7 @@ impl<'a> Checker<'a> {
         let area = signed_area(&pts);
         if area.abs() < 1e-9 {
             self.err_hint(
+                Code::Shape,
                 v.span,
                 format!("{what} has zero area"),
                 "its vertices lie on one line",
@@ -1395,6 +1528,7 @@ impl<'a> Checker<'a> {
         }
         if what == "`room`" && area < 0.0 {
             self.err_hint(
+                Code::Shape,
                 v.span,
                 "the vertices of `room` run clockwise",
                 "list them counter-clockwise (reverse the list)",
@@ -1534,7 +1668,12 @@ impl<'a> Checker<'a> {
                                 format!("noise models here: {}", names.join(", "))
                             }
                         });
-                    self.err_hint(span, format!("unknown noise model `{n}`"), hint);
+                    self.err_hint(
+                        Code::UnknownName,
+                        span,
+                        format!("unknown noise model `{n}`"),
+                        hint,
+                    );
                     ok = false;
                 }
             }
@@ -1579,6 +1718,7 @@ impl<'a> Checker<'a> {
         {
             let span = f.one("count").map(|e| e.span).unwrap_or(b.span);
             self.err_hint(
+                Code::Placement,
                 span,
                 format!("{c} pedestrians would stand on top of each other"),
                 "add `spacing (1 m, 0 m)` (the offset between group members)",
@@ -1619,6 +1759,7 @@ impl<'a> Checker<'a> {
                         "add `react social_force` or `react orca` (a plain replay reacts to nothing)"
                     };
                     self.err_hint(
+                        Code::NeedsReactive,
                         x.key.span,
                         format!("`{k}` needs a reactive pedestrian"),
                         hint,
@@ -1634,6 +1775,7 @@ impl<'a> Checker<'a> {
                 for k in ["sees_robot", "avoid_pedestrians"] {
                     if let Some(x) = f.one(k) {
                         self.err_hint(
+                            Code::NeedsReactive,
                             x.key.span,
                             format!("`{k}` needs a reactive pedestrian"),
                             "a scripted pedestrian reacts to nothing: use `behavior social_force` or `behavior orca`",
@@ -1665,6 +1807,7 @@ impl<'a> Checker<'a> {
         };
         let Some(v) = e.values.first() else {
             self.err_hint(
+                Code::ValueOrBlock,
                 e.key.span,
                 format!("`{key}` needs a model"),
                 format!("models: {}", names.join(", ")),
@@ -1673,6 +1816,7 @@ impl<'a> Checker<'a> {
         };
         if e.values.len() > 1 {
             self.err_hint(
+                Code::ValueOrBlock,
                 e.values[1].span,
                 format!("`{key}` takes one model name"),
                 "parameters go in a block: `social_force { tau 0.5 s }`",
@@ -1684,6 +1828,7 @@ impl<'a> Checker<'a> {
             let hint = did_you_mean(name, names.iter().copied())
                 .unwrap_or_else(|| format!("models: {}", names.join(", ")));
             self.err_hint(
+                Code::UnknownName,
                 v.span,
                 format!("unknown pedestrian behaviour `{}`", format::value(v)),
                 hint,
@@ -1694,7 +1839,7 @@ impl<'a> Checker<'a> {
         match name {
             "scripted" => {
                 if let Some(b) = &e.block {
-                    self.err(b.span, "`scripted` takes no parameters");
+                    self.err(Code::ValueOrBlock, b.span, "`scripted` takes no parameters");
                     return None;
                 }
                 Some(None)
@@ -1723,6 +1868,7 @@ impl<'a> Checker<'a> {
                 )?;
                 if unit_interval && dist_support(&dist).1 > 1.0 {
                     c.err_hint(
+                        Code::OutOfRange,
                         v.span,
                         format!("{what} must lie in [0, 1]"),
                         "0: no reaction to what is behind, 1: isotropic",
@@ -1803,6 +1949,7 @@ impl<'a> Checker<'a> {
         }
         if ok && out.len() < 2 {
             self.err_hint(
+                Code::Shape,
                 v.span,
                 "`waypoints` needs at least 2 points",
                 "the first point is the start, the last the end",
@@ -1884,7 +2031,11 @@ impl<'a> Checker<'a> {
         let scene = match loaded {
             Ok(s) => s,
             Err(e) => {
-                self.err(src_entry.span, format!("cannot read the recording: {e}"));
+                self.err(
+                    Code::Data,
+                    src_entry.span,
+                    format!("cannot read the recording: {e}"),
+                );
                 return None;
             }
         };
@@ -1895,6 +2046,7 @@ impl<'a> Checker<'a> {
             if lo > span_s {
                 let v = e.values.first().map_or(e.span, |v| v.span);
                 self.err_hint(
+                    Code::Data,
                     v,
                     format!("`window_start` lies past the end of the recording ({span_s:.1} s from its first frame to its last)"),
                     format!("`window_start` counts from the recording's first frame: use values in [0 s, {span_s:.1} s]"),
@@ -1912,6 +2064,7 @@ impl<'a> Checker<'a> {
             && longest < 2
         {
             self.err_hint(
+                Code::Data,
                 r.key.span,
                 "`react` needs a recording with at least two frames of one pedestrian (a velocity to follow)",
                 "use a plain replay (remove `react`) or a longer recording",
@@ -1927,7 +2080,7 @@ impl<'a> Checker<'a> {
             args,
         } = &v.kind
         else {
-            self.err_hint(v.span, "unknown data source", "write `ethucy(scene: zara1)`, `hermes(\"boa-300-050-070\")` or `file(\"peds.txt\", dt: 0.4 s)`");
+            self.err_hint(Code::UnknownName, v.span, "unknown data source", "write `ethucy(scene: zara1)`, `hermes(\"boa-300-050-070\")` or `file(\"peds.txt\", dt: 0.4 s)`");
             return None;
         };
         match n.name.as_str() {
@@ -1938,13 +2091,22 @@ impl<'a> Checker<'a> {
                     ValueKind::Str(s) => Some(s.as_str()),
                     _ => None,
                 }) else {
-                    self.err(sv.span, "`scene` must be a name such as `zara1`");
+                    self.err(
+                        Code::WrongType,
+                        sv.span,
+                        "`scene` must be a name such as `zara1`",
+                    );
                     return None;
                 };
                 let Some((_, deffile)) = ETHUCY_SCENES.iter().find(|(s, _)| *s == scene) else {
                     let hint = did_you_mean(scene, ETHUCY_SCENES.iter().map(|(s, _)| *s))
                         .unwrap_or_else(|| "scenes: eth, hotel, univ, zara1, zara2".into());
-                    self.err_hint(sv.span, format!("unknown ETH/UCY scene `{scene}`"), hint);
+                    self.err_hint(
+                        Code::UnknownName,
+                        sv.span,
+                        format!("unknown ETH/UCY scene `{scene}`"),
+                        hint,
+                    );
                     return None;
                 };
                 let file = match b[1] {
@@ -1976,6 +2138,7 @@ impl<'a> Checker<'a> {
                 let resolved = self.dir_of(v.span).join(&path);
                 if !resolved.is_file() {
                     self.err_hint(
+                        Code::Data,
                         b[0]?.span,
                         format!("data file `{}` not found", display_path(&resolved)),
                         "the path is relative to the scenario file that names it",
@@ -1991,7 +2154,12 @@ impl<'a> Checker<'a> {
             other => {
                 let hint = did_you_mean(other, ["ethucy", "hermes", "file"])
                     .unwrap_or_else(|| "sources: ethucy, hermes, file".into());
-                self.err_hint(n.span, format!("unknown data source `{other}`"), hint);
+                self.err_hint(
+                    Code::UnknownName,
+                    n.span,
+                    format!("unknown data source `{other}`"),
+                    hint,
+                );
                 None
             }
         }
@@ -2000,17 +2168,17 @@ impl<'a> Checker<'a> {
     fn data_file(&mut self, v: &Value, rel: &str) -> Option<()> {
         match &self.opts.data_dir {
             None => {
-                self.err_hint(v.span, format!("this scenario replays data (`{rel}`) but no data directory is set"), "pass `--data-dir DIR` or set `CROWDSPEC_DATA=DIR` (the folder holding `ethucy/` and `hermes/`)");
+                self.err_hint(Code::Data, v.span, format!("this scenario replays data (`{rel}`) but no data directory is set"), "pass `--data-dir DIR` or set `CROWDSPEC_DATA=DIR` (the folder holding `ethucy/` and `hermes/`)");
                 None
             }
             Some(d) => {
                 if !d.is_dir() {
-                    self.err_hint(v.span, format!("data directory `{}` does not exist", d.display()), "pass `--data-dir DIR` or set `CROWDSPEC_DATA=DIR` (the folder holding `ethucy/` and `hermes/`)");
+                    self.err_hint(Code::Data, v.span, format!("data directory `{}` does not exist", d.display()), "pass `--data-dir DIR` or set `CROWDSPEC_DATA=DIR` (the folder holding `ethucy/` and `hermes/`)");
                     return None;
                 }
                 let p = d.join(rel);
                 if !p.is_file() {
-                    self.err_hint(v.span, format!("data file `{rel}` not found in the data directory `{}`", d.display()), "check the name, or point `--data-dir` / `CROWDSPEC_DATA` at the folder holding `ethucy/` and `hermes/`");
+                    self.err_hint(Code::Data, v.span, format!("data file `{rel}` not found in the data directory `{}`", d.display()), "check the name, or point `--data-dir` / `CROWDSPEC_DATA` at the folder holding `ethucy/` and `hermes/`");
                     return None;
                 }
                 Some(())
@@ -2097,6 +2265,7 @@ impl<'a> Checker<'a> {
             ValueKind::Call { name: Some(n), .. } => (n.name.as_str(), n.span),
             _ => {
                 self.err_hint(
+                    Code::UnknownName,
                     v.span,
                     "unknown predictor",
                     "write `cv`, `kalman`, `oracle` or `ensemble(model: \"models/zara1\")`",
@@ -2119,6 +2288,7 @@ impl<'a> Checker<'a> {
                     }),
                     None => {
                         self.err_hint(
+                            Code::Model,
                             mv.span,
                             format!("model directory `{model}` not found"),
                             format!("looked in `{}` and its parent directories; train it with `crowdspec predict train` or use `cv` / `kalman`", display_path(&self.dir_of(mv.span))),
@@ -2129,6 +2299,7 @@ impl<'a> Checker<'a> {
             }
             ("ensemble", _) => {
                 self.err_hint(
+                    Code::Missing,
                     span,
                     "`ensemble` needs its model directory",
                     "write `ensemble(model: \"models/zara1\")`",
@@ -2137,6 +2308,7 @@ impl<'a> Checker<'a> {
             }
             (n, ValueKind::Call { .. }) if KINDS.contains(&n) => {
                 self.err_hint(
+                    Code::ValueOrBlock,
                     span,
                     format!("`{n}` takes no arguments"),
                     format!("write `{n}`"),
@@ -2147,7 +2319,12 @@ impl<'a> Checker<'a> {
                 let hint = did_you_mean(n, KINDS).unwrap_or_else(|| {
                     "predictors: cv, kalman, oracle, ensemble(model: \"DIR\")".into()
                 });
-                self.err_hint(span, format!("unknown predictor `{n}`"), hint);
+                self.err_hint(
+                    Code::UnknownName,
+                    span,
+                    format!("unknown predictor `{n}`"),
+                    hint,
+                );
                 None
             }
         }
@@ -2190,7 +2367,7 @@ impl<'a> Checker<'a> {
                     .unwrap_or_else(|| {
                         "modes: `sqp` (converged) or `rti` (real-time iteration)".into()
                     });
-                c.err_hint(v.span, "unknown solver mode", hint);
+                c.err_hint(Code::UnknownName, v.span, "unknown solver mode", hint);
                 None
             }
         });
@@ -2232,6 +2409,7 @@ impl<'a> Checker<'a> {
         let items = self.list(v, what, "[1, 1]")?;
         if items.len() != n {
             self.err(
+                Code::WrongType,
                 v.span,
                 format!("{what} needs {n} numbers, found {}", items.len()),
             );
@@ -2273,6 +2451,7 @@ impl<'a> Checker<'a> {
                     let g = self.quantity(gv, units::NONE, "`gamma`")?;
                     if !(g > 0.0 && g <= 1.0) {
                         self.err(
+                            Code::OutOfRange,
                             gv.span,
                             format!("`gamma` must lie in (0, 1], found {}", format::value(gv)),
                         );
@@ -2283,13 +2462,19 @@ impl<'a> Checker<'a> {
                 other => {
                     let hint = did_you_mean(other, KINDS)
                         .unwrap_or_else(|| "constraints: hard, chance(delta), cbf(gamma)".into());
-                    self.err_hint(n.span, format!("unknown constraint `{other}`"), hint);
+                    self.err_hint(
+                        Code::UnknownName,
+                        n.span,
+                        format!("unknown constraint `{other}`"),
+                        hint,
+                    );
                     None
                 }
             },
             ValueKind::Path(p) if p.len() == 1 && (p[0] == "chance" || p[0] == "cbf") => {
                 let arg = if p[0] == "chance" { "delta" } else { "gamma" };
                 self.err_hint(
+                    Code::Missing,
                     v.span,
                     format!("`{}` needs its parameter `{arg}`", p[0]),
                     format!("write `{}(0.05)`", p[0]),
@@ -2300,7 +2485,7 @@ impl<'a> Checker<'a> {
                 let name = v.as_ident().unwrap_or("");
                 let hint = did_you_mean(name, KINDS)
                     .unwrap_or_else(|| "constraints: hard, chance(delta), cbf(gamma)".into());
-                self.err_hint(v.span, "unknown constraint", hint);
+                self.err_hint(Code::UnknownName, v.span, "unknown constraint", hint);
                 None
             }
         }
@@ -2319,6 +2504,7 @@ impl<'a> Checker<'a> {
             ValueKind::Number { .. } => self.run_count(v).map(|count| RunMode::Fixed { count }),
             _ => {
                 self.err_hint(
+                    Code::WrongType,
                     v.span,
                     "`runs` takes a run count or `sequential(max: N)`",
                     "write `runs 100` or `runs sequential(max: 500)`",
@@ -2334,6 +2520,7 @@ impl<'a> Checker<'a> {
             && n > MAX_RUNS
         {
             self.err_hint(
+                Code::OutOfRange,
                 v.span,
                 format!("{n} runs requested, more than the maximum of {MAX_RUNS}"),
                 "split the scenario, or use `sequential(max: N)` with N at most the maximum",
@@ -2348,6 +2535,7 @@ impl<'a> Checker<'a> {
         const KINDS: [&str; 3] = ["start_clearance", "goal_clearance", "pedestrian_separation"];
         if e.block.is_some() || e.values.len() != 2 {
             self.err_hint(
+                Code::WrongType,
                 e.span,
                 "an assumption is `assume KIND DISTANCE`",
                 "write e.g. `assume start_clearance 1 m`",
@@ -2370,7 +2558,12 @@ impl<'a> Checker<'a> {
                 let hint = kind
                     .and_then(|k| did_you_mean(k, KINDS))
                     .unwrap_or_else(|| format!("assumptions: {}", KINDS.join(", ")));
-                self.err_hint(e.values[0].span, "unknown assumption", hint);
+                self.err_hint(
+                    Code::UnknownName,
+                    e.values[0].span,
+                    "unknown assumption",
+                    hint,
+                );
                 None
             }
         }
@@ -2384,11 +2577,12 @@ impl<'a> Checker<'a> {
             ("time_to_goal", &["quantile", "at_most"]),
         ];
         if let Some(b) = &e.block {
-            self.err(b.span, "`expect` takes no block");
+            self.err(Code::ValueOrBlock, b.span, "`expect` takes no block");
             return None;
         }
         let Some(first) = e.values.first() else {
             self.err_hint(
+                Code::Missing,
                 e.key.span,
                 "`expect` needs a claim",
                 "write e.g. `expect collision below 5 percent`",
@@ -2408,7 +2602,7 @@ impl<'a> Checker<'a> {
             let hint = did_you_mean(kind, KINDS.iter().map(|(k, _)| *k)).unwrap_or_else(|| {
                 "expectations: collision, goal_reached, min_distance, time_to_goal".into()
             });
-            self.err_hint(first.span, "unknown expectation", hint);
+            self.err_hint(Code::UnknownName, first.span, "unknown expectation", hint);
             return None;
         };
         let mut allowed: Vec<&str> = words.to_vec();
@@ -2420,6 +2614,7 @@ impl<'a> Checker<'a> {
             let w = &e.values[i];
             let Some(word) = w.as_ident() else {
                 self.err_hint(
+                    Code::UnknownName,
                     w.span,
                     format!(
                         "expected one of {} here",
@@ -2437,6 +2632,7 @@ impl<'a> Checker<'a> {
                 let hint = did_you_mean(word, allowed.iter().copied())
                     .unwrap_or_else(|| format!("write `expect {kind} {}`", example_expect(kind)));
                 self.err_hint(
+                    Code::UnknownName,
                     w.span,
                     format!("unexpected `{word}` in `expect {kind}`"),
                     hint,
@@ -2445,6 +2641,7 @@ impl<'a> Checker<'a> {
             };
             let Some(v) = e.values.get(i + 1) else {
                 self.err_hint(
+                    Code::ValueOrBlock,
                     w.span,
                     format!("`{word}` needs a value"),
                     format!("write `expect {kind} {}`", example_expect(kind)),
@@ -2452,7 +2649,7 @@ impl<'a> Checker<'a> {
                 return None;
             };
             if got[k].is_some() {
-                self.err(w.span, format!("`{word}` given twice"));
+                self.err(Code::DuplicateKey, w.span, format!("`{word}` given twice"));
                 ok = false;
             }
             got[k] = Some(v);
@@ -2461,6 +2658,7 @@ impl<'a> Checker<'a> {
         for (k, w) in words.iter().enumerate() {
             if got[k].is_none() {
                 self.err_hint(
+                    Code::Missing,
                     e.span,
                     format!("`expect {kind}` is missing `{w}`"),
                     format!("write `expect {kind} {}`", example_expect(kind)),
@@ -2513,6 +2711,7 @@ impl<'a> Checker<'a> {
         let b = self.bind(call, "collision", args, &["with", "by"], 0)?;
         if b.iter().all(Option::is_none) {
             self.err_hint(
+                Code::CollisionFilter,
                 call.span,
                 "`collision()` names no kind of collision",
                 "write `collision` for every collision, or `collision(with: wall)`, `collision(with: pedestrian)`, `collision(by: robot)`",
@@ -2527,7 +2726,12 @@ impl<'a> Checker<'a> {
                 None => {
                     let hint = did_you_mean(name, options.iter().copied())
                         .unwrap_or_else(|| format!("`{what}` is one of {}", options.join(", ")));
-                    self.err_hint(v.span, format!("unknown `{what}` value"), hint);
+                    self.err_hint(
+                        Code::UnknownName,
+                        v.span,
+                        format!("unknown `{what}` value"),
+                        hint,
+                    );
                     None
                 }
             }
@@ -2539,6 +2743,7 @@ impl<'a> Checker<'a> {
         let by = by.map(|i| [CollisionBy::Robot, CollisionBy::Pedestrian][i]);
         if with == Some(CollisionWith::Wall) && by.is_some() {
             self.err_hint(
+                Code::CollisionFilter,
                 b[1]?.span,
                 "a wall collision is always the robot's",
                 "drop `by:` or write `with: pedestrian`",

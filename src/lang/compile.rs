@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use super::ast::*;
 use super::check::{Checker, LABELLED};
-use super::diagnostic::{FileId, Report, SourceFile, SourceMap, did_you_mean};
+use super::diagnostic::{Code, FileId, Report, SourceFile, SourceMap, did_you_mean};
 use super::{CompileOptions, Compiled, Diagnostics, format, parser};
 use crate::scenario::{LANGUAGE_VERSION, SweepBinding};
 
@@ -131,9 +131,9 @@ fn identity(e: &Entry) -> Identity {
 }
 
 impl Loader {
-    fn report(&mut self, span: Span, msg: impl Into<String>, hint: impl Into<String>) {
+    fn report(&mut self, code: Code, span: Span, msg: impl Into<String>, hint: impl Into<String>) {
         self.reports
-            .push(Report::new(span.file, span.range(), msg).hint(hint));
+            .push(Report::new(code, span.file, span.range(), msg).hint(hint));
     }
 
     fn load_file(&mut self, path: &Path, display: String, from: Option<Span>) -> Option<usize> {
@@ -149,6 +149,7 @@ impl Loader {
             cycle.push(display.clone());
             if let Some(span) = from {
                 self.report(
+                    Code::Import,
                     span,
                     format!("import cycle: {}", cycle.join(" -> ")),
                     "files may not import themselves, directly or through others",
@@ -180,7 +181,13 @@ impl Loader {
         ));
         if let Some(at) = bad {
             self.reports.push(
-                Report::new(id, at..at + 1, "the file is not valid UTF-8 text").hint(format!(
+                Report::new(
+                    Code::NotUtf8,
+                    id,
+                    at..at + 1,
+                    "the file is not valid UTF-8 text",
+                )
+                .hint(format!(
                     "byte {at} starts an invalid UTF-8 sequence; is this a binary file?"
                 )),
             );
@@ -217,6 +224,7 @@ impl Loader {
     fn unreadable(&mut self, display: &str, from: Option<Span>, why: &str) {
         match from {
             Some(span) => self.report(
+                Code::Import,
                 span,
                 format!("cannot read imported file `{display}`: {why}"),
                 "import paths are relative to the file that names them",
@@ -226,6 +234,7 @@ impl Loader {
                     .map
                     .add(SourceFile::new(display.to_string(), None, String::new()));
                 self.reports.push(Report::new(
+                    Code::Import,
                     id,
                     0..0,
                     format!("cannot read `{display}`: {why}"),
@@ -251,6 +260,7 @@ impl Loader {
             match e.key.name.as_str() {
                 "crowdspec" if i == 0 => self.version(e),
                 "crowdspec" => self.report(
+                    Code::LanguageVersion,
                     e.key.span,
                     "duplicate language-version line",
                     "`crowdspec 1` appears once, as the first line",
@@ -264,6 +274,7 @@ impl Loader {
                         Some(ValueKind::Str(s)) if ok => s.clone(),
                         _ => {
                             self.report(
+                                Code::Import,
                                 e.span,
                                 "malformed import",
                                 "write `import \"other.crowd\" as name`",
@@ -274,6 +285,7 @@ impl Loader {
                     let ns = e.values[2].as_ident().unwrap_or_default().to_string();
                     if module.imports.iter().any(|(n, _)| *n == ns) {
                         self.report(
+                            Code::Import,
                             e.values[2].span,
                             format!("duplicate import name `{ns}`"),
                             "give each import its own name",
@@ -304,6 +316,7 @@ impl Loader {
                             && matches!(e.values[2].kind, ValueKind::Path(_)));
                     let (Some(name), true, Some(block)) = (name, ext_ok, &e.block) else {
                         self.report(
+                            Code::WrongType,
                             e.span,
                             format!("malformed `{}`", e.key.name),
                             format!(
@@ -315,6 +328,7 @@ impl Loader {
                     };
                     if let Some(prev) = module.decls.iter().find(|d| d.name == name) {
                         let r = Report::new(
+                            Code::DuplicateName,
                             e.values[0].span.file,
                             e.values[0].span.range(),
                             format!("duplicate scenario name `{name}`"),
@@ -345,7 +359,12 @@ impl Loader {
                         did_you_mean(other, ["import", "scenario", "base"]).unwrap_or_else(|| {
                             "the top level holds `import`, `base` and `scenario`".into()
                         });
-                    self.report(e.key.span, format!("unknown top-level key `{other}`"), hint);
+                    self.report(
+                        Code::UnknownKey,
+                        e.key.span,
+                        format!("unknown top-level key `{other}`"),
+                        hint,
+                    );
                 }
             }
         }
@@ -367,13 +386,14 @@ impl Loader {
             ([v], None) => match &v.kind {
                 ValueKind::Number { text, unit: None } if text.parse::<u32>() == Ok(LANGUAGE_VERSION) => {}
                 ValueKind::Number { text, unit: None } => self.report(
+                    Code::LanguageVersion,
                     v.span,
                     format!("unsupported language version `{text}`"),
                     format!("this crowdspec reads version {LANGUAGE_VERSION}: write `crowdspec {LANGUAGE_VERSION}`"),
                 ),
-                _ => self.report(v.span, "malformed language-version line", "write `crowdspec 1`"),
+                _ => self.report(Code::LanguageVersion, v.span, "malformed language-version line", "write `crowdspec 1`"),
             },
-            _ => self.report(e.span, "malformed language-version line", "write `crowdspec 1`"),
+            _ => self.report(Code::LanguageVersion, e.span, "malformed language-version line", "write `crowdspec 1`"),
         }
     }
 
@@ -392,6 +412,7 @@ impl Loader {
                 .collect();
             let span = self.modules[m].decls[d].name_span;
             self.report(
+                Code::Extends,
                 span,
                 format!("`extends` cycle: {}", names.join(" -> ")),
                 "a scenario cannot extend itself",
@@ -428,6 +449,30 @@ impl Loader {
         result
     }
 
+    /// For a name without its import's namespace (`extends corridor`), the imports that
+    /// define it: "write `base.corridor`".
+    fn in_imports(&self, m: usize, path: &[String], name: &str) -> Option<String> {
+        if path.len() != 1 {
+            return None;
+        }
+        let found: Vec<String> = self.modules[m]
+            .imports
+            .iter()
+            .filter(|(_, im)| self.modules[*im].decls.iter().any(|d| d.name == name))
+            .map(|(ns, _)| format!("`{ns}.{name}`"))
+            .collect();
+        match found.as_slice() {
+            [] => None,
+            [one] => Some(format!(
+                "`{name}` is defined in an imported file: write {one}"
+            )),
+            more => Some(format!(
+                "`{name}` is defined in imported files: write one of {}",
+                more.join(", ")
+            )),
+        }
+    }
+
     fn find(&mut self, m: usize, path: &[String], span: Span) -> Option<(usize, usize)> {
         let (module, name) = match path {
             [n] => (m, n.as_str()),
@@ -447,12 +492,13 @@ impl Loader {
                             format!("imports here: {}", names.join(", "))
                         }
                     });
-                    self.report(span, format!("unknown import `{ns}`"), hint);
+                    self.report(Code::Import, span, format!("unknown import `{ns}`"), hint);
                     return None;
                 }
             },
             _ => {
                 self.report(
+                    Code::WrongType,
                     span,
                     "malformed scenario reference",
                     "write `NAME` or `IMPORT.NAME`",
@@ -472,9 +518,12 @@ impl Loader {
                     .iter()
                     .map(|d| d.name.clone())
                     .collect();
-                let hint = did_you_mean(name, names.iter().map(|s| s.as_str()))
-                    .unwrap_or_else(|| format!("defined there: {}", names.join(", ")));
+                let hint = self.in_imports(m, path, name).unwrap_or_else(|| {
+                    did_you_mean(name, names.iter().map(|s| s.as_str()))
+                        .unwrap_or_else(|| format!("defined there: {}", names.join(", ")))
+                });
                 self.report(
+                    Code::Extends,
                     span,
                     format!("unknown scenario or base `{}`", path.join(".")),
                     hint,
@@ -503,6 +552,7 @@ impl Loader {
             if c.key.name == "obstacle" {
                 if is_override {
                     self.report(
+                        Code::Extends,
                         c.key.span,
                         "`override` does not apply to `obstacle`",
                         "obstacles are added to the base's; remove `override`",
@@ -514,6 +564,7 @@ impl Loader {
             let id = identity(&c);
             if is_override && base_name.is_none() {
                 self.report(
+                    Code::Extends,
                     c.key.span,
                     format!("`override {}` in a scenario that extends nothing", id.0),
                     "remove `override`",
@@ -534,7 +585,7 @@ impl Loader {
                                 format!("`override {}` in a scenario that extends nothing", id.0)
                             }
                         };
-                        self.report(c.key.span, msg, "remove `override`");
+                        self.report(Code::Extends, c.key.span, msg, "remove `override`");
                     }
                     index.insert(id, out.len());
                     out.push(c);
@@ -583,7 +634,7 @@ impl Loader {
             ),
         };
         self.reports.push(
-            Report::new(c.key.span.file, c.key.span.range(), msg)
+            Report::new(Code::DuplicateKey, c.key.span.file, c.key.span.range(), msg)
                 .label(prev.file, prev.range(), "set here")
                 .hint(hint),
         );
@@ -612,6 +663,7 @@ impl Loader {
                     }
                     (ValueKind::Path(_), ValueKind::List(_)) => {
                         self.report(
+                            Code::Extends,
                             list.span,
                             "a sweep needs at least one value",
                             "write `sweep planner.horizon in [4, 8, 12]`",
@@ -619,12 +671,12 @@ impl Loader {
                         bad = true;
                     }
                     _ => {
-                        self.report(e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
+                        self.report(Code::Extends, e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
                         bad = true;
                     }
                 },
                 _ => {
-                    self.report(e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
+                    self.report(Code::Extends, e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
                     bad = true;
                 }
             }
@@ -643,6 +695,7 @@ impl Loader {
             .unwrap_or(usize::MAX);
         if total > MAX_SWEEP_MEMBERS {
             self.report(
+                Code::Extends,
                 sweeps[0].3,
                 format!("the sweeps expand into {total} scenarios, more than {MAX_SWEEP_MEMBERS}"),
                 "sweep fewer values or split the file",
@@ -658,6 +711,7 @@ impl Loader {
                 let v = &values[idx[k]];
                 if let Err(msg) = set_path(&mut entries, path, v, *span) {
                     self.report(
+                        Code::Extends,
                         *span,
                         msg,
                         "a sweep path names an entry by its keys, e.g. `planner.constraint`",

@@ -7,8 +7,10 @@ use std::ops::Range;
 use std::path::PathBuf;
 
 use codespan_reporting::diagnostic as cs;
-use codespan_reporting::files::SimpleFiles;
+use codespan_reporting::files::{self, Files, SimpleFiles};
 use codespan_reporting::term;
+
+pub use super::codes::Code;
 
 /// Index of a source file in a [`SourceMap`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -76,6 +78,8 @@ pub const MAX_DIAGNOSTICS: usize = 50;
 /// A located message before it is attached to its source text.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Report {
+    /// The kind of diagnostic (its stable code and explanation).
+    pub code: Code,
     pub file: FileId,
     pub span: Range<usize>,
     pub message: String,
@@ -86,8 +90,9 @@ pub struct Report {
 }
 
 impl Report {
-    pub fn new(file: FileId, span: Range<usize>, message: impl Into<String>) -> Self {
+    pub fn new(code: Code, file: FileId, span: Range<usize>, message: impl Into<String>) -> Self {
         Report {
+            code,
             file,
             span,
             message: message.into(),
@@ -129,6 +134,9 @@ pub struct Label {
 /// One error, as data.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diagnostic {
+    /// The kind of diagnostic: `code.as_str()` is shown (`error[E0016]`); `crowdspec
+    /// explain CODE` prints its explanation.
+    pub code: Code,
     /// File name as shown (the path as given on the command line or in the `import`).
     pub file: String,
     /// Byte range in the file.
@@ -195,6 +203,7 @@ impl Diagnostics {
                     })
                     .collect();
                 Diagnostic {
+                    code: r.code,
                     file: f.name.clone(),
                     span: r.span.clone(),
                     line,
@@ -256,6 +265,7 @@ impl Diagnostics {
                 notes.push(format!("hint: {h}"));
             }
             let diag = cs::Diagnostic::error()
+                .with_code(d.code.as_str())
                 .with_message(d.message.clone())
                 .with_labels(labels)
                 .with_notes(notes);
@@ -263,6 +273,10 @@ impl Diagnostics {
             let windowed = self.window(d);
             let (files_ref, diag) = match &windowed {
                 Some((wf, shift)) => {
+                    let wf = WindowFiles {
+                        files: wf,
+                        window: Some((d.file_id.0 as usize, shift, self.sources.get(d.file_id))),
+                    };
                     let mut diag = shift_diagnostic(diag, d.file_id, shift, d);
                     diag.notes.insert(
                         0,
@@ -276,16 +290,22 @@ impl Diagnostics {
                     );
                     (wf, diag)
                 }
-                None => (&files, diag),
+                None => (
+                    WindowFiles {
+                        files: &files,
+                        window: None,
+                    },
+                    diag,
+                ),
             };
             if color {
                 let mut buf = term::termcolor::Buffer::ansi();
                 let styles = term::Styles::default();
                 let mut w = term::StylesWriter::new(&mut buf, &styles);
-                if term::emit_to_write_style(&mut w, &config, files_ref, &diag).is_ok() {
+                if term::emit_to_write_style(&mut w, &config, &files_ref, &diag).is_ok() {
                     out.push_str(&String::from_utf8_lossy(buf.as_slice()));
                 }
-            } else if let Ok(s) = term::emit_into_string(&config, files_ref, &diag) {
+            } else if let Ok(s) = term::emit_into_string(&config, &files_ref, &diag) {
                 out.push_str(&s);
             }
         }
@@ -306,7 +326,56 @@ struct Shift {
     new_line_len: usize,
 }
 
+/// The files as drawn, where one long line may be windowed: columns (the header's
+/// `file:line:column`) are those of the original line, not of the window.
+struct WindowFiles<'f> {
+    files: &'f SimpleFiles<String, String>,
+    /// The windowed file's id, how it was cut, and its original text.
+    window: Option<(usize, &'f Shift, &'f SourceFile)>,
+}
+
+impl<'a, 'f: 'a> Files<'a> for WindowFiles<'f> {
+    type FileId = usize;
+    type Name = String;
+    type Source = &'a str;
+
+    fn name(&'a self, id: usize) -> Result<String, files::Error> {
+        self.files.name(id)
+    }
+    fn source(&'a self, id: usize) -> Result<&'a str, files::Error> {
+        self.files.source(id)
+    }
+    fn line_index(&'a self, id: usize, byte_index: usize) -> Result<usize, files::Error> {
+        self.files.line_index(id, byte_index)
+    }
+    fn line_range(&'a self, id: usize, line_index: usize) -> Result<Range<usize>, files::Error> {
+        self.files.line_range(id, line_index)
+    }
+    fn column_number(
+        &'a self,
+        id: usize,
+        line_index: usize,
+        byte_index: usize,
+    ) -> Result<usize, files::Error> {
+        if let Some((wid, shift, original)) = self.window
+            && wid == id
+            && (shift.line_start..=shift.line_start + shift.new_line_len).contains(&byte_index)
+        {
+            return Ok(original.line_col(shift.unmap(byte_index)).1);
+        }
+        let source = self.files.source(id)?;
+        let range = self.files.line_range(id, line_index)?;
+        Ok(files::column_index(source, range, byte_index) + 1)
+    }
+}
+
 impl Shift {
+    /// The original offset of a byte of the windowed line (the inverse of [`Shift::map`]).
+    fn unmap(&self, windowed: usize) -> usize {
+        let in_window = windowed.saturating_sub(self.line_start + self.prefix);
+        (self.win_start + in_window).min(self.win_end)
+    }
+
     fn map(&self, off: usize) -> usize {
         if off < self.line_start {
             off

@@ -10,7 +10,7 @@ use nom::multi::many0;
 use nom::{IResult, Parser};
 use nom_locate::LocatedSpan;
 
-use super::diagnostic::{FileId, Report};
+use super::diagnostic::{Code, FileId, Report};
 
 type In<'a> = LocatedSpan<&'a str>;
 
@@ -127,6 +127,7 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                             {
                                 errs.push(
                                     Report::new(
+                                        Code::NumberOutOfRange,
                                         file,
                                         pos..end,
                                         format!("number `{lexeme}` is out of range"),
@@ -186,6 +187,7 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                         }
                         errs.push(
                             Report::new(
+                                Code::BadCharacter,
                                 file,
                                 pos..end,
                                 if ch.is_control() || ch.is_whitespace() {
@@ -222,7 +224,7 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
                     Tok::Str(out),
                     at,
                     Some(
-                        Report::new(file, start..at, "unterminated string")
+                        Report::new(Code::BadString, file, start..at, "unterminated string")
                             .hint("close the string with `\"` on the same line"),
                     ),
                 );
@@ -239,6 +241,7 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
                         skip_string(text, e),
                         Some(
                             Report::new(
+                                Code::BadString,
                                 file,
                                 at..e + other.len_utf8(),
                                 format!("unknown escape `\\{}`", other.escape_default()),
@@ -256,8 +259,13 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
         Tok::Str(out),
         text.len(),
         Some(
-            Report::new(file, start..text.len(), "unterminated string")
-                .hint("close the string with `\"`"),
+            Report::new(
+                Code::BadString,
+                file,
+                start..text.len(),
+                "unterminated string",
+            )
+            .hint("close the string with `\"`"),
         ),
     )
 }

@@ -42,6 +42,7 @@
 pub mod ast;
 pub mod bench;
 pub mod check;
+pub mod codes;
 pub mod compile;
 pub mod diagnostic;
 pub mod format;
@@ -53,6 +54,7 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
+pub use codes::Code;
 pub use diagnostic::{Diagnostic, Diagnostics, FileId, Label, SourceFile, SourceMap};
 
 use crate::scenario::ScenarioPlan;
@@ -126,10 +128,15 @@ pub fn decode(name: &str, bytes: &[u8]) -> Result<String, Diagnostics> {
             // offset in the lossy text of the first bad byte equals `at` (valid prefix)
             let mut map = SourceMap::default();
             let id = map.add(SourceFile::new(name, None, lossy));
-            let r = diagnostic::Report::new(id, at..at + 1, "the file is not valid UTF-8 text")
-                .hint(format!(
-                    "byte {at} starts an invalid UTF-8 sequence; is this a binary file?"
-                ));
+            let r = diagnostic::Report::new(
+                Code::NotUtf8,
+                id,
+                at..at + 1,
+                "the file is not valid UTF-8 text",
+            )
+            .hint(format!(
+                "byte {at} starts an invalid UTF-8 sequence; is this a binary file?"
+            ));
             Err(Diagnostics::from_reports(vec![r], &map))
         }
     }

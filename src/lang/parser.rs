@@ -4,7 +4,7 @@
 //! [`MAX_DEPTH`], so no input can overflow the stack.
 
 use super::ast::*;
-use super::diagnostic::{FileId, Report};
+use super::diagnostic::{Code, FileId, Report};
 use super::lexer::{Tok, Token, lex};
 
 /// Deepest nesting of blocks and brackets accepted.
@@ -20,6 +20,7 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
         errs: Vec::new(),
         depth: 0,
         fatal: false,
+        closes: Vec::new(),
     };
     let (entries, closing, closing_blank) = p.entries(None);
     errs.append(&mut p.errs);
@@ -31,13 +32,18 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
     if errs.is_empty() {
         match f.entries.first() {
             None => errs.push(
-                Report::new(file, 0..0, "empty scenario file")
+                Report::new(Code::LanguageVersion, file, 0..0, "empty scenario file")
                     .hint("a file starts with the language-version line `crowdspec 1`"),
             ),
             Some(e) if e.key.name != "crowdspec" => errs.push(
-                Report::new(file, e.key.span.range(), "missing language-version line")
-                    .primary("expected `crowdspec 1` before this")
-                    .hint("add `crowdspec 1` as the first line"),
+                Report::new(
+                    Code::LanguageVersion,
+                    file,
+                    e.key.span.range(),
+                    "missing language-version line",
+                )
+                .primary("expected `crowdspec 1` before this")
+                .hint("add `crowdspec 1` as the first line"),
             ),
             _ => {}
         }
@@ -52,6 +58,9 @@ struct Parser {
     errs: Vec<Report>,
     depth: usize,
     fatal: bool,
+    /// Token indices of each block's `{` and `}`, in closing order (to find the `}` that
+    /// closed a block early when another one is left over).
+    closes: Vec<(usize, usize)>,
 }
 
 type PResult<T> = Result<T, ()>;
@@ -94,6 +103,7 @@ impl Parser {
     fn unexpected(&mut self, what: &str, expected: &[&str]) {
         let t = self.peek().clone();
         let mut r = Report::new(
+            Code::Syntax,
             self.file,
             t.start..t.end.max(t.start),
             format!("expected {what}, found {}", describe(&t.tok)),
@@ -109,6 +119,7 @@ impl Parser {
         if self.depth > MAX_DEPTH {
             self.error(
                 Report::new(
+                    Code::TooDeep,
                     self.file,
                     open.start..open.end,
                     format!("nesting deeper than {MAX_DEPTH} levels"),
@@ -162,16 +173,23 @@ impl Parser {
                     if closer.is_some() {
                         return (entries, pending, pending_blank);
                     }
-                    self.error(
-                        Report::new(self.file, t.start..t.end, "unmatched `}`")
-                            .hint("remove it, or add the `{` it closes"),
-                    );
+                    let r = self.stray_brace(&t).unwrap_or_else(|| {
+                        Report::new(
+                            Code::UnbalancedBrace,
+                            self.file,
+                            t.start..t.end,
+                            "unmatched `}`",
+                        )
+                        .hint("remove it, or add the `{` it closes")
+                    });
+                    self.error(r);
                     self.bump();
                 }
                 Tok::Eof => {
                     if let Some(open) = closer {
                         self.error(
                             Report::new(
+                                Code::UnbalancedBrace,
                                 self.file,
                                 t.start..t.end,
                                 "unexpected end of file: unclosed `{`",
@@ -255,6 +273,7 @@ impl Parser {
         if name.contains('.') {
             self.error(
                 Report::new(
+                    Code::Syntax,
                     self.file,
                     key_tok.start..key_tok.end,
                     format!("`{name}` is not a key"),
@@ -295,6 +314,7 @@ impl Parser {
                 };
                 self.error(
                     Report::new(
+                        Code::Syntax,
                         self.file,
                         t.start..t.end,
                         format!("unexpected `{c}` after `{}`", key.name),
@@ -323,7 +343,45 @@ impl Parser {
         })
     }
 
+    /// Indentation (bytes) of token `i`'s line, and whether `i` is the first token on it.
+    fn indent(&self, i: usize) -> (usize, bool) {
+        let mut j = i;
+        while j > 0 && self.toks[j - 1].tok != Tok::Newline {
+            j -= 1;
+        }
+        let line_start = if j == 0 { 0 } else { self.toks[j - 1].end };
+        (self.toks[j].start.saturating_sub(line_start), j == i)
+    }
+
+    /// When a `}` is left over at the top level, the brace to blame is usually an earlier
+    /// one that closed its block too early: the first `}` on its own line whose indentation
+    /// is not that of the line that opened its block. None: no such brace.
+    fn stray_brace(&self, left_over: &Token) -> Option<Report> {
+        let &(open, close) = self.closes.iter().find(|(open, close)| {
+            let (at, alone) = self.indent(*close);
+            alone && at != self.indent(*open).0
+        })?;
+        let (o, c) = (&self.toks[open], &self.toks[close]);
+        Some(
+            Report::new(
+                Code::UnbalancedBrace,
+                self.file,
+                c.start..c.end,
+                "this `}` closes its block too early",
+            )
+            .primary("indented like an inner block, but it closes this one")
+            .label(self.file, o.start..o.end, "the block it closes")
+            .label(
+                self.file,
+                left_over.start..left_over.end,
+                "so this `}` is left over",
+            )
+            .hint("remove the extra `}` (or add the `{` it was meant to close)"),
+        )
+    }
+
     fn block(&mut self) -> PResult<Block> {
+        let open_at = self.pos;
         let open = self.bump();
         self.enter(&open)?;
         let mut open_comment = None;
@@ -340,6 +398,7 @@ impl Parser {
         if close.tok != Tok::Punct('}') {
             return Err(());
         }
+        self.closes.push((open_at, self.pos));
         self.bump();
         Ok(Block {
             open_comment,
@@ -367,7 +426,7 @@ impl Parser {
                 Tok::Comment(_) => {
                     let t = self.bump();
                     self.error(
-                        Report::new(self.file, t.start..t.end, "comment inside brackets")
+                        Report::new(Code::CommentInBrackets, self.file, t.start..t.end, "comment inside brackets")
                             .hint("the formatter keeps comments only between entries: put it on the line above"),
                     );
                 }
@@ -470,7 +529,36 @@ impl Parser {
                 })
                 .unwrap_or_else(|| format!("units: {}", super::units::UNIT_HINTS.join(", ")));
             self.error(
-                Report::new(self.file, t.start..t.end, format!("unknown unit `{w}`")).hint(hint),
+                Report::new(
+                    Code::Unit,
+                    self.file,
+                    t.start..t.end,
+                    format!("unknown unit `{w}`"),
+                )
+                .hint(hint),
+            );
+            return;
+        }
+        let prev_ident = match self.pos.checked_sub(1).map(|i| &self.toks[i]) {
+            Some(Token {
+                tok: Tok::Ident(w),
+                end,
+                ..
+            }) if *end < t.start => Some(w.clone()),
+            _ => None,
+        };
+        if let (Tok::Punct('('), Some(w)) = (&t.tok, prev_ident) {
+            let start = self.toks[self.pos - 1].end;
+            self.error(
+                Report::new(
+                    Code::Syntax,
+                    self.file,
+                    start..t.end,
+                    format!("space between `{w}` and `(`"),
+                )
+                .hint(format!(
+                    "remove the space: `{w}(...)` is a call, `{w} (...)` a name and a separate tuple"
+                )),
             );
             return;
         }
@@ -480,7 +568,7 @@ impl Parser {
             format!("expected `,` or `{close}`, found {}", describe(&t.tok))
         };
         self.error(
-            Report::new(self.file, t.start..t.end.max(t.start), what)
+            Report::new(Code::Syntax, self.file, t.start..t.end.max(t.start), what)
                 .label(
                     self.file,
                     open.start..open.end,
@@ -531,12 +619,50 @@ impl Parser {
         Ok((args, close.end))
     }
 
+    /// A compound unit the language does not have, such as `km/h`: named whole, with the
+    /// conversion it needs (not "found `/`").
+    fn unknown_compound_unit(&mut self) {
+        let first = self.bump();
+        let mut text = match &first.tok {
+            Tok::Ident(n) => n.clone(),
+            _ => String::new(),
+        };
+        let mut end = first.end;
+        while self.is_punct('/') {
+            let Tok::Ident(n) = self.peek_at(1).tok.clone() else {
+                break;
+            };
+            self.bump();
+            end = self.bump().end;
+            text.push('/');
+            text.push_str(&n);
+        }
+        let hint = super::units::conversion_hint(&text)
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("units: {}", super::units::UNIT_HINTS.join(", ")));
+        self.error(
+            Report::new(
+                Code::Unit,
+                self.file,
+                first.start..end,
+                format!("unknown unit `{text}`"),
+            )
+            .hint(hint),
+        );
+    }
+
     fn unit(&mut self) -> PResult<Option<Unit>> {
         let t = self.peek().clone();
         let Tok::Ident(name) = &t.tok else {
             return Ok(None);
         };
         if !UNIT_NAMES.contains(&name.as_str()) {
+            if self.peek_at(1).tok == Tok::Punct('/')
+                && matches!(self.peek_at(2).tok, Tok::Ident(_))
+            {
+                self.unknown_compound_unit();
+                return Err(());
+            }
             return Ok(None);
         }
         let mut atoms = Vec::new();

@@ -360,6 +360,7 @@ pub fn to_lsp(d: &Diagnostics, uri: &Url, text: &str) -> Vec<lsp_types::Diagnost
             lsp_types::Diagnostic {
                 range,
                 severity: Some(DiagnosticSeverity::ERROR),
+                code: Some(lsp_types::NumberOrString::String(x.code.as_str().into())),
                 source: Some("crowdspec".into()),
                 message,
                 related_information: (!related.is_empty()).then_some(related),

@@ -67,7 +67,9 @@ fn diagnostics_as_you_type_are_the_compilers() {
         assert_eq!(g["message"], json!(want));
         assert_eq!(g["severity"], json!(1));
         assert_eq!(g["source"], json!("crowdspec"));
+        assert_eq!(g["code"], json!(d.code.as_str()));
     }
+    assert_eq!(got[0]["code"], json!("E0016"), "a unit error");
     // the known answer (as in the library's doc example)
     let (line, col) = find(&text, "width 3", 6);
     assert_eq!(
