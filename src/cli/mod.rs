@@ -82,6 +82,16 @@ pub fn stderr_color(g: &GlobalArgs) -> bool {
     )
 }
 
+/// [`color_enabled`] for standard output (tables and diffs).
+pub fn stdout_color(g: &GlobalArgs) -> bool {
+    use std::io::IsTerminal;
+    color_enabled(
+        g.color,
+        std::io::stdout().is_terminal(),
+        std::env::var_os("NO_COLOR").as_deref(),
+    )
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print scenario files in canonical form (or check that they are).

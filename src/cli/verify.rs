@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use clap::Subcommand;
 
 use super::{CliError, CliResult, EXIT_ERROR, EXIT_FAILED, EXIT_INCONCLUSIVE, EXIT_OK, GlobalArgs};
-use crate::report::{JunitOptions, check_text, junit};
+use crate::report::{JunitOptions, junit};
 use crate::verify::golden::{self, DEFAULT_DIFF_ALPHA};
 use crate::verify::{
     CheckOptions, CheckOutput, CheckResult, DataCache, Prepared, Shard, Verdict, VerifyError,
@@ -245,9 +245,9 @@ pub fn exit_code_with(r: &CheckResult, inconclusive_ok: bool) -> i32 {
     }
 }
 
-fn print_result(r: &CheckResult, format: Format, inconclusive_ok: bool) {
+fn print_result(r: &CheckResult, format: Format, inconclusive_ok: bool, color: bool) {
     match format {
-        Format::Text => print!("{}", check_text(r, true)),
+        Format::Text => print!("{}", crate::report::text::check_text_color(r, true, color)),
         Format::Json => println!("{}", serde_json::to_string_pretty(r).unwrap_or_default()),
         Format::Markdown => print!("{}", crate::report::text::check_markdown(r)),
         Format::Junit => print!(
@@ -291,7 +291,7 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
     let out = pool(a.jobs, || crate::verify::check(&prepared, &opts))?.map_err(verify_err)?;
     match out {
         CheckOutput::Complete(r) => {
-            print_result(&r, a.format, a.inconclusive_ok);
+            print_result(&r, a.format, a.inconclusive_ok, super::stdout_color(g));
             Ok(exit_code_with(&r, a.inconclusive_ok))
         }
         CheckOutput::Shard {
@@ -328,12 +328,12 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
     }
 }
 
-pub fn run_merge(_g: &GlobalArgs, a: MergeArgs) -> CliResult {
+pub fn run_merge(g: &GlobalArgs, a: MergeArgs) -> CliResult {
     if a.dirs.is_empty() {
         return Err(CliError::bad_input("merge: give the shard result folders"));
     }
     let r = crate::verify::merge(&a.dirs).map_err(verify_err)?;
-    print_result(&r, a.format, a.inconclusive_ok);
+    print_result(&r, a.format, a.inconclusive_ok, super::stdout_color(g));
     Ok(exit_code_with(&r, a.inconclusive_ok))
 }
 
@@ -418,7 +418,10 @@ pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
                     e => CliError::internal(e.to_string()),
                 })?;
             match format {
-                DiffFormat::Text => print!("{}", crate::report::diff::diff_text(&d)),
+                DiffFormat::Text => print!(
+                    "{}",
+                    crate::report::diff::diff_text_color(&d, super::stdout_color(g))
+                ),
                 DiffFormat::Markdown => print!("{}", crate::report::diff::diff_markdown(&d)),
                 DiffFormat::Json => {
                     println!("{}", serde_json::to_string_pretty(&d).unwrap_or_default())

@@ -6,6 +6,7 @@
 use std::fmt::Write;
 
 use super::escape_xml;
+use super::style::{Tone, paint};
 use super::text::{md_cell, md_code};
 use crate::verify::golden::{
     Cause, GoldenDiff, MetricChange, RateChange, RunSet, ScenarioDiff, TimingInfo, test_name,
@@ -191,34 +192,56 @@ fn next_steps(d: &GoldenDiff) -> Vec<String> {
 
 /// Terminal text.
 pub fn diff_text(d: &GoldenDiff) -> String {
+    diff_text_color(d, false)
+}
+
+/// [`diff_text`], in colour when `color` (`--color`): unchanged scenarios green, changes
+/// yellow, changes beyond Monte Carlo noise and removals red.
+pub fn diff_text_color(d: &GoldenDiff, color: bool) -> String {
     let mut o = String::new();
     for s in &d.scenarios {
         if s.new_scenario {
             let _ = writeln!(
                 o,
-                "{}: no golden result yet (run `crowdspec golden accept`)",
-                s.scenario
+                "{}: {} (run `crowdspec golden accept`)",
+                s.scenario,
+                paint("no golden result yet", Tone::Doubtful, color)
             );
             continue;
         }
         if s.is_empty() {
-            let _ = writeln!(o, "{}: unchanged", s.scenario);
+            let _ = writeln!(
+                o,
+                "{}: {}",
+                s.scenario,
+                paint("unchanged", Tone::Good, color)
+            );
             continue;
         }
         let _ = writeln!(
             o,
-            "{}: {} change(s), {}{}",
-            s.scenario,
-            s.changes.len(),
+            "{}: {}, {}{}",
+            paint(&s.scenario, Tone::Strong, color),
+            paint(
+                &format!("{} change(s)", s.changes.len()),
+                Tone::Doubtful,
+                color
+            ),
             cause_text(s.cause),
             if s.significant() {
-                "; SIGNIFICANT change"
+                format!("; {}", paint("SIGNIFICANT change", Tone::Bad, color))
             } else {
-                ""
+                String::new()
             }
         );
         for c in &s.changes {
-            let _ = writeln!(o, "  {}: {} -> {}", c.field, c.golden, c.new);
+            let _ = writeln!(
+                o,
+                "  {}: {} -> {}",
+                c.field,
+                c.golden,
+                paint(&c.new, Tone::Doubtful, color)
+            );
         }
         for r in changed_rates(s) {
             let _ = writeln!(o, "  rate {}", rate_line(r));
@@ -237,7 +260,7 @@ pub fn diff_text(d: &GoldenDiff) -> String {
         }
     }
     for r in &d.removed {
-        let _ = writeln!(o, "{}", removed_line(r));
+        let _ = writeln!(o, "{}", paint(&removed_line(r), Tone::Bad, color));
     }
     let changed = d.scenarios.iter().filter(|s| !s.is_empty()).count();
     let significant = d.scenarios.iter().filter(|s| s.significant()).count();

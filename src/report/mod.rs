@@ -5,6 +5,7 @@
 pub mod diff;
 pub mod junit;
 pub mod png;
+pub mod style;
 pub mod svg;
 pub mod text;
 

@@ -4,6 +4,8 @@
 use std::fmt::Write;
 
 use super::fmt_opt;
+use super::style::{paint, paint_in, verdict_tone};
+use crate::verify::Verdict;
 use crate::verify::result::{BoundSide, CheckResult, ExpectationResult, ScenarioResult};
 
 /// How many failing runs to list per expectation before "+N more".
@@ -32,6 +34,11 @@ fn pad(s: &str, w: usize) -> String {
 
 /// One scenario's table (without timings when `timing` is false, e.g. for snapshots).
 pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
+    scenario_text_color(s, timing, false)
+}
+
+/// [`scenario_text`], with the verdicts in colour when `color`.
+pub fn scenario_text_color(s: &ScenarioResult, timing: bool, color: bool) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
@@ -104,13 +111,20 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
             *w = (*w).max(c.chars().count());
         }
     }
-    let line = |cells: Vec<String>| {
+    const VERDICT: usize = 7;
+    let line = |cells: Vec<String>, verdict: Option<Verdict>| {
         let mut l = String::from("  ");
         for (i, c) in cells.iter().enumerate() {
             if i + 1 == cells.len() {
                 l.push_str(c);
             } else {
-                l.push_str(&pad(c, widths[i]));
+                let cell = pad(c, widths[i]);
+                match verdict {
+                    Some(v) if i == VERDICT => {
+                        l.push_str(&paint_in(&cell, &v.to_string(), verdict_tone(v), color))
+                    }
+                    _ => l.push_str(&cell),
+                }
                 l.push_str("  ");
             }
         }
@@ -119,10 +133,10 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
     let _ = writeln!(
         o,
         "{}",
-        line(headers.iter().map(|h| h.to_string()).collect())
+        line(headers.iter().map(|h| h.to_string()).collect(), None)
     );
-    for r in rows {
-        let _ = writeln!(o, "{}", line(r.to_vec()));
+    for (r, e) in rows.into_iter().zip(&s.expectations) {
+        let _ = writeln!(o, "{}", line(r.to_vec(), Some(e.verdict)));
     }
     let _ = writeln!(o, "  {}", conditioning(s));
     for w in &s.warnings {
@@ -197,6 +211,11 @@ pub fn conditioning(s: &ScenarioResult) -> String {
 
 /// The whole check report.
 pub fn check_text(r: &CheckResult, timing: bool) -> String {
+    check_text_color(r, timing, false)
+}
+
+/// [`check_text`], with the verdicts in colour when `color` (`--color`).
+pub fn check_text_color(r: &CheckResult, timing: bool, color: bool) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
@@ -211,9 +230,10 @@ pub fn check_text(r: &CheckResult, timing: bool) -> String {
     );
     for s in &r.scenarios {
         o.push('\n');
-        o.push_str(&scenario_text(s, timing));
+        o.push_str(&scenario_text_color(s, timing, color));
     }
     let t = &r.tally;
+    let overall = r.overall();
     let _ = writeln!(
         o,
         "\nsummary: {} PASS, {} FAIL, {} INCONCLUSIVE, {} ERROR  ->  {}",
@@ -221,7 +241,7 @@ pub fn check_text(r: &CheckResult, timing: bool) -> String {
         t.fail,
         t.inconclusive,
         t.error,
-        r.overall()
+        paint(&overall.to_string(), verdict_tone(overall), color)
     );
     o
 }

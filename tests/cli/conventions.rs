@@ -146,3 +146,55 @@ fn a_shard_prints_only_its_format_on_stdout() {
     let text = run("text", "1");
     assert!(String::from_utf8_lossy(&text.stdout).starts_with("shard 1/2: 2 runs"));
 }
+
+/// `--color always` colours the check table's verdicts and the golden diff; `never` and a
+/// pipe (auto) leave them plain.
+#[test]
+fn color_always_colours_tables_and_diffs() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = scenario(dir.path());
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    let esc = |o: &Output| String::from_utf8_lossy(&o.stdout).contains("\u{1b}[");
+    let always = crowdspec(&[
+        "--color",
+        "always",
+        "check",
+        &f,
+        "--max-runs",
+        "3",
+        "--out",
+        out,
+    ]);
+    assert_eq!(always.status.code(), Some(EXIT_INCONCLUSIVE));
+    assert!(esc(&always), "coloured table");
+    let plain = String::from_utf8_lossy(&always.stdout).replace("\u{1b}[33m", "");
+    assert!(
+        plain.contains("INCONCLUSIVE\u{1b}[0m"),
+        "the verdict is coloured: {plain}"
+    );
+    for choice in ["never", "auto"] {
+        let o = crowdspec(&["--color", choice, "check", &f, "--max-runs", "3"]);
+        assert!(!esc(&o), "{choice}: plain");
+    }
+    let golden = dir.path().join("golden");
+    std::fs::create_dir(&golden).unwrap();
+    let golden = golden.to_str().unwrap();
+    let diff = |choice: &str| {
+        crowdspec(&[
+            "--color",
+            choice,
+            "golden",
+            "diff",
+            "--results",
+            out,
+            "--golden",
+            golden,
+        ])
+    };
+    let coloured = diff("always");
+    assert_eq!(coloured.status.code(), Some(1), "a new scenario differs");
+    assert!(esc(&coloured), "coloured diff");
+    assert!(String::from_utf8_lossy(&coloured.stdout).contains("no golden result yet"));
+    assert!(!esc(&diff("never")));
+}
