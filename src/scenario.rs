@@ -11,6 +11,14 @@ use serde::{Deserialize, Serialize};
 /// The language version this crate reads and writes.
 pub const LANGUAGE_VERSION: u32 = 1;
 
+/// Limits of a plan that more than one stage reads (the checker, the planner settings, the
+/// spec): each fact once.
+pub mod defaults {
+    /// Longest forecast and MPC horizon, in steps of `dt` (`predictor.horizon`,
+    /// `planner.horizon`).
+    pub const MAX_HORIZON_STEPS: u64 = 100;
+}
+
 /// A number, fixed or drawn from a distribution (SI units of the field it sits in).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "dist", rename_all = "snake_case")]

@@ -181,11 +181,12 @@ impl MpcSettings {
 
     /// Check every field once; [`super::Mpc::new`] calls this.
     pub fn validate(&self) -> Result<(), PlanError> {
-        if self.horizon_steps == 0 || self.horizon_steps > 200 {
+        let max = crate::scenario::defaults::MAX_HORIZON_STEPS as usize;
+        if self.horizon_steps == 0 || self.horizon_steps > max {
             return Err(bad(
                 "horizon_steps",
                 self.horizon_steps as f64,
-                "must be in 1..=200",
+                "must be at least 1 and at most scenario::defaults::MAX_HORIZON_STEPS",
             ));
         }
         if self.max_pedestrians > 1000 {

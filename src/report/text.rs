@@ -5,6 +5,7 @@ use std::fmt::Write;
 
 use super::fmt_opt;
 use super::style::{paint, paint_in, verdict_tone};
+use crate::sim::episode::{INTIMATE_M, PERSONAL_M, SAFETY_DISTANCE_M};
 use crate::verify::Verdict;
 use crate::verify::result::{BoundSide, CheckResult, ExpectationResult, ScenarioResult};
 
@@ -161,7 +162,7 @@ pub fn scenario_text_color(s: &ScenarioResult, timing: bool, color: bool) -> Str
     );
     let _ = writeln!(
         o,
-        "  per episode: {:.2} s below 0.2 m, {:.2} s intimate (<0.45 m), {:.2} s personal (<1.2 m); {} fallbacks, {} of {} steps not fully solved; scene acceptance {:.3}",
+        "  per episode: {:.2} s below {SAFETY_DISTANCE_M} m, {:.2} s intimate (<{INTIMATE_M} m), {:.2} s personal (<{PERSONAL_M} m); {} fallbacks, {} of {} steps not fully solved; scene acceptance {:.3}",
         m.time_below_safety_s_mean,
         m.time_intimate_s_mean,
         m.time_personal_s_mean,
