@@ -17,6 +17,12 @@ pub mod defaults {
     /// Longest forecast and MPC horizon, in steps of `dt` (`predictor.horizon`,
     /// `planner.horizon`).
     pub const MAX_HORIZON_STEPS: u64 = 100;
+    /// `world.dt` when not given: the control and simulation time step (s).
+    pub const DT_S: f64 = 0.4;
+    /// `world.time_limit` when not given (s); also a replay's `window` when neither is given.
+    pub const TIME_LIMIT_S: f64 = 30.0;
+    /// `confidence` when not given: the level of every expectation's claim.
+    pub const CONFIDENCE: f64 = 0.95;
 }
 
 /// A number, fixed or drawn from a distribution (SI units of the field it sits in).

@@ -1,6 +1,8 @@
 //! Scripted pedestrians, their crowd models (social force, ORCA) and noise models, and the
 //! scenario's pedestrians as a whole (names, noise-model use).
 
+use std::collections::HashMap;
+
 use super::*;
 
 /// What the pedestrian, replay and noise entries of a scenario compile into.
@@ -59,7 +61,8 @@ impl<'a> Checker<'a> {
             needs_data: false,
             ethucy_scenes: Vec::new(),
         };
-        let mut names: Vec<(String, Span)> = Vec::new();
+        // name -> where it was first used (a hash index: files hold tens of thousands)
+        let mut names: HashMap<String, Span> = HashMap::new();
         for e in f.all("pedestrian").into_iter().chain(f.all("replay")) {
             self.crowd_entry(e, &mut names, &mut uses, world, &mut crowd);
         }
@@ -77,7 +80,7 @@ impl<'a> Checker<'a> {
     fn crowd_entry(
         &mut self,
         e: &Entry,
-        names: &mut Vec<(String, Span)>,
+        names: &mut HashMap<String, Span>,
         uses: &mut NoiseUse,
         world: Option<&World>,
         crowd: &mut Crowd,
@@ -86,7 +89,7 @@ impl<'a> Checker<'a> {
         let Some((label, b)) = self.labelled(e, kind) else {
             return;
         };
-        if let Some((_, first)) = names.iter().find(|(n, _)| n == label) {
+        if let Some(first) = names.get(label) {
             let first = *first;
             self.reports.push(
                 Report::new(
@@ -100,7 +103,7 @@ impl<'a> Checker<'a> {
             );
             return;
         }
-        names.push((label.to_string(), e.values[0].span));
+        names.insert(label.to_string(), e.values[0].span);
         let spec = if kind == "pedestrian" {
             self.pedestrian(label, b, &uses.names, &mut uses.used)
         } else {

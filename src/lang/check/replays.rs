@@ -23,9 +23,12 @@ impl<'a> Checker<'a> {
         let window_start = self.get(&f, "window_start", Dist::fixed(0.0), |c, v| {
             c.dist(v, units::TIME, Range::NonNeg, "`window_start`")
         });
-        let window = self.get(&f, "window", time_limit.unwrap_or(30.0), |c, v| {
-            c.scalar(v, units::TIME, Range::Positive, "`window`")
-        });
+        let window = self.get(
+            &f,
+            "window",
+            time_limit.unwrap_or(defaults::TIME_LIMIT_S),
+            |c, v| c.scalar(v, units::TIME, Range::Positive, "`window`"),
+        );
         let max_count = match f.one("max_count") {
             None => Some(None),
             Some(e) => self

@@ -22,7 +22,7 @@ impl<'a> Checker<'a> {
             }
         };
         let master_seed = self.get(f, "seed", 0, |c, v| c.integer(v, 0, u64::MAX, "`seed`"));
-        let confidence = self.get(f, "confidence", 0.95, |c, v| {
+        let confidence = self.get(f, "confidence", defaults::CONFIDENCE, |c, v| {
             c.probability(v, "`confidence`", false)
         });
         let mut assumptions = Vec::new();
@@ -31,7 +31,8 @@ impl<'a> Checker<'a> {
                 assumptions.push(a);
             }
         }
-        let (expectations, exp_entries) = self.expectations(f, confidence.unwrap_or(0.95));
+        let (expectations, exp_entries) =
+            self.expectations(f, confidence.unwrap_or(defaults::CONFIDENCE));
         if f.all("expect").is_empty() {
             self.err_hint(
                 Code::Statistics,

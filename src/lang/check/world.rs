@@ -70,14 +70,18 @@ impl<'a> Checker<'a> {
         w: &World,
         pedestrians: &[PedestrianSpec],
     ) {
+        // the first scripted pedestrian of each name (a hash index: files hold tens of thousands)
+        let mut scripted = std::collections::HashMap::new();
+        for p in pedestrians {
+            if let PedestrianSpec::Scripted(s) = p {
+                scripted.entry(s.name.as_str()).or_insert(s);
+            }
+        }
         for e in f.all("pedestrian") {
             let (Some(label), Some(b)) = (e.label(), e.block.as_ref()) else {
                 continue;
             };
-            let Some(PedestrianSpec::Scripted(sp)) = pedestrians
-                .iter()
-                .find(|p| matches!(p, PedestrianSpec::Scripted(s) if s.name == label))
-            else {
+            let Some(sp) = scripted.get(label).copied() else {
                 continue;
             };
             if let Dist::Fixed { value: t0 } = sp.start_time_s
@@ -146,11 +150,11 @@ impl<'a> Checker<'a> {
                 obstacles.push(ob);
             }
         }
-        let dt = self.get(&f, "dt", 0.4, |c, v| {
+        let dt = self.get(&f, "dt", defaults::DT_S, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`dt`")
                 .and_then(|x| c.at_most(v, x, MAX_DT_S, "`dt`", "s"))
         });
-        let tl = self.get(&f, "time_limit", 30.0, |c, v| {
+        let tl = self.get(&f, "time_limit", defaults::TIME_LIMIT_S, |c, v| {
             c.scalar(v, units::TIME, Range::Positive, "`time_limit`")
                 .and_then(|x| c.at_most(v, x, MAX_TIME_LIMIT_S, "`time_limit`", "s"))
         });
