@@ -150,3 +150,16 @@ fn a_long_line_keeps_its_true_column_in_the_header() {
     let header = format!("┌─ {}:{}:{}\n", path.display(), x.line, x.column);
     assert!(d.render(false).contains(&header), "{}", d.render(false));
 }
+
+/// The spec's table of codes is the enum's.
+#[test]
+fn the_spec_lists_every_code_with_its_title() {
+    let spec = std::fs::read_to_string("spec/language.md").unwrap();
+    for c in crowdspec::lang::Code::ALL {
+        assert!(
+            spec.contains(&format!("| {} | {} |", c.as_str(), c.title())),
+            "spec/language.md section 9 lacks {c} ({})",
+            c.title()
+        );
+    }
+}
