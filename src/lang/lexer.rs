@@ -16,14 +16,17 @@ type In<'a> = LocatedSpan<&'a str>;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Tok {
-    Ident(String),
-    Number(String),
-    Str(String),
+    Ident(Text),
+    Number(Text),
+    Str(Text),
     Punct(char),
     Newline,
-    Comment(String),
+    Comment(Text),
     Eof,
 }
+
+/// A token's text: shared, so that the parser's copies of a token allocate nothing.
+pub type Text = std::rc::Rc<str>;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Token {
@@ -139,9 +142,9 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                             }
                         }
                         let tok = match kind {
-                            0 => Tok::Number(lexeme),
-                            1 => Tok::Ident(lexeme),
-                            _ => Tok::Comment(lexeme.trim_end().to_string()),
+                            0 => Tok::Number(lexeme.into()),
+                            1 => Tok::Ident(lexeme.into()),
+                            _ => Tok::Comment(lexeme.trim_end().into()),
                         };
                         toks.push(Token {
                             tok,
@@ -218,10 +221,10 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
     while let Some((i, c)) = chars.next() {
         let at = start + 1 + i;
         match c {
-            '"' => return (Tok::Str(out), at + 1, None),
+            '"' => return (Tok::Str(out.into()), at + 1, None),
             '\n' => {
                 return (
-                    Tok::Str(out),
+                    Tok::Str(out.into()),
                     at,
                     Some(
                         Report::new(Code::BadString, file, start..at, "unterminated string")
@@ -237,7 +240,7 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
                 Some((j, other)) => {
                     let e = start + 1 + j;
                     return (
-                        Tok::Str(out),
+                        Tok::Str(out.into()),
                         skip_string(text, e),
                         Some(
                             Report::new(
@@ -256,7 +259,7 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
         }
     }
     (
-        Tok::Str(out),
+        Tok::Str(out.into()),
         text.len(),
         Some(
             Report::new(

@@ -165,7 +165,7 @@ impl Parser {
                         pending.push(String::new());
                     }
                     blank = false;
-                    pending.push(c.clone());
+                    pending.push(c.to_string());
                     newlines = 0;
                     seen_content = true;
                 }
@@ -260,7 +260,7 @@ impl Parser {
         };
         let mut key_tok = first.clone();
         let mut is_override = false;
-        if name == "override" {
+        if &*name == "override" {
             if let Tok::Ident(n) = self.peek().tok.clone() {
                 is_override = true;
                 key_tok = self.bump();
@@ -285,7 +285,7 @@ impl Parser {
             return Err(());
         }
         let key = Ident {
-            name,
+            name: name.to_string(),
             span: self.span(key_tok.start, key_tok.end),
         };
         let mut values = Vec::new();
@@ -301,7 +301,7 @@ impl Parser {
         // terminator
         match self.peek().tok.clone() {
             Tok::Comment(c) => {
-                trivia.trailing = Some(c.clone());
+                trivia.trailing = Some(c.to_string());
                 self.bump();
             }
             Tok::Newline | Tok::Punct(';') | Tok::Punct('}') | Tok::Eof => {}
@@ -386,7 +386,7 @@ impl Parser {
         self.enter(&open)?;
         let mut open_comment = None;
         if let Tok::Comment(c) = &self.peek().tok {
-            open_comment = Some(c.clone());
+            open_comment = Some(c.to_string());
             self.bump();
         }
         let (entries, closing, closing_blank) = self.entries(Some(&open));
@@ -443,14 +443,17 @@ impl Parser {
                 let unit = self.unit()?;
                 let end = unit.as_ref().map(|u| u.span.end).unwrap_or(t.end);
                 Ok(Value {
-                    kind: ValueKind::Number { text, unit },
+                    kind: ValueKind::Number {
+                        text: text.to_string(),
+                        unit,
+                    },
                     span: self.span(t.start, end),
                 })
             }
             Tok::Str(s) => {
                 self.bump();
                 Ok(Value {
-                    kind: ValueKind::Str(s),
+                    kind: ValueKind::Str(s.to_string()),
                     span: self.span(t.start, t.end),
                 })
             }
@@ -462,7 +465,7 @@ impl Parser {
                     return Ok(Value {
                         kind: ValueKind::Call {
                             name: Some(Ident {
-                                name,
+                                name: name.to_string(),
                                 span: self.span(t.start, t.end),
                             }),
                             args,
@@ -600,7 +603,7 @@ impl Parser {
                 self.bump();
                 self.skip_nl();
                 name = Some(Ident {
-                    name: n,
+                    name: n.to_string(),
                     span: self.span(t.start, t.end),
                 });
             }
@@ -624,7 +627,7 @@ impl Parser {
     fn unknown_compound_unit(&mut self) {
         let first = self.bump();
         let mut text = match &first.tok {
-            Tok::Ident(n) => n.clone(),
+            Tok::Ident(n) => n.to_string(),
             _ => String::new(),
         };
         let mut end = first.end;
@@ -656,7 +659,7 @@ impl Parser {
         let Tok::Ident(name) = &t.tok else {
             return Ok(None);
         };
-        if !UNIT_NAMES.contains(&name.as_str()) {
+        if !UNIT_NAMES.contains(&&**name) {
             if self.peek_at(1).tok == Tok::Punct('/')
                 && matches!(self.peek_at(2).tok, Tok::Ident(_))
             {
@@ -695,14 +698,14 @@ impl Parser {
             }
             atoms.push(UnitAtom {
                 divide,
-                name: n,
+                name: n.to_string(),
                 power,
             });
             if self.is_punct('/') || self.is_punct('*') {
                 divide = self.is_punct('/');
                 self.bump();
                 match &self.peek().tok {
-                    Tok::Ident(n) if UNIT_NAMES.contains(&n.as_str()) => continue,
+                    Tok::Ident(n) if UNIT_NAMES.contains(&&**n) => continue,
                     _ => {
                         let expected: Vec<String> =
                             UNIT_NAMES.iter().map(|u| format!("`{u}`")).collect();

@@ -52,7 +52,7 @@ pub fn cursor(text: &str, offset: usize) -> Cursor {
         if let Tok::Ident(s) = &t.tok
             && t.end >= offset
         {
-            word = Some((t.start, t.end, s.clone()));
+            word = Some((t.start, t.end, s.to_string()));
             break;
         }
         if t.end > offset {
@@ -64,7 +64,7 @@ pub fn cursor(text: &str, offset: usize) -> Cursor {
             Tok::Punct('{') => {
                 let top = stack.last().cloned().unwrap_or_default();
                 let key = entry.first().and_then(|t| match &t.tok {
-                    Tok::Ident(k) => Some(k.as_str()),
+                    Tok::Ident(k) => Some(&**k),
                     _ => None,
                 });
                 let child = key
@@ -82,7 +82,7 @@ pub fn cursor(text: &str, offset: usize) -> Cursor {
                 entry.clear();
                 depth = 0;
             }
-            Tok::Ident(s) if s == "override" && entry.is_empty() => {}
+            Tok::Ident(s) if &**s == "override" && entry.is_empty() => {}
             tok => {
                 match tok {
                     Tok::Punct('(' | '[') => depth += 1,
