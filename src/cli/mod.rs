@@ -18,6 +18,7 @@ pub mod crowd;
 pub mod lang;
 pub mod plan;
 pub mod predict;
+pub mod progress;
 pub mod verify;
 
 pub const EXIT_OK: i32 = 0;
@@ -82,6 +83,16 @@ pub fn stderr_color(g: &GlobalArgs) -> bool {
     )
 }
 
+/// [`color_enabled`] for standard output (tables and diffs).
+pub fn stdout_color(g: &GlobalArgs) -> bool {
+    use std::io::IsTerminal;
+    color_enabled(
+        g.color,
+        std::io::stdout().is_terminal(),
+        std::env::var_os("NO_COLOR").as_deref(),
+    )
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print scenario files in canonical form (or check that they are).
@@ -109,6 +120,8 @@ pub enum Command {
     /// Compare check results with the golden outputs, or accept new ones.
     #[command(subcommand)]
     Golden(verify::GoldenCommand),
+    /// Explain a diagnostic code (`crowdspec explain E0016`), or list every code.
+    Explain(lang::ExplainArgs),
     /// Language server for editors (LSP over standard input and output).
     Lsp,
     /// Fit models to recorded data.
@@ -197,6 +210,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Replay(a) => verify::run_replay(g, a),
         Command::Compare(a) => compare::run_compare(g, a),
         Command::Golden(c) => verify::run_golden(g, c),
+        Command::Explain(a) => lang::run_explain(a),
         Command::Lsp => lang::run_lsp(g),
         Command::Calibrate(c) => crowd::run_calibrate(g, c),
         Command::Bench(BenchCommand::Crowd(a)) => crowd::run_bench_crowd(g, a),

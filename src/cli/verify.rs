@@ -1,11 +1,10 @@
 //! `crowdspec check`, `merge`, `replay`, `golden`, `bench mc`.
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
 
 use super::{CliError, CliResult, EXIT_ERROR, EXIT_FAILED, EXIT_INCONCLUSIVE, EXIT_OK, GlobalArgs};
-use crate::report::{JunitOptions, check_text, junit};
+use crate::report::{JunitOptions, junit};
 use crate::verify::golden::{self, DEFAULT_DIFF_ALPHA};
 use crate::verify::{
     CheckOptions, CheckOutput, CheckResult, DataCache, Prepared, Shard, Verdict, VerifyError,
@@ -203,7 +202,7 @@ pub fn load(g: &GlobalArgs, paths: &[PathBuf]) -> Result<Vec<Prepared>, CliError
     }
     if failed {
         return Err(CliError::bad_input(
-            "scenario files have errors (see above)",
+            "scenario files have errors (see above); `crowdspec explain CODE` explains a code",
         ));
     }
     let mut cache = DataCache::default();
@@ -246,9 +245,9 @@ pub fn exit_code_with(r: &CheckResult, inconclusive_ok: bool) -> i32 {
     }
 }
 
-fn print_result(r: &CheckResult, format: Format, inconclusive_ok: bool) {
+fn print_result(r: &CheckResult, format: Format, inconclusive_ok: bool, color: bool) {
     match format {
-        Format::Text => print!("{}", check_text(r, true)),
+        Format::Text => print!("{}", crate::report::text::check_text_color(r, true, color)),
         Format::Json => println!("{}", serde_json::to_string_pretty(r).unwrap_or_default()),
         Format::Markdown => print!("{}", crate::report::text::check_markdown(r)),
         Format::Junit => print!(
@@ -287,12 +286,12 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
         out: a.out.clone(),
         resume: a.resume,
         max_runs: a.max_runs,
-        progress: a.format == Format::Text && std::io::stderr().is_terminal(),
+        progress: super::progress::reporter(matches!(a.format, Format::Json | Format::Junit)),
     };
     let out = pool(a.jobs, || crate::verify::check(&prepared, &opts))?.map_err(verify_err)?;
     match out {
         CheckOutput::Complete(r) => {
-            print_result(&r, a.format, a.inconclusive_ok);
+            print_result(&r, a.format, a.inconclusive_ok, super::stdout_color(g));
             Ok(exit_code_with(&r, a.inconclusive_ok))
         }
         CheckOutput::Shard {
@@ -329,16 +328,22 @@ pub fn run_check(g: &GlobalArgs, a: CheckArgs) -> CliResult {
     }
 }
 
-pub fn run_merge(_g: &GlobalArgs, a: MergeArgs) -> CliResult {
+pub fn run_merge(g: &GlobalArgs, a: MergeArgs) -> CliResult {
     if a.dirs.is_empty() {
         return Err(CliError::bad_input("merge: give the shard result folders"));
     }
     let r = crate::verify::merge(&a.dirs).map_err(verify_err)?;
-    print_result(&r, a.format, a.inconclusive_ok);
+    print_result(&r, a.format, a.inconclusive_ok, super::stdout_color(g));
     Ok(exit_code_with(&r, a.inconclusive_ok))
 }
 
-fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
+/// The check result of `golden diff` / `accept`: read from `--results`, or computed (with
+/// progress on a terminal unless `machine_format`).
+fn results_of(
+    g: &GlobalArgs,
+    a: &GoldenArgs,
+    machine_format: bool,
+) -> Result<CheckResult, CliError> {
     match &a.results {
         Some(dir) => {
             let path = dir.join("result.json");
@@ -353,10 +358,12 @@ fn results_of(g: &GlobalArgs, a: &GoldenArgs) -> Result<CheckResult, CliError> {
         }
         None => {
             let prepared = load(g, &a.paths)?;
-            let out = pool(a.jobs, || {
-                crate::verify::check(&prepared, &CheckOptions::default())
-            })?
-            .map_err(verify_err)?;
+            let opts = CheckOptions {
+                progress: super::progress::reporter(machine_format),
+                ..CheckOptions::default()
+            };
+            let out =
+                pool(a.jobs, || crate::verify::check(&prepared, &opts))?.map_err(verify_err)?;
             match out {
                 CheckOutput::Complete(r) => Ok(r),
                 CheckOutput::Shard { .. } => Err(CliError::internal("unexpected shard output")),
@@ -379,7 +386,7 @@ fn golden_err(e: golden::GoldenError) -> CliError {
 pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
     match c {
         GoldenCommand::Accept { args, allow_fail } => {
-            let r = results_of(g, &args)?;
+            let r = results_of(g, &args, false)?;
             let done = golden::accept(&args.golden, &r, allow_fail).map_err(golden_err)?;
             for path in &done.written {
                 println!("wrote {}", path.display());
@@ -404,14 +411,17 @@ pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
                     "--alpha {alpha}: must lie strictly between 0 and 1"
                 )));
             }
-            let r = results_of(g, &args)?;
+            let r = results_of(g, &args, format == DiffFormat::Json)?;
             let d =
                 golden::diff(&args.golden, &golden::golden_of(&r), alpha).map_err(|e| match e {
                     golden::DiffError::Golden(e) => golden_err(e),
                     e => CliError::internal(e.to_string()),
                 })?;
             match format {
-                DiffFormat::Text => print!("{}", crate::report::diff::diff_text(&d)),
+                DiffFormat::Text => print!(
+                    "{}",
+                    crate::report::diff::diff_text_color(&d, super::stdout_color(g))
+                ),
                 DiffFormat::Markdown => print!("{}", crate::report::diff::diff_markdown(&d)),
                 DiffFormat::Json => {
                     println!("{}", serde_json::to_string_pretty(&d).unwrap_or_default())

@@ -10,20 +10,23 @@ use nom::multi::many0;
 use nom::{IResult, Parser};
 use nom_locate::LocatedSpan;
 
-use super::diagnostic::{FileId, Report};
+use super::diagnostic::{Code, FileId, Report};
 
 type In<'a> = LocatedSpan<&'a str>;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Tok {
-    Ident(String),
-    Number(String),
-    Str(String),
+    Ident(Text),
+    Number(Text),
+    Str(Text),
     Punct(char),
     Newline,
-    Comment(String),
+    Comment(Text),
     Eof,
 }
+
+/// A token's text: shared, so that the parser's copies of a token allocate nothing.
+pub type Text = std::rc::Rc<str>;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Token {
@@ -127,6 +130,7 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                             {
                                 errs.push(
                                     Report::new(
+                                        Code::NumberOutOfRange,
                                         file,
                                         pos..end,
                                         format!("number `{lexeme}` is out of range"),
@@ -138,9 +142,9 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                             }
                         }
                         let tok = match kind {
-                            0 => Tok::Number(lexeme),
-                            1 => Tok::Ident(lexeme),
-                            _ => Tok::Comment(lexeme.trim_end().to_string()),
+                            0 => Tok::Number(lexeme.into()),
+                            1 => Tok::Ident(lexeme.into()),
+                            _ => Tok::Comment(lexeme.trim_end().into()),
                         };
                         toks.push(Token {
                             tok,
@@ -186,6 +190,7 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                         }
                         errs.push(
                             Report::new(
+                                Code::BadCharacter,
                                 file,
                                 pos..end,
                                 if ch.is_control() || ch.is_whitespace() {
@@ -216,13 +221,13 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
     while let Some((i, c)) = chars.next() {
         let at = start + 1 + i;
         match c {
-            '"' => return (Tok::Str(out), at + 1, None),
+            '"' => return (Tok::Str(out.into()), at + 1, None),
             '\n' => {
                 return (
-                    Tok::Str(out),
+                    Tok::Str(out.into()),
                     at,
                     Some(
-                        Report::new(file, start..at, "unterminated string")
+                        Report::new(Code::BadString, file, start..at, "unterminated string")
                             .hint("close the string with `\"` on the same line"),
                     ),
                 );
@@ -235,10 +240,11 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
                 Some((j, other)) => {
                     let e = start + 1 + j;
                     return (
-                        Tok::Str(out),
+                        Tok::Str(out.into()),
                         skip_string(text, e),
                         Some(
                             Report::new(
+                                Code::BadString,
                                 file,
                                 at..e + other.len_utf8(),
                                 format!("unknown escape `\\{}`", other.escape_default()),
@@ -253,11 +259,16 @@ fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>
         }
     }
     (
-        Tok::Str(out),
+        Tok::Str(out.into()),
         text.len(),
         Some(
-            Report::new(file, start..text.len(), "unterminated string")
-                .hint("close the string with `\"`"),
+            Report::new(
+                Code::BadString,
+                file,
+                start..text.len(),
+                "unterminated string",
+            )
+            .hint("close the string with `\"`"),
         ),
     )
 }

@@ -4,6 +4,9 @@
 use std::fmt::Write;
 
 use super::fmt_opt;
+use super::style::{paint, paint_in, verdict_tone};
+use crate::sim::episode::{INTIMATE_M, PERSONAL_M, SAFETY_DISTANCE_M};
+use crate::verify::Verdict;
 use crate::verify::result::{BoundSide, CheckResult, ExpectationResult, ScenarioResult};
 
 /// How many failing runs to list per expectation before "+N more".
@@ -32,6 +35,11 @@ fn pad(s: &str, w: usize) -> String {
 
 /// One scenario's table (without timings when `timing` is false, e.g. for snapshots).
 pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
+    scenario_text_color(s, timing, false)
+}
+
+/// [`scenario_text`], with the verdicts in colour when `color`.
+pub fn scenario_text_color(s: &ScenarioResult, timing: bool, color: bool) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
@@ -104,13 +112,20 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
             *w = (*w).max(c.chars().count());
         }
     }
-    let line = |cells: Vec<String>| {
+    const VERDICT: usize = 7;
+    let line = |cells: Vec<String>, verdict: Option<Verdict>| {
         let mut l = String::from("  ");
         for (i, c) in cells.iter().enumerate() {
             if i + 1 == cells.len() {
                 l.push_str(c);
             } else {
-                l.push_str(&pad(c, widths[i]));
+                let cell = pad(c, widths[i]);
+                match verdict {
+                    Some(v) if i == VERDICT => {
+                        l.push_str(&paint_in(&cell, &v.to_string(), verdict_tone(v), color))
+                    }
+                    _ => l.push_str(&cell),
+                }
                 l.push_str("  ");
             }
         }
@@ -119,10 +134,10 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
     let _ = writeln!(
         o,
         "{}",
-        line(headers.iter().map(|h| h.to_string()).collect())
+        line(headers.iter().map(|h| h.to_string()).collect(), None)
     );
-    for r in rows {
-        let _ = writeln!(o, "{}", line(r.to_vec()));
+    for (r, e) in rows.into_iter().zip(&s.expectations) {
+        let _ = writeln!(o, "{}", line(r.to_vec(), Some(e.verdict)));
     }
     let _ = writeln!(o, "  {}", conditioning(s));
     for w in &s.warnings {
@@ -147,7 +162,7 @@ pub fn scenario_text(s: &ScenarioResult, timing: bool) -> String {
     );
     let _ = writeln!(
         o,
-        "  per episode: {:.2} s below 0.2 m, {:.2} s intimate (<0.45 m), {:.2} s personal (<1.2 m); {} fallbacks, {} of {} steps not fully solved ({} infeasible, {} not converged); scene acceptance {:.3}",
+        "  per episode: {:.2} s below {SAFETY_DISTANCE_M} m, {:.2} s intimate (<{INTIMATE_M} m), {:.2} s personal (<{PERSONAL_M} m); {} fallbacks, {} of {} steps not fully solved ({} infeasible, {} not converged); scene acceptance {:.3}",
         m.time_below_safety_s_mean,
         m.time_intimate_s_mean,
         m.time_personal_s_mean,
@@ -199,6 +214,11 @@ pub fn conditioning(s: &ScenarioResult) -> String {
 
 /// The whole check report.
 pub fn check_text(r: &CheckResult, timing: bool) -> String {
+    check_text_color(r, timing, false)
+}
+
+/// [`check_text`], with the verdicts in colour when `color` (`--color`).
+pub fn check_text_color(r: &CheckResult, timing: bool, color: bool) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
@@ -213,9 +233,10 @@ pub fn check_text(r: &CheckResult, timing: bool) -> String {
     );
     for s in &r.scenarios {
         o.push('\n');
-        o.push_str(&scenario_text(s, timing));
+        o.push_str(&scenario_text_color(s, timing, color));
     }
     let t = &r.tally;
+    let overall = r.overall();
     let _ = writeln!(
         o,
         "\nsummary: {} PASS, {} FAIL, {} INCONCLUSIVE, {} ERROR  ->  {}",
@@ -223,7 +244,7 @@ pub fn check_text(r: &CheckResult, timing: bool) -> String {
         t.fail,
         t.inconclusive,
         t.error,
-        r.overall()
+        paint(&overall.to_string(), verdict_tone(overall), color)
     );
     o
 }

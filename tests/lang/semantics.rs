@@ -639,7 +639,7 @@ fn kalman_measurement_noise_is_a_non_negative_length() {
         }
     );
     let e = fails("  predictor {\n    kind kalman(measurement_noise: -1 m)\n  }");
-    assert!(e.contains("must not be negative"), "{e}");
+    assert!(e.contains("must be at least 0 m"), "{e}");
     let e = fails("  predictor {\n    kind kalman(measurement_noise: 2 s)\n  }");
     assert!(e.contains("measurement_noise"), "{e}");
     let e = fails("  predictor {\n    kind kalman(noise: 1 m)\n  }");
