@@ -2,7 +2,8 @@
 
 use crowdspec::sim::crowd::bench::contact_study;
 use crowdspec::sim::crowd::{
-    Agent, Behavior, OrcaParams, RobotDisc, SocialForceParams, step, waypoint_velocity,
+    Agent, Behavior, OrcaParams, RobotDisc, SocialForceParams, step, tracking_velocity,
+    waypoint_velocity,
 };
 use crowdspec::sim::geometry::Segment;
 use nalgebra::Vector2;
@@ -135,6 +136,61 @@ fn a_pedestrian_that_sees_the_robot_never_walks_into_it() {
         assert!(r.min_gap_m >= -1e-9, "{r:?}");
         // Not by standing still: nearly every draw gets around the robot to its goal.
         assert!(r.arrived >= 475, "{r:?}");
+    }
+}
+
+/// The cause of the last hits of a standing robot in reactive HERMES replays (issue 13):
+/// a pedestrian walking into the robot from behind was stopped by the guard in exact
+/// contact with the robot's position at the start of the step, and the robot's residual
+/// drift within that step (10^-12 m toward the pedestrian, the planner's) made the discs
+/// overlap by 5 * 10^-13 m, a collision. Here the robot drifts toward a replayed pedestrian
+/// whose recording goes through it by a picometre per step (as in the HERMES hits) and by a
+/// micrometre (60 um in all, within the guard's 1 mm clearance); contacts are measured as the
+/// episode does (discs moving straight within a step). A robot that keeps driving into a
+/// pedestrian pinned against it does hit it in the end: that is the robot's motion.
+#[test]
+fn issue_13_a_drifting_standing_robot_is_not_walked_into() {
+    use crowdspec::sim::geometry::first_overlap;
+    // The pull of a replay's recording can beat the repulsion of a standing robot (it did
+    // in the HERMES hits); with no repulsion at all only the guard keeps it off.
+    let pressing = Behavior::SocialForce(SocialForceParams {
+        a_m_s2: 0.0,
+        ..SocialForceParams::default()
+    });
+    for b in [pressing, orca()] {
+        for drift_m_s in [1e-12 / DT, 1e-6 / DT] {
+            let mut robot = RobotDisc {
+                position: Vector2::zeros(),
+                velocity: Vector2::new(0.0, -drift_m_s),
+                radius_m: 0.3,
+            };
+            // A replayed pedestrian (as a reactive HERMES replay sets it up) whose recording
+            // walks up the y axis straight through the robot's back.
+            let recorded = |k: usize| Vector2::new(0.0, -3.0 + SPEED * DT * k as f64);
+            let mut agents = [walker(b, recorded(0))];
+            agents[0].radius_m = 0.15;
+            agents[0].max_speed_m_s = 3.0;
+            agents[0].avoids_pedestrians = false;
+            let sum_r = 0.45;
+            let mut closest = f64::INFINITY;
+            for k in 0..60 {
+                let q = agents[0].position;
+                agents[0].preferred_velocity =
+                    tracking_velocity(q, recorded(k), recorded(k + 1), DT);
+                let (p0, q0) = (robot.position, agents[0].position);
+                step(&mut agents, Some(&robot), &[], DT);
+                robot.position += robot.velocity * DT;
+                let (d0, d1) = (q0 - p0, agents[0].position - robot.position);
+                assert_eq!(
+                    first_overlap(&d0, &d1, sum_r),
+                    None,
+                    "{b:?}, drift {drift_m_s} m/s: contact in step {k}"
+                );
+                closest = closest.min(d1.norm() - sum_r);
+            }
+            // It did come close: the guard, not a detour far away, kept it off.
+            assert!(closest < 0.05, "{b:?}: closest {closest}");
+        }
     }
 }
 

@@ -12,6 +12,14 @@
 //! robot drove into it, or a replay started inside a wall) keeps only the part of its move
 //! that does not point toward what it overlaps.
 //!
+//! The robot is not a still disc to the guard: during the step the crowd model takes, the
+//! episode moves the robot too. So the guard keeps the pedestrian clear of the whole
+//! segment the robot's centre sweeps over the step if it keeps the velocity the pedestrian
+//! sees now ([`RobotPath`]), and by [`ROBOT_CLEARANCE_M`] more than touching. Without this,
+//! a pedestrian stopped in exact contact with a robot that "stands still" was hit by the
+//! robot's own drift of 10^-12 m within the step (the planner's residual motion): the two
+//! reactive HERMES windows (of 200) in which a standing robot was hit were both that.
+//!
 //! The guard only shortens moves (or drops the inward part of a move that starts in
 //! contact), and it does nothing when the model's move is clear; it is the minimal change
 //! that makes "a pedestrian never walks into a robot standing still" (nor into a wall, nor
@@ -28,6 +36,33 @@ use crate::sim::geometry::Segment;
 /// Bisection steps for the contact time against a segment (2^-40 of the move).
 const BISECTION_STEPS: usize = 40;
 
+/// How far (m) a guarded pedestrian stays from the robot's swept path beyond touching: the
+/// 1 mm the wall contact test tolerates ([`crate::sim::geometry::WALL_CONTACT_TOLERANCE_M`]),
+/// which also covers the change of the robot's velocity within a step for a robot slower
+/// than 1 mm/s over 0.4 s (the standing robot of the scenarios) and any rounding.
+pub const ROBOT_CLEARANCE_M: f64 = 1e-3;
+
+/// The robot as the guard sees it: the segment its centre sweeps over one step at the
+/// velocity the pedestrians see now, and its radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotPath {
+    pub path: Segment,
+    pub radius_m: f64,
+}
+
+impl RobotPath {
+    /// The path of `robot` over `dt_s`, moving at its current velocity.
+    pub fn of(robot: &RobotDisc, dt_s: f64) -> Self {
+        RobotPath {
+            path: Segment {
+                a: robot.position,
+                b: robot.position + robot.velocity * dt_s,
+            },
+            radius_m: robot.radius_m,
+        }
+    }
+}
+
 /// A disc the moving agent must not move into: its centre and radius (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Body {
@@ -36,25 +71,27 @@ pub struct Body {
 }
 
 /// The part of the move `d` from `from` that a disc of `radius_m` may make without
-/// moving into overlap with `robot` (if given), any of `bodies` (other pedestrians) or any
-/// of `walls`.
+/// moving into overlap with any of `bodies` (other pedestrians) or `walls`, nor within
+/// [`ROBOT_CLEARANCE_M`] of `robot`'s path (if given).
 pub fn limit_step(
     from: Vector2<f64>,
     d: Vector2<f64>,
     radius_m: f64,
-    robot: Option<&RobotDisc>,
+    robot: Option<&RobotPath>,
     bodies: &[Body],
     walls: &[Segment],
 ) -> Vector2<f64> {
-    let robot = robot.map(|r| Body {
-        centre: r.position,
-        radius_m: r.radius_m,
-    });
     let mut d = d;
     // A slide along something the agent already touches may turn the move toward
     // something else: a second pass catches that.
     for _ in 0..2 {
-        for b in robot.iter().chain(bodies) {
+        if let Some(r) = robot {
+            let reach = radius_m + r.radius_m + ROBOT_CLEARANCE_M;
+            if r.path.distance(&from) <= reach + d.norm() {
+                d = limit_against(from, d, reach, &r.path);
+            }
+        }
+        for b in bodies {
             let reach = radius_m + b.radius_m;
             if (from - b.centre).norm() <= reach + d.norm() {
                 let point = Segment {
@@ -74,47 +111,46 @@ pub fn limit_step(
     d
 }
 
-/// The move `d` of agent `i` after the guard (unchanged when `opts` switch it off);
-/// `bodies` is scratch space.
+/// What the guarded moves of one step are kept clear of besides the other pedestrians.
+#[derive(Debug, Clone, Copy)]
+pub struct Surroundings<'a> {
+    /// The robot's path over the step (for the agents that see it).
+    pub robot: Option<&'a RobotPath>,
+    pub walls: &'a [Segment],
+    /// Whether the guard is on ([`super::StepOptions::contact_guard`]).
+    pub contact_guard: bool,
+}
+
+/// The straight move `d` from `from` of agent `i` after the guard (unchanged when it is
+/// off), looking for other pedestrians only among `candidates` when given (a neighbour
+/// list known to hold every pedestrian within reach); `bodies` is scratch space. `from` is
+/// where the agent was at the start of the step: the episode takes everyone to move
+/// straight from there within a step, so that straight move is what must stay clear (for
+/// a model that takes substeps, not only each substep).
 pub fn guarded(
     agents: &[super::Agent],
     i: usize,
+    from: Vector2<f64>,
     d: Vector2<f64>,
-    robot: Option<&RobotDisc>,
-    walls: &[Segment],
-    opts: &super::StepOptions,
-    bodies: &mut Vec<Body>,
-) -> Vector2<f64> {
-    guarded_among(agents, i, d, robot, walls, opts, bodies, None)
-}
-
-/// [`guarded`], looking for other pedestrians only among `candidates` when given (a
-/// neighbour list known to hold every pedestrian within reach).
-#[allow(clippy::too_many_arguments)]
-pub fn guarded_among(
-    agents: &[super::Agent],
-    i: usize,
-    d: Vector2<f64>,
-    robot: Option<&RobotDisc>,
-    walls: &[Segment],
-    opts: &super::StepOptions,
+    around: &Surroundings<'_>,
     bodies: &mut Vec<Body>,
     candidates: Option<&[usize]>,
 ) -> Vector2<f64> {
-    if !opts.contact_guard {
+    if !around.contact_guard {
         return d;
     }
-    bodies_near(agents, i, d.norm(), bodies, candidates);
+    bodies_near(agents, i, from, d.norm(), bodies, candidates);
     let a = &agents[i];
-    let seen = robot.filter(|_| a.sees_robot);
-    limit_step(a.position, d, a.radius_m, seen, bodies, walls)
+    let seen = around.robot.filter(|_| a.sees_robot);
+    limit_step(from, d, a.radius_m, seen, bodies, around.walls)
 }
 
-/// The other pedestrians agent `i` could touch in a move of length `travel_m`, as
-/// [`Body`]s in `out` (none when it does not avoid pedestrians).
+/// The other pedestrians agent `i` could touch in a move of length `travel_m` from
+/// `from`, as [`Body`]s in `out` (none when it does not avoid pedestrians).
 pub fn bodies_near(
     agents: &[super::Agent],
     i: usize,
+    from: Vector2<f64>,
     travel_m: f64,
     out: &mut Vec<Body>,
     candidates: Option<&[usize]>,
@@ -127,7 +163,7 @@ pub fn bodies_near(
     let mut consider = |j: usize| {
         let b = &agents[j];
         let reach = a.radius_m + b.radius_m + travel_m;
-        if j != i && (a.position - b.position).norm_squared() <= reach * reach {
+        if j != i && (from - b.position).norm_squared() <= reach * reach {
             out.push(Body {
                 centre: b.position,
                 radius_m: b.radius_m,
@@ -219,16 +255,19 @@ fn crossing(m: &Segment, s: &Segment) -> Option<f64> {
 mod tests {
     use super::*;
 
-    fn robot_at(x: f64, y: f64) -> RobotDisc {
-        RobotDisc {
-            position: Vector2::new(x, y),
-            velocity: Vector2::zeros(),
-            radius_m: 0.3,
-        }
+    fn robot_at(x: f64, y: f64) -> RobotPath {
+        RobotPath::of(
+            &RobotDisc {
+                position: Vector2::new(x, y),
+                velocity: Vector2::zeros(),
+                radius_m: 0.3,
+            },
+            0.4,
+        )
     }
 
     #[test]
-    fn a_move_into_the_robot_stops_at_contact() {
+    fn a_move_into_the_robot_stops_short_of_contact() {
         let r = robot_at(1.0, 0.0);
         // A move straight through the robot to a clear point beyond it.
         let d = limit_step(
@@ -239,9 +278,25 @@ mod tests {
             &[],
             &[],
         );
-        // Contact at centre distance 0.5, i.e. x = 0.5.
-        assert!((d.x - 0.5).abs() < 1e-9, "{d}");
-        assert!((d - r.position).norm() >= 0.5);
+        // Contact at centre distance 0.5, i.e. x = 0.5; the guard stops 1 mm before.
+        assert!((d.x - (0.5 - ROBOT_CLEARANCE_M)).abs() < 1e-9, "{d}");
+        assert!((d - r.path.a).norm() >= 0.5 + ROBOT_CLEARANCE_M - 1e-12);
+    }
+
+    #[test]
+    fn the_guard_keeps_out_of_where_the_robot_is_going() {
+        // A robot at x = 1 moving at 1 m/s toward +x sweeps to x = 1.4 in 0.4 s; a pedestrian
+        // walking toward it from x = 3 stops 0.5 m + 1 mm short of x = 1.4, not of x = 1.
+        let robot = RobotDisc {
+            position: Vector2::new(1.0, 0.0),
+            velocity: Vector2::new(1.0, 0.0),
+            radius_m: 0.3,
+        };
+        let r = RobotPath::of(&robot, 0.4);
+        let from = Vector2::new(3.0, 0.0);
+        let d = limit_step(from, Vector2::new(-2.0, 0.0), 0.2, Some(&r), &[], &[]);
+        let expected = 1.4 + 0.5 + ROBOT_CLEARANCE_M;
+        assert!(((from + d).x - expected).abs() < 1e-9, "{d}");
     }
 
     #[test]

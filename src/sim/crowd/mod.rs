@@ -99,8 +99,9 @@ pub struct RobotDisc {
 /// order of floating-point sums, which is fixed). Non-reactive agents and the robot stay
 /// where the caller put them for the whole step. After its model, every reactive agent's
 /// move passes the contact guard ([`guard`]): it never moves into overlap with a wall, nor
-/// with the robot when it `sees_robot`, nor with another pedestrian when it
-/// `avoids_pedestrians` (guarded in slice order).
+/// with another pedestrian when it `avoids_pedestrians` (guarded in slice order), nor,
+/// when it `sees_robot`, within 1 mm of the path the robot sweeps over the step at its
+/// present velocity ([`guard::RobotPath`]; the episode does move the robot meanwhile).
 pub fn step(agents: &mut [Agent], robot: Option<&RobotDisc>, walls: &[Segment], dt_s: f64) {
     step_with(agents, robot, walls, dt_s, &StepOptions::default());
 }
@@ -131,15 +132,36 @@ pub fn step_with(
     if !(dt_s > 0.0 && dt_s.is_finite()) {
         return;
     }
-    let orca_moves = orca::velocities(agents, robot, walls, dt_s);
-    social_force::advance(agents, robot, walls, dt_s, opts);
+    let orca = orca::velocities(agents, robot, walls, dt_s);
+    let path = robot.map(|r| guard::RobotPath::of(r, dt_s));
+    let around = guard::Surroundings {
+        robot: path.as_ref(),
+        walls,
+        contact_guard: opts.contact_guard,
+    };
+    social_force::advance(agents, robot, &around, dt_s);
     let mut bodies = Vec::new();
-    for (i, v) in orca_moves {
-        let d = guard::guarded(agents, i, v * dt_s, robot, walls, opts, &mut bodies);
+    for (k, &(i, v)) in orca.moves.iter().enumerate() {
+        let (from, near) = (agents[i].position, Some(orca.candidates(k)));
+        let d = guard::guarded(agents, i, from, v * dt_s, &around, &mut bodies, near);
         let a = &mut agents[i];
         a.velocity = d / dt_s;
         a.position += d;
     }
+}
+
+/// Slack on [`reach_in_step`] for rounding (m).
+const REACH_SLACK_M: f64 = 1e-9;
+
+/// How far two agents can close in on each other within a step of `dt_s`: each moves at
+/// most its speed cap, and a non-reactive one not at all while the models move the others.
+fn reach_in_step(a: &Agent, b: &Agent, dt_s: f64) -> f64 {
+    let vb = if b.behavior.is_some() {
+        b.max_speed_m_s
+    } else {
+        0.0
+    };
+    (a.max_speed_m_s + vb) * dt_s + REACH_SLACK_M
 }
 
 /// Preferred velocity of a pedestrian walking to `target` at `speed`: straight at it,

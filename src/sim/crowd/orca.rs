@@ -23,7 +23,11 @@
 //!   ORCA's (point `v + u / 2`, same normal), inside and outside the obstacle.
 //! - Neighbours: the [`MAX_NEIGHBOURS`] nearest pedestrians within `neighbour_distance_m`
 //!   (RVO2's `maxNeighbors`), plus the robot whenever the agent `sees_robot`, whatever its
-//!   distance: the robot is the one neighbour never dropped.
+//!   distance: the robot is the one neighbour never dropped. One pass over the others per
+//!   agent keeps the nearest in a sorted list of at most [`MAX_NEIGHBOURS`] (the same
+//!   neighbours, in the same order, as a full sort) and collects the pedestrians its guarded
+//!   move could touch, so the guard does not scan everyone again; the buffers are reused
+//!   from agent to agent.
 //! - Walls: each [`Segment`] is a two-vertex closed obstacle (solid on both sides, as in
 //!   RVO2), kept when it is within reach of the agent in `wall_time_horizon_s`; the
 //!   obstacle margin is the agent's radius.
@@ -65,39 +69,146 @@ impl Default for OrcaParams {
     }
 }
 
-/// The scene of one step in `dodgy_2d`'s terms, relative to `origin`.
-struct OrcaStep {
+/// The walls of one step in `dodgy_2d`'s terms, relative to `origin`.
+struct OrcaScene {
     origin: Vector2<f64>,
     obstacles: Vec<Obstacle>,
+}
+
+/// What one agent's velocity is computed from; reused from agent to agent (no allocation
+/// per agent).
+#[derive(Default)]
+struct Scratch {
+    /// The nearest pedestrians as `(centre distance, index)`, in that order.
+    near: Vec<(f64, usize)>,
+    /// Them, and the robot, in `dodgy_2d`'s terms.
+    neighbours: Vec<Cow<'static, DAgent>>,
+}
+
+/// The new velocities of the ORCA agents, and for each the pedestrians its guarded move
+/// could touch.
+#[derive(Debug, Default)]
+pub(super) struct OrcaMoves {
+    /// `(index, velocity)` of every ORCA agent, in slice order.
+    pub moves: Vec<(usize, Vector2<f64>)>,
+    /// Guard candidates of the `k`-th move: `candidates[starts[k]..starts[k + 1]]`.
+    starts: Vec<usize>,
+    candidates: Vec<usize>,
+}
+
+impl OrcaMoves {
+    /// Every pedestrian that the `k`-th mover could touch in its move, in slice order
+    /// (those within reach once it and they have moved at most their speed caps).
+    pub(super) fn candidates(&self, k: usize) -> &[usize] {
+        &self.candidates[self.starts[k]..self.starts[k + 1]]
+    }
 }
 
 fn f32v(v: Vector2<f64>) -> Vec2 {
     Vec2::new(v.x as f32, v.y as f32)
 }
 
-/// New velocities of the ORCA agents, from the state at the start of the step, as
-/// `(index, velocity)`; nothing is moved here.
+/// New velocities of the ORCA agents, from the state at the start of the step; nothing is
+/// moved here. One pass over the other agents per agent gives both its nearest neighbours
+/// and its guard candidates.
 pub(super) fn velocities(
     agents: &[Agent],
     robot: Option<&RobotDisc>,
     walls: &[Segment],
     dt_s: f64,
-) -> Vec<(usize, Vector2<f64>)> {
+) -> OrcaMoves {
+    let mut out = OrcaMoves {
+        starts: vec![0],
+        ..OrcaMoves::default()
+    };
     let is_orca = |a: &Agent| matches!(a.behavior, Some(Behavior::Orca(_)));
     let Some(first) = agents.iter().find(|a| is_orca(a)) else {
-        return Vec::new();
+        return out;
     };
-    let st = OrcaStep::new(first.position, walls);
-    let mut out = Vec::new();
+    let scene = OrcaScene::new(first.position, walls);
+    let mut scratch = Scratch {
+        near: Vec::with_capacity(MAX_NEIGHBOURS + 1),
+        neighbours: Vec::with_capacity(MAX_NEIGHBOURS + 1),
+    };
+    let mut obstacles: Vec<Cow<'_, Obstacle>> = Vec::with_capacity(walls.len());
     for (i, a) in agents.iter().enumerate() {
-        if let Some(Behavior::Orca(p)) = a.behavior {
-            out.push((i, st.velocity(agents, i, &p, robot, walls, dt_s)));
-        }
+        let Some(Behavior::Orca(p)) = a.behavior else {
+            continue;
+        };
+        nearest(agents, i, &p, dt_s, &mut scratch.near, &mut out.candidates);
+        out.starts.push(out.candidates.len());
+        let reach = p.wall_time_horizon_s * a.max_speed_m_s + a.radius_m;
+        obstacles.clear();
+        obstacles.extend(
+            walls
+                .iter()
+                .zip(&scene.obstacles)
+                .filter(|(w, _)| w.distance(&a.position) <= reach)
+                .map(|(_, o)| Cow::Borrowed(o)),
+        );
+        let v = scene.velocity(agents, i, &p, robot, &obstacles, &mut scratch, dt_s);
+        out.moves.push((i, v));
     }
     out
 }
 
-impl OrcaStep {
+/// The [`MAX_NEIGHBOURS`] nearest pedestrians of agent `i` within its neighbour distance
+/// into `near` (sorted by distance, then index), and every pedestrian its guarded move
+/// could touch appended to `candidates` (see [`super::guard::bodies_near`]); nothing when
+/// it does not avoid pedestrians.
+fn nearest(
+    agents: &[Agent],
+    i: usize,
+    p: &OrcaParams,
+    dt_s: f64,
+    near: &mut Vec<(f64, usize)>,
+    candidates: &mut Vec<usize>,
+) {
+    near.clear();
+    let a = &agents[i];
+    if !a.avoids_pedestrians {
+        return;
+    }
+    let before = |x: &(f64, usize), y: &(f64, usize)| {
+        x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)) == std::cmp::Ordering::Less
+    };
+    // Squared distance of the farthest kept neighbour once the list is full: a candidate
+    // farther than that cannot enter (with an equal distance it comes later in index order).
+    let mut worst2 = f64::INFINITY;
+    for (j, b) in agents.iter().enumerate() {
+        if j == i {
+            continue;
+        }
+        let (dx, dy) = (b.position.x - a.position.x, b.position.y - a.position.y);
+        let d2 = dx * dx + dy * dy;
+        let reach = a.radius_m + b.radius_m + super::reach_in_step(a, b, dt_s);
+        if d2 <= reach * reach {
+            candidates.push(j);
+        }
+        if d2 > worst2 {
+            continue;
+        }
+        let d = (b.position - a.position).norm();
+        if d > p.neighbour_distance_m {
+            continue;
+        }
+        let c = (d, j);
+        if near.len() == MAX_NEIGHBOURS && !near.last().is_some_and(|l| before(&c, l)) {
+            continue;
+        }
+        let at = near.partition_point(|x| before(x, &c));
+        near.insert(at, c);
+        if near.len() > MAX_NEIGHBOURS {
+            near.pop();
+        }
+        if near.len() == MAX_NEIGHBOURS {
+            let (_, w) = near[MAX_NEIGHBOURS - 1];
+            worst2 = (agents[w].position - a.position).norm_squared();
+        }
+    }
+}
+
+impl OrcaScene {
     fn new(origin: Vector2<f64>, walls: &[Segment]) -> Self {
         let obstacles = walls
             .iter()
@@ -105,16 +216,20 @@ impl OrcaStep {
                 vertices: vec![f32v(w.a - origin), f32v(w.b - origin)],
             })
             .collect();
-        OrcaStep { origin, obstacles }
+        OrcaScene { origin, obstacles }
     }
 
+    /// The velocity of agent `i` among the neighbours in `scratch.near`, the robot and
+    /// `obstacles` (the walls within its reach).
+    #[allow(clippy::too_many_arguments)]
     fn velocity(
         &self,
         agents: &[Agent],
         i: usize,
         p: &OrcaParams,
         robot: Option<&RobotDisc>,
-        walls: &[Segment],
+        obstacles: &[Cow<'_, Obstacle>],
+        scratch: &mut Scratch,
         dt_s: f64,
     ) -> Vector2<f64> {
         let a = &agents[i];
@@ -124,34 +239,27 @@ impl OrcaStep {
             radius: (a.radius_m + SAFETY_MARGIN_M) as f32,
             avoidance_responsibility: 1.0,
         };
-        let mut neighbours = self.neighbours(agents, i, p, dt_s);
+        self.neighbours(agents, i, p, dt_s, scratch);
         if let Some(r) = robot.filter(|_| a.sees_robot) {
             let mut pos = r.position;
             if (pos - a.position).norm() < COINCIDENT_NUDGE_M {
                 pos = a.position + Vector2::new(COINCIDENT_NUDGE_M, 0.0);
             }
-            neighbours.push(Cow::Owned(DAgent {
+            scratch.neighbours.push(Cow::Owned(DAgent {
                 position: f32v(pos - self.origin),
                 velocity: f32v(r.velocity),
                 radius: (r.radius_m + SAFETY_MARGIN_M) as f32,
                 avoidance_responsibility: 0.0,
             }));
         }
-        let reach = p.wall_time_horizon_s * a.max_speed_m_s + a.radius_m;
-        let obstacles: Vec<Cow<'_, Obstacle>> = walls
-            .iter()
-            .zip(&self.obstacles)
-            .filter(|(w, _)| w.distance(&a.position) <= reach)
-            .map(|(_, o)| Cow::Borrowed(o))
-            .collect();
         let options = AvoidanceOptions {
             obstacle_margin: (a.radius_m + SAFETY_MARGIN_M) as f32,
             time_horizon: p.time_horizon_s as f32,
             obstacle_time_horizon: p.wall_time_horizon_s as f32,
         };
         let v = me.compute_avoiding_velocity(
-            &neighbours,
-            &obstacles,
+            &scratch.neighbours,
+            obstacles,
             f32v(a.preferred_velocity),
             a.max_speed_m_s as f32,
             dt_s as f32,
@@ -167,54 +275,37 @@ impl OrcaStep {
         }
     }
 
-    /// The nearest pedestrians of agent `i` within its neighbour distance.
+    /// The pedestrians of `scratch.near` in `dodgy_2d`'s terms, into `scratch.neighbours`.
     fn neighbours(
         &self,
         agents: &[Agent],
         i: usize,
         p: &OrcaParams,
         dt_s: f64,
-    ) -> Vec<Cow<'static, DAgent>> {
+        scratch: &mut Scratch,
+    ) {
         let a = &agents[i];
-        if !a.avoids_pedestrians {
-            return Vec::new();
+        scratch.neighbours.clear();
+        for &(d, j) in &scratch.near {
+            let b = &agents[j];
+            let mut pos = b.position;
+            if d < COINCIDENT_NUDGE_M {
+                let sign = if j > i { 1.0 } else { -1.0 };
+                pos = a.position + Vector2::new(sign * COINCIDENT_NUDGE_M, 0.0);
+            }
+            let mut vel = b.velocity;
+            if b.behavior.is_some() && b.avoids_pedestrians {
+                let rel_vel = a.velocity - b.velocity;
+                let r = a.radius_m + b.radius_m + 2.0 * SAFETY_MARGIN_M;
+                vel -= vo_correction(pos - a.position, rel_vel, r, p.time_horizon_s, dt_s) * 0.5;
+            }
+            scratch.neighbours.push(Cow::Owned(DAgent {
+                position: f32v(pos - self.origin),
+                velocity: f32v(vel),
+                radius: (b.radius_m + SAFETY_MARGIN_M) as f32,
+                avoidance_responsibility: 0.0,
+            }));
         }
-        let mut near: Vec<(f64, usize)> = agents
-            .iter()
-            .enumerate()
-            .filter(|&(j, _)| j != i)
-            .map(|(j, b)| ((b.position - a.position).norm(), j))
-            .filter(|&(d, _)| d <= p.neighbour_distance_m)
-            .collect();
-        let order = |x: &(f64, usize), y: &(f64, usize)| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
-        if near.len() > MAX_NEIGHBOURS {
-            near.select_nth_unstable_by(MAX_NEIGHBOURS, order);
-            near.truncate(MAX_NEIGHBOURS);
-        }
-        near.sort_unstable_by(order);
-        near.into_iter()
-            .map(|(d, j)| {
-                let b = &agents[j];
-                let mut pos = b.position;
-                if d < COINCIDENT_NUDGE_M {
-                    let sign = if j > i { 1.0 } else { -1.0 };
-                    pos = a.position + Vector2::new(sign * COINCIDENT_NUDGE_M, 0.0);
-                }
-                let mut vel = b.velocity;
-                if b.behavior.is_some() && b.avoids_pedestrians {
-                    let rel_vel = a.velocity - b.velocity;
-                    let r = a.radius_m + b.radius_m + 2.0 * SAFETY_MARGIN_M;
-                    vel -=
-                        vo_correction(pos - a.position, rel_vel, r, p.time_horizon_s, dt_s) * 0.5;
-                }
-                Cow::Owned(DAgent {
-                    position: f32v(pos - self.origin),
-                    velocity: f32v(vel),
-                    radius: (b.radius_m + SAFETY_MARGIN_M) as f32,
-                    avoidance_responsibility: 0.0,
-                })
-            })
-            .collect()
     }
 }
 
@@ -261,4 +352,60 @@ pub fn vo_correction(
     let side = if rel_pos.perp(&w) >= 0.0 { 1.0 } else { -1.0 };
     let dir = (rel_pos * (leg * side) + Vector2::new(-rel_pos.y, rel_pos.x) * r) / dist2;
     rel_vel.dot(&dir) * dir - rel_vel
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn the_nearest_neighbours_are_those_of_a_full_sort() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let p = OrcaParams {
+            neighbour_distance_m: 4.0,
+            ..OrcaParams::default()
+        };
+        let agents: Vec<Agent> = (0..40)
+            .map(|k| Agent {
+                // Two agents share a position, so ties in distance are broken by index.
+                position: if k == 7 || k == 8 {
+                    Vector2::new(1.0, 1.0)
+                } else {
+                    Vector2::new(rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0))
+                },
+                velocity: Vector2::zeros(),
+                radius_m: 0.2,
+                preferred_velocity: Vector2::zeros(),
+                max_speed_m_s: 1.5,
+                behavior: (k % 3 != 0).then_some(Behavior::Orca(p)),
+                sees_robot: true,
+                avoids_pedestrians: true,
+            })
+            .collect();
+        let (mut near, mut candidates) = (Vec::new(), Vec::new());
+        for i in [0, 5, 7, 8] {
+            candidates.clear();
+            nearest(&agents, i, &p, 0.4, &mut near, &mut candidates);
+            let a = &agents[i];
+            let mut all: Vec<(f64, usize)> = (0..agents.len())
+                .filter(|&j| j != i)
+                .map(|j| ((agents[j].position - a.position).norm(), j))
+                .filter(|&(d, _)| d <= p.neighbour_distance_m)
+                .collect();
+            all.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            all.truncate(MAX_NEIGHBOURS);
+            assert_eq!(near, all, "agent {i}");
+            // Guard candidates: everyone within both radii and both moves, in index order.
+            let within: Vec<usize> = (0..agents.len())
+                .filter(|&j| {
+                    let b = &agents[j];
+                    let moves = 1.5 * 0.4 + if b.behavior.is_some() { 1.5 * 0.4 } else { 0.0 };
+                    j != i && (b.position - a.position).norm() <= 0.4 + moves
+                })
+                .collect();
+            assert_eq!(candidates, within, "agent {i}");
+        }
+    }
 }

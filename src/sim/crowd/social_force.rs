@@ -32,7 +32,7 @@
 
 use nalgebra::Vector2;
 
-use super::{Agent, Behavior, RobotDisc, SocialForceParams, StepOptions, guard};
+use super::{Agent, Behavior, RobotDisc, SocialForceParams, guard};
 use crate::sim::geometry::Segment;
 
 /// Longest substep of the integration (s). At 1.3 m/s a pedestrian moves 0.26 m in one
@@ -90,15 +90,16 @@ struct SfStep {
     neighbours: Vec<usize>,
     /// Forces of the current substep, in the order of `movers`.
     accel: Vec<Vector2<f64>>,
+    /// Where each mover was at the start of the step.
+    start: Vec<Vector2<f64>>,
 }
 
 /// Move every social force agent by `dt_s` (see the module documentation).
 pub(super) fn advance(
     agents: &mut [Agent],
     robot: Option<&RobotDisc>,
-    walls: &[Segment],
+    around: &guard::Surroundings<'_>,
     dt_s: f64,
-    opts: &StepOptions,
 ) {
     let Some(mut st) = SfStep::new(agents, dt_s) else {
         return;
@@ -107,8 +108,8 @@ pub(super) fn advance(
     let h = dt_s / substeps as f64;
     let mut bodies = Vec::new();
     for _ in 0..substeps {
-        st.forces(agents, robot, walls);
-        st.integrate(agents, robot, walls, h, opts, &mut bodies);
+        st.forces(agents, robot, around.walls);
+        st.integrate(agents, around, h, &mut bodies);
     }
 }
 
@@ -133,7 +134,7 @@ impl SfStep {
             let a = &agents[i];
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
                 for (j, b) in agents.iter().enumerate() {
-                    let reach = range + a.radius_m + b.radius_m + travel(a, b, dt_s);
+                    let reach = range + a.radius_m + b.radius_m + super::reach_in_step(a, b, dt_s);
                     if j != i && (a.position - b.position).norm_squared() < reach * reach {
                         neighbours.push(j);
                     }
@@ -142,6 +143,7 @@ impl SfStep {
             starts.push(neighbours.len());
         }
         let accel = vec![Vector2::zeros(); movers.len()];
+        let start = movers.iter().map(|&i| agents[i].position).collect();
         Some(SfStep {
             movers,
             params,
@@ -149,6 +151,7 @@ impl SfStep {
             starts,
             neighbours,
             accel,
+            start,
         })
     }
 
@@ -182,14 +185,13 @@ impl SfStep {
         }
     }
 
-    /// One substep of length `h` for every mover.
+    /// One substep of length `h` for every mover. The guard keeps the straight move from
+    /// the step's start to the substep's end clear (that move is what the episode checks).
     fn integrate(
         &self,
         agents: &mut [Agent],
-        robot: Option<&RobotDisc>,
-        walls: &[Segment],
+        around: &guard::Surroundings<'_>,
         h: f64,
-        opts: &StepOptions,
         bodies: &mut Vec<guard::Body>,
     ) {
         for (k, &i) in self.movers.iter().enumerate() {
@@ -201,14 +203,23 @@ impl SfStep {
             if s > a.max_speed_m_s {
                 v *= a.max_speed_m_s / s;
             }
-            // Every pedestrian within reach of this substep's move is in the neighbour
-            // list (built with the whole step's travel), unless the repulsion is off.
+            // Every pedestrian within reach of this step's move is in the neighbour list
+            // (built with the whole step's travel), unless the repulsion is off.
             let list = &self.neighbours[self.starts[k]..self.starts[k + 1]];
             let candidates = (p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2).then_some(list);
-            let d = guard::guarded_among(agents, i, v * h, robot, walls, opts, bodies, candidates);
+            let d = v * h;
+            let from = self.start[k];
+            let chord = a.position + d - from;
+            let g = guard::guarded(agents, i, from, chord, around, bodies, candidates);
             let a = &mut agents[i];
-            a.velocity = d / h;
-            a.position += d;
+            if g == chord {
+                a.velocity = d / h;
+                a.position += d;
+            } else {
+                let next = from + g;
+                a.velocity = (next - a.position) / h;
+                a.position = next;
+            }
         }
     }
 }
@@ -220,16 +231,6 @@ fn interaction_range(p: &SocialForceParams) -> f64 {
     } else {
         0.0
     }
-}
-
-/// How far two agents can close in on each other within a step of `dt_s`.
-fn travel(a: &Agent, b: &Agent, dt_s: f64) -> f64 {
-    let vb = if b.behavior.is_some() {
-        b.max_speed_m_s
-    } else {
-        0.0
-    };
-    (a.max_speed_m_s + vb) * dt_s
 }
 
 /// Unit walking direction of `a`, if it has one.
