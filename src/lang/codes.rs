@@ -262,9 +262,11 @@ Fix:
     Unit = "E0016", "unit",
     ["unknown unit `{unit}`", "{what} needs a unit: it is {dimension}",
      "wrong unit for {what}: `{unit}` is {dimension}, expected {expected}"],
-"Physical quantities carry their unit: lengths `m`/`cm`/`mm`/`km`, times `s`/`ms`/`min`,
-speeds `m/s`/`km/h`, angles `deg`/`rad`, fractions `percent`. A bare number or a unit of
-the wrong dimension is refused, so no value is silently read in the wrong unit.
+"Physical quantities carry their unit, in SI with a few named ones: lengths `m`, times `s`,
+speeds `m/s`, accelerations `m/s^2`, angles `deg` or `rad`, turn rates `deg/s` or `rad/s`,
+forces `N`, masses `kg`, fractions `percent`. Other units (`cm`, `km/h`, ...) are refused
+with the conversion in the hint. A bare number or a unit of the wrong dimension is refused
+too, so no value is silently read in the wrong unit.
 
 Example:
     width 3

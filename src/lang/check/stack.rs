@@ -61,7 +61,7 @@ impl<'a> Checker<'a> {
                     Code::UnknownName,
                     v.span,
                     "unknown predictor",
-                    "write `cv`, `kalman`, `kalman(measurement_noise: 5 cm)`, `oracle` or `ensemble(model: \"models/zara1\")`",
+                    "write `cv`, `kalman`, `kalman(measurement_noise: 0.05 m)`, `oracle` or `ensemble(model: \"models/zara1\")`",
                 );
                 return None;
             }
@@ -80,7 +80,7 @@ impl<'a> Checker<'a> {
                         Code::OutOfRange,
                         sv.span,
                         format!("`measurement_noise` must be at least 0 m, found {sigma} m"),
-                        "the standard deviation of the sensing noise per axis, like `5 cm`",
+                        "the standard deviation of the sensing noise per axis, like `0.05 m`",
                     );
                     return None;
                 }
