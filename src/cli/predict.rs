@@ -10,6 +10,7 @@ use crate::predict::ensemble::{Ensemble, TrainConfig, calibrate};
 use crate::predict::eval::{self, EvalReport, Sample};
 use crate::predict::metrics::EvalMetrics;
 use crate::predict::{PredictError, Predictor};
+use crate::scenario::DatasetSource;
 
 #[derive(Debug, Subcommand)]
 pub enum DataCommand {
@@ -84,49 +85,53 @@ pub enum PredictCommand {
         level: f64,
     },
     /// Evaluate a predictor on the test scenes.
-    Eval {
-        #[arg(long, default_value = "cv")]
-        predictor: String,
-        #[arg(long, default_value = "all")]
-        split: String,
-        /// Ensemble model directory (one split), or the folder holding `<split>/` model
-        /// directories (`--split all`). Default `models/<split>`.
-        #[arg(long)]
-        model: Option<PathBuf>,
-        #[arg(long)]
-        json: bool,
-        /// Apply the ensemble's conformal calibration.
-        #[arg(long)]
-        calibrated: bool,
-        /// Evaluate on recorded files instead of the ETH/UCY test scenes (out-of-distribution
-        /// accuracy), comma separated: `hermes:F` is the data directory's `hermes/F.txt`
-        /// (resampled to 0.4 s, as a replay does), `file:P` a generic `frame id x y` file on
-        /// a grid of `--dt` seconds in units of `--unit` metres. Every 20-step window with at
-        /// least two pedestrians counts, as for ETH/UCY. The predictor is the one of `--split`
-        /// (`all`: the baselines fitted on every training scene; an ensemble needs one split
-        /// or `--model`).
-        #[arg(long, value_delimiter = ',', value_name = "SOURCE")]
-        data: Vec<String>,
-        /// Seconds per grid step of `file:` sources (must be the forecasters' 0.4 s).
-        #[arg(long)]
-        dt: Option<f64>,
-        /// Metres per coordinate unit of `file:` sources.
-        #[arg(long, default_value_t = 1.0)]
-        unit: f64,
-        /// Which part of each ETH/UCY split (`test`, `val` or `train`).
-        #[arg(long, default_value = "test")]
-        part: String,
-        /// The Kalman filter's noise instead of the fitted one: the white-noise acceleration
-        /// spectral density (m^2/s^3) and the measurement variance (m^2), e.g. `0.028,1e-3`.
-        #[arg(long, value_delimiter = ',', value_name = "Q,R")]
-        kalman_noise: Option<Vec<f64>>,
-    },
+    Eval(EvalArgs),
     /// Fit the constant-velocity and Kalman parameters on each split's training part (and
     /// `all` on `ethucy/raw/train`) and write them as JSON (shipped as `models/baselines.json`).
     FitBaselines {
         #[arg(long, default_value = "models/baselines.json")]
         out: PathBuf,
     },
+}
+
+/// `crowdspec predict eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    #[arg(long, default_value = "cv")]
+    pub predictor: String,
+    #[arg(long, default_value = "all")]
+    pub split: String,
+    /// Ensemble model directory (one split), or the folder holding `<split>/` model
+    /// directories (`--split all`). Default `models/<split>`.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+    /// Apply the ensemble's conformal calibration.
+    #[arg(long)]
+    pub calibrated: bool,
+    /// Evaluate on recorded files instead of the ETH/UCY test scenes (out-of-distribution
+    /// accuracy), comma separated: `hermes:F` is the data directory's `hermes/F.txt`
+    /// (resampled to 0.4 s, as a replay does), `file:P` a generic `frame id x y` file on
+    /// a grid of `--dt` seconds in units of `--unit` metres. Every 20-step window with at
+    /// least two pedestrians counts, as for ETH/UCY. The predictor is the one of `--split`
+    /// (`all`: the baselines fitted on every training scene; an ensemble needs one split
+    /// or `--model`).
+    #[arg(long, value_delimiter = ',', value_name = "SOURCE")]
+    pub data: Vec<String>,
+    /// Seconds per grid step of `file:` sources (must be the forecasters' 0.4 s).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Metres per coordinate unit of `file:` sources.
+    #[arg(long, default_value_t = 1.0)]
+    pub unit: f64,
+    /// Which part of each ETH/UCY split (`test`, `val` or `train`).
+    #[arg(long, default_value = "test")]
+    pub part: String,
+    /// The Kalman filter's noise instead of the fitted one: the white-noise acceleration
+    /// spectral density (m^2/s^3) and the measurement variance (m^2), e.g. `0.028,1e-3`.
+    #[arg(long, value_delimiter = ',', value_name = "Q,R")]
+    pub kalman_noise: Option<Vec<f64>>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -265,10 +270,10 @@ fn eval_scenes(
 ) -> Result<Vec<(String, data::Scene)>, CliError> {
     let mut scenes = Vec::new();
     for src in sources {
-        let scene = match src.split_once(':') {
+        let (source, dir) = match src.split_once(':') {
             Some(("hermes", f)) if !f.is_empty() => {
                 let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
-                data::load_hermes(&dir, f).map_err(data_err)?
+                (DatasetSource::Hermes { file: f.into() }, Some(dir))
             }
             Some(("file", p)) if !p.is_empty() => {
                 let dt = dt.ok_or_else(|| {
@@ -281,7 +286,12 @@ fn eval_scenes(
                         data::ETHUCY_DT_S
                     )));
                 }
-                data::load_generic(Path::new(p), dt, unit).map_err(data_err)?
+                let generic = DatasetSource::Generic {
+                    path: p.into(),
+                    dt_s: dt,
+                    unit_m: unit,
+                };
+                (generic, None)
             }
             _ => {
                 return Err(CliError::bad_input(format!(
@@ -289,6 +299,7 @@ fn eval_scenes(
                 )));
             }
         };
+        let scene = data::load_source(&source, dir.as_deref()).map_err(data_err)?;
         scenes.push((src.clone(), scene));
     }
     Ok(scenes)
@@ -483,109 +494,142 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             calibrate_cli(&dir, &model, level)?;
             Ok(EXIT_OK)
         }
-        PredictCommand::Eval {
-            predictor,
-            split,
-            model,
-            json,
-            calibrated,
-            data: sources,
-            dt,
-            unit,
-            part,
-            kalman_noise,
-        } => {
-            let part = part_of(&part)?;
-            let noise = kalman_override(&predictor, kalman_noise.as_deref())?;
-            let rows = if sources.is_empty() {
-                let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
-                let splits = splits_of(&split)?;
-                let many = splits.len() > 1;
-                let mut rows = Vec::new();
-                for s in splits {
-                    let p =
-                        eval_predictor(&predictor, s, model.as_deref(), many, calibrated, noise)?;
-                    let samples = eval::load_samples(&dir, s, part).map_err(data_err)?;
-                    let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
-                    rows.push((s.to_string(), m));
-                }
-                rows
-            } else {
-                let scenes = eval_scenes(g, &sources, dt, unit)?;
-                let p =
-                    eval_source_predictor(&predictor, &split, model.as_deref(), calibrated, noise)?;
-                let mut rows = Vec::new();
-                for (name, scene) in scenes {
-                    let windows = data::scene_windows(&scene, &WindowSettings::default())
-                        .map_err(data_err)?;
-                    let samples = eval::samples(&windows);
-                    if samples.is_empty() {
-                        eprintln!(
-                            "note: {name} left out: no 20-step window with two pedestrians \
-                             (8 observed + 12 predicted steps of {} s)",
-                            data::ETHUCY_DT_S
-                        );
-                        continue;
-                    }
-                    let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
-                    rows.push((name, m));
-                }
-                if rows.is_empty() {
-                    return Err(CliError::bad_input(
-                        "no file of `--data` holds a 20-step window with two pedestrians",
-                    ));
-                }
-                rows
-            };
-            let report = EvalReport::new(&predictor, &rows);
-            if json {
-                let text = serde_json::to_string_pretty(&report)
-                    .map_err(|e| CliError::internal(e.to_string()))?;
-                println!("{text}");
-            } else {
-                println!("predictor: {predictor}");
-                print!(
-                    "{}",
-                    eval_table(&rows, (rows.len() > 1).then_some(&report.average))
-                );
-            }
-            Ok(EXIT_OK)
-        }
-        PredictCommand::FitBaselines { out } => {
-            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
-            let mut file = BaselinesFile {
-                command: "crowdspec predict fit-baselines --out models/baselines.json".into(),
-                splits: Default::default(),
-            };
-            for s in ETHUCY_SPLITS {
-                let samples = eval::load_samples(&dir, s, Split::Train).map_err(data_err)?;
-                let p = eval::fit_baselines(&samples, &format!("ethucy/{s}/train/*.txt"));
-                eprintln!("{s}: {} samples, kalman {:?}", samples.len(), p.kalman);
-                file.splits.insert(s.to_string(), p);
-            }
-            let raw = dir.join("ethucy").join("raw").join("train");
-            let mut all: Vec<Sample> = Vec::new();
-            let mut files: Vec<PathBuf> = std::fs::read_dir(&raw)
-                .map_err(|e| CliError::internal(format!("{}: {e}", raw.display())))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "txt"))
-                .collect();
-            files.sort();
-            for f in &files {
-                let w = data::load_windows_file(f, &WindowSettings::default()).map_err(data_err)?;
-                all.extend(eval::samples(&w));
-            }
-            let p = eval::fit_baselines(&all, "ethucy/raw/train/*.txt");
-            eprintln!("all: {} samples, kalman {:?}", all.len(), p.kalman);
-            file.splits.insert("all".into(), p);
-            let text = serde_json::to_string_pretty(&file)
-                .map_err(|e| CliError::internal(e.to_string()))?;
-            std::fs::write(&out, text + "\n")
-                .map_err(|e| CliError::internal(format!("{}: {e}", out.display())))?;
-            eprintln!("wrote {}", out.display());
-            Ok(EXIT_OK)
-        }
+        PredictCommand::Eval(a) => run_eval(g, a),
+        PredictCommand::FitBaselines { out } => fit_baselines_cli(g, &out),
     }
+}
+
+/// `crowdspec predict eval`: on the ETH/UCY splits, or on the recorded files of `--data`.
+fn run_eval(g: &GlobalArgs, a: EvalArgs) -> CliResult {
+    let EvalArgs {
+        predictor,
+        split,
+        model,
+        json,
+        calibrated,
+        data: sources,
+        dt,
+        unit,
+        part,
+        kalman_noise,
+    } = a;
+    let part = part_of(&part)?;
+    let noise = kalman_override(&predictor, kalman_noise.as_deref())?;
+    let rows = if sources.is_empty() {
+        rows_on_splits(
+            g,
+            &predictor,
+            &split,
+            model.as_deref(),
+            calibrated,
+            noise,
+            part,
+        )?
+    } else {
+        let scenes = eval_scenes(g, &sources, dt, unit)?;
+        let p = eval_source_predictor(&predictor, &split, model.as_deref(), calibrated, noise)?;
+        rows_on_scenes(p.as_ref(), scenes)?
+    };
+    let report = EvalReport::new(&predictor, &rows);
+    if json {
+        let text =
+            serde_json::to_string_pretty(&report).map_err(|e| CliError::internal(e.to_string()))?;
+        println!("{text}");
+    } else {
+        println!("predictor: {predictor}");
+        print!(
+            "{}",
+            eval_table(&rows, (rows.len() > 1).then_some(&report.average))
+        );
+    }
+    Ok(EXIT_OK)
+}
+
+/// One row per ETH/UCY split of `split`, on its part `part`.
+fn rows_on_splits(
+    g: &GlobalArgs,
+    predictor: &str,
+    split: &str,
+    model: Option<&Path>,
+    calibrated: bool,
+    noise: Option<KalmanParams>,
+    part: Split,
+) -> Result<Vec<(String, EvalMetrics)>, CliError> {
+    let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+    let splits = splits_of(split)?;
+    let many = splits.len() > 1;
+    let mut rows = Vec::new();
+    for s in splits {
+        let p = eval_predictor(predictor, s, model, many, calibrated, noise)?;
+        let samples = eval::load_samples(&dir, s, part).map_err(data_err)?;
+        let m = eval::evaluate(p.as_ref(), &samples).map_err(pred_err)?;
+        rows.push((s.to_string(), m));
+    }
+    Ok(rows)
+}
+
+/// One row per recorded scene holding at least one window (the others are named on stderr).
+fn rows_on_scenes(
+    p: &dyn Predictor,
+    scenes: Vec<(String, data::Scene)>,
+) -> Result<Vec<(String, EvalMetrics)>, CliError> {
+    let mut rows = Vec::new();
+    for (name, scene) in scenes {
+        let windows = data::scene_windows(&scene, &WindowSettings::default()).map_err(data_err)?;
+        let samples = eval::samples(&windows);
+        if samples.is_empty() {
+            eprintln!(
+                "note: {name} left out: no 20-step window with two pedestrians \
+                 (8 observed + 12 predicted steps of {} s)",
+                data::ETHUCY_DT_S
+            );
+            continue;
+        }
+        let m = eval::evaluate(p, &samples).map_err(pred_err)?;
+        rows.push((name, m));
+    }
+    if rows.is_empty() {
+        return Err(CliError::bad_input(
+            "no file of `--data` holds a 20-step window with two pedestrians",
+        ));
+    }
+    Ok(rows)
+}
+
+/// `crowdspec predict fit-baselines`.
+fn fit_baselines_cli(g: &GlobalArgs, out: &Path) -> CliResult {
+    let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+    let mut file = BaselinesFile {
+        command: "crowdspec predict fit-baselines --out models/baselines.json".into(),
+        splits: Default::default(),
+    };
+    for s in ETHUCY_SPLITS {
+        let samples = eval::load_samples(&dir, s, Split::Train).map_err(data_err)?;
+        let p = eval::fit_baselines(&samples, &format!("ethucy/{s}/train/*.txt"));
+        eprintln!("{s}: {} samples, kalman {:?}", samples.len(), p.kalman);
+        file.splits.insert(s.to_string(), p);
+    }
+    let raw = dir.join("ethucy").join("raw").join("train");
+    let mut all: Vec<Sample> = Vec::new();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&raw)
+        .map_err(|e| CliError::internal(format!("{}: {e}", raw.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+        .collect();
+    files.sort();
+    for f in &files {
+        let w = data::load_windows_file(f, &WindowSettings::default()).map_err(data_err)?;
+        all.extend(eval::samples(&w));
+    }
+    let p = eval::fit_baselines(&all, "ethucy/raw/train/*.txt");
+    eprintln!("all: {} samples, kalman {:?}", all.len(), p.kalman);
+    file.splits.insert("all".into(), p);
+    let text =
+        serde_json::to_string_pretty(&file).map_err(|e| CliError::internal(e.to_string()))?;
+    std::fs::write(out, text + "\n")
+        .map_err(|e| CliError::internal(format!("{}: {e}", out.display())))?;
+    eprintln!("wrote {}", out.display());
+    Ok(EXIT_OK)
 }
 
 /// Median wall, p95 wall and mean CPU time per call, ms.

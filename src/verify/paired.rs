@@ -168,10 +168,27 @@ fn rate(k: u64, n: u64, confidence: f64) -> Result<Rate, PairedError> {
     Ok(Rate { k, n, low, high })
 }
 
+/// A fraction as a percentage with one decimal.
+fn pct(x: f64) -> String {
+    format!("{:.1}", 100.0 * x)
+}
+
+impl Rate {
+    /// `k/n [low, high]`, the interval in percent.
+    fn show(&self) -> String {
+        format!(
+            "{}/{} [{}, {}]",
+            self.k,
+            self.n,
+            pct(self.low),
+            pct(self.high)
+        )
+    }
+}
+
 /// The comparison as a plain-text table (one line per member and event).
 pub fn text(rows: &[PairedRow], confidence: f64) -> String {
-    let pct = |x: f64| format!("{:.1}", 100.0 * x);
-    let r = |x: &Rate| format!("{}/{} [{}, {}] %", x.k, x.n, pct(x.low), pct(x.high));
+    let r = |x: &Rate| format!("{} %", x.show());
     let mut out = format!(
         "paired runs (same scene and noise per run); rates with exact {} % intervals; \
          exact McNemar on the discordant runs\n",
@@ -199,8 +216,7 @@ pub fn text(rows: &[PairedRow], confidence: f64) -> String {
 
 /// The comparison as one Markdown table.
 pub fn markdown(rows: &[PairedRow], confidence: f64) -> String {
-    let pct = |x: f64| format!("{:.1}", 100.0 * x);
-    let r = |x: &Rate| format!("{}/{} [{}, {}]", x.k, x.n, pct(x.low), pct(x.high));
+    let r = Rate::show;
     let mut out = format!(
         "| member | event | member, % [{} % CI] | baseline | only baseline | only member | McNemar p |\n|---|---|---|---|---|---|---|\n",
         pct(confidence)
