@@ -2,6 +2,7 @@
 mod baselines;
 mod data;
 mod ensemble;
+mod eval_files;
 mod fetch;
 mod known_answer;
 mod metrics;
