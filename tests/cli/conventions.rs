@@ -198,3 +198,32 @@ fn color_always_colours_tables_and_diffs() {
     assert!(String::from_utf8_lossy(&coloured.stdout).contains("no golden result yet"));
     assert!(!esc(&diff("never")));
 }
+
+/// `crowdspec compile F | head -c 1`: the reader goes away after one byte, and the command
+/// ends as other tools do (killed by SIGPIPE), not with a panic about a broken pipe.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    use std::io::Read;
+    use std::os::unix::process::ExitStatusExt;
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    // 500 pedestrians: a plan far longer than a pipe's buffer (64 KiB)
+    let file = dir.path().join("many.crowd");
+    std::fs::write(&file, crowdspec::lang::bench::generated(500)).unwrap();
+    let file = file.to_str().unwrap().to_string();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_crowdspec"))
+        .args(["compile", &file])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run crowdspec");
+    let mut stdout = child.stdout.take().unwrap();
+    let mut one = [0u8; 1];
+    stdout.read_exact(&mut one).expect("the plan's first byte");
+    drop(stdout);
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{stderr}");
+}
