@@ -52,7 +52,7 @@ pub fn machine_description() -> String {
 
 fn row(r: &BenchResult) -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>6.2} {:>6.2} {:>6.3} {:>6.2} {:>6.1} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>6.2} {:>6.2} {:>6.3} {:>6.2} {:>6.1} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
         r.constraint,
         r.mode,
         r.pedestrians,
@@ -60,6 +60,7 @@ fn row(r: &BenchResult) -> String {
         r.median_ms,
         r.p95_ms,
         r.max_ms,
+        r.feedback_median_ms,
         r.iterations_mean,
         r.newton_mean,
         r.ms_per_qp,
@@ -77,7 +78,7 @@ fn row(r: &BenchResult) -> String {
 
 fn header() -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>8} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
         "constr",
         "mode",
         "peds",
@@ -85,6 +86,7 @@ fn header() -> String {
         "median_ms",
         "p95_ms",
         "max_ms",
+        "fb_ms",
         "iters",
         "newton",
         "ms/qp",

@@ -102,6 +102,9 @@ impl BenchScene {
 pub struct StepRecord {
     pub solve_time_s: f64,
     pub qp_time_s: f64,
+    /// The feedback phase (RTI) or the whole step (SQP): [`super::StepOutcome::feedback_time_s`].
+    #[serde(default)]
+    pub feedback_time_s: f64,
     pub sqp_iterations: u32,
     /// Accepted active-set Newton steps (see `MpcSettings::active_set_newton`).
     #[serde(default)]
@@ -181,6 +184,7 @@ pub fn run_episode(
         steps.push(StepRecord {
             solve_time_s: out.solve_time_s,
             qp_time_s: out.qp_time_s,
+            feedback_time_s: out.feedback_time_s,
             sqp_iterations: out.sqp_iterations,
             newton_steps: mpc.last_report().map_or(0, |r| r.newton_steps),
             qp_solves: u32::try_from(qp_solves).unwrap_or(u32::MAX),
@@ -212,6 +216,12 @@ pub struct BenchResult {
     pub median_ms: f64,
     pub p95_ms: f64,
     pub max_ms: f64,
+    /// Median and 95th percentile over steps of the latency from the measured state to the
+    /// input (per-step minimum over the repeats): RTI's feedback phase; for SQP the whole step.
+    #[serde(default)]
+    pub feedback_median_ms: f64,
+    #[serde(default)]
+    pub feedback_p95_ms: f64,
     /// QPs per control step.
     pub iterations_mean: f64,
     /// Accepted active-set Newton steps per control step (not QPs).
@@ -281,6 +291,11 @@ pub fn summarize(
         .into_iter()
         .map(|t| t * 1e3)
         .collect();
+    let mut feedback: Vec<f64> = step_minima(|s| s.feedback_time_s)
+        .into_iter()
+        .map(|t| t * 1e3)
+        .collect();
+    feedback.sort_by(f64::total_cmp);
     let (qp_step_ms, qps) = times
         .iter()
         .zip(&first.steps)
@@ -308,6 +323,8 @@ pub fn summarize(
         median_ms: quantile(&times, 0.5),
         p95_ms: quantile(&times, 0.95),
         max_ms: times.last().copied().unwrap_or(0.0),
+        feedback_median_ms: quantile(&feedback, 0.5),
+        feedback_p95_ms: quantile(&feedback, 0.95),
         iterations_mean: if n > 0 {
             first
                 .steps

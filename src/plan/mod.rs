@@ -78,6 +78,10 @@ pub struct StepOutcome {
     /// Wall time of the whole step, and of the part spent inside clarabel (seconds).
     pub solve_time_s: f64,
     pub qp_time_s: f64,
+    /// The latency from the measured state to the input (seconds): in RTI mode the feedback
+    /// phase alone (the QP prepared at the predicted state gets the measured one, is solved,
+    /// and its input is checked and clamped), else the whole step.
+    pub feedback_time_s: f64,
     /// Planned states `x_0 .. x_N`.
     pub plan: Vec<State>,
     pub violations: Vec<Violation>,

@@ -295,6 +295,7 @@ fn step(ms: f64, qps: u32) -> StepRecord {
     StepRecord {
         solve_time_s: ms * 1e-3,
         qp_time_s: 0.5 * ms * 1e-3,
+        feedback_time_s: 0.25 * ms * 1e-3,
         sqp_iterations: qps,
         newton_steps: qps / 2,
         qp_solves: qps + u32::from(qps > 1),
@@ -319,6 +320,9 @@ fn bench_summary_takes_per_step_minima_and_times_per_qp() {
     // per-step minima 2, 6, 0.1, 1 ms: sorted 0.1, 1, 2, 6
     assert_eq!(r.max_ms, 6.0);
     assert_eq!(r.median_ms, 2.0); // index round(3 * 0.5) = 2
+    // the feedback times are a quarter of each step's: per-step minima 0.5, 1.5, 0.025, 0.25
+    assert_eq!(r.feedback_median_ms, 0.5);
+    assert_eq!(r.feedback_p95_ms, 1.5);
     assert!((r.iterations_mean - 9.0 / 4.0).abs() < 1e-12);
     // Newton steps 1 + 3 + 0 + 0 over four steps
     assert!((r.newton_mean - 1.0).abs() < 1e-12, "{}", r.newton_mean);
@@ -360,6 +364,8 @@ fn bench_report_and_export_have_the_documented_shape() {
         "median_ms",
         "p95_ms",
         "max_ms",
+        "feedback_median_ms",
+        "feedback_p95_ms",
         "iterations_mean",
         "newton_mean",
         "ms_per_qp",

@@ -90,6 +90,7 @@ impl Planner for SteerToGoal {
             status: SolveStatus::Solved,
             sqp_iterations: 1,
             solve_time_s: 1e-5,
+            feedback_time_s: 1e-5,
             qp_time_s: 0.0,
             plan: vec![r.x0],
             violations: vec![],

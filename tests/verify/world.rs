@@ -21,6 +21,7 @@ impl Planner for Fixed {
             status: SolveStatus::Solved,
             sqp_iterations: 1,
             solve_time_s: 1e-6,
+            feedback_time_s: 1e-6,
             qp_time_s: 0.0,
             plan: vec![r.x0],
             violations: vec![],

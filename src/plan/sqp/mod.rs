@@ -34,6 +34,7 @@ use super::problem::Problem;
 use super::qp::{Layout, Pattern, QpSolver};
 use super::settings::{MpcSettings, PlanError};
 use super::{Input, PlanRequest, Planner, SolveStatus, State, StepOutcome};
+use crate::scenario::SolverMode;
 use fallback::Applied;
 use iterate::PreviousMultipliers;
 pub use iterate::{Iterate, KktResidual};
@@ -71,6 +72,9 @@ struct Memory {
     warm: Option<PreviousPlan>,
     u_prev: Input,
     multipliers: PreviousMultipliers,
+    /// Where the applied input takes the robot by the planner's own model: the state the next
+    /// RTI step prepares its QP at, before the measured one arrives.
+    predicted_x0: Option<State>,
 }
 
 impl Memory {
@@ -79,6 +83,7 @@ impl Memory {
             warm: None,
             u_prev: Input::zeros(),
             multipliers: PreviousMultipliers::default(),
+            predicted_x0: None,
         }
     }
 }
@@ -158,13 +163,16 @@ impl Mpc {
         };
         self.memory.warm = None;
         self.memory.u_prev = u;
+        self.memory.predicted_x0 = None;
         self.last = None;
+        let elapsed_s = t0.elapsed().as_secs_f64();
         StepOutcome {
             input: u,
             status: SolveStatus::NumericalError,
             sqp_iterations: 0,
-            solve_time_s: t0.elapsed().as_secs_f64(),
+            solve_time_s: elapsed_s,
             qp_time_s: 0.0,
+            feedback_time_s: elapsed_s,
             plan,
             violations: Vec::new(),
             wall_violation_m: 0.0,
@@ -178,12 +186,12 @@ impl Mpc {
         if !req.x0.iter().all(|v| v.is_finite()) {
             return self.brake_outcome(&req.x0, t0);
         }
-        let patterns = self.patterns.take();
-        let mut st = StepState::new(&self.s, req, &self.memory, patterns, &mut self.qp, None);
-        st.solve(&self.s, &mut self.qp);
-        if multistart::wanted(&self.s, &st) {
-            st = self.multi_start(req, st);
-        }
+        let (st, t_feedback) = if self.s.mode == SolverMode::Rti {
+            self.rti_step(req)
+        } else {
+            (self.sqp_step(req), t0)
+        };
+        let mut st = st;
         let it = std::mem::take(&mut st.it);
         let applied = fallback::decide(
             &self.s,
@@ -193,7 +201,46 @@ impl Mpc {
             st.converged,
             st.failed,
         );
-        self.finish(st, applied, t0)
+        self.finish(st, applied, t0, t_feedback)
+    }
+
+    /// The converged SQP (with multi-start when it is on and wanted).
+    fn sqp_step(&mut self, req: &PlanRequest<'_>) -> StepState {
+        let patterns = self.patterns.take();
+        let mut st = StepState::new(&self.s, req, &self.memory, patterns, &mut self.qp, None);
+        st.solve(&self.s, &mut self.qp);
+        if multistart::wanted(&self.s, &st) {
+            st = self.multi_start(req, st);
+        }
+        st
+    }
+
+    /// Real-time iteration: the preparation at the state predicted by the last step (the
+    /// measured one on the first step), then the feedback with the measured `req.x0`. Returns
+    /// the step and when its feedback phase began.
+    fn rti_step(&mut self, req: &PlanRequest<'_>) -> (StepState, Instant) {
+        let predicted = self
+            .memory
+            .predicted_x0
+            .filter(|x| x.iter().all(|v| v.is_finite()))
+            .unwrap_or(req.x0);
+        let at_prediction = PlanRequest {
+            x0: predicted,
+            ..*req
+        };
+        let patterns = self.patterns.take();
+        let mut st = StepState::new(
+            &self.s,
+            &at_prediction,
+            &self.memory,
+            patterns,
+            &mut self.qp,
+            None,
+        );
+        let prepared = st.prepare_rti(&self.s);
+        let t_feedback = Instant::now();
+        st.feedback_rti(&self.s, &mut self.qp, prepared, &req.x0);
+        (st, t_feedback)
     }
 
     /// Solve again from [`multistart::starts`] in order until one solve is clean; that solve,
@@ -225,10 +272,18 @@ impl Mpc {
     }
 
     /// Keep the multipliers, warm start, patterns and report of a finished step.
-    fn finish(&mut self, st: StepState, applied: Applied, t0: Instant) -> StepOutcome {
+    /// `t_feedback`: when the measured state entered the step (the start of the feedback phase).
+    fn finish(
+        &mut self,
+        st: StepState,
+        applied: Applied,
+        t0: Instant,
+        t_feedback: Instant,
+    ) -> StepOutcome {
         let s = &self.s;
-        let (violations, wall_violation) = fallback::violations(s, &st.prob, &applied.xs);
         let input = s.bicycle.clamp_input(&applied.us[0]);
+        let feedback_time_s = t_feedback.elapsed().as_secs_f64();
+        let (violations, wall_violation) = fallback::violations(s, &st.prob, &applied.xs);
         let unsolved = super::classify::classify(s, &st.prob, applied.status);
         let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
         let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
@@ -249,6 +304,8 @@ impl Mpc {
             warm: Some((applied.it.xs.clone(), applied.it.us.clone())),
             u_prev: input,
             multipliers: PreviousMultipliers { curvature, full },
+            predicted_x0: (s.mode == SolverMode::Rti)
+                .then(|| super::dynamics::rk4_step(&st.prob.x0, &input, s.dt_s, &s.bicycle)),
         };
         self.patterns = Some(Patterns {
             layout: l,
@@ -273,6 +330,7 @@ impl Mpc {
             sqp_iterations: st.qps,
             solve_time_s: t0.elapsed().as_secs_f64(),
             qp_time_s: st.qp_time_s,
+            feedback_time_s,
             plan: applied.xs,
             violations,
             wall_violation_m: wall_violation.max(0.0),

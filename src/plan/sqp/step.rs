@@ -7,10 +7,13 @@
 
 use std::time::Instant;
 
-use super::super::PlanRequest;
+use nalgebra::Vector2;
+
+use super::super::dynamics::StateJacobian;
 use super::super::problem::Problem;
 use super::super::qp::{Layout, Pattern, QpOutcome, QpSolver};
 use super::super::settings::MpcSettings;
+use super::super::{PlanRequest, State};
 use super::assemble::{self, Rows};
 use super::hessian::{self, RawBlock};
 use super::iterate::{CurvatureMultipliers, Iterate, KktResidual};
@@ -69,6 +72,32 @@ pub(super) struct StepState {
     pub newton_steps: u32,
     /// Per QP: the KKT residual before it and the accepted step length.
     pub trace: Vec<(KktResidual, f64)>,
+    /// How the rows of the first horizon step depend on `x_0` (for [`StepState::inject_state`]).
+    pub first: FirstStage,
+}
+
+/// The `x_0` Jacobians of the rows that see the current state: the first dynamics rows
+/// (`d x_1 / d x_0` of the RK4 step) and, for the CBF, the first collision rows (`h_0`'s
+/// gradient in `p_0`, one per QP slot). Taken at the linearisation.
+#[derive(Debug, Clone, Default)]
+pub(super) struct FirstStage {
+    pub ax: StateJacobian,
+    pub grad_prev: Vec<Vector2<f64>>,
+}
+
+impl FirstStage {
+    fn of(l: &Layout, lin: &assemble::Lin) -> FirstStage {
+        FirstStage {
+            ax: lin.ax[0],
+            grad_prev: lin.rows[..l.k].iter().map(|r| r.grad_prev).collect(),
+        }
+    }
+}
+
+/// The QP of an RTI step once prepared: its Hessian (triplets) and linear cost.
+pub(super) struct PreparedQp {
+    p_trip: Vec<(usize, usize, f64)>,
+    q_qp: Vec<f64>,
 }
 
 impl StepState {
@@ -130,6 +159,7 @@ impl StepState {
         };
         let mut rows = Rows { trip, b, a };
         rows.a.set_values(&rows.trip);
+        let first = FirstStage::of(&layout, &lin);
         StepState {
             q: assemble::linear_cost(s, &layout, &prob),
             hess_p: cost_p.clone(),
@@ -162,11 +192,19 @@ impl StepState {
             newton_rejected: 0,
             newton_steps: 0,
             trace: Vec::new(),
+            first,
         }
     }
 
-    /// Iterate until the KKT test passes, the QP budget is spent, or a QP fails.
+    /// Iterate until the KKT test passes, the QP budget is spent, or a QP fails. In RTI, the
+    /// preparation and the feedback at the state the step was set up at.
     pub fn solve(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>) {
+        if self.rti {
+            let prepared = self.prepare_rti(s);
+            let x0 = self.prob.x0;
+            self.feedback_rti(s, qp, prepared, &x0);
+            return;
+        }
         loop {
             if self.stop_test(s) {
                 self.converged = true;
@@ -197,9 +235,90 @@ impl StepState {
         }
     }
 
+    /// RTI preparation: the QP's Hessian and linear cost at the iterate (everything but the
+    /// current state, which enters in [`StepState::feedback_rti`]).
+    pub fn prepare_rti(&mut self, s: &MpcSettings) -> PreparedQp {
+        let raw = hessian::hessian_blocks(
+            s,
+            &self.layout,
+            &self.prob,
+            &self.it,
+            &self.slots,
+            &self.curvature,
+        );
+        let p_trip = hessian::qp_hessian(s, &self.layout, &raw);
+        let q_qp = self.centred_cost(&p_trip);
+        PreparedQp { p_trip, q_qp }
+    }
+
+    /// RTI feedback: the measured state `x0` into the prepared QP, its solve and full step;
+    /// then, while the plan puts the disc into a wall and `rti_max_qps` allows, another
+    /// preparation and QP at the new iterate.
+    pub fn feedback_rti(
+        &mut self,
+        s: &MpcSettings,
+        qp: &mut Option<QpSolver>,
+        prepared: PreparedQp,
+        x0: &State,
+    ) {
+        self.inject_state(x0);
+        let mut prepared = prepared;
+        while self.rti_qp_step(s, qp, &prepared) {
+            self.relinearise(s);
+            prepared = self.prepare_rti(s);
+        }
+    }
+
+    /// Put the measured state `x0` into rows linearised at the predicted `prob.x0`, as the QP
+    /// of a lifted `x_0` fixed to `x0` would have them: the right-hand sides of the first
+    /// dynamics rows move by `A_0 (x0 - x0_pred)`, the CBF's first collision rows by
+    /// `grad h_0 . (p0 - p0_pred)`; then `x0` becomes the iterate's first state. The rest of the
+    /// preparation (the warm start, the pedestrians chosen, the bounds' relaxation, the
+    /// Hessian) stays that of the prediction, as in real-time iteration.
+    fn inject_state(&mut self, x0: &State) {
+        let dx = x0 - self.prob.x0;
+        if dx.iter().all(|v| *v == 0.0) {
+            return;
+        }
+        let adx = self.first.ax * dx;
+        for i in 0..7 {
+            self.rows.b[i] += adx[i];
+        }
+        if self.layout.cbf {
+            let dp = Vector2::new(dx[0], dx[1]);
+            for (j, g) in self.first.grad_prev.iter().enumerate() {
+                self.rows.b[self.layout.coll_row(1, j)] += g.dot(&dp);
+            }
+        }
+        self.prob.x0 = *x0;
+        self.it.xs[0] = *x0;
+        self.start.xs[0] = *x0;
+    }
+
+    /// One RTI QP: solve the prepared QP and take its full step. Returns whether another one
+    /// is wanted: only while the plan it gives puts the disc into a wall and QPs are left.
+    fn rti_qp_step(
+        &mut self,
+        s: &MpcSettings,
+        qp: &mut Option<QpSolver>,
+        prepared: &PreparedQp,
+    ) -> bool {
+        let Some((zq, yq)) = self.solve_qp(s, qp, &prepared.p_trip, &prepared.q_qp) else {
+            self.failed = true;
+            return false;
+        };
+        self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
+        self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
+        self.converged = true;
+        self.qps < self.max_qps
+            && self.layout.has_walls()
+            && fallback::rollout_wall_violation(s, &self.prob, &self.it) > s.violation_tol_m
+    }
+
     /// Linearise and assemble the constraint rows at the current iterate.
     fn relinearise(&mut self, s: &MpcSettings) {
         let lin = assemble::linearize(s, &self.prob, &self.slots, &self.it);
+        self.first = FirstStage::of(&self.layout, &lin);
         assemble::assemble(
             s,
             &self.layout,
@@ -370,8 +489,8 @@ impl StepState {
         Some((zq, yq))
     }
 
-    /// One QP step: solve the QP, then take its full step (RTI) or search along it on the
-    /// merit. Returns whether the loop goes on.
+    /// One SQP step: solve the QP, then search along its step on the merit. Returns whether
+    /// the loop goes on.
     fn qp_step(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>, raw: &[RawBlock]) -> bool {
         let p_trip = hessian::qp_hessian(s, &self.layout, raw);
         let q_qp = self.centred_cost(&p_trip);
@@ -379,16 +498,6 @@ impl StepState {
             self.failed = true;
             return false;
         };
-        if self.rti {
-            // the full QP step; another one (up to `rti_max_qps`) only while the plan it
-            // gives puts the disc into a wall
-            self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
-            self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
-            self.converged = true;
-            return self.qps < self.max_qps
-                && self.layout.has_walls()
-                && fallback::rollout_wall_violation(s, &self.prob, &self.it) > s.violation_tol_m;
-        }
         merit::raise_weights(&mut self.merit_weights, &yq);
         let mut soc_time_s = 0.0;
         let search = {
@@ -467,4 +576,77 @@ fn cost_pattern(
     let raw = hessian::hessian_blocks(s, l, prob, it, slots, &CurvatureMultipliers::default());
     let t = hessian::qp_hessian(s, l, &raw);
     Pattern::from_triplets(l.num_vars(), l.num_vars(), &t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::bench::canonical_scene;
+
+    /// The rows' residuals `A z - b` at the step's own iterate.
+    fn residual(st: &StepState) -> Vec<f64> {
+        let az = st.rows.a_times(&st.z);
+        az.iter().zip(&st.rows.b).map(|(a, b)| a - b).collect()
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// RTI's feedback puts the measured state into rows linearised at a predicted one as a
+    /// lifted `x_0` would: at the iterate, every row agrees with the rows linearised at the
+    /// measured state to second order in the prediction error (halving the error quarters
+    /// the difference), while without the correction it is first order.
+    #[test]
+    fn injected_state_matches_a_linearisation_at_it_to_second_order() {
+        let s = MpcSettings {
+            mode: SolverMode::Rti,
+            ..MpcSettings::default()
+        };
+        let scene = canonical_scene(6, 1);
+        let forecast = scene.forecast(4.0, s.horizon_steps, s.dt_s);
+        let radii = vec![0.3; scene.pedestrians.len()];
+        let mut x0 = State::zeros();
+        (x0[0], x0[1], x0[2], x0[3], x0[6]) = (4.0, 0.1, 0.05, 0.9, 0.02);
+        let req = PlanRequest {
+            x0,
+            goal: Vector2::new(24.0, 0.0),
+            forecast: &forecast,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+            wall_segments: &[],
+        };
+        let memory = Memory::new();
+        let gap = |eps: f64| {
+            let mut err = State::zeros();
+            (err[0], err[1], err[2], err[3]) = (eps, -0.7 * eps, 0.5 * eps, 2.0 * eps);
+            let at_prediction = PlanRequest {
+                x0: x0 + err,
+                ..req
+            };
+            let new = || StepState::new(&s, &at_prediction, &memory, None, &mut None, None);
+            let (mut injected, plain, mut reference) = (new(), new(), new());
+            assert!(injected.layout.k > 0 && injected.layout.cbf);
+            injected.inject_state(&x0);
+            reference.prob.x0 = x0;
+            reference.it.xs[0] = x0;
+            reference.relinearise(&s);
+            let r = residual(&reference);
+            (
+                max_diff(&residual(&injected), &r),
+                max_diff(&residual(&plain), &r),
+            )
+        };
+        let (with_1, without_1) = gap(2e-3);
+        let (with_2, without_2) = gap(1e-3);
+        assert!(with_1 < 0.05 * without_1, "{with_1} {without_1}");
+        assert!(with_1 / with_2 > 3.0, "second order: {with_1} / {with_2}");
+        assert!(
+            (1.5..2.5).contains(&(without_1 / without_2)),
+            "first order without: {without_1} / {without_2}"
+        );
+    }
 }
