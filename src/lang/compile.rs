@@ -2,7 +2,7 @@
 //! `extends` chains with explicit overrides, expanding sweeps, then checking each
 //! scenario with [`super::check`].
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use super::ast::*;
@@ -89,12 +89,16 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
     // resolve and check every scenario of the root file (errors so far are kept: a
     // scenario that does not depend on a broken import is still checked)
     let mut members: Vec<(String, Vec<SweepBinding>, Span, Vec<Entry>)> = Vec::new();
+    let extended = extended_names(&l.modules[root_idx]);
     for d in 0..l.modules[root_idx].decls.len() {
         if l.modules[root_idx].decls[d].is_base {
             continue;
         }
+        // nothing can extend a root scenario but another scenario of the root file (an
+        // imported file naming the root would be an import cycle)
+        let take = !extended.contains(l.modules[root_idx].decls[d].name.as_str());
         let mut visiting = Vec::new();
-        if let Some(entries) = l.resolve(root_idx, d, &mut visiting) {
+        if let Some(entries) = l.resolve(root_idx, d, take, &mut visiting) {
             let decl = &l.modules[root_idx].decls[d];
             let (name, span) = (decl.name.clone(), decl.name_span);
             l.expand(&name, span, entries, &mut members);
@@ -115,6 +119,18 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
         return Err(Diagnostics::from_reports(reports, &map));
     }
     Ok(Compiled::new(plans))
+}
+
+/// Names that declarations of `module` extend without a namespace (their own file's).
+fn extended_names(module: &Module) -> HashSet<String> {
+    module
+        .decls
+        .iter()
+        .filter_map(|d| match d.extends.as_ref().map(|(p, _)| p.as_slice()) {
+            Some([name]) => Some(name.clone()),
+            _ => None,
+        })
+        .collect()
 }
 
 /// What names an entry when merging: its key, and for labelled keys its first value.
@@ -244,8 +260,7 @@ impl Loader {
     }
 
     fn load_text(&mut self, id: FileId, dir: PathBuf) -> Option<usize> {
-        let text = self.map.get(id).text.clone();
-        let (file, errs) = parser::parse(id, &text);
+        let (file, errs) = parser::parse(id, &self.map.get(id).text);
         if !errs.is_empty() {
             self.reports.extend(errs);
             return None;
@@ -255,105 +270,18 @@ impl Loader {
             imports: Vec::new(),
             failed: Vec::new(),
         };
-        let before = self.reports.len();
-        for (i, e) in file.entries.iter().enumerate() {
+        // entries are moved into the module, not copied: the syntax tree is held once
+        for (i, e) in file.entries.into_iter().enumerate() {
             match e.key.name.as_str() {
-                "crowdspec" if i == 0 => self.version(e),
+                "crowdspec" if i == 0 => self.version(&e),
                 "crowdspec" => self.report(
                     Code::LanguageVersion,
                     e.key.span,
                     "duplicate language-version line",
                     "`crowdspec 1` appears once, as the first line",
                 ),
-                "import" => {
-                    let ok = e.block.is_none()
-                        && e.values.len() == 3
-                        && e.values[1].as_ident() == Some("as")
-                        && e.values[2].as_ident().is_some();
-                    let path = match e.values.first().map(|v| &v.kind) {
-                        Some(ValueKind::Str(s)) if ok => s.clone(),
-                        _ => {
-                            self.report(
-                                Code::Import,
-                                e.span,
-                                "malformed import",
-                                "write `import \"other.crowd\" as name`",
-                            );
-                            continue;
-                        }
-                    };
-                    let ns = e.values[2].as_ident().unwrap_or_default().to_string();
-                    if module.imports.iter().any(|(n, _)| *n == ns) {
-                        self.report(
-                            Code::Import,
-                            e.values[2].span,
-                            format!("duplicate import name `{ns}`"),
-                            "give each import its own name",
-                        );
-                        continue;
-                    }
-                    let display = if dir.as_os_str().is_empty() || dir == Path::new(".") {
-                        path.clone()
-                    } else {
-                        lexical_normal(&format!(
-                            "{}/{}",
-                            dir.to_string_lossy().replace('\\', "/"),
-                            path
-                        ))
-                    };
-                    let p = dir.join(&path);
-                    match self.load_file(&p, display, Some(e.values[0].span)) {
-                        Some(m) => module.imports.push((ns, m)),
-                        None => module.failed.push(ns),
-                    }
-                }
-                "scenario" | "base" => {
-                    let is_base = e.key.name == "base";
-                    let name = e.values.first().and_then(|v| v.as_ident());
-                    let ext_ok = e.values.len() == 1
-                        || (e.values.len() == 3
-                            && e.values[1].as_ident() == Some("extends")
-                            && matches!(e.values[2].kind, ValueKind::Path(_)));
-                    let (Some(name), true, Some(block)) = (name, ext_ok, &e.block) else {
-                        self.report(
-                            Code::WrongType,
-                            e.span,
-                            format!("malformed `{}`", e.key.name),
-                            format!(
-                                "write `{} NAME {{ ... }}` or `{} NAME extends OTHER {{ ... }}`",
-                                e.key.name, e.key.name
-                            ),
-                        );
-                        continue;
-                    };
-                    if let Some(prev) = module.decls.iter().find(|d| d.name == name) {
-                        let r = Report::new(
-                            Code::DuplicateName,
-                            e.values[0].span.file,
-                            e.values[0].span.range(),
-                            format!("duplicate scenario name `{name}`"),
-                        )
-                        .label(
-                            prev.name_span.file,
-                            prev.name_span.range(),
-                            "first defined here",
-                        )
-                        .hint("names are unique per file (was the file pasted twice?)");
-                        self.reports.push(r);
-                        continue;
-                    }
-                    let extends = e.values.get(2).and_then(|v| match &v.kind {
-                        ValueKind::Path(p) => Some((p.clone(), v.span)),
-                        _ => None,
-                    });
-                    module.decls.push(Decl {
-                        is_base,
-                        name: name.to_string(),
-                        name_span: e.values[0].span,
-                        extends,
-                        entries: block.entries.clone(),
-                    });
-                }
+                "import" => self.import(&mut module, &e, &dir),
+                "scenario" | "base" => self.declaration(&mut module, e),
                 other => {
                     let hint =
                         did_you_mean(other, ["import", "scenario", "base"]).unwrap_or_else(|| {
@@ -368,9 +296,103 @@ impl Loader {
                 }
             }
         }
-        let _ = before;
         self.modules.push(module);
         Some(self.modules.len() - 1)
+    }
+
+    /// `import "PATH" as NAME`: load the file (relative to `dir`) and name it in `module`.
+    fn import(&mut self, module: &mut Module, e: &Entry, dir: &Path) {
+        let ok = e.block.is_none()
+            && e.values.len() == 3
+            && e.values[1].as_ident() == Some("as")
+            && e.values[2].as_ident().is_some();
+        let path = match e.values.first().map(|v| &v.kind) {
+            Some(ValueKind::Str(s)) if ok => s.clone(),
+            _ => {
+                self.report(
+                    Code::Import,
+                    e.span,
+                    "malformed import",
+                    "write `import \"other.crowd\" as name`",
+                );
+                return;
+            }
+        };
+        let ns = e.values[2].as_ident().unwrap_or_default().to_string();
+        if module.imports.iter().any(|(n, _)| *n == ns) {
+            self.report(
+                Code::Import,
+                e.values[2].span,
+                format!("duplicate import name `{ns}`"),
+                "give each import its own name",
+            );
+            return;
+        }
+        let display = if dir.as_os_str().is_empty() || dir == Path::new(".") {
+            path.clone()
+        } else {
+            lexical_normal(&format!(
+                "{}/{}",
+                dir.to_string_lossy().replace('\\', "/"),
+                path
+            ))
+        };
+        let p = dir.join(&path);
+        match self.load_file(&p, display, Some(e.values[0].span)) {
+            Some(m) => module.imports.push((ns, m)),
+            None => module.failed.push(ns),
+        }
+    }
+
+    /// `scenario NAME [extends OTHER] { ... }` or `base ...`: a declaration of `module`,
+    /// holding the entry's block (moved, not copied).
+    fn declaration(&mut self, module: &mut Module, e: Entry) {
+        let is_base = e.key.name == "base";
+        let name = e.values.first().and_then(|v| v.as_ident());
+        let ext_ok = e.values.len() == 1
+            || (e.values.len() == 3
+                && e.values[1].as_ident() == Some("extends")
+                && matches!(e.values[2].kind, ValueKind::Path(_)));
+        let (Some(name), true, Some(_)) = (name, ext_ok, &e.block) else {
+            self.report(
+                Code::WrongType,
+                e.span,
+                format!("malformed `{}`", e.key.name),
+                format!(
+                    "write `{} NAME {{ ... }}` or `{} NAME extends OTHER {{ ... }}`",
+                    e.key.name, e.key.name
+                ),
+            );
+            return;
+        };
+        if let Some(prev) = module.decls.iter().find(|d| d.name == name) {
+            let r = Report::new(
+                Code::DuplicateName,
+                e.values[0].span.file,
+                e.values[0].span.range(),
+                format!("duplicate scenario name `{name}`"),
+            )
+            .label(
+                prev.name_span.file,
+                prev.name_span.range(),
+                "first defined here",
+            )
+            .hint("names are unique per file (was the file pasted twice?)");
+            self.reports.push(r);
+            return;
+        }
+        let name = name.to_string();
+        let extends = e.values.get(2).and_then(|v| match &v.kind {
+            ValueKind::Path(p) => Some((p.clone(), v.span)),
+            _ => None,
+        });
+        module.decls.push(Decl {
+            is_base,
+            name,
+            name_span: e.values[0].span,
+            extends,
+            entries: e.block.map(|b| b.entries).unwrap_or_default(),
+        });
     }
 
     fn version(&mut self, e: &Entry) {
@@ -397,11 +419,13 @@ impl Loader {
         }
     }
 
-    /// Merged entries of declaration `d` of module `m`.
+    /// Merged entries of declaration `d` of module `m`. With `take`, the declaration's own
+    /// entries are moved out (for a scenario nothing else extends: it is resolved once).
     fn resolve(
         &mut self,
         m: usize,
         d: usize,
+        take: bool,
         visiting: &mut Vec<(usize, usize)>,
     ) -> Option<Vec<Entry>> {
         if visiting.contains(&(m, d)) {
@@ -420,8 +444,12 @@ impl Loader {
             return None;
         }
         visiting.push((m, d));
-        let decl = &self.modules[m].decls[d];
-        let own = decl.entries.clone();
+        let decl = &mut self.modules[m].decls[d];
+        let own = if take {
+            std::mem::take(&mut decl.entries)
+        } else {
+            decl.entries.clone()
+        };
         let ext = decl.extends.clone();
         let before = self.reports.len();
         let result = match ext {
@@ -430,7 +458,7 @@ impl Loader {
                 let target = self.find(m, &path, span);
                 match target {
                     Some((tm, td)) => {
-                        let base = self.resolve(tm, td, visiting);
+                        let base = self.resolve(tm, td, false, visiting);
                         base.map(|b| {
                             let name = path.join(".");
                             self.merge(b, own, Some(&name))
@@ -610,12 +638,12 @@ impl Loader {
             return;
         }
         if c.values == target.values
+            && c.block.is_some()
             && let Some(bname) = base_name
-            && let (Some(cb), Some(tb)) = (&c.block, target.block.as_mut())
+            && let (Some(cb), Some(tb)) = (c.block, target.block.as_mut())
         {
             let base_entries = std::mem::take(&mut tb.entries);
-            let child_entries = cb.entries.clone();
-            tb.entries = self.merge(base_entries, child_entries, Some(bname));
+            tb.entries = self.merge(base_entries, cb.entries, Some(bname));
             return;
         }
         let what = match &id.1 {
