@@ -88,7 +88,7 @@ pub fn compile_root(root: Root, opts: &CompileOptions) -> Result<Compiled, Diagn
     }
     // resolve and check every scenario of the root file (errors so far are kept: a
     // scenario that does not depend on a broken import is still checked)
-    let mut members: Vec<(String, Vec<SweepBinding>, Span, Vec<Entry>)> = Vec::new();
+    let mut members: Vec<Member> = Vec::new();
     let extended = extended_names(&l.modules[root_idx]);
     for d in 0..l.modules[root_idx].decls.len() {
         if l.modules[root_idx].decls[d].is_base {
@@ -668,14 +668,45 @@ impl Loader {
         );
     }
 
-    fn expand(
-        &mut self,
-        name: &str,
-        name_span: Span,
-        entries: Vec<Entry>,
-        out: &mut Vec<(String, Vec<SweepBinding>, Span, Vec<Entry>)>,
-    ) {
-        let mut sweeps: Vec<(Vec<String>, String, Vec<Value>, Span)> = Vec::new();
+    fn expand(&mut self, name: &str, name_span: Span, entries: Vec<Entry>, out: &mut Vec<Member>) {
+        let Some((sweeps, rest)) = self.sweeps(entries) else {
+            return;
+        };
+        if sweeps.is_empty() {
+            out.push((name.to_string(), Vec::new(), name_span, rest));
+            return;
+        }
+        let total: usize = sweeps
+            .iter()
+            .map(|s| s.values.len())
+            .try_fold(1usize, |a, n| a.checked_mul(n))
+            .unwrap_or(usize::MAX);
+        if total > MAX_SWEEP_MEMBERS {
+            self.report(
+                Code::Extends,
+                sweeps[0].span,
+                format!("the sweeps expand into {total} scenarios, more than {MAX_SWEEP_MEMBERS}"),
+                "sweep fewer values or split the file",
+            );
+            return;
+        }
+        let mut idx = vec![0usize; sweeps.len()];
+        loop {
+            let Some(member) = self.member(name, name_span, &rest, &sweeps, &idx) else {
+                return;
+            };
+            out.push(member);
+            if !next_combination(&mut idx, &sweeps) {
+                return;
+            }
+        }
+    }
+
+    /// The scenario's `sweep` entries (None after a malformed one, reported) and the others.
+    fn sweeps(&mut self, entries: Vec<Entry>) -> Option<(Vec<Sweep>, Vec<Entry>)> {
+        const MALFORMED: &str =
+            "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`";
+        let mut sweeps = Vec::new();
         let mut rest = Vec::new();
         let mut bad = false;
         for e in entries {
@@ -683,13 +714,19 @@ impl Loader {
                 rest.push(e);
                 continue;
             }
-            match (e.values.as_slice(), &e.block) {
-                ([p, kw, list], None) if kw.as_ident() == Some("in") => match (&p.kind, &list.kind)
-                {
-                    (ValueKind::Path(path), ValueKind::List(items)) if !items.is_empty() => {
-                        sweeps.push((path.clone(), path.join("."), items.clone(), e.span));
-                    }
-                    (ValueKind::Path(_), ValueKind::List(_)) => {
+            let parts = match (e.values.as_slice(), &e.block) {
+                ([p, kw, list], None) if kw.as_ident() == Some("in") => Some((p, list)),
+                _ => None,
+            };
+            match parts.map(|(p, list)| (&p.kind, list)) {
+                Some((ValueKind::Path(path), list)) => match &list.kind {
+                    ValueKind::List(items) if !items.is_empty() => sweeps.push(Sweep {
+                        path: path.clone(),
+                        text: path.join("."),
+                        values: items.clone(),
+                        span: e.span,
+                    }),
+                    ValueKind::List(_) => {
                         self.report(
                             Code::Extends,
                             list.span,
@@ -699,86 +736,86 @@ impl Loader {
                         bad = true;
                     }
                     _ => {
-                        self.report(Code::Extends, e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
+                        self.report(Code::Extends, e.span, "malformed sweep", MALFORMED);
                         bad = true;
                     }
                 },
                 _ => {
-                    self.report(Code::Extends, e.span, "malformed sweep", "write `sweep PATH in [v1, v2, ...]`, e.g. `sweep planner.horizon in [4, 8, 12]`");
+                    self.report(Code::Extends, e.span, "malformed sweep", MALFORMED);
                     bad = true;
                 }
             }
         }
-        if bad {
-            return;
-        }
-        if sweeps.is_empty() {
-            out.push((name.to_string(), Vec::new(), name_span, rest));
-            return;
-        }
-        let total: usize = sweeps
-            .iter()
-            .map(|s| s.2.len())
-            .try_fold(1usize, |a, n| a.checked_mul(n))
-            .unwrap_or(usize::MAX);
-        if total > MAX_SWEEP_MEMBERS {
-            self.report(
-                Code::Extends,
-                sweeps[0].3,
-                format!("the sweeps expand into {total} scenarios, more than {MAX_SWEEP_MEMBERS}"),
-                "sweep fewer values or split the file",
-            );
-            return;
-        }
-        let mut idx = vec![0usize; sweeps.len()];
-        loop {
-            let mut entries = rest.clone();
-            let mut bindings = Vec::new();
-            let mut ok = true;
-            for (k, (path, text, values, span)) in sweeps.iter().enumerate() {
-                let v = &values[idx[k]];
-                if let Err(msg) = set_path(&mut entries, path, v, *span) {
-                    self.report(
-                        Code::Extends,
-                        *span,
-                        msg,
-                        "a sweep path names an entry by its keys, e.g. `planner.constraint`",
-                    );
-                    ok = false;
-                }
-                bindings.push(SweepBinding {
-                    key: text.clone(),
-                    value: format::value(v),
-                });
-            }
-            if !ok {
-                return;
-            }
-            let label: Vec<String> = bindings
-                .iter()
-                .map(|b| format!("{}={}", b.key, b.value))
-                .collect();
-            out.push((
-                format!("{name}[{}]", label.join(",")),
-                bindings,
-                name_span,
-                entries,
-            ));
-            // next combination (last sweep varies fastest)
-            let mut k = sweeps.len();
-            loop {
-                if k == 0 {
-                    return;
-                }
-                k -= 1;
-                idx[k] += 1;
-                if idx[k] < sweeps[k].2.len() {
-                    break;
-                }
-                idx[k] = 0;
-            }
-        }
+        (!bad).then_some((sweeps, rest))
     }
+
+    /// The sweep member with value `idx[k]` of sweep `k` (None after a sweep path that names
+    /// no entry, reported).
+    fn member(
+        &mut self,
+        name: &str,
+        name_span: Span,
+        rest: &[Entry],
+        sweeps: &[Sweep],
+        idx: &[usize],
+    ) -> Option<Member> {
+        let mut entries = rest.to_vec();
+        let mut bindings = Vec::new();
+        let mut ok = true;
+        for (sweep, &i) in sweeps.iter().zip(idx) {
+            let v = &sweep.values[i];
+            if let Err(msg) = set_path(&mut entries, &sweep.path, v, sweep.span) {
+                self.report(
+                    Code::Extends,
+                    sweep.span,
+                    msg,
+                    "a sweep path names an entry by its keys, e.g. `planner.constraint`",
+                );
+                ok = false;
+            }
+            bindings.push(SweepBinding {
+                key: sweep.text.clone(),
+                value: format::value(v),
+            });
+        }
+        if !ok {
+            return None;
+        }
+        let label: Vec<String> = bindings
+            .iter()
+            .map(|b| format!("{}={}", b.key, b.value))
+            .collect();
+        Some((
+            format!("{name}[{}]", label.join(",")),
+            bindings,
+            name_span,
+            entries,
+        ))
+    }
+}
+
+/// A scenario to check: its name, its sweep bindings, where it is named, its entries.
+type Member = (String, Vec<SweepBinding>, Span, Vec<Entry>);
+
+/// A `sweep PATH in [...]` entry.
+struct Sweep {
+    path: Vec<String>,
+    /// The path as written (`planner.horizon`).
+    text: String,
+    values: Vec<Value>,
+    span: Span,
+}
+
+/// The next combination of sweep values (the last sweep varies fastest); false after the last.
+fn next_combination(idx: &mut [usize], sweeps: &[Sweep]) -> bool {
+    for k in (0..sweeps.len()).rev() {
+        idx[k] += 1;
+        if idx[k] < sweeps[k].values.len() {
+            return true;
+        }
+        idx[k] = 0;
+    }
+    false
 }
 
 fn set_path(
