@@ -776,3 +776,40 @@ fn replay_windows_and_react_are_checked_against_the_recording() {
         "{e}"
     );
 }
+
+/// Each malformed sweep is reported at its place with its own message, and nothing expands.
+#[test]
+fn malformed_sweeps_are_located_errors() {
+    let cases = [
+        (
+            "  sweep planner.horizon in []",
+            "a sweep needs at least one value",
+            "[]",
+        ),
+        ("  sweep planner.horizon in 4", "malformed sweep", "sweep"),
+        ("  sweep planner.horizon [4, 8]", "malformed sweep", "sweep"),
+        ("  sweep 3 in [4, 8]", "malformed sweep", "sweep"),
+        (
+            "  sweep world in [4]",
+            "`world` is a block; sweep one of its entries",
+            "sweep",
+        ),
+        (
+            "  sweep runs.count in [4]",
+            "`runs` has no block to sweep into",
+            "sweep",
+        ),
+    ];
+    for (extra, msg, at) in cases {
+        let text = scenario_with(extra);
+        let d = compile_str("t.crowd", &text, &CompileOptions::default())
+            .expect_err(extra)
+            .render(false);
+        assert!(d.contains(msg), "{extra}: {d}");
+        let col = text.lines().nth(11).and_then(|l| l.find(at)).expect(at) + 1;
+        assert!(
+            d.contains(&format!("t.crowd:12:{col}")),
+            "{extra} at {col}: {d}"
+        );
+    }
+}
