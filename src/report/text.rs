@@ -54,91 +54,7 @@ pub fn scenario_text_color(s: &ScenarioResult, timing: bool, color: bool) -> Str
         },
         s.master_seed
     );
-    let headers = [
-        "expectation",
-        "claim",
-        "n",
-        "k",
-        "rate",
-        "bound",
-        "p (Holm)",
-        "verdict",
-        "failing runs (seed)",
-    ];
-    let rows: Vec<[String; 9]> = s
-        .expectations
-        .iter()
-        .map(|e| {
-            let side = match e.bound_side {
-                BoundSide::Upper => "<=",
-                BoundSide::Lower => ">=",
-            };
-            let mut claim = e.claim.clone();
-            if let Some(q) = &e.quantile {
-                let _ = write!(
-                    claim,
-                    " [bound {} s, margin {} s]",
-                    fmt_opt(q.bound_s, 2),
-                    fmt_opt(q.margin_s, 2)
-                );
-            }
-            let verdict = match &e.sequential {
-                Some(seq) => format!(
-                    "{} (SPRT {}{})",
-                    e.verdict,
-                    seq.state,
-                    seq.decided_at
-                        .map(|n| format!(" at {n}"))
-                        .unwrap_or_default()
-                ),
-                None => e.verdict.to_string(),
-            };
-            [
-                e.id.clone(),
-                claim,
-                e.n.to_string(),
-                e.k.to_string(),
-                format!("{:.3}", e.estimate),
-                format!("{side} {:.4}", e.bound),
-                format!("{:.2e}", e.adjusted_p_pass),
-                verdict,
-                failing(e),
-            ]
-        })
-        .collect();
-    let mut widths: Vec<usize> = headers.iter().map(|h| h.len()).collect();
-    for r in &rows {
-        for (w, c) in widths.iter_mut().zip(r.iter()) {
-            *w = (*w).max(c.chars().count());
-        }
-    }
-    const VERDICT: usize = 7;
-    let line = |cells: Vec<String>, verdict: Option<Verdict>| {
-        let mut l = String::from("  ");
-        for (i, c) in cells.iter().enumerate() {
-            if i + 1 == cells.len() {
-                l.push_str(c);
-            } else {
-                let cell = pad(c, widths[i]);
-                match verdict {
-                    Some(v) if i == VERDICT => {
-                        l.push_str(&paint_in(&cell, &v.to_string(), verdict_tone(v), color))
-                    }
-                    _ => l.push_str(&cell),
-                }
-                l.push_str("  ");
-            }
-        }
-        l.trim_end().to_string()
-    };
-    let _ = writeln!(
-        o,
-        "{}",
-        line(headers.iter().map(|h| h.to_string()).collect(), None)
-    );
-    for (r, e) in rows.into_iter().zip(&s.expectations) {
-        let _ = writeln!(o, "{}", line(r.to_vec(), Some(e.verdict)));
-    }
+    expectation_table(&mut o, s, color);
     let _ = writeln!(o, "  {}", conditioning(s));
     for w in &s.warnings {
         let _ = writeln!(o, "  WARNING: {w}");
@@ -148,6 +64,113 @@ pub fn scenario_text_color(s: &ScenarioResult, timing: bool, color: bool) -> Str
             let _ = writeln!(o, "  {} INCONCLUSIVE: {}", e.id, why.reason);
         }
     }
+    episode_lines(&mut o, s);
+    if timing {
+        let t = &s.timing;
+        let _ = writeln!(
+            o,
+            "  wall clock: solve {:.2} ms mean, {:.2} ms median, {:.2} ms worst p95; step {:.2} ms median; {:.1} s",
+            t.solve_ms_mean, t.solve_ms_median, t.solve_ms_p95_max, t.step_ms_median, t.wall_s
+        );
+    }
+    for e in &s.errors {
+        let _ = writeln!(o, "  ERROR run #{} ({}): {}", e.run, e.seed, e.message);
+    }
+    o
+}
+
+/// Column headers of the expectation table.
+const HEADERS: [&str; 9] = [
+    "expectation",
+    "claim",
+    "n",
+    "k",
+    "rate",
+    "bound",
+    "p (Holm)",
+    "verdict",
+    "failing runs (seed)",
+];
+
+/// The column of [`HEADERS`] holding the verdict (coloured).
+const VERDICT_COLUMN: usize = 7;
+
+/// One expectation's cells, in the order of [`HEADERS`].
+fn expectation_row(e: &ExpectationResult) -> [String; 9] {
+    let side = match e.bound_side {
+        BoundSide::Upper => "<=",
+        BoundSide::Lower => ">=",
+    };
+    let mut claim = e.claim.clone();
+    if let Some(q) = &e.quantile {
+        let _ = write!(
+            claim,
+            " [bound {} s, margin {} s]",
+            fmt_opt(q.bound_s, 2),
+            fmt_opt(q.margin_s, 2)
+        );
+    }
+    let verdict = match &e.sequential {
+        Some(seq) => format!(
+            "{} (SPRT {}{})",
+            e.verdict,
+            seq.state,
+            seq.decided_at
+                .map(|n| format!(" at {n}"))
+                .unwrap_or_default()
+        ),
+        None => e.verdict.to_string(),
+    };
+    [
+        e.id.clone(),
+        claim,
+        e.n.to_string(),
+        e.k.to_string(),
+        format!("{:.3}", e.estimate),
+        format!("{side} {:.4}", e.bound),
+        format!("{:.2e}", e.adjusted_p_pass),
+        verdict,
+        failing(e),
+    ]
+}
+
+/// The expectation table: headers and one row per expectation, columns padded to their
+/// widest cell, the verdict coloured when `color`.
+fn expectation_table(o: &mut String, s: &ScenarioResult, color: bool) {
+    let rows: Vec<[String; 9]> = s.expectations.iter().map(expectation_row).collect();
+    let mut widths: Vec<usize> = HEADERS.iter().map(|h| h.len()).collect();
+    for r in &rows {
+        for (w, c) in widths.iter_mut().zip(r.iter()) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    let line = |cells: &[String], verdict: Option<Verdict>| {
+        let mut l = String::from("  ");
+        for (i, c) in cells.iter().enumerate() {
+            if i + 1 == cells.len() {
+                l.push_str(c);
+            } else {
+                let cell = pad(c, widths[i]);
+                match verdict {
+                    Some(v) if i == VERDICT_COLUMN => {
+                        l.push_str(&paint_in(&cell, &v.to_string(), verdict_tone(v), color))
+                    }
+                    _ => l.push_str(&cell),
+                }
+                l.push_str("  ");
+            }
+        }
+        l.trim_end().to_string()
+    };
+    let headers: Vec<String> = HEADERS.iter().map(|h| h.to_string()).collect();
+    let _ = writeln!(o, "{}", line(&headers, None));
+    for (r, e) in rows.iter().zip(&s.expectations) {
+        let _ = writeln!(o, "{}", line(r, Some(e.verdict)));
+    }
+}
+
+/// The episode metrics: outcome rates, proxemics and solver counts, collisions by kind.
+fn episode_lines(o: &mut String, s: &ScenarioResult) {
     let m = &s.metrics;
     let _ = writeln!(
         o,
@@ -182,18 +205,6 @@ pub fn scenario_text_color(s: &ScenarioResult, timing: bool, color: bool) -> Str
         m.collisions_wall,
         fmt_opt(m.min_wall_clearance_m_min, 3),
     );
-    if timing {
-        let t = &s.timing;
-        let _ = writeln!(
-            o,
-            "  wall clock: solve {:.2} ms mean, {:.2} ms median, {:.2} ms worst p95; step {:.2} ms median; {:.1} s",
-            t.solve_ms_mean, t.solve_ms_median, t.solve_ms_p95_max, t.step_ms_median, t.wall_s
-        );
-    }
-    for e in &s.errors {
-        let _ = writeln!(o, "  ERROR run #{} ({}): {}", e.run, e.seed, e.message);
-    }
-    o
 }
 
 /// The line that says what the verdicts are conditional on: the scene acceptance rate.
