@@ -112,98 +112,21 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
                 pos = end;
             }
             _ => {
-                // nom over a located span starting here
-                let rest = &text[pos..];
-                let input = In::new(rest);
-                match word(input) {
-                    Ok((_, (kind, s))) => {
-                        let len = s.fragment().len();
-                        let lexeme = s.fragment().to_string();
-                        let end = pos + s.location_offset() + len;
-                        if kind == 0 {
-                            // a number glued to letters ("3m") is two tokens; fine.
-                            // reject a trailing '.' or digits-dot-letters like `1.` handled by nom
-                            if lexeme
-                                .parse::<f64>()
-                                .map(|v| !v.is_finite())
-                                .unwrap_or(true)
-                            {
-                                errs.push(
-                                    Report::new(
-                                        Code::NumberOutOfRange,
-                                        file,
-                                        pos..end,
-                                        format!("number `{lexeme}` is out of range"),
-                                    )
-                                    .hint(
-                                        "numbers must be finite (NaN and infinity are not allowed)",
-                                    ),
-                                );
-                            }
-                        }
-                        let tok = match kind {
-                            0 => Tok::Number(lexeme.into()),
-                            1 => Tok::Ident(lexeme.into()),
-                            _ => Tok::Comment(lexeme.trim_end().into()),
-                        };
-                        toks.push(Token {
-                            tok,
-                            start: pos,
-                            end,
-                        });
+                let (tok, end) = match word_at(file, text, pos, &mut errs) {
+                    Some(found) => found,
+                    None => {
+                        let (report, end) = bad_characters(file, text, pos);
+                        errs.push(report);
                         pos = end;
+                        continue;
                     }
-                    Err(_) => {
-                        let ch = rest.chars().next().unwrap_or('?');
-                        let len = ch.len_utf8();
-                        let next = rest[len..].chars().next().unwrap_or(' ');
-                        let after_name = pos > 0 && {
-                            let prev = text[..pos].chars().next_back().unwrap_or(' ');
-                            prev.is_ascii_alphanumeric() || prev == '_'
-                        };
-                        let hint = match ch {
-                            '-' if after_name && (next.is_ascii_alphabetic() || next == '_') => {
-                                "names are letters, digits and `_`: write `a_b`, not `a-b`"
-                            }
-                            '-' | '.' => {
-                                "numbers are written like `-1.5` or `0.5` (a digit before the point)"
-                            }
-                            '=' => "write `key value` (no `=`)",
-                            '<' | '>' => {
-                                "claims are words: `expect collision below 5 percent`, `at_least`, `at_most`"
-                            }
-                            '%' => "write percentages as `5 percent`",
-                            '\'' => "strings use double quotes: `\"...\"`",
-                            _ => "expected a key, a value, a bracket or a comment",
-                        };
-                        // merge runs of bad characters into one error
-                        let mut end = pos + len;
-                        while end < text.len() {
-                            let nc = text[end..].chars().next().unwrap_or(' ');
-                            if nc.is_ascii_alphanumeric()
-                                || nc.is_ascii_whitespace()
-                                || "{}()[],:;/^*\"#_-.".contains(nc)
-                            {
-                                break;
-                            }
-                            end += nc.len_utf8();
-                        }
-                        errs.push(
-                            Report::new(
-                                Code::BadCharacter,
-                                file,
-                                pos..end,
-                                if ch.is_control() || ch.is_whitespace() {
-                                    format!("unexpected character `{}`", ch.escape_unicode())
-                                } else {
-                                    format!("unexpected character `{ch}`")
-                                },
-                            )
-                            .hint(hint),
-                        );
-                        pos = end;
-                    }
-                }
+                };
+                toks.push(Token {
+                    tok,
+                    start: pos,
+                    end,
+                });
+                pos = end;
             }
         }
     }
@@ -213,6 +136,90 @@ pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
         end: text.len(),
     });
     (toks, errs)
+}
+
+/// A number, a (dotted) name or a comment starting at `pos` (nom over a located span
+/// starting there), and where it ends; an out-of-range number is reported in `errs`. None
+/// when no word starts at `pos`.
+fn word_at(file: FileId, text: &str, pos: usize, errs: &mut Vec<Report>) -> Option<(Tok, usize)> {
+    let (_, (kind, s)) = word(In::new(&text[pos..])).ok()?;
+    let len = s.fragment().len();
+    let lexeme = s.fragment().to_string();
+    let end = pos + s.location_offset() + len;
+    // a number glued to letters ("3m") is two tokens; fine
+    if kind == 0
+        && lexeme
+            .parse::<f64>()
+            .map(|v| !v.is_finite())
+            .unwrap_or(true)
+    {
+        errs.push(
+            Report::new(
+                Code::NumberOutOfRange,
+                file,
+                pos..end,
+                format!("number `{lexeme}` is out of range"),
+            )
+            .hint("numbers must be finite (NaN and infinity are not allowed)"),
+        );
+    }
+    let tok = match kind {
+        0 => Tok::Number(lexeme.into()),
+        1 => Tok::Ident(lexeme.into()),
+        _ => Tok::Comment(lexeme.trim_end().into()),
+    };
+    Some((tok, end))
+}
+
+/// What to write instead of the bad character `ch` (followed by `next`; `after_name` when
+/// a name's letter or digit precedes it).
+fn bad_character_hint(ch: char, next: char, after_name: bool) -> &'static str {
+    match ch {
+        '-' if after_name && (next.is_ascii_alphabetic() || next == '_') => {
+            "names are letters, digits and `_`: write `a_b`, not `a-b`"
+        }
+        '-' | '.' => "numbers are written like `-1.5` or `0.5` (a digit before the point)",
+        '=' => "write `key value` (no `=`)",
+        '<' | '>' => "claims are words: `expect collision below 5 percent`, `at_least`, `at_most`",
+        '%' => "write percentages as `5 percent`",
+        '\'' => "strings use double quotes: `\"...\"`",
+        _ => "expected a key, a value, a bracket or a comment",
+    }
+}
+
+/// The error for a run of characters starting at `pos` that start no token (one error
+/// for the whole run), and where the run ends.
+fn bad_characters(file: FileId, text: &str, pos: usize) -> (Report, usize) {
+    let rest = &text[pos..];
+    let ch = rest.chars().next().unwrap_or('?');
+    let len = ch.len_utf8();
+    let next = rest[len..].chars().next().unwrap_or(' ');
+    let after_name = pos > 0 && {
+        let prev = text[..pos].chars().next_back().unwrap_or(' ');
+        prev.is_ascii_alphanumeric() || prev == '_'
+    };
+    let hint = bad_character_hint(ch, next, after_name);
+    // merge runs of bad characters into one error
+    let mut end = pos + len;
+    while end < text.len() {
+        let nc = text[end..].chars().next().unwrap_or(' ');
+        if nc.is_ascii_alphanumeric()
+            || nc.is_ascii_whitespace()
+            || "{}()[],:;/^*\"#_-.".contains(nc)
+        {
+            break;
+        }
+        end += nc.len_utf8();
+    }
+    let msg = if ch.is_control() || ch.is_whitespace() {
+        format!("unexpected character `{}`", ch.escape_unicode())
+    } else {
+        format!("unexpected character `{ch}`")
+    };
+    (
+        Report::new(Code::BadCharacter, file, pos..end, msg).hint(hint),
+        end,
+    )
 }
 
 fn string(file: FileId, text: &str, start: usize) -> (Tok, usize, Option<Report>) {

@@ -521,14 +521,41 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
     draw_world(&mut o, &v, world);
     draw_goal(&mut o, &v, t);
     draw_clock(&mut o, &v, frames, dur);
-    let anim = |o: &mut String, attr: &str, values: &[String]| {
+    animate_pedestrians(&mut o, &v, t, frames, dur);
+    animate_plan(&mut o, &v, t, frames, dur);
+    animate_robot(&mut o, &v, t, dur);
+    if let Some(c) = t.contact {
+        // The collision mark appears at its frame.
+        let frame = ((c.time_s / t.dt_s).round() as usize).min(frames - 1);
+        let vis: Vec<&str> = (0..frames)
+            .map(|k| if k >= frame { "1" } else { "0" })
+            .collect();
         let _ = writeln!(
             o,
-            "  <animate attributeName=\"{attr}\" values=\"{}\" dur=\"{dur:.2}s\" calcMode=\"discrete\" repeatCount=\"indefinite\"/>",
-            values.join(";")
+            "<g opacity=\"0\">{}",
+            cross(v.x(c.robot.x), v.y(c.robot.y), 7.0)
         );
-    };
-    // Pedestrians.
+        let _ = writeln!(
+            o,
+            "  <animate attributeName=\"opacity\" values=\"{}\" dur=\"{dur:.2}s\" calcMode=\"discrete\" repeatCount=\"indefinite\"/></g>",
+            vis.join(";")
+        );
+    }
+    o.push_str("</svg>\n");
+    o
+}
+
+/// A discrete, looping SMIL animation of `attr` through `values` over `dur` seconds.
+fn animate(o: &mut String, attr: &str, values: &[String], dur: f64) {
+    let _ = writeln!(
+        o,
+        "  <animate attributeName=\"{attr}\" values=\"{}\" dur=\"{dur:.2}s\" calcMode=\"discrete\" repeatCount=\"indefinite\"/>",
+        values.join(";")
+    );
+}
+
+/// Each pedestrian's disc, moving frame by frame (hidden in frames where it is absent).
+fn animate_pedestrians(o: &mut String, v: &View, t: &Trace, frames: usize, dur: f64) {
     let ids: Vec<u64> = ped_paths(t).keys().copied().collect();
     for (i, id) in ids.iter().enumerate() {
         let mut cx = Vec::with_capacity(frames);
@@ -558,29 +585,36 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
             PED_COLOURS[i % PED_COLOURS.len()],
             op[0]
         );
-        anim(&mut o, "cx", &cx);
-        anim(&mut o, "cy", &cy);
-        anim(&mut o, "opacity", &op);
+        animate(o, "cx", &cx, dur);
+        animate(o, "cy", &cy, dur);
+        animate(o, "opacity", &op, dur);
         o.push_str("</circle>\n");
     }
-    // Current plan.
-    if !t.plans.is_empty() {
-        let mut pts: Vec<String> = t
-            .plans
-            .iter()
-            .map(|p| {
-                let ps: Vec<Vector2<f64>> = p.iter().map(|x| Vector2::new(x[0], x[1])).collect();
-                polyline(&v, &ps)
-            })
-            .collect();
-        while pts.len() < frames {
-            pts.push(pts.last().cloned().unwrap_or_default());
-        }
-        o.push_str("<polyline fill=\"none\" stroke=\"#ff7f0e\" stroke-width=\"1.5\">\n");
-        anim(&mut o, "points", &pts);
-        o.push_str("</polyline>\n");
+}
+
+/// The plan of the current step (the last one held after the episode's end).
+fn animate_plan(o: &mut String, v: &View, t: &Trace, frames: usize, dur: f64) {
+    if t.plans.is_empty() {
+        return;
     }
-    // Robot.
+    let mut pts: Vec<String> = t
+        .plans
+        .iter()
+        .map(|p| {
+            let ps: Vec<Vector2<f64>> = p.iter().map(|x| Vector2::new(x[0], x[1])).collect();
+            polyline(v, &ps)
+        })
+        .collect();
+    while pts.len() < frames {
+        pts.push(pts.last().cloned().unwrap_or_default());
+    }
+    o.push_str("<polyline fill=\"none\" stroke=\"#ff7f0e\" stroke-width=\"1.5\">\n");
+    animate(o, "points", &pts, dur);
+    o.push_str("</polyline>\n");
+}
+
+/// The robot's disc, at its first position when the viewer does not animate.
+fn animate_robot(o: &mut String, v: &View, t: &Trace, dur: f64) {
     let cx: Vec<String> = t
         .robot
         .iter()
@@ -598,28 +632,9 @@ pub fn replay_animation_svg(world: &World, t: &Trace, title: &str) -> String {
         cy.first().map_or("0", String::as_str),
         v.r(t.robot_radius_m)
     );
-    anim(&mut o, "cx", &cx);
-    anim(&mut o, "cy", &cy);
+    animate(o, "cx", &cx, dur);
+    animate(o, "cy", &cy, dur);
     o.push_str("</circle>\n");
-    if let Some(c) = t.contact {
-        // The collision mark appears at its frame.
-        let frame = ((c.time_s / t.dt_s).round() as usize).min(frames - 1);
-        let vis: Vec<&str> = (0..frames)
-            .map(|k| if k >= frame { "1" } else { "0" })
-            .collect();
-        let _ = writeln!(
-            o,
-            "<g opacity=\"0\">{}",
-            cross(v.x(c.robot.x), v.y(c.robot.y), 7.0)
-        );
-        let _ = writeln!(
-            o,
-            "  <animate attributeName=\"opacity\" values=\"{}\" dur=\"{dur:.2}s\" calcMode=\"discrete\" repeatCount=\"indefinite\"/></g>",
-            vis.join(";")
-        );
-    }
-    o.push_str("</svg>\n");
-    o
 }
 
 /// A clock for the animation: a bar filling from 0 s to the episode's end.

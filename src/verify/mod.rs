@@ -126,64 +126,7 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
     for p in prepared {
         let t0 = Instant::now();
         let planned = planned_runs(&p.plan, opts.max_runs);
-        let done: BTreeMap<u32, RunRecord> = match (&out, opts.resume) {
-            (Some(o), true) => store::read_records(&o.root, &p.plan.name)?,
-            _ => BTreeMap::new(),
-        };
-        if let Some(pr) = progress {
-            let resumed = done
-                .keys()
-                .filter(|r| **r < planned && opts.shard.is_none_or(|s| s.contains(**r)))
-                .count();
-            pr.scenario_started(
-                &p.plan.name,
-                runs_in_shard(planned, opts.shard),
-                resumed as u64,
-            );
-        }
-        let writer = match &out {
-            Some(o) => Some(Mutex::new(o.writer(&p.plan.name)?)),
-            None => None,
-        };
-        let write_err: Mutex<Option<store::StoreError>> = Mutex::new(None);
-        let sink_fn = |rec: &RunRecord| {
-            if let Some(w) = &writer {
-                let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
-                if let Err(e) = w.append(rec) {
-                    let mut slot = write_err.lock().unwrap_or_else(|e| e.into_inner());
-                    slot.get_or_insert(e);
-                }
-            }
-            if let Some(pr) = progress {
-                pr.run_finished(rec);
-            }
-        };
-        let sink: &(dyn Fn(&RunRecord) + Sync) = &sink_fn;
-        let records_and_seq = if is_sequential(&p.plan) {
-            run_sequential(p, planned, alpha_each, &done, sink)?
-        } else {
-            let wanted: Vec<u32> = (0..planned)
-                .filter(|r| opts.shard.is_none_or(|s| s.contains(*r)))
-                .collect();
-            let todo: Vec<u32> = wanted
-                .iter()
-                .copied()
-                .filter(|r| !done.contains_key(r))
-                .collect();
-            let fresh = run_many(&p.plan, &p.replay, &p.stack, &todo, Some(sink));
-            let mut all: BTreeMap<u32, RunRecord> = done
-                .into_iter()
-                .filter(|(r, _)| wanted.contains(r))
-                .collect();
-            for rec in fresh {
-                all.insert(rec.run, rec);
-            }
-            (all.into_values().collect::<Vec<_>>(), None)
-        };
-        if let Some(e) = write_err.into_inner().unwrap_or_else(|e| e.into_inner()) {
-            return Err(e.into());
-        }
-        let (records, seq) = records_and_seq;
+        let (records, seq) = run_scenario(p, planned, alpha_each, out.as_ref(), opts)?;
         shard_runs += records.len() as u64;
         shard_errors += records.iter().filter(|r| r.metrics().is_none()).count() as u64;
         if let Some(pr) = progress {
@@ -217,6 +160,89 @@ pub fn check(prepared: &[Prepared], opts: &CheckOptions) -> Result<CheckOutput, 
             Ok(CheckOutput::Complete(result))
         }
     }
+}
+
+/// One scenario's runs (those of the shard, the resumed ones read back from `out`), each
+/// written to `out` and reported to the progress display as it finishes; with the
+/// sequential test's state when the scenario runs sequentially.
+fn run_scenario(
+    p: &Prepared,
+    planned: u32,
+    alpha_each: f64,
+    out: Option<&OutDir>,
+    opts: &CheckOptions,
+) -> Result<SeqOut, VerifyError> {
+    let progress = opts.progress.as_deref();
+    let done: BTreeMap<u32, RunRecord> = match (out, opts.resume) {
+        (Some(o), true) => store::read_records(&o.root, &p.plan.name)?,
+        _ => BTreeMap::new(),
+    };
+    if let Some(pr) = progress {
+        let resumed = done
+            .keys()
+            .filter(|r| **r < planned && opts.shard.is_none_or(|s| s.contains(**r)))
+            .count();
+        pr.scenario_started(
+            &p.plan.name,
+            runs_in_shard(planned, opts.shard),
+            resumed as u64,
+        );
+    }
+    let writer = match out {
+        Some(o) => Some(Mutex::new(o.writer(&p.plan.name)?)),
+        None => None,
+    };
+    let write_err: Mutex<Option<store::StoreError>> = Mutex::new(None);
+    let sink_fn = |rec: &RunRecord| {
+        if let Some(w) = &writer {
+            let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
+            if let Err(e) = w.append(rec) {
+                let mut slot = write_err.lock().unwrap_or_else(|e| e.into_inner());
+                slot.get_or_insert(e);
+            }
+        }
+        if let Some(pr) = progress {
+            pr.run_finished(rec);
+        }
+    };
+    let sink: &(dyn Fn(&RunRecord) + Sync) = &sink_fn;
+    let records_and_seq = if is_sequential(&p.plan) {
+        run_sequential(p, planned, alpha_each, &done, sink)?
+    } else {
+        (run_fixed(p, planned, opts.shard, done, sink), None)
+    };
+    if let Some(e) = write_err.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e.into());
+    }
+    Ok(records_and_seq)
+}
+
+/// A fixed-sample scenario's runs of the shard, in run order: the resumed ones in `done`
+/// and the others run now.
+fn run_fixed(
+    p: &Prepared,
+    planned: u32,
+    shard: Option<Shard>,
+    done: BTreeMap<u32, RunRecord>,
+    sink: &(dyn Fn(&RunRecord) + Sync),
+) -> Vec<RunRecord> {
+    let wanted: Vec<u32> = (0..planned)
+        .filter(|r| shard.is_none_or(|s| s.contains(*r)))
+        .collect();
+    let todo: Vec<u32> = wanted
+        .iter()
+        .copied()
+        .filter(|r| !done.contains_key(r))
+        .collect();
+    let fresh = run_many(&p.plan, &p.replay, &p.stack, &todo, Some(sink));
+    let mut all: BTreeMap<u32, RunRecord> = done
+        .into_iter()
+        .filter(|(r, _)| wanted.contains(r))
+        .collect();
+    for rec in fresh {
+        all.insert(rec.run, rec);
+    }
+    all.into_values().collect()
 }
 
 /// How many of runs `0..planned` a shard (or the whole check) computes.
