@@ -669,9 +669,6 @@ fn time_ms(iters: usize, mut f: impl FnMut()) -> Timing {
 }
 
 pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult {
-    use crate::predict::Observation;
-    use crate::predict::ensemble::{MemberWeights, ModelMeta, Normalisation};
-    use nalgebra::Vector2;
     if a.iters == 0 || a.peds == 0 {
         return Err(CliError::bad_input(format!(
             "--iters and --peds must be at least 1 (got --iters {}, --peds {})",
@@ -682,51 +679,8 @@ pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult 
         .model
         .clone()
         .unwrap_or_else(|| PathBuf::from("models/zara1"));
-    let (ens, source) = if dir.join("model.json").exists() {
-        (
-            Ensemble::load(&dir, false).map_err(pred_err)?,
-            dir.display().to_string(),
-        )
-    } else {
-        let cfg = TrainConfig::default();
-        let members: Vec<MemberWeights> = (0..cfg.members as u64)
-            .map(|i| MemberWeights::random(cfg.hidden, i))
-            .collect();
-        let meta = ModelMeta {
-            format: crate::predict::ensemble::MODEL_FORMAT.into(),
-            split: "bench".into(),
-            obs_len: data::OBS_LEN,
-            pred_len: data::PRED_LEN,
-            config: cfg,
-            normalisation: Normalisation {
-                dt_s: 0.4,
-                pos_scale_m: 1.0,
-                vel_scale_mps: 1.0,
-            },
-            members: Vec::new(),
-            data_checksums: Default::default(),
-            command: String::new(),
-            calibration: None,
-            metrics: None,
-        };
-        (
-            Ensemble::new(meta, members, false, &dir),
-            "random weights (no model directory)".to_string(),
-        )
-    };
-    let obs: Vec<Observation> = (0..a.peds)
-        .map(|i| {
-            let ang = i as f64 * 0.7;
-            let v = Vector2::new(ang.cos(), ang.sin()) * 1.2;
-            Observation {
-                id: i as u64,
-                positions: (0..8)
-                    .map(|t| Vector2::new(i as f64, 0.0) + v * (t as f64 * 0.4))
-                    .collect(),
-                future: None,
-            }
-        })
-        .collect();
+    let (ens, source) = bench_ensemble(&dir)?;
+    let obs = bench_observations(a.peds);
     let b = BaselinesFile::shipped().map_err(pred_err)?;
     let p = b.get("all").map_err(pred_err)?;
     let cv = ConstantVelocity::new(p).map_err(pred_err)?;
@@ -747,6 +701,65 @@ pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult 
     bench("cv".into(), &cv)?;
     bench("kalman".into(), &kf)?;
     std::hint::black_box(sink);
+    print_bench_predictor(&a, &source, &rows);
+    Ok(EXIT_OK)
+}
+
+/// The ensemble the predictor bench times: the model in `dir`, or random weights of the
+/// default configuration when there is none; and what it is, for the report.
+fn bench_ensemble(dir: &Path) -> Result<(Ensemble, String), CliError> {
+    use crate::predict::ensemble::{MemberWeights, ModelMeta, Normalisation};
+    if dir.join("model.json").exists() {
+        let ens = Ensemble::load(dir, false).map_err(pred_err)?;
+        return Ok((ens, dir.display().to_string()));
+    }
+    let cfg = TrainConfig::default();
+    let members: Vec<MemberWeights> = (0..cfg.members as u64)
+        .map(|i| MemberWeights::random(cfg.hidden, i))
+        .collect();
+    let meta = ModelMeta {
+        format: crate::predict::ensemble::MODEL_FORMAT.into(),
+        split: "bench".into(),
+        obs_len: data::OBS_LEN,
+        pred_len: data::PRED_LEN,
+        config: cfg,
+        normalisation: Normalisation {
+            dt_s: 0.4,
+            pos_scale_m: 1.0,
+            vel_scale_mps: 1.0,
+        },
+        members: Vec::new(),
+        data_checksums: Default::default(),
+        command: String::new(),
+        calibration: None,
+        metrics: None,
+    };
+    Ok((
+        Ensemble::new(meta, members, false, dir),
+        "random weights (no model directory)".to_string(),
+    ))
+}
+
+/// `peds` pedestrians walking straight at 1.2 m/s in spread directions, 8 observed steps.
+fn bench_observations(peds: usize) -> Vec<crate::predict::Observation> {
+    use nalgebra::Vector2;
+    (0..peds)
+        .map(|i| {
+            let ang = i as f64 * 0.7;
+            let v = Vector2::new(ang.cos(), ang.sin()) * 1.2;
+            crate::predict::Observation {
+                id: i as u64,
+                positions: (0..8)
+                    .map(|t| Vector2::new(i as f64, 0.0) + v * (t as f64 * 0.4))
+                    .collect(),
+                future: None,
+            }
+        })
+        .collect()
+}
+
+/// The predictor bench's table (or JSON with `--json`).
+fn print_bench_predictor(a: &BenchPredictorArgs, source: &str, rows: &[(String, Timing)]) {
     if a.json {
         let v = serde_json::json!({
             "pedestrians": a.peds,
@@ -759,20 +772,19 @@ pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult 
             })).collect::<Vec<_>>(),
         });
         println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
-    } else {
-        println!(
-            "predictor inference, {} pedestrians x 12 steps, one thread, {} iterations",
-            a.peds, a.iters
-        );
-        println!("model: {source}");
-        println!(
-            "{:<16} {:>14} {:>12} {:>12}",
-            "predictor", "median wall ms", "p95 wall ms", "mean CPU ms"
-        );
-        for (n, (m, p, c)) in &rows {
-            let c = c.map_or("-".to_string(), |c| format!("{c:.4}"));
-            println!("{n:<16} {m:>14.4} {p:>12.4} {c:>12}");
-        }
+        return;
     }
-    Ok(EXIT_OK)
+    println!(
+        "predictor inference, {} pedestrians x 12 steps, one thread, {} iterations",
+        a.peds, a.iters
+    );
+    println!("model: {source}");
+    println!(
+        "{:<16} {:>14} {:>12} {:>12}",
+        "predictor", "median wall ms", "p95 wall ms", "mean CPU ms"
+    );
+    for (n, (m, p, c)) in rows {
+        let c = c.map_or("-".to_string(), |c| format!("{c:.4}"));
+        println!("{n:<16} {m:>14.4} {p:>12.4} {c:>12}");
+    }
 }

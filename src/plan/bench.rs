@@ -263,6 +263,25 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[idx.min(sorted.len() - 1)]
 }
 
+/// `num / den`, 0 when `den` is 0 (a mean over nothing).
+fn ratio(num: f64, den: f64) -> f64 {
+    if den > 0.0 { num / den } else { 0.0 }
+}
+
+/// Per step, the least-disturbed measurement of a time over the repeats, in ms.
+fn step_minima_ms(repeats: &[Episode], time: fn(&StepRecord) -> f64) -> Vec<f64> {
+    (0..repeats[0].steps.len())
+        .map(|i| {
+            repeats
+                .iter()
+                .filter_map(|e| e.steps.get(i))
+                .map(time)
+                .fold(f64::INFINITY, f64::min)
+                * 1e3
+        })
+        .collect()
+}
+
 /// Reduce repeated episodes of one configuration: times are the per-step minimum over the
 /// repeats (the least-disturbed measurement of the same deterministic computation), then
 /// median / p95 / max over steps.
@@ -274,47 +293,26 @@ pub fn summarize(
     repeats: &[Episode],
 ) -> BenchResult {
     let first = &repeats[0];
-    let n = first.steps.len();
-    // per step, the least-disturbed measurement of a time over the repeats
-    let step_minima = |time: fn(&StepRecord) -> f64| -> Vec<f64> {
-        (0..n)
-            .map(|i| {
-                repeats
-                    .iter()
-                    .filter_map(|e| e.steps.get(i))
-                    .map(time)
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect()
-    };
-    let mut times: Vec<f64> = step_minima(|s| s.solve_time_s)
-        .into_iter()
-        .map(|t| t * 1e3)
-        .collect();
-    let mut feedback: Vec<f64> = step_minima(|s| s.feedback_time_s)
-        .into_iter()
-        .map(|t| t * 1e3)
-        .collect();
+    let steps = &first.steps;
+    let n = steps.len();
+    let mut times = step_minima_ms(repeats, |s| s.solve_time_s);
+    let mut feedback = step_minima_ms(repeats, |s| s.feedback_time_s);
     feedback.sort_by(f64::total_cmp);
     let (qp_step_ms, qps) = times
         .iter()
-        .zip(&first.steps)
+        .zip(steps)
         .filter(|(_, s)| s.sqp_iterations > 0)
         .fold((0.0, 0u64), |(t, q), (ms, s)| {
             (t + ms, q + u64::from(s.sqp_iterations))
         });
-    let qp: f64 = first.steps.iter().map(|s| s.qp_time_s).sum();
-    let qp_min_s: f64 = step_minima(|s| s.qp_time_s).iter().sum();
-    let solves: u64 = first.steps.iter().map(|s| u64::from(s.qp_solves)).sum();
-    let ipm: u64 = first
-        .steps
-        .iter()
-        .map(|s| u64::from(s.ipm_iterations))
-        .sum();
-    let total: f64 = first.steps.iter().map(|s| s.solve_time_s).sum();
+    let qp: f64 = steps.iter().map(|s| s.qp_time_s).sum();
+    let qp_min_ms: f64 = step_minima_ms(repeats, |s| s.qp_time_s).iter().sum();
+    let solves: u64 = steps.iter().map(|s| u64::from(s.qp_solves)).sum();
+    let ipm: u64 = steps.iter().map(|s| u64::from(s.ipm_iterations)).sum();
+    let total: f64 = steps.iter().map(|s| s.solve_time_s).sum();
     times.sort_by(f64::total_cmp);
-    let count =
-        |f: &dyn Fn(SolveStatus) -> bool| first.steps.iter().filter(|s| f(s.status)).count();
+    let count = |f: &dyn Fn(SolveStatus) -> bool| steps.iter().filter(|s| f(s.status)).count();
+    let mean = |f: fn(&StepRecord) -> f64| ratio(steps.iter().map(f).sum(), n as f64);
     BenchResult {
         constraint: constraint.to_string(),
         mode: mode.to_string(),
@@ -325,42 +323,12 @@ pub fn summarize(
         max_ms: times.last().copied().unwrap_or(0.0),
         feedback_median_ms: quantile(&feedback, 0.5),
         feedback_p95_ms: quantile(&feedback, 0.95),
-        iterations_mean: if n > 0 {
-            first
-                .steps
-                .iter()
-                .map(|s| s.sqp_iterations as f64)
-                .sum::<f64>()
-                / n as f64
-        } else {
-            0.0
-        },
-        newton_mean: if n > 0 {
-            first
-                .steps
-                .iter()
-                .map(|s| f64::from(s.newton_steps))
-                .sum::<f64>()
-                / n as f64
-        } else {
-            0.0
-        },
-        ms_per_qp: if qps > 0 {
-            qp_step_ms / qps as f64
-        } else {
-            0.0
-        },
-        ipm_per_qp: if solves > 0 {
-            ipm as f64 / solves as f64
-        } else {
-            0.0
-        },
-        us_per_ipm: if ipm > 0 {
-            qp_min_s * 1e6 / ipm as f64
-        } else {
-            0.0
-        },
-        qp_share: if total > 0.0 { qp / total } else { 0.0 },
+        iterations_mean: mean(|s| f64::from(s.sqp_iterations)),
+        newton_mean: mean(|s| f64::from(s.newton_steps)),
+        ms_per_qp: ratio(qp_step_ms, qps as f64),
+        ipm_per_qp: ratio(ipm as f64, solves as f64),
+        us_per_ipm: ratio(qp_min_ms * 1e3, ipm as f64),
+        qp_share: ratio(qp, total),
         failures: count(&|s| {
             matches!(s, SolveStatus::IterationLimit | SolveStatus::NumericalError)
         }),
