@@ -675,6 +675,16 @@ pub fn run_bench_predictor(_g: &GlobalArgs, a: BenchPredictorArgs) -> CliResult 
             a.iters, a.peds
         )));
     }
+    // a model named on the command line must exist; random weights stand in only for the
+    // shipped model when it is missing
+    if let Some(m) = &a.model
+        && !m.join("model.json").exists()
+    {
+        return Err(CliError::bad_input(format!(
+            "--model {}: no model.json there (a model directory, as written by `crowdspec predict train`)",
+            m.display()
+        )));
+    }
     let dir = a
         .model
         .clone()

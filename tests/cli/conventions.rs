@@ -89,6 +89,30 @@ fn impossible_run_numbers_are_bad_input() {
     );
 }
 
+/// A model directory named on the command line that holds no model is bad input, not a
+/// benchmark of random weights.
+#[test]
+fn bench_predictor_with_a_missing_model_is_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("no_model");
+    let out = crowdspec(&[
+        "bench",
+        "predictor",
+        "--iters",
+        "1",
+        "--peds",
+        "1",
+        "--model",
+        missing.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no_model") && err.contains("no model.json"),
+        "{err}"
+    );
+}
+
 #[test]
 fn inconclusive_ok_is_also_the_exit_code() {
     let dir = tempfile::tempdir().unwrap();
