@@ -35,6 +35,16 @@ pub fn distance_and_direction(p: &Vector2<f64>, mu: &Vector2<f64>) -> (f64, Vect
     }
 }
 
+/// Below this distance the curvature terms use it instead (they stay bounded at the mean).
+pub const MIN_CURVATURE_DISTANCE_M: f64 = 1e-2;
+
+/// The Hessian of `||p - mu||` in `p`, `(I - kappa kappa^T) / rho` (rho floored at
+/// [`MIN_CURVATURE_DISTANCE_M`]).
+pub fn distance_hessian(p: &Vector2<f64>, mu: &Vector2<f64>) -> Matrix2<f64> {
+    let (rho, kap) = distance_and_direction(p, mu);
+    (Matrix2::identity() - kap * kap.transpose()) / rho.max(MIN_CURVATURE_DISTANCE_M)
+}
+
 /// Largest eigenvalue of the symmetric part of a 2x2 covariance, clamped at 0.
 pub fn lambda_max(cov: &Matrix2<f64>) -> f64 {
     let a = cov[(0, 0)];

@@ -362,6 +362,19 @@ impl Problem {
         }
     }
 
+    /// The Hessian in `p_k` of step `k`'s collision row of `track` at `pk` as the planner's
+    /// exact Hessian uses it (for the CBF, that of the row's `h_k(p_k)` term; the
+    /// `-(1 - gamma) h_{k-1}` term of row `k + 1` is minus `(1 - gamma)` times it).
+    pub fn collision_hessian(
+        &self,
+        _s: &MpcSettings,
+        track: &Track,
+        k: usize,
+        pk: &Vector2<f64>,
+    ) -> Matrix2<f64> {
+        constraints::distance_hessian(pk, &track.mean_at(k))
+    }
+
     /// Relevance score of a track against a planned path (lower = more relevant): the smallest
     /// clearance `||p_k - mu_k|| - (r_robot + a0 + sqrt(lambda_max))` over the horizon plus
     /// `relevance_time_weight_m_s` times the time at which it occurs.

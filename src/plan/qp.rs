@@ -325,6 +325,11 @@ impl QpSolver {
         ok
     }
 
+    /// Clarabel's status of the last solve.
+    pub fn last_status(&self) -> SolverStatus {
+        self.solver.solution.status
+    }
+
     /// Solve with the data given at construction.
     pub fn solve_current(&mut self, z: &mut Vec<f64>, y: &mut Vec<f64>) -> QpOutcome {
         self.solver.solve();

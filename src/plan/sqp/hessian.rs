@@ -2,9 +2,9 @@
 //! dynamics and collision rows weighted by multipliers), its convexification for the QP (a
 //! projection onto the PSD cone per block) and the upper-triangle triplets of the QP's `P`.
 
-use nalgebra::{SMatrix, SVector, SymmetricEigen, Vector2};
+use nalgebra::{Matrix2, SMatrix, SVector, SymmetricEigen};
 
-use super::super::constraints::distance_and_direction;
+use super::super::constraints::distance_hessian;
 use super::super::dynamics::{self, BicycleParams};
 use super::super::problem::Problem;
 use super::super::qp::Layout;
@@ -19,11 +19,8 @@ pub(super) type Block = SMatrix<f64, 9, 9>;
 /// A stage block and whether it carries constraint curvature.
 pub(super) type RawBlock = (Block, bool);
 
-/// Adds `weight` times the Hessian of `|p - mu|` in `p`, `(I - kappa kappa^T) / rho` (rho
-/// floored at 1 cm), to the position block of a stage Hessian block.
-fn add_distance_curvature(blk: &mut Block, p: &Vector2<f64>, mu: &Vector2<f64>, weight: f64) {
-    let (rho, kap) = distance_and_direction(p, mu);
-    let hess = (nalgebra::Matrix2::identity() - kap * kap.transpose()) / rho.max(1e-2);
+/// Adds `weight` times a row's Hessian in `p` to the position block of a stage Hessian block.
+fn add_position_curvature(blk: &mut Block, hess: &Matrix2<f64>, weight: f64) {
     for a in 0..2 {
         for b in 0..2 {
             blk[(a, b)] += weight * hess[(a, b)];
@@ -34,7 +31,7 @@ fn add_distance_curvature(blk: &mut Block, p: &Vector2<f64>, mu: &Vector2<f64>, 
 macro_rules! psd_projection_fn {
     ($name:ident, $d:literal) => {
         /// Projection of a symmetric matrix onto the PSD cone (negative eigenvalues set to 0).
-        fn $name(m: &SMatrix<f64, $d, $d>) -> SMatrix<f64, $d, $d> {
+        pub(super) fn $name(m: &SMatrix<f64, $d, $d>) -> SMatrix<f64, $d, $d> {
             let mut e = SymmetricEigen::new(*m);
             for v in e.eigenvalues.iter_mut() {
                 *v = v.max(0.0);
@@ -142,7 +139,8 @@ fn add_collision_curvature(
             continue;
         }
         // g = |p_k - mu_k| - ... : Lagrangian term -y g, curvature -y H
-        add_distance_curvature(blk, &pos(&it.xs[k]), &prob.tracks[tr].mean_at(k), -yv);
+        let hess = prob.collision_hessian(s, &prob.tracks[tr], k, &pos(&it.xs[k]));
+        add_position_curvature(blk, &hess, -yv);
         curved = true;
     }
     // CBF: row k+1 holds -(1 - gamma) h_k(p_k), whose curvature on p_k is positive
@@ -156,8 +154,8 @@ fn add_collision_curvature(
             if yv <= 0.0 {
                 continue;
             }
-            let mu = prob.tracks[tr].mean_at(k);
-            add_distance_curvature(blk, &pos(&it.xs[k]), &mu, (1.0 - gamma) * yv);
+            let hess = prob.collision_hessian(s, &prob.tracks[tr], k, &pos(&it.xs[k]));
+            add_position_curvature(blk, &hess, (1.0 - gamma) * yv);
         }
     }
     curved
@@ -185,7 +183,7 @@ fn add_wall_curvature(
         }
         let c = seg.closest_point(&p);
         if (c == seg.a || c == seg.b) && (p - c).norm() > 1e-9 {
-            add_distance_curvature(blk, &p, &c, -yv);
+            add_position_curvature(blk, &distance_hessian(&p, &c), -yv);
             curved = true;
         }
     }

@@ -102,6 +102,46 @@ impl Merit<'_> {
     pub fn value(&self, z: &[f64], it: &Iterate, w: &[f64], pz: &mut [f64]) -> f64 {
         self.objective(z, pz) + self.infeasibility(it, w)
     }
+
+    /// The merit at `z` (the iterate `it`) with weights `w`, and what a sufficient-decrease
+    /// test of a step from there needs.
+    pub fn base(&self, z: &[f64], it: &Iterate, w: &[f64]) -> MeritBase {
+        let mut grad = vec![0.0; z.len()];
+        let objective = self.objective(z, &mut grad);
+        for (g, qi) in grad.iter_mut().zip(self.q) {
+            *g += qi;
+        }
+        let infeasibility = self.infeasibility(it, w);
+        MeritBase {
+            value: objective + infeasibility,
+            grad,
+            infeasibility,
+        }
+    }
+
+    /// Whether an active-set Newton candidate `zn` (the iterate `trial`) may replace the
+    /// iterate `z` whose merit is `base`.
+    pub fn accepts_newton(
+        &self,
+        base: &MeritBase,
+        _z: &[f64],
+        zn: &[f64],
+        trial: &Iterate,
+        w: &[f64],
+    ) -> bool {
+        let mut pz = vec![0.0; zn.len()];
+        let mt = self.value(zn, trial, w, &mut pz);
+        let m0 = base.value;
+        mt <= m0 + 1e-12 * (1.0 + m0.abs()) && trial.all_finite()
+    }
+}
+
+/// The merit at an iterate: its value, the objective's gradient and the weighted
+/// infeasibility.
+pub(super) struct MeritBase {
+    pub value: f64,
+    pub grad: Vec<f64>,
+    pub infeasibility: f64,
 }
 
 /// A second-order-correction solve: the QP with its rows' right-hand side replaced, giving

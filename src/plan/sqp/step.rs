@@ -251,7 +251,7 @@ impl StepState {
             && self.newton_rejected < MAX_NEWTON_REJECTS
     }
 
-    fn merit<'a>(&'a self, s: &'a MpcSettings) -> Merit<'a> {
+    pub(super) fn merit<'a>(&'a self, s: &'a MpcSettings) -> Merit<'a> {
         Merit {
             s,
             l: &self.layout,
@@ -285,13 +285,11 @@ impl StepState {
         let accepted = {
             let m = self.merit(s);
             let w = &self.merit_weights;
-            let mut pz = vec![0.0; self.layout.num_vars()];
-            let m0 = (!cands.is_empty()).then(|| m.value(&self.z, &self.it, w, &mut pz));
-            m0.and_then(|m0| {
+            let base = (!cands.is_empty()).then(|| m.base(&self.z, &self.it, w));
+            base.and_then(|base| {
                 cands.into_iter().find_map(|(zn, yn)| {
                     let trial = Iterate::from_z(&self.layout, &zn, &self.prob.x0);
-                    let mt = m.value(&zn, &trial, w, &mut pz);
-                    (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && trial.all_finite())
+                    m.accepts_newton(&base, &self.z, &zn, &trial, w)
                         .then_some((trial, yn))
                 })
             })
@@ -424,7 +422,7 @@ impl StepState {
 
     /// Take a line search's result: the accepted iterate (after a failed search, the last
     /// trial point) and the multipliers following the step. Returns whether the loop goes on.
-    fn accept(&mut self, search: merit::Search, yq: Vec<f64>) -> bool {
+    pub(super) fn accept(&mut self, search: merit::Search, yq: Vec<f64>) -> bool {
         let ls_ok = search.accepted.is_some();
         // no merit decrease along this QP's step: solve the next QPs of this control step
         // more accurately
