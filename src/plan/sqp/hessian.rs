@@ -19,6 +19,12 @@ pub(super) type Block = SMatrix<f64, 9, 9>;
 /// A stage block and whether it carries constraint curvature.
 pub(super) type RawBlock = (Block, bool);
 
+/// Smallest eigenvalue the convexification leaves in a curved block: negative and zero
+/// eigenvalues are raised to it, so that the QP is strictly convex in every direction of
+/// that block (a zero floor left directions without any curvature). Far below every cost
+/// weight that the blocks carry, so it changes the QP's step by rounding only.
+pub(super) const PSD_EIGENVALUE_FLOOR: f64 = 1e-8;
+
 /// Adds `weight` times a row's Hessian in `p` to the position block of a stage Hessian block.
 fn add_position_curvature(blk: &mut Block, hess: &Matrix2<f64>, weight: f64) {
     for a in 0..2 {
@@ -30,11 +36,12 @@ fn add_position_curvature(blk: &mut Block, hess: &Matrix2<f64>, weight: f64) {
 
 macro_rules! psd_projection_fn {
     ($name:ident, $d:literal) => {
-        /// Projection of a symmetric matrix onto the PSD cone (negative eigenvalues set to 0).
+        /// Projection of a symmetric matrix onto the PSD cone, eigenvalues floored at
+        /// [`PSD_EIGENVALUE_FLOOR`].
         pub(super) fn $name(m: &SMatrix<f64, $d, $d>) -> SMatrix<f64, $d, $d> {
             let mut e = SymmetricEigen::new(*m);
             for v in e.eigenvalues.iter_mut() {
-                *v = v.max(0.0);
+                *v = v.max(PSD_EIGENVALUE_FLOOR);
             }
             let r = e.recompose();
             if r.iter().all(|v| v.is_finite()) {

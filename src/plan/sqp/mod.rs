@@ -26,6 +26,8 @@ mod merit;
 mod multistart;
 mod newton;
 mod step;
+#[cfg(test)]
+mod tests;
 mod warm;
 
 use std::time::Instant;

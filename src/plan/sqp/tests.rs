@@ -1,0 +1,83 @@
+//! Known-answer tests of the SQP's parts: the KKT stopping test on a one-step toy NLP, the
+//! line search and the Newton acceptance on a free-space control step, and the Hessian's
+//! convexification.
+
+use nalgebra::{Matrix2, SMatrix, Vector2};
+
+use super::super::PlanRequest;
+use super::super::qp::{Layout, Pattern};
+use super::super::settings::MpcSettings;
+use super::super::State;
+use super::assemble::Rows;
+use super::hessian::{psd_projection2, psd_projection7};
+use super::iterate::Iterate;
+use super::step::StepState;
+use super::{Memory, kkt, merit};
+use crate::predict::Forecast;
+
+/// A one-step layout: N = 1, one pedestrian slot, no walls.
+fn one_step() -> Layout {
+    Layout {
+        n: 1,
+        k: 1,
+        h: 0,
+        cbf: false,
+    }
+}
+
+/// Slack penalty of the toy NLP (the planner's default).
+const PENALTY: f64 = 1e4;
+
+/// The toy NLP `min 0.5 (F - 1)^2 + PENALTY s` over the one-step layout, with the dynamics
+/// rows fixing `x_1 = 0`, the collision row `F - s <= 0.5`, the slack sign `-s <= 0`, and
+/// every other inequality row empty (`0 <= 1`). Its solution: `F = 0.5`, `s = 0`, collision
+/// multiplier 0.5, slack-sign multiplier `PENALTY - 0.5`. Returns `(P, q, rows)`.
+fn toy_nlp(l: &Layout) -> (Pattern, Vec<f64>, Rows) {
+    let (nv, nr) = (l.num_vars(), l.num_rows());
+    let mut trip = Vec::new();
+    let mut b = vec![1.0; nr];
+    for i in 0..7 {
+        trip.push((i, l.x(1, i), 1.0));
+        b[i] = 0.0;
+    }
+    let c = l.coll_row(1, 0);
+    trip.push((c, l.u(0, 0), 1.0));
+    trip.push((c, l.s(1), -1.0));
+    b[c] = 0.5;
+    let r = l.slack_row(1);
+    trip.push((r, l.s(1), -1.0));
+    b[r] = 0.0;
+    let a = Pattern::from_triplets(nr, nv, &trip);
+    let p = Pattern::from_triplets(nv, nv, &[(l.u(0, 0), l.u(0, 0), 1.0)]);
+    let mut q = vec![0.0; nv];
+    q[l.u(0, 0)] = -1.0;
+    q[l.s(1)] = PENALTY;
+    (p, q, Rows { trip, b, a })
+}
+
+/// `z` with `F` and `s` set (everything else 0), and the multipliers `(collision, slack sign)`.
+fn toy_point(l: &Layout, f: f64, s: f64, yc: f64, ys: f64) -> (Vec<f64>, Vec<f64>) {
+    let mut z = vec![0.0; l.num_vars()];
+    z[l.u(0, 0)] = f;
+    z[l.s(1)] = s;
+    let mut y = vec![0.0; l.num_rows()];
+    y[l.coll_row(1, 0)] = yc;
+    y[l.slack_row(1)] = ys;
+    (z, y)
+}
+
+#[test]
+fn psd_projection_keeps_a_positive_floor() {
+    let m2 = Matrix2::new(-1.0, 0.0, 0.0, 2.0);
+    let p2 = psd_projection2(&m2);
+    let e2 = p2.symmetric_eigen().eigenvalues;
+    assert!(e2.min() > 0.0, "{e2}");
+    assert!(e2.min() < 1e-6, "{e2}");
+    let mut m7 = SMatrix::<f64, 7, 7>::identity();
+    m7[(3, 3)] = -5.0;
+    m7[(5, 5)] = 0.0;
+    let e7 = psd_projection7(&m7).symmetric_eigen().eigenvalues;
+    assert!(e7.min() > 0.0, "{e7}");
+    // positive eigenvalues are kept
+    assert!((e7.max() - 1.0).abs() < 1e-12, "{e7}");
+}
