@@ -93,11 +93,12 @@ pub(super) fn pos(x: &State) -> Vector2<f64> {
 /// KKT residuals of the NLP at an iterate with the last QP's multipliers.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct KktResidual {
-    /// `|grad_(u,x) L|_inf / (1 + |grad_(u,x) f|_inf)`.
+    /// `|grad_z L|_inf / (1 + |grad_(u,x) f|_inf)` over every variable, slacks included.
     pub stationarity: f64,
     /// Largest dynamics defect or constraint violation.
     pub primal: f64,
-    /// `max_i y_i g_i / (1 + |y|_inf)` over the inequality rows.
+    /// `max_i y_i g_i / s_c` over the inequality rows, `s_c` IPOPT's scale of the mean
+    /// multiplier of the rows that are not slack signs (1 for multipliers up to 100).
     pub complementarity: f64,
 }
 

@@ -13,6 +13,7 @@ use super::super::settings::MpcSettings;
 use super::assemble::{Rows, nonlinear_rows};
 use super::hessian::{Block, RawBlock, block_triplets};
 use super::iterate::Iterate;
+use super::kkt;
 
 /// Active-set Newton attempts per control step, and rejected attempts after which a control
 /// step goes on with QPs only.
@@ -20,6 +21,14 @@ pub(super) const MAX_NEWTON_TRIES: u32 = 10;
 pub(super) const MAX_NEWTON_REJECTS: u32 = 2;
 /// Working-set corrections within one active-set Newton attempt.
 const NEWTON_WORKING_SET_ROUNDS: usize = 4;
+/// A row the last QP made active enters the first working set when its multiplier exceeds
+/// this times [`kkt::multiplier_scale`] and its residual is below [`ACTIVE_RESIDUAL`] (m).
+/// (Before, the scale was `1 + |y|_inf`, about 1e4 from the slack signs: 1e-2 absolute.)
+const ACTIVE_MULTIPLIER: f64 = 1e-6;
+const ACTIVE_RESIDUAL: f64 = 1e-4;
+/// A working row leaves when its new multiplier is below minus this times
+/// [`kkt::multiplier_scale`].
+const LEAVING_MULTIPLIER: f64 = 1e-8;
 
 /// Triplets of a symmetric matrix's upper triangle.
 type Triplets = Vec<(usize, usize, f64)>;
@@ -141,8 +150,9 @@ struct WorkingSet {
     rows: Vec<usize>,
     /// Rows before this are dynamics rows (always members).
     nd: usize,
-    /// Largest inequality multiplier of the QP (the scale of the multiplier-sign test).
-    ymax: f64,
+    /// The scale of the multiplier-sign tests ([`kkt::multiplier_scale`] of the QP's
+    /// multipliers, the divisor of the stopping test's complementarity).
+    yscale: f64,
     /// Violation above which a non-member row must enter (m).
     primal_tol: f64,
 }
@@ -161,7 +171,7 @@ impl WorkingSet {
     /// and violated at the linearisation by the solution `sol` (with `A z_new` = `az_new`).
     fn misplaced(&self, r: usize, nv: usize, sol: &[f64], az_new: &[f64], b: &[f64]) -> bool {
         if self.in_w[r] {
-            sol[nv + self.widx[r]] < -1e-8 * (1.0 + self.ymax)
+            sol[nv + self.widx[r]] < -LEAVING_MULTIPLIER * self.yscale
         } else {
             az_new[r] - b[r] > self.primal_tol
         }
@@ -201,15 +211,17 @@ pub(super) fn candidates(inp: &NewtonInput<'_>) -> Vec<(Vec<f64>, Vec<f64>)> {
         return Vec::new();
     }
     let az = a_mul(trip, nr, z);
-    let ymax = y[nd..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let yscale = kkt::multiplier_scale(l, y);
     let mut ws = WorkingSet {
         in_w: (0..nr)
-            .map(|r| r < nd || (y[r] > 1e-6 * (1.0 + ymax) && b[r] - az[r] < 1e-4))
+            .map(|r| {
+                r < nd || (y[r] > ACTIVE_MULTIPLIER * yscale && b[r] - az[r] < ACTIVE_RESIDUAL)
+            })
             .collect(),
         widx: Vec::new(),
         rows: Vec::new(),
         nd,
-        ymax,
+        yscale,
         primal_tol: inp.s.kkt_primal_tol,
     };
     let Some(hess) = exact_hessian(inp.s, l, inp.raw) else {

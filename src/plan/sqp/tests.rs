@@ -81,3 +81,38 @@ fn psd_projection_keeps_a_positive_floor() {
     // positive eigenvalues are kept
     assert!((e7.max() - 1.0).abs() < 1e-12, "{e7}");
 }
+
+#[test]
+fn kkt_accepts_the_toy_solution() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let (z, y) = toy_point(&l, 0.5, 0.0, 0.5, PENALTY - 0.5);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
+}
+
+/// `F = 0.45` is 5 cm inside the collision row with multiplier 0.55 (stationary in `F`), so
+/// the point is not optimal (the cost falls towards `F = 0.5`): complementarity is 0.0275.
+/// Divided by the largest multiplier, the slack sign's 1e4, it was 2.7e-6 and passed.
+#[test]
+fn kkt_complementarity_is_not_scaled_by_the_slack_sign_multiplier() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let (z, y) = toy_point(&l, 0.45, 0.0, 0.55, PENALTY - 0.55);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(r.complementarity > 1e-2, "{r:?}");
+    assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
+}
+
+/// `F = 1`, `s = 0.5`, all multipliers 0: stationary in `F`, feasible, complementary, but the
+/// slack's gradient is the penalty 1e4 (the optimum has `s = 0`). The test skipped the slack
+/// columns and passed.
+#[test]
+fn kkt_stationarity_covers_the_slack_variables() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let (z, y) = toy_point(&l, 1.0, 0.5, 0.0, 0.0);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(r.stationarity > 1.0, "{r:?}");
+    assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
+}
