@@ -184,6 +184,9 @@ impl Pattern {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum QpOutcome {
     Solved,
+    /// Clarabel stopped with only its reduced tolerances met (its `AlmostSolved`): the
+    /// solution is a usable direction, not a solution to the tolerance asked for.
+    AlmostSolved,
     Failed(SolverStatus),
 }
 
@@ -336,18 +339,16 @@ impl QpSolver {
         let sol = &self.solver.solution;
         self.ipm_iterations += u64::from(sol.iterations);
         self.solves += 1;
-        let ok = matches!(
-            sol.status,
-            SolverStatus::Solved | SolverStatus::AlmostSolved
-        ) && sol.x.iter().all(|v| v.is_finite())
-            && sol.z.iter().all(|v| v.is_finite());
-        if !ok {
-            return QpOutcome::Failed(sol.status);
-        }
+        let finite = sol.x.iter().all(|v| v.is_finite()) && sol.z.iter().all(|v| v.is_finite());
+        let outcome = match sol.status {
+            SolverStatus::Solved if finite => QpOutcome::Solved,
+            SolverStatus::AlmostSolved if finite => QpOutcome::AlmostSolved,
+            status => return QpOutcome::Failed(status),
+        };
         z.clear();
         z.extend_from_slice(&sol.x);
         y.clear();
         y.extend_from_slice(&sol.z);
-        QpOutcome::Solved
+        outcome
     }
 }

@@ -4,6 +4,7 @@ mod closed_loop;
 mod constraints;
 mod dynamics;
 mod multistart;
+mod qp;
 mod reference;
 mod robustness;
 mod walls;

@@ -60,6 +60,10 @@ pub(super) struct StepState {
     pub failed: bool,
     /// Solve the remaining QPs to `qp_tol_strict` (set after a failed line search).
     pub strict_qp: bool,
+    /// Line searches failed in a row (each leaves the iterate where it is).
+    pub failed_searches: u32,
+    /// The last QP ended with clarabel's reduced accuracy only ([`QpOutcome::AlmostSolved`]).
+    pub qp_almost_solved: bool,
     /// QPs solved (the SQP iterations), and the time spent inside clarabel (s).
     pub qps: u32,
     pub qp_time_s: f64,
@@ -156,6 +160,8 @@ impl StepState {
             converged: false,
             failed: false,
             strict_qp: false,
+            failed_searches: 0,
+            qp_almost_solved: false,
             qps: 0,
             qp_time_s: 0.0,
             newton_tries: 0,
@@ -328,7 +334,9 @@ impl StepState {
     }
 
     /// Solve the QP (building the solver on first use) to the tolerance the step is at;
-    /// `(z, y)` with the slack tightened, none when it failed.
+    /// `(z, y)` with the slack tightened, none when it failed. A solution to clarabel's
+    /// reduced accuracy only is returned too (a direction the line search judges) and
+    /// recorded in `qp_almost_solved`.
     fn solve_qp(
         &mut self,
         s: &MpcSettings,
@@ -361,7 +369,8 @@ impl StepState {
         };
         self.qp_time_s += tq.elapsed().as_secs_f64();
         self.qps += 1;
-        if outcome != QpOutcome::Solved {
+        self.qp_almost_solved = outcome == QpOutcome::AlmostSolved;
+        if !matches!(outcome, QpOutcome::Solved | QpOutcome::AlmostSolved) {
             return None;
         }
         assemble::tighten_slack(&self.layout, &self.rows, &mut zq);
@@ -379,10 +388,11 @@ impl StepState {
         };
         if self.rti {
             // the full QP step; another one (up to `rti_max_qps`) only while the plan it
-            // gives puts the disc into a wall
+            // gives puts the disc into a wall. A QP solved to reduced accuracy only is not
+            // a solved step (before, it was reported `Solved`).
             self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
             self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
-            self.converged = true;
+            self.converged = !self.qp_almost_solved;
             return self.qps < self.max_qps
                 && self.layout.has_walls()
                 && fallback::rollout_wall_violation(s, &self.prob, &self.it) > s.violation_tol_m;
@@ -397,7 +407,7 @@ impl StepState {
                 let tq = Instant::now();
                 let o = qp.solve(trip, &p_trip, &q_qp, bsoc, &mut zs, &mut ys);
                 soc_time_s += tq.elapsed().as_secs_f64();
-                (o == QpOutcome::Solved).then_some((zs, ys))
+                matches!(o, QpOutcome::Solved | QpOutcome::AlmostSolved).then_some((zs, ys))
             };
             let soc_ref: Option<merit::SocSolve<'_>> = if s.second_order_correction {
                 Some(&mut soc)

@@ -1,0 +1,86 @@
+//! The QP wrapper's outcomes: clarabel's reduced-accuracy status is not taken as solved.
+use clarabel::solver::SolverStatus;
+use crowdspec::plan::MpcSettings;
+use crowdspec::plan::qp::{Layout, QpOutcome, QpSolver};
+
+/// A one-step QP (N = 1, no pedestrians, no walls): `min 0.5 |z|^2 - 20 vx_1 - 5 F`, the
+/// dynamics rows `x_1 = 0.4 (F, ddelta)` on `(vx, delta)` (the rest 0), and the planner's
+/// input, `vx`, `delta` and slack bounds, with `vx <= 1.5` and `F <= 4` active.
+fn one_step_qp() -> (
+    Layout,
+    Vec<(usize, usize, f64)>,
+    Vec<(usize, usize, f64)>,
+    Vec<f64>,
+    Vec<f64>,
+) {
+    let l = Layout {
+        n: 1,
+        k: 0,
+        h: 0,
+        cbf: false,
+    };
+    let (nv, nr) = (l.num_vars(), l.num_rows());
+    let mut a = Vec::new();
+    for i in 0..7 {
+        a.push((i, l.x(1, i), 1.0));
+    }
+    a.push((3, l.u(0, 0), -0.4));
+    a.push((6, l.u(0, 1), -0.4));
+    let mut b = vec![0.0; nr];
+    let ub = l.ubound_row(0, 0);
+    for (i, (col, sign, lim)) in [
+        (l.u(0, 0), 1.0, 4.0),
+        (l.u(0, 0), -1.0, 4.0),
+        (l.u(0, 1), 1.0, 0.9),
+        (l.u(0, 1), -1.0, 0.9),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        a.push((ub + i, col, sign));
+        b[ub + i] = lim;
+    }
+    let xb = l.xbound_row(1, 0);
+    for (i, (col, sign, lim)) in [
+        (l.x(1, 3), 1.0, 1.5),
+        (l.x(1, 3), -1.0, 0.0),
+        (l.x(1, 6), 1.0, 0.5),
+        (l.x(1, 6), -1.0, 0.5),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        a.push((xb + i, col, sign));
+        b[xb + i] = lim;
+    }
+    a.push((l.slack_row(1), l.s(1), -1.0));
+    let p: Vec<_> = (0..nv).map(|j| (j, j, 1.0)).collect();
+    let mut q = vec![0.0; nv];
+    q[l.x(1, 3)] = -20.0;
+    q[l.u(0, 0)] = -5.0;
+    q[l.s(1)] = 1e4;
+    (l, a, p, q, b)
+}
+
+/// Cut clarabel off after `m` interior-point iterations for every `m` up to 30: where it
+/// stops with `AlmostSolved` (reduced tolerances met, the requested ones not), the wrapper
+/// reports `AlmostSolved`, never `Solved`; and such an `m` exists.
+#[test]
+fn almost_solved_is_not_solved() {
+    let (l, a, p, q, b) = one_step_qp();
+    let mut almost = 0;
+    for m in 1..=30 {
+        let s = MpcSettings {
+            qp_max_iterations: m,
+            ..MpcSettings::default()
+        };
+        let mut qp = QpSolver::new(l, &s, &a, &p, &q, &b).expect("solver");
+        let (mut z, mut y) = (Vec::new(), Vec::new());
+        let outcome = qp.solve_current(&mut z, &mut y);
+        if qp.last_status() == SolverStatus::AlmostSolved {
+            almost += 1;
+            assert_ne!(outcome, QpOutcome::Solved, "max_iter {m}");
+        }
+    }
+    assert!(almost > 0, "no iteration cap gave AlmostSolved");
+}
