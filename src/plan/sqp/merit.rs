@@ -154,8 +154,6 @@ pub(super) struct Search {
     pub accepted: Option<Iterate>,
     /// The last step length tried.
     pub alpha: f64,
-    /// The last trial point (the accepted one when accepted).
-    pub last_z: Vec<f64>,
     /// The multipliers of an accepted second-order correction.
     pub soc_multipliers: Option<Vec<f64>>,
 }
@@ -197,7 +195,6 @@ pub(super) fn line_search(
             return Search {
                 accepted: Some(trial),
                 alpha,
-                last_z: zt,
                 soc_multipliers: None,
             };
         }
@@ -214,7 +211,6 @@ pub(super) fn line_search(
                     return Search {
                         accepted: Some(trial_s),
                         alpha,
-                        last_z: zs,
                         soc_multipliers: Some(ys),
                     };
                 }
@@ -225,7 +221,6 @@ pub(super) fn line_search(
     Search {
         accepted: None,
         alpha,
-        last_z: zt,
         soc_multipliers: None,
     }
 }

@@ -19,6 +19,10 @@ use super::newton::{self, MAX_NEWTON_REJECTS, MAX_NEWTON_TRIES, NewtonInput};
 use super::{Memory, Patterns, fallback, kkt, warm};
 use crate::scenario::{ConstraintSpec, SolverMode};
 
+/// Line searches that may fail in a row (each from the same iterate, the second with the
+/// strict QP tolerance and the new multipliers' Hessian) before a control step stops its QPs.
+const MAX_FAILED_SEARCHES: u32 = 2;
+
 /// Everything one control step works on. Built by [`StepState::new`], advanced by
 /// [`StepState::solve`], consumed by the step's report.
 pub(super) struct StepState {
@@ -430,19 +434,21 @@ impl StepState {
         self.accept(search, yq)
     }
 
-    /// Take a line search's result: the accepted iterate (after a failed search, the last
-    /// trial point) and the multipliers following the step. Returns whether the loop goes on.
+    /// Take a line search's result: the accepted iterate (after a failed search, the iterate
+    /// stays where it is) and the multipliers following the step. Returns whether the loop
+    /// goes on: not after [`MAX_FAILED_SEARCHES`] failed searches in a row.
     pub(super) fn accept(&mut self, search: merit::Search, yq: Vec<f64>) -> bool {
         let ls_ok = search.accepted.is_some();
         // no merit decrease along this QP's step: solve the next QPs of this control step
-        // more accurately
+        // more accurately (their Hessian also carries the new multipliers)
         self.strict_qp |= !ls_ok;
+        self.failed_searches = if ls_ok { 0 } else { self.failed_searches + 1 };
         let yq = search.soc_multipliers.unwrap_or(yq);
         let alpha = search.alpha;
-        self.it = match search.accepted {
-            Some(t) => t,
-            None => Iterate::from_z(&self.layout, &search.last_z, &self.prob.x0),
-        };
+        // before, a failed search took its last (rejected, uphill) trial point
+        if let Some(t) = search.accepted {
+            self.it = t;
+        }
         // multipliers follow the step; after a failed line search (no progress in z) the QP's
         // multipliers are the best estimate at the unchanged iterate
         let y = match self.y.take() {
@@ -460,7 +466,7 @@ impl StepState {
             self.failed = true;
             return false;
         }
-        true
+        self.failed_searches < MAX_FAILED_SEARCHES
     }
 }
 

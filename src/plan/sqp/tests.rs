@@ -116,3 +116,51 @@ fn kkt_stationarity_covers_the_slack_variables() {
     assert!(r.stationarity > 1.0, "{r:?}");
     assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
 }
+
+/// A robot at rest at the origin, goal (5, 0), one still pedestrian 50 m away.
+fn free_step(s: &MpcSettings) -> StepState {
+    let n = s.horizon_steps;
+    let f = Forecast::new(
+        s.dt_s,
+        n,
+        vec![0],
+        vec![Vector2::new(50.0, 50.0); n],
+        vec![Matrix2::zeros(); n],
+    );
+    let req = PlanRequest {
+        x0: State::zeros(),
+        goal: Vector2::new(5.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[0.3],
+        half_planes: &[],
+        wall_segments: &[],
+    };
+    StepState::new(s, &req, &Memory::new(), None, &mut None, None)
+}
+
+/// A QP step along which the merit only rises (the first slack up by 1 m, priced at the
+/// penalty): the line search must reject it and the iterate must stay where it is.
+#[test]
+fn a_rejected_line_search_takes_no_step() {
+    let s = MpcSettings::default();
+    let mut st = free_step(&s);
+    let before = st.it.clone();
+    let mut zq = st.z.clone();
+    zq[st.layout.s(1)] += 1.0;
+    let search = {
+        let m = st.merit(&s);
+        merit::line_search(
+            &m,
+            &st.it,
+            &st.z,
+            &zq,
+            &st.rows,
+            &st.merit_weights,
+            None,
+        )
+    };
+    assert!(search.accepted.is_none());
+    let y = vec![0.0; st.layout.num_rows()];
+    st.accept(search, y);
+    assert_eq!(st.it, before);
+}
