@@ -11,8 +11,11 @@ use super::iterate::{Iterate, pos};
 
 /// Halvings of the step length before a line search gives up.
 const LINE_SEARCH_STEPS: usize = 12;
-/// Armijo constant of the sufficient-decrease test.
+/// Armijo constant of the sufficient-decrease test (line search and Newton steps).
 const ARMIJO: f64 = 1e-4;
+/// Relative rounding allowance of the Newton steps' sufficient-decrease test (at a KKT point
+/// the step and the decrease are at rounding level).
+const NEWTON_ROUNDING: f64 = 1e-12;
 
 /// The OCP cost of an iterate (stage 0 included, slack penalty excluded).
 pub(super) fn cost(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
@@ -120,19 +123,28 @@ impl Merit<'_> {
     }
 
     /// Whether an active-set Newton candidate `zn` (the iterate `trial`) may replace the
-    /// iterate `z` whose merit is `base`.
+    /// iterate `z` whose merit is `base`: the Armijo test of the line search along
+    /// `d = zn - z` at full length, with the merit's directional derivative
+    /// `grad f' d - infeasibility` (the step meets its working rows' linearisation, and
+    /// violates none of the others'), plus rounding. Before, any candidate that did not
+    /// raise the merit beyond rounding was taken.
     pub fn accepts_newton(
         &self,
         base: &MeritBase,
-        _z: &[f64],
+        z: &[f64],
         zn: &[f64],
         trial: &Iterate,
         w: &[f64],
     ) -> bool {
+        if !trial.all_finite() {
+            return false;
+        }
+        let slope: f64 = (0..z.len()).map(|j| base.grad[j] * (zn[j] - z[j])).sum::<f64>()
+            - base.infeasibility;
         let mut pz = vec![0.0; zn.len()];
         let mt = self.value(zn, trial, w, &mut pz);
         let m0 = base.value;
-        mt <= m0 + 1e-12 * (1.0 + m0.abs()) && trial.all_finite()
+        mt <= m0 + ARMIJO * slope.min(0.0) + NEWTON_ROUNDING * (1.0 + m0.abs())
     }
 }
 

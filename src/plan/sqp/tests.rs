@@ -164,3 +164,31 @@ fn a_rejected_line_search_takes_no_step() {
     st.accept(search, y);
     assert_eq!(st.it, before);
 }
+
+/// The terminal `px` moved towards the goal by `t`: the merit (weights 1) changes by
+/// `-199 t + 20 t^2` (terminal cost `20 (px - 5)^2`, a dynamics defect of `t`), its
+/// directional derivative is `-200 t`. Just below `t = 9.95` the merit falls by about 2e-4,
+/// far less than the Armijo test's `1e-4 * 200 t` = 0.2: a Newton candidate there must be
+/// rejected.
+#[test]
+fn a_newton_step_needs_sufficient_decrease() {
+    let s = MpcSettings::default();
+    let st = free_step(&s);
+    let l = st.layout;
+    let m = st.merit(&s);
+    let w = &st.merit_weights;
+    let base = m.base(&st.z, &st.it, w);
+    let accepts = |t: f64| {
+        let mut zn = st.z.clone();
+        zn[l.x(l.n, 0)] += t;
+        let trial = Iterate::from_z(&l, &zn, &st.prob.x0);
+        let mut pz = vec![0.0; zn.len()];
+        (m.value(&zn, &trial, w, &mut pz) - base.value, m.accepts_newton(&base, &st.z, &zn, &trial, w))
+    };
+    let (dm, ok) = accepts(9.95 - 1e-6);
+    assert!(dm < 0.0 && dm > -1e-3, "merit change {dm}");
+    assert!(!ok, "a merit decrease of {dm} along a slope of -1990 was accepted");
+    // a good Newton step is still accepted
+    let (dm, ok) = accepts(4.0);
+    assert!(dm < -400.0 && ok, "merit change {dm}");
+}
