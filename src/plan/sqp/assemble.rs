@@ -272,13 +272,20 @@ pub(super) fn nonlinear_rows(
 /// solution keeps every slack strictly positive, of the order of its tolerance even where no
 /// row needs it; this removes that artefact.
 pub(super) fn tighten_slack(l: &Layout, rows: &Rows, z: &mut [f64]) {
-    if z.len() != l.num_vars() || rows.b.len() != l.num_rows() {
+    tighten_slack_against(l, &rows.a, &rows.b, z);
+}
+
+/// [`tighten_slack`] against the rows `A z <= b` of the matrix `a` with the right-hand side
+/// `b` (a second-order correction's shifted one).
+pub(super) fn tighten_slack_against(l: &Layout, a: &Pattern, b: &[f64], z: &mut [f64]) {
+    if z.len() != l.num_vars() || b.len() != l.num_rows() {
         return;
     }
-    let az = rows.a_times(z);
+    let mut az = vec![0.0; b.len()];
+    a.mul(z, &mut az);
     let least = |col: usize, idx: &mut dyn Iterator<Item = usize>, z: &mut [f64]| {
         let sk = z[col];
-        let need = idx.fold(0.0f64, |m, row| m.max(az[row] + sk - rows.b[row]));
+        let need = idx.fold(0.0f64, |m, row| m.max(az[row] + sk - b[row]));
         if need.is_finite() {
             z[col] = need;
         }

@@ -6,7 +6,7 @@ use super::super::problem::Problem;
 use super::super::qp::{Layout, Pattern};
 use super::super::settings::MpcSettings;
 use super::super::{Input, State};
-use super::assemble::{Rows, nonlinear_rows};
+use super::assemble::{Rows, nonlinear_rows, tighten_slack_against};
 use super::iterate::{Iterate, pos};
 
 /// Halvings of the step length before a line search gives up.
@@ -217,7 +217,9 @@ pub(super) fn line_search(
             for (r, v) in nonlinear_rows(m.s, m.l, m.prob, m.slots, &trial) {
                 bsoc[r] = az_q[r] - v;
             }
-            if let Some((zs, ys)) = solve(&bsoc) {
+            if let Some((mut zs, ys)) = solve(&bsoc) {
+                // tightened like every QP solution, against the correction's rows
+                tighten_slack_against(m.l, &rows.a, &bsoc, &mut zs);
                 let trial_s = Iterate::from_z(m.l, &zs, &x0);
                 if m.value(&zs, &trial_s, w, &mut pz) <= m0 + ARMIJO * dm.min(0.0) {
                     return Search {

@@ -192,3 +192,38 @@ fn a_newton_step_needs_sufficient_decrease() {
     let (dm, ok) = accepts(4.0);
     assert!(dm < -400.0 && ok, "merit change {dm}");
 }
+
+/// The full step is uphill (rejected), so the second-order correction is tried; it returns a
+/// better point (the terminal `px` 1 m towards the goal: merit -179) with 5 cm of slack that
+/// no row needs (+500 at the penalty 1e4). Tightened like every QP solution, it is accepted
+/// with zero slack.
+#[test]
+fn a_second_order_correction_has_its_slack_tightened() {
+    let s = MpcSettings::default();
+    let st = free_step(&s);
+    let l = st.layout;
+    let mut zq = st.z.clone();
+    zq[l.s(1)] += 1.0;
+    let mut zs = st.z.clone();
+    zs[l.x(l.n, 0)] += 1.0;
+    zs[l.s(1)] = 0.05;
+    let ys = vec![0.0; l.num_rows()];
+    let mut soc = |_: &[f64]| Some((zs.clone(), ys.clone()));
+    let search = {
+        let m = st.merit(&s);
+        merit::line_search(
+            &m,
+            &st.it,
+            &st.z,
+            &zq,
+            &st.rows,
+            &st.merit_weights,
+            Some(&mut soc),
+        )
+    };
+    let it = search
+        .accepted
+        .expect("the tightened correction lowers the merit");
+    assert_eq!(it.slack[0], 0.0);
+    assert!((it.xs[l.n][0] - st.it.xs[l.n][0] - 1.0).abs() < 1e-12);
+}
