@@ -129,6 +129,40 @@ pub fn chance(
     }
 }
 
+/// The Hessian in `p` of the chance row [`chance`]'s `g(p) = ||p - mu|| - sigma(p) z - r`,
+/// `sigma(p) = sqrt(kappa^T Sigma kappa)`: with `P = I - kappa kappa^T`, `a = Sigma kappa`,
+/// `c = sigma^2`, the tangential part of the gradient `v = P a` and `w = 1 / (rho sigma)`,
+/// `H = P / rho - z (w (Sigma - c I - 2 kappa a^T) P / rho + v (dw/dp)^T)`,
+/// `dw/dp = -w^2 (sigma kappa + v / sigma)`. The back-off turns with `kappa`, so for an
+/// anisotropic `Sigma` this differs from the distance's `P / rho` (which the planner used
+/// before). `rho` is floored at [`MIN_CURVATURE_DISTANCE_M`] as in the gradient; where
+/// `sigma` vanishes the row is the distance's.
+pub fn chance_hessian(p: &Vector2<f64>, mu: &Vector2<f64>, cov: &Matrix2<f64>, delta: f64) -> Matrix2<f64> {
+    let (rho, kappa) = distance_and_direction(p, mu);
+    let rho = rho.max(MIN_CURVATURE_DISTANCE_M);
+    let proj = Matrix2::identity() - kappa * kappa.transpose();
+    let z = normal_quantile_upper(delta);
+    let sym = 0.5 * (cov + cov.transpose());
+    let a = sym * kappa;
+    let c = kappa.dot(&a).max(0.0);
+    let sigma = c.sqrt();
+    let dist = proj / rho;
+    if sigma <= 1e-12 {
+        return dist;
+    }
+    let w = 1.0 / (rho * sigma);
+    let v = proj * a;
+    let dv = (sym - Matrix2::identity() * c - 2.0 * kappa * a.transpose()) * proj / rho;
+    let dw = -w * w * (sigma * kappa + v / sigma);
+    let h = dist - z * (w * dv + v * dw.transpose());
+    let h = 0.5 * (h + h.transpose());
+    if h.iter().all(|x| x.is_finite()) {
+        h
+    } else {
+        dist
+    }
+}
+
 /// The barrier `h(p) = ||p - mu|| - (r_robot + r_th)` with `r_th = a0 + sqrt(lambda_max(Sigma))`
 /// (the major semi-axis of the pedestrian's bounding ellipse, Remark 1).
 pub fn barrier(

@@ -364,15 +364,30 @@ impl Problem {
 
     /// The Hessian in `p_k` of step `k`'s collision row of `track` at `pk` as the planner's
     /// exact Hessian uses it (for the CBF, that of the row's `h_k(p_k)` term; the
-    /// `-(1 - gamma) h_{k-1}` term of row `k + 1` is minus `(1 - gamma)` times it).
+    /// `-(1 - gamma) h_{k-1}` term of row `k + 1` is minus `(1 - gamma)` times it): the
+    /// distance's for the hard row and the CBF, [`constraints::chance_hessian`] for the
+    /// chance row (its back-off turns with `kappa`).
     pub fn collision_hessian(
         &self,
-        _s: &MpcSettings,
+        s: &MpcSettings,
         track: &Track,
         k: usize,
         pk: &Vector2<f64>,
     ) -> Matrix2<f64> {
-        constraints::distance_hessian(pk, &track.mean_at(k))
+        let mu = track.mean_at(k);
+        let h = match s.constraint {
+            ConstraintSpec::Chance { delta } => {
+                constraints::chance_hessian(pk, &mu, &track.cov_at(k), delta)
+            }
+            ConstraintSpec::Hard { .. } | ConstraintSpec::Cbf { .. } => {
+                constraints::distance_hessian(pk, &mu)
+            }
+        };
+        if h.iter().all(|v| v.is_finite()) {
+            h
+        } else {
+            Matrix2::zeros()
+        }
     }
 
     /// Relevance score of a track against a planned path (lower = more relevant): the smallest

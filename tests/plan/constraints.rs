@@ -145,3 +145,70 @@ fn forecast_resampling_extrapolates_a_straight_line_exactly() {
     let (m, _) = forecast_at(&f2, 0, 0.9);
     assert!((m[0] - 0.9).abs() < 1e-12);
 }
+
+/// The Hessian the planner uses for a collision row (`Problem::collision_hessian`) equals the
+/// central difference of the row's exact gradient, for every constraint family, with an
+/// anisotropic covariance (where the chance row's back-off `sigma(p) z` turns with `kappa`).
+#[test]
+fn collision_hessian_matches_finite_differences_of_the_gradient() {
+    use crowdspec::plan::problem::Problem;
+    use crowdspec::plan::{Input, MpcSettings, PlanRequest, State};
+    use crowdspec::predict::Forecast;
+    use crowdspec::scenario::ConstraintSpec;
+    let cov = Matrix2::new(0.09, 0.03, 0.03, 0.02);
+    for constraint in [
+        ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        ConstraintSpec::Chance { delta: 0.05 },
+        ConstraintSpec::Cbf { gamma: 0.3 },
+    ] {
+        let s = MpcSettings {
+            constraint: constraint.clone(),
+            ..MpcSettings::default()
+        };
+        let n = s.horizon_steps;
+        let f = Forecast::new(
+            s.dt_s,
+            n,
+            vec![0],
+            (1..=n)
+                .map(|k| Vector2::new(2.0 + 0.1 * k as f64, 0.5))
+                .collect(),
+            vec![cov; n],
+        );
+        let req = PlanRequest {
+            x0: State::zeros(),
+            goal: Vector2::new(5.0, 0.0),
+            forecast: &f,
+            pedestrian_radius_m: &[0.3],
+            half_planes: &[],
+            wall_segments: &[],
+        };
+        let prob = Problem::new(&req, Input::zeros(), &s);
+        let t = &prob.tracks[0];
+        let k = 3;
+        let pkm1 = Vector2::new(1.0, 0.1);
+        for pk in [Vector2::new(1.2, -0.4), Vector2::new(3.5, 1.7), Vector2::new(2.0, 2.5)] {
+            let h = prob.collision_hessian(&s, t, k, &pk);
+            let e = 1e-6;
+            for j in 0..2 {
+                let mut hi = pk;
+                let mut lo = pk;
+                hi[j] += e;
+                lo[j] -= e;
+                let fd = (prob.collision_row(&s, t, k, &hi, &pkm1).grad_now
+                    - prob.collision_row(&s, t, k, &lo, &pkm1).grad_now)
+                    / (2.0 * e);
+                for i in 0..2 {
+                    assert!(
+                        (h[(i, j)] - fd[i]).abs() < 1e-6 * (1.0 + fd[i].abs()),
+                        "{constraint:?} at {pk:?}: H[{i},{j}] = {} vs {}",
+                        h[(i, j)],
+                        fd[i]
+                    );
+                }
+            }
+        }
+    }
+}
