@@ -137,7 +137,12 @@ pub fn chance(
 /// anisotropic `Sigma` this differs from the distance's `P / rho` (which the planner used
 /// before). `rho` is floored at [`MIN_CURVATURE_DISTANCE_M`] as in the gradient; where
 /// `sigma` vanishes the row is the distance's.
-pub fn chance_hessian(p: &Vector2<f64>, mu: &Vector2<f64>, cov: &Matrix2<f64>, delta: f64) -> Matrix2<f64> {
+pub fn chance_hessian(
+    p: &Vector2<f64>,
+    mu: &Vector2<f64>,
+    cov: &Matrix2<f64>,
+    delta: f64,
+) -> Matrix2<f64> {
     let (rho, kappa) = distance_and_direction(p, mu);
     let rho = rho.max(MIN_CURVATURE_DISTANCE_M);
     let proj = Matrix2::identity() - kappa * kappa.transpose();

@@ -189,7 +189,11 @@ fn collision_hessian_matches_finite_differences_of_the_gradient() {
         let t = &prob.tracks[0];
         let k = 3;
         let pkm1 = Vector2::new(1.0, 0.1);
-        for pk in [Vector2::new(1.2, -0.4), Vector2::new(3.5, 1.7), Vector2::new(2.0, 2.5)] {
+        for pk in [
+            Vector2::new(1.2, -0.4),
+            Vector2::new(3.5, 1.7),
+            Vector2::new(2.0, 2.5),
+        ] {
             let h = prob.collision_hessian(&s, t, k, &pk);
             let e = 1e-6;
             for j in 0..2 {

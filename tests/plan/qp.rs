@@ -3,16 +3,13 @@ use clarabel::solver::SolverStatus;
 use crowdspec::plan::MpcSettings;
 use crowdspec::plan::qp::{Layout, QpOutcome, QpSolver};
 
+/// Sparse-matrix triplets `(row, column, value)`.
+type Triplets = Vec<(usize, usize, f64)>;
+
 /// A one-step QP (N = 1, no pedestrians, no walls): `min 0.5 |z|^2 - 20 vx_1 - 5 F`, the
 /// dynamics rows `x_1 = 0.4 (F, ddelta)` on `(vx, delta)` (the rest 0), and the planner's
 /// input, `vx`, `delta` and slack bounds, with `vx <= 1.5` and `F <= 4` active.
-fn one_step_qp() -> (
-    Layout,
-    Vec<(usize, usize, f64)>,
-    Vec<(usize, usize, f64)>,
-    Vec<f64>,
-    Vec<f64>,
-) {
+fn one_step_qp() -> (Layout, Triplets, Triplets, Vec<f64>, Vec<f64>) {
     let l = Layout {
         n: 1,
         k: 0,

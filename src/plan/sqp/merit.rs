@@ -139,7 +139,9 @@ impl Merit<'_> {
         if !trial.all_finite() {
             return false;
         }
-        let slope: f64 = (0..z.len()).map(|j| base.grad[j] * (zn[j] - z[j])).sum::<f64>()
+        let slope: f64 = (0..z.len())
+            .map(|j| base.grad[j] * (zn[j] - z[j]))
+            .sum::<f64>()
             - base.infeasibility;
         let mut pz = vec![0.0; zn.len()];
         let mt = self.value(zn, trial, w, &mut pz);

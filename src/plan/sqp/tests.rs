@@ -5,9 +5,9 @@
 use nalgebra::{Matrix2, SMatrix, Vector2};
 
 use super::super::PlanRequest;
+use super::super::State;
 use super::super::qp::{Layout, Pattern};
 use super::super::settings::MpcSettings;
-use super::super::State;
 use super::assemble::Rows;
 use super::hessian::{psd_projection2, psd_projection7};
 use super::iterate::Iterate;
@@ -36,9 +36,9 @@ fn toy_nlp(l: &Layout) -> (Pattern, Vec<f64>, Rows) {
     let (nv, nr) = (l.num_vars(), l.num_rows());
     let mut trip = Vec::new();
     let mut b = vec![1.0; nr];
-    for i in 0..7 {
+    for (i, bi) in b.iter_mut().enumerate().take(7) {
         trip.push((i, l.x(1, i), 1.0));
-        b[i] = 0.0;
+        *bi = 0.0;
     }
     let c = l.coll_row(1, 0);
     trip.push((c, l.u(0, 0), 1.0));
@@ -149,15 +149,7 @@ fn a_rejected_line_search_takes_no_step() {
     zq[st.layout.s(1)] += 1.0;
     let search = {
         let m = st.merit(&s);
-        merit::line_search(
-            &m,
-            &st.it,
-            &st.z,
-            &zq,
-            &st.rows,
-            &st.merit_weights,
-            None,
-        )
+        merit::line_search(&m, &st.it, &st.z, &zq, &st.rows, &st.merit_weights, None)
     };
     assert!(search.accepted.is_none());
     let y = vec![0.0; st.layout.num_rows()];
@@ -183,11 +175,17 @@ fn a_newton_step_needs_sufficient_decrease() {
         zn[l.x(l.n, 0)] += t;
         let trial = Iterate::from_z(&l, &zn, &st.prob.x0);
         let mut pz = vec![0.0; zn.len()];
-        (m.value(&zn, &trial, w, &mut pz) - base.value, m.accepts_newton(&base, &st.z, &zn, &trial, w))
+        (
+            m.value(&zn, &trial, w, &mut pz) - base.value,
+            m.accepts_newton(&base, &st.z, &zn, &trial, w),
+        )
     };
     let (dm, ok) = accepts(9.95 - 1e-6);
     assert!(dm < 0.0 && dm > -1e-3, "merit change {dm}");
-    assert!(!ok, "a merit decrease of {dm} along a slope of -1990 was accepted");
+    assert!(
+        !ok,
+        "a merit decrease of {dm} along a slope of -1990 was accepted"
+    );
     // a good Newton step is still accepted
     let (dm, ok) = accepts(4.0);
     assert!(dm < -400.0 && ok, "merit change {dm}");
