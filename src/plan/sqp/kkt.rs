@@ -79,3 +79,11 @@ pub(super) fn accepts(s: &MpcSettings, r: &KktResidual) -> bool {
         && r.primal <= s.kkt_primal_tol
         && r.complementarity <= s.kkt_complementarity_tol
 }
+
+/// Whether stationarity and primal feasibility meet their tolerances and complementarity
+/// does not.
+pub(super) fn only_complementarity_fails(s: &MpcSettings, r: &KktResidual) -> bool {
+    r.stationarity <= s.kkt_stationarity_tol
+        && r.primal <= s.kkt_primal_tol
+        && r.complementarity > s.kkt_complementarity_tol
+}

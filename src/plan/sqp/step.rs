@@ -246,6 +246,9 @@ impl StepState {
             (Some(y), false) => {
                 self.kkt =
                     kkt::residual(&self.layout, &self.cost_p, &self.q, &self.rows, &self.z, y);
+                // only complementarity left: the QP's interior-point products (of the order
+                // of its gap) are what remains, so solve the next QPs to `qp_tol_strict`
+                self.strict_qp |= kkt::only_complementarity_fails(s, &self.kkt);
                 kkt::accepts(s, &self.kkt)
             }
             _ => false,

@@ -225,3 +225,19 @@ fn a_second_order_correction_has_its_slack_tightened() {
     assert_eq!(it.slack[0], 0.0);
     assert!((it.xs[l.n][0] - st.it.xs[l.n][0] - 1.0).abs() < 1e-12);
 }
+
+/// The toy point of `kkt_complementarity_is_not_scaled_by_the_slack_sign_multiplier` fails on
+/// complementarity only (the step then solves its next QPs to `qp_tol_strict`); the one of
+/// `kkt_stationarity_covers_the_slack_variables` fails on stationarity.
+#[test]
+fn only_complementarity_failing_is_told_apart() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let s = MpcSettings::default();
+    let (z, y) = toy_point(&l, 0.45, 0.0, 0.55, PENALTY - 0.55);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(kkt::only_complementarity_fails(&s, &r), "{r:?}");
+    let (z, y) = toy_point(&l, 1.0, 0.5, 0.0, 0.0);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(!kkt::only_complementarity_fails(&s, &r), "{r:?}");
+}
