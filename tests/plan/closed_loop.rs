@@ -341,8 +341,7 @@ fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
             }
             x = rk4_step(&x, &oa.input, on.dt_s, &on.bicycle);
         }
-        // 29 of 40 for the CBF since the complementarity test is absolute (IPOPT's scaling)
-        assert!(compared >= 25, "{name}: only {compared} steps compared");
+        assert!(compared >= 30, "{name}: only {compared} steps compared");
         assert!(newton > 0, "{name}: no Newton step accepted");
         assert!(
             qps_on < qps_off,
