@@ -35,6 +35,16 @@ pub fn distance_and_direction(p: &Vector2<f64>, mu: &Vector2<f64>) -> (f64, Vect
     }
 }
 
+/// Below this distance the curvature terms use it instead (they stay bounded at the mean).
+pub const MIN_CURVATURE_DISTANCE_M: f64 = 1e-2;
+
+/// The Hessian of `||p - mu||` in `p`, `(I - kappa kappa^T) / rho` (rho floored at
+/// [`MIN_CURVATURE_DISTANCE_M`]).
+pub fn distance_hessian(p: &Vector2<f64>, mu: &Vector2<f64>) -> Matrix2<f64> {
+    let (rho, kap) = distance_and_direction(p, mu);
+    (Matrix2::identity() - kap * kap.transpose()) / rho.max(MIN_CURVATURE_DISTANCE_M)
+}
+
 /// Largest eigenvalue of the symmetric part of a 2x2 covariance, clamped at 0.
 pub fn lambda_max(cov: &Matrix2<f64>) -> f64 {
     let a = cov[(0, 0)];
@@ -116,6 +126,45 @@ pub fn chance(
         value: rho - sigma * z - (robot_radius_m + ped_radius_m),
         grad_now: grad,
         grad_prev: Vector2::zeros(),
+    }
+}
+
+/// The Hessian in `p` of the chance row [`chance`]'s `g(p) = ||p - mu|| - sigma(p) z - r`,
+/// `sigma(p) = sqrt(kappa^T Sigma kappa)`: with `P = I - kappa kappa^T`, `a = Sigma kappa`,
+/// `c = sigma^2`, the tangential part of the gradient `v = P a` and `w = 1 / (rho sigma)`,
+/// `H = P / rho - z (w (Sigma - c I - 2 kappa a^T) P / rho + v (dw/dp)^T)`,
+/// `dw/dp = -w^2 (sigma kappa + v / sigma)`. The back-off turns with `kappa`, so for an
+/// anisotropic `Sigma` this differs from the distance's `P / rho` (which the planner used
+/// before). `rho` is floored at [`MIN_CURVATURE_DISTANCE_M`] as in the gradient; where
+/// `sigma` vanishes the row is the distance's.
+pub fn chance_hessian(
+    p: &Vector2<f64>,
+    mu: &Vector2<f64>,
+    cov: &Matrix2<f64>,
+    delta: f64,
+) -> Matrix2<f64> {
+    let (rho, kappa) = distance_and_direction(p, mu);
+    let rho = rho.max(MIN_CURVATURE_DISTANCE_M);
+    let proj = Matrix2::identity() - kappa * kappa.transpose();
+    let z = normal_quantile_upper(delta);
+    let sym = 0.5 * (cov + cov.transpose());
+    let a = sym * kappa;
+    let c = kappa.dot(&a).max(0.0);
+    let sigma = c.sqrt();
+    let dist = proj / rho;
+    if sigma <= 1e-12 {
+        return dist;
+    }
+    let w = 1.0 / (rho * sigma);
+    let v = proj * a;
+    let dv = (sym - Matrix2::identity() * c - 2.0 * kappa * a.transpose()) * proj / rho;
+    let dw = -w * w * (sigma * kappa + v / sigma);
+    let h = dist - z * (w * dv + v * dw.transpose());
+    let h = 0.5 * (h + h.transpose());
+    if h.iter().all(|x| x.is_finite()) {
+        h
+    } else {
+        dist
     }
 }
 

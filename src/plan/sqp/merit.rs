@@ -6,13 +6,16 @@ use super::super::problem::Problem;
 use super::super::qp::{Layout, Pattern};
 use super::super::settings::MpcSettings;
 use super::super::{Input, State};
-use super::assemble::{Rows, nonlinear_rows};
+use super::assemble::{Rows, nonlinear_rows, tighten_slack_against};
 use super::iterate::{Iterate, pos};
 
 /// Halvings of the step length before a line search gives up.
 const LINE_SEARCH_STEPS: usize = 12;
-/// Armijo constant of the sufficient-decrease test.
+/// Armijo constant of the sufficient-decrease test (line search and Newton steps).
 const ARMIJO: f64 = 1e-4;
+/// Relative rounding allowance of the Newton steps' sufficient-decrease test (at a KKT point
+/// the step and the decrease are at rounding level).
+const NEWTON_ROUNDING: f64 = 1e-12;
 
 /// The OCP cost of an iterate (stage 0 included, slack penalty excluded).
 pub(super) fn cost(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
@@ -102,6 +105,57 @@ impl Merit<'_> {
     pub fn value(&self, z: &[f64], it: &Iterate, w: &[f64], pz: &mut [f64]) -> f64 {
         self.objective(z, pz) + self.infeasibility(it, w)
     }
+
+    /// The merit at `z` (the iterate `it`) with weights `w`, and what a sufficient-decrease
+    /// test of a step from there needs.
+    pub fn base(&self, z: &[f64], it: &Iterate, w: &[f64]) -> MeritBase {
+        let mut grad = vec![0.0; z.len()];
+        let objective = self.objective(z, &mut grad);
+        for (g, qi) in grad.iter_mut().zip(self.q) {
+            *g += qi;
+        }
+        let infeasibility = self.infeasibility(it, w);
+        MeritBase {
+            value: objective + infeasibility,
+            grad,
+            infeasibility,
+        }
+    }
+
+    /// Whether an active-set Newton candidate `zn` (the iterate `trial`) may replace the
+    /// iterate `z` whose merit is `base`: the Armijo test of the line search along
+    /// `d = zn - z` at full length, with the merit's directional derivative
+    /// `grad f' d - infeasibility` (the step meets its working rows' linearisation, and
+    /// violates none of the others'), plus rounding. Before, any candidate that did not
+    /// raise the merit beyond rounding was taken.
+    pub fn accepts_newton(
+        &self,
+        base: &MeritBase,
+        z: &[f64],
+        zn: &[f64],
+        trial: &Iterate,
+        w: &[f64],
+    ) -> bool {
+        if !trial.all_finite() {
+            return false;
+        }
+        let slope: f64 = (0..z.len())
+            .map(|j| base.grad[j] * (zn[j] - z[j]))
+            .sum::<f64>()
+            - base.infeasibility;
+        let mut pz = vec![0.0; zn.len()];
+        let mt = self.value(zn, trial, w, &mut pz);
+        let m0 = base.value;
+        mt <= m0 + ARMIJO * slope.min(0.0) + NEWTON_ROUNDING * (1.0 + m0.abs())
+    }
+}
+
+/// The merit at an iterate: its value, the objective's gradient and the weighted
+/// infeasibility.
+pub(super) struct MeritBase {
+    pub value: f64,
+    pub grad: Vec<f64>,
+    pub infeasibility: f64,
 }
 
 /// A second-order-correction solve: the QP with its rows' right-hand side replaced, giving
@@ -114,8 +168,6 @@ pub(super) struct Search {
     pub accepted: Option<Iterate>,
     /// The last step length tried.
     pub alpha: f64,
-    /// The last trial point (the accepted one when accepted).
-    pub last_z: Vec<f64>,
     /// The multipliers of an accepted second-order correction.
     pub soc_multipliers: Option<Vec<f64>>,
 }
@@ -157,7 +209,6 @@ pub(super) fn line_search(
             return Search {
                 accepted: Some(trial),
                 alpha,
-                last_z: zt,
                 soc_multipliers: None,
             };
         }
@@ -168,13 +219,14 @@ pub(super) fn line_search(
             for (r, v) in nonlinear_rows(m.s, m.l, m.prob, m.slots, &trial) {
                 bsoc[r] = az_q[r] - v;
             }
-            if let Some((zs, ys)) = solve(&bsoc) {
+            if let Some((mut zs, ys)) = solve(&bsoc) {
+                // tightened like every QP solution, against the correction's rows
+                tighten_slack_against(m.l, &rows.a, &bsoc, &mut zs);
                 let trial_s = Iterate::from_z(m.l, &zs, &x0);
                 if m.value(&zs, &trial_s, w, &mut pz) <= m0 + ARMIJO * dm.min(0.0) {
                     return Search {
                         accepted: Some(trial_s),
                         alpha,
-                        last_z: zs,
                         soc_multipliers: Some(ys),
                     };
                 }
@@ -185,7 +237,6 @@ pub(super) fn line_search(
     Search {
         accepted: None,
         alpha,
-        last_z: zt,
         soc_multipliers: None,
     }
 }

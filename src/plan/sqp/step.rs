@@ -22,6 +22,10 @@ use super::newton::{self, MAX_NEWTON_REJECTS, MAX_NEWTON_TRIES, NewtonInput};
 use super::{Memory, Patterns, fallback, kkt, warm};
 use crate::scenario::{ConstraintSpec, SolverMode};
 
+/// Line searches that may fail in a row (each from the same iterate, the second with the
+/// strict QP tolerance and the new multipliers' Hessian) before a control step stops its QPs.
+const MAX_FAILED_SEARCHES: u32 = 2;
+
 /// Everything one control step works on. Built by [`StepState::new`], advanced by
 /// [`StepState::solve`], consumed by the step's report.
 pub(super) struct StepState {
@@ -63,6 +67,10 @@ pub(super) struct StepState {
     pub failed: bool,
     /// Solve the remaining QPs to `qp_tol_strict` (set after a failed line search).
     pub strict_qp: bool,
+    /// Line searches failed in a row (each leaves the iterate where it is).
+    pub failed_searches: u32,
+    /// The last QP ended with clarabel's reduced accuracy only ([`QpOutcome::AlmostSolved`]).
+    pub qp_almost_solved: bool,
     /// QPs solved (the SQP iterations), and the time spent inside clarabel (s).
     pub qps: u32,
     pub qp_time_s: f64,
@@ -186,6 +194,8 @@ impl StepState {
             converged: false,
             failed: false,
             strict_qp: false,
+            failed_searches: 0,
+            qp_almost_solved: false,
             qps: 0,
             qp_time_s: 0.0,
             newton_tries: 0,
@@ -309,7 +319,8 @@ impl StepState {
         };
         self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
         self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
-        self.converged = true;
+        // a QP solved to reduced accuracy only is not a solved step
+        self.converged = !self.qp_almost_solved;
         self.qps < self.max_qps
             && self.layout.has_walls()
             && fallback::rollout_wall_violation(s, &self.prob, &self.it) > s.violation_tol_m
@@ -355,6 +366,9 @@ impl StepState {
             (Some(y), false) => {
                 self.kkt =
                     kkt::residual(&self.layout, &self.cost_p, &self.q, &self.rows, &self.z, y);
+                // only complementarity left: the QP's interior-point products (of the order
+                // of its gap) are what remains, so solve the next QPs to `qp_tol_strict`
+                self.strict_qp |= kkt::only_complementarity_fails(s, &self.kkt);
                 kkt::accepts(s, &self.kkt)
             }
             _ => false,
@@ -370,7 +384,7 @@ impl StepState {
             && self.newton_rejected < MAX_NEWTON_REJECTS
     }
 
-    fn merit<'a>(&'a self, s: &'a MpcSettings) -> Merit<'a> {
+    pub(super) fn merit<'a>(&'a self, s: &'a MpcSettings) -> Merit<'a> {
         Merit {
             s,
             l: &self.layout,
@@ -404,13 +418,11 @@ impl StepState {
         let accepted = {
             let m = self.merit(s);
             let w = &self.merit_weights;
-            let mut pz = vec![0.0; self.layout.num_vars()];
-            let m0 = (!cands.is_empty()).then(|| m.value(&self.z, &self.it, w, &mut pz));
-            m0.and_then(|m0| {
+            let base = (!cands.is_empty()).then(|| m.base(&self.z, &self.it, w));
+            base.and_then(|base| {
                 cands.into_iter().find_map(|(zn, yn)| {
                     let trial = Iterate::from_z(&self.layout, &zn, &self.prob.x0);
-                    let mt = m.value(&zn, &trial, w, &mut pz);
-                    (mt <= m0 + 1e-12 * (1.0 + m0.abs()) && trial.all_finite())
+                    m.accepts_newton(&base, &self.z, &zn, &trial, w)
                         .then_some((trial, yn))
                 })
             })
@@ -449,7 +461,9 @@ impl StepState {
     }
 
     /// Solve the QP (building the solver on first use) to the tolerance the step is at;
-    /// `(z, y)` with the slack tightened, none when it failed.
+    /// `(z, y)` with the slack tightened, none when it failed. A solution to clarabel's
+    /// reduced accuracy only is returned too (a direction the line search judges) and
+    /// recorded in `qp_almost_solved`.
     fn solve_qp(
         &mut self,
         s: &MpcSettings,
@@ -482,7 +496,8 @@ impl StepState {
         };
         self.qp_time_s += tq.elapsed().as_secs_f64();
         self.qps += 1;
-        if outcome != QpOutcome::Solved {
+        self.qp_almost_solved = outcome == QpOutcome::AlmostSolved;
+        if !matches!(outcome, QpOutcome::Solved | QpOutcome::AlmostSolved) {
             return None;
         }
         assemble::tighten_slack(&self.layout, &self.rows, &mut zq);
@@ -508,7 +523,7 @@ impl StepState {
                 let tq = Instant::now();
                 let o = qp.solve(trip, &p_trip, &q_qp, bsoc, &mut zs, &mut ys);
                 soc_time_s += tq.elapsed().as_secs_f64();
-                (o == QpOutcome::Solved).then_some((zs, ys))
+                matches!(o, QpOutcome::Solved | QpOutcome::AlmostSolved).then_some((zs, ys))
             };
             let soc_ref: Option<merit::SocSolve<'_>> = if s.second_order_correction {
                 Some(&mut soc)
@@ -531,19 +546,21 @@ impl StepState {
         self.accept(search, yq)
     }
 
-    /// Take a line search's result: the accepted iterate (after a failed search, the last
-    /// trial point) and the multipliers following the step. Returns whether the loop goes on.
-    fn accept(&mut self, search: merit::Search, yq: Vec<f64>) -> bool {
+    /// Take a line search's result: the accepted iterate (after a failed search, the iterate
+    /// stays where it is) and the multipliers following the step. Returns whether the loop
+    /// goes on: not after [`MAX_FAILED_SEARCHES`] failed searches in a row.
+    pub(super) fn accept(&mut self, search: merit::Search, yq: Vec<f64>) -> bool {
         let ls_ok = search.accepted.is_some();
         // no merit decrease along this QP's step: solve the next QPs of this control step
-        // more accurately
+        // more accurately (their Hessian also carries the new multipliers)
         self.strict_qp |= !ls_ok;
+        self.failed_searches = if ls_ok { 0 } else { self.failed_searches + 1 };
         let yq = search.soc_multipliers.unwrap_or(yq);
         let alpha = search.alpha;
-        self.it = match search.accepted {
-            Some(t) => t,
-            None => Iterate::from_z(&self.layout, &search.last_z, &self.prob.x0),
-        };
+        // before, a failed search took its last (rejected, uphill) trial point
+        if let Some(t) = search.accepted {
+            self.it = t;
+        }
         // multipliers follow the step; after a failed line search (no progress in z) the QP's
         // multipliers are the best estimate at the unchanged iterate
         let y = match self.y.take() {
@@ -561,7 +578,7 @@ impl StepState {
             self.failed = true;
             return false;
         }
-        true
+        self.failed_searches < MAX_FAILED_SEARCHES
     }
 }
 

@@ -1,0 +1,243 @@
+//! Known-answer tests of the SQP's parts: the KKT stopping test on a one-step toy NLP, the
+//! line search and the Newton acceptance on a free-space control step, and the Hessian's
+//! convexification.
+
+use nalgebra::{Matrix2, SMatrix, Vector2};
+
+use super::super::PlanRequest;
+use super::super::State;
+use super::super::qp::{Layout, Pattern};
+use super::super::settings::MpcSettings;
+use super::assemble::Rows;
+use super::hessian::{psd_projection2, psd_projection7};
+use super::iterate::Iterate;
+use super::step::StepState;
+use super::{Memory, kkt, merit};
+use crate::predict::Forecast;
+
+/// A one-step layout: N = 1, one pedestrian slot, no walls.
+fn one_step() -> Layout {
+    Layout {
+        n: 1,
+        k: 1,
+        h: 0,
+        cbf: false,
+    }
+}
+
+/// Slack penalty of the toy NLP (the planner's default).
+const PENALTY: f64 = 1e4;
+
+/// The toy NLP `min 0.5 (F - 1)^2 + PENALTY s` over the one-step layout, with the dynamics
+/// rows fixing `x_1 = 0`, the collision row `F - s <= 0.5`, the slack sign `-s <= 0`, and
+/// every other inequality row empty (`0 <= 1`). Its solution: `F = 0.5`, `s = 0`, collision
+/// multiplier 0.5, slack-sign multiplier `PENALTY - 0.5`. Returns `(P, q, rows)`.
+fn toy_nlp(l: &Layout) -> (Pattern, Vec<f64>, Rows) {
+    let (nv, nr) = (l.num_vars(), l.num_rows());
+    let mut trip = Vec::new();
+    let mut b = vec![1.0; nr];
+    for (i, bi) in b.iter_mut().enumerate().take(7) {
+        trip.push((i, l.x(1, i), 1.0));
+        *bi = 0.0;
+    }
+    let c = l.coll_row(1, 0);
+    trip.push((c, l.u(0, 0), 1.0));
+    trip.push((c, l.s(1), -1.0));
+    b[c] = 0.5;
+    let r = l.slack_row(1);
+    trip.push((r, l.s(1), -1.0));
+    b[r] = 0.0;
+    let a = Pattern::from_triplets(nr, nv, &trip);
+    let p = Pattern::from_triplets(nv, nv, &[(l.u(0, 0), l.u(0, 0), 1.0)]);
+    let mut q = vec![0.0; nv];
+    q[l.u(0, 0)] = -1.0;
+    q[l.s(1)] = PENALTY;
+    (p, q, Rows { trip, b, a })
+}
+
+/// `z` with `F` and `s` set (everything else 0), and the multipliers `(collision, slack sign)`.
+fn toy_point(l: &Layout, f: f64, s: f64, yc: f64, ys: f64) -> (Vec<f64>, Vec<f64>) {
+    let mut z = vec![0.0; l.num_vars()];
+    z[l.u(0, 0)] = f;
+    z[l.s(1)] = s;
+    let mut y = vec![0.0; l.num_rows()];
+    y[l.coll_row(1, 0)] = yc;
+    y[l.slack_row(1)] = ys;
+    (z, y)
+}
+
+#[test]
+fn psd_projection_keeps_a_positive_floor() {
+    let m2 = Matrix2::new(-1.0, 0.0, 0.0, 2.0);
+    let p2 = psd_projection2(&m2);
+    let e2 = p2.symmetric_eigen().eigenvalues;
+    assert!(e2.min() > 0.0, "{e2}");
+    assert!(e2.min() < 1e-6, "{e2}");
+    let mut m7 = SMatrix::<f64, 7, 7>::identity();
+    m7[(3, 3)] = -5.0;
+    m7[(5, 5)] = 0.0;
+    let e7 = psd_projection7(&m7).symmetric_eigen().eigenvalues;
+    assert!(e7.min() > 0.0, "{e7}");
+    // positive eigenvalues are kept
+    assert!((e7.max() - 1.0).abs() < 1e-12, "{e7}");
+}
+
+#[test]
+fn kkt_accepts_the_toy_solution() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let (z, y) = toy_point(&l, 0.5, 0.0, 0.5, PENALTY - 0.5);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
+}
+
+/// `F = 0.45` is 5 cm inside the collision row with multiplier 0.55 (stationary in `F`), so
+/// the point is not optimal (the cost falls towards `F = 0.5`): complementarity is 0.0275.
+/// Divided by the largest multiplier, the slack sign's 1e4, it was 2.7e-6 and passed.
+#[test]
+fn kkt_complementarity_is_not_scaled_by_the_slack_sign_multiplier() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let (z, y) = toy_point(&l, 0.45, 0.0, 0.55, PENALTY - 0.55);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(r.complementarity > 1e-2, "{r:?}");
+    assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
+}
+
+/// `F = 1`, `s = 0.5`, all multipliers 0: stationary in `F`, feasible, complementary, but the
+/// slack's gradient is the penalty 1e4 (the optimum has `s = 0`). The test skipped the slack
+/// columns and passed.
+#[test]
+fn kkt_stationarity_covers_the_slack_variables() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let (z, y) = toy_point(&l, 1.0, 0.5, 0.0, 0.0);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(r.stationarity > 1.0, "{r:?}");
+    assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
+}
+
+/// A robot at rest at the origin, goal (5, 0), one still pedestrian 50 m away.
+fn free_step(s: &MpcSettings) -> StepState {
+    let n = s.horizon_steps;
+    let f = Forecast::new(
+        s.dt_s,
+        n,
+        vec![0],
+        vec![Vector2::new(50.0, 50.0); n],
+        vec![Matrix2::zeros(); n],
+    );
+    let req = PlanRequest {
+        x0: State::zeros(),
+        goal: Vector2::new(5.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[0.3],
+        half_planes: &[],
+        wall_segments: &[],
+    };
+    StepState::new(s, &req, &Memory::new(), None, &mut None, None)
+}
+
+/// A QP step along which the merit only rises (the first slack up by 1 m, priced at the
+/// penalty): the line search must reject it and the iterate must stay where it is.
+#[test]
+fn a_rejected_line_search_takes_no_step() {
+    let s = MpcSettings::default();
+    let mut st = free_step(&s);
+    let before = st.it.clone();
+    let mut zq = st.z.clone();
+    zq[st.layout.s(1)] += 1.0;
+    let search = {
+        let m = st.merit(&s);
+        merit::line_search(&m, &st.it, &st.z, &zq, &st.rows, &st.merit_weights, None)
+    };
+    assert!(search.accepted.is_none());
+    let y = vec![0.0; st.layout.num_rows()];
+    st.accept(search, y);
+    assert_eq!(st.it, before);
+}
+
+/// The terminal `px` moved towards the goal by `t`: the merit (weights 1) changes by
+/// `-199 t + 20 t^2` (terminal cost `20 (px - 5)^2`, a dynamics defect of `t`), its
+/// directional derivative is `-200 t`. Just below `t = 9.95` the merit falls by about 2e-4,
+/// far less than the Armijo test's `1e-4 * 200 t` = 0.2: a Newton candidate there must be
+/// rejected.
+#[test]
+fn a_newton_step_needs_sufficient_decrease() {
+    let s = MpcSettings::default();
+    let st = free_step(&s);
+    let l = st.layout;
+    let m = st.merit(&s);
+    let w = &st.merit_weights;
+    let base = m.base(&st.z, &st.it, w);
+    let accepts = |t: f64| {
+        let mut zn = st.z.clone();
+        zn[l.x(l.n, 0)] += t;
+        let trial = Iterate::from_z(&l, &zn, &st.prob.x0);
+        let mut pz = vec![0.0; zn.len()];
+        (
+            m.value(&zn, &trial, w, &mut pz) - base.value,
+            m.accepts_newton(&base, &st.z, &zn, &trial, w),
+        )
+    };
+    let (dm, ok) = accepts(9.95 - 1e-6);
+    assert!(dm < 0.0 && dm > -1e-3, "merit change {dm}");
+    assert!(
+        !ok,
+        "a merit decrease of {dm} along a slope of -1990 was accepted"
+    );
+    // a good Newton step is still accepted
+    let (dm, ok) = accepts(4.0);
+    assert!(dm < -400.0 && ok, "merit change {dm}");
+}
+
+/// The full step is uphill (rejected), so the second-order correction is tried; it returns a
+/// better point (the terminal `px` 1 m towards the goal: merit -179) with 5 cm of slack that
+/// no row needs (+500 at the penalty 1e4). Tightened like every QP solution, it is accepted
+/// with zero slack.
+#[test]
+fn a_second_order_correction_has_its_slack_tightened() {
+    let s = MpcSettings::default();
+    let st = free_step(&s);
+    let l = st.layout;
+    let mut zq = st.z.clone();
+    zq[l.s(1)] += 1.0;
+    let mut zs = st.z.clone();
+    zs[l.x(l.n, 0)] += 1.0;
+    zs[l.s(1)] = 0.05;
+    let ys = vec![0.0; l.num_rows()];
+    let mut soc = |_: &[f64]| Some((zs.clone(), ys.clone()));
+    let search = {
+        let m = st.merit(&s);
+        merit::line_search(
+            &m,
+            &st.it,
+            &st.z,
+            &zq,
+            &st.rows,
+            &st.merit_weights,
+            Some(&mut soc),
+        )
+    };
+    let it = search
+        .accepted
+        .expect("the tightened correction lowers the merit");
+    assert_eq!(it.slack[0], 0.0);
+    assert!((it.xs[l.n][0] - st.it.xs[l.n][0] - 1.0).abs() < 1e-12);
+}
+
+/// The toy point of `kkt_complementarity_is_not_scaled_by_the_slack_sign_multiplier` fails on
+/// complementarity only (the step then solves its next QPs to `qp_tol_strict`); the one of
+/// `kkt_stationarity_covers_the_slack_variables` fails on stationarity.
+#[test]
+fn only_complementarity_failing_is_told_apart() {
+    let l = one_step();
+    let (p, q, rows) = toy_nlp(&l);
+    let s = MpcSettings::default();
+    let (z, y) = toy_point(&l, 0.45, 0.0, 0.55, PENALTY - 0.55);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(kkt::only_complementarity_fails(&s, &r), "{r:?}");
+    let (z, y) = toy_point(&l, 1.0, 0.5, 0.0, 0.0);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    assert!(!kkt::only_complementarity_fails(&s, &r), "{r:?}");
+}
