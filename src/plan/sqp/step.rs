@@ -121,22 +121,7 @@ impl StepState {
     ) -> StepState {
         let prob = Problem::new(req, memory.u_prev, s);
         let warm_started = guess.is_none();
-        let mut it = match guess {
-            Some(g) => g,
-            None => warm::warm_start(s, memory.warm.as_ref(), &req.x0),
-        };
-        warm::clamp_to_bounds(&prob, &mut it);
-        let kslots = s.max_pedestrians.min(prob.tracks.len());
-        let slots = prob.select(s, &it.xs, kslots);
-        if warm_started {
-            warm::nudge(s, &prob, &slots, &mut it);
-        }
-        let layout = Layout {
-            n: prob.n,
-            k: kslots,
-            h: prob.num_walls(),
-            cbf: matches!(s.constraint, ConstraintSpec::Cbf { .. }),
-        };
+        let (it, slots, layout) = initial_iterate(s, &prob, memory, guess, &req.x0);
         if qp.as_ref().is_some_and(|qp| qp.layout != layout) {
             *qp = None;
         }
@@ -156,17 +141,7 @@ impl StepState {
             _ => None,
         };
         let lin = assemble::linearize(s, &prob, &slots, &it);
-        let (mut trip, mut b) = (Vec::new(), Vec::new());
-        assemble::assemble(s, &layout, &prob, &lin, &it, &mut trip, &mut b);
-        let (cost_p, a) = match patterns {
-            Some(p) if p.layout == layout => (p.cost, p.rows),
-            _ => (
-                cost_pattern(s, &layout, &prob, &it, &slots),
-                Pattern::from_triplets(layout.num_rows(), layout.num_vars(), &trip),
-            ),
-        };
-        let mut rows = Rows { trip, b, a };
-        rows.a.set_values(&rows.trip);
+        let (cost_p, rows) = initial_rows(s, &layout, &prob, &slots, &it, &lin, patterns);
         let first = FirstStage::of(&layout, &lin);
         StepState {
             q: assemble::linear_cost(s, &layout, &prob),
@@ -583,6 +558,60 @@ impl StepState {
 }
 
 /// The cost's Hessian alone (no multipliers): the sparsity pattern of every QP's `P`.
+/// The step's first iterate (the guess, or the warm start nudged off saddles), clamped to
+/// the bounds; the pedestrians chosen for the QP's slots along it; and the QP's layout.
+fn initial_iterate(
+    s: &MpcSettings,
+    prob: &Problem,
+    memory: &Memory,
+    guess: Option<Iterate>,
+    x0: &State,
+) -> (Iterate, Vec<usize>, Layout) {
+    let warm_started = guess.is_none();
+    let mut it = match guess {
+        Some(g) => g,
+        None => warm::warm_start(s, memory.warm.as_ref(), x0),
+    };
+    warm::clamp_to_bounds(prob, &mut it);
+    let kslots = s.max_pedestrians.min(prob.tracks.len());
+    let slots = prob.select(s, &it.xs, kslots);
+    if warm_started {
+        warm::nudge(s, prob, &slots, &mut it);
+    }
+    let layout = Layout {
+        n: prob.n,
+        k: kslots,
+        h: prob.num_walls(),
+        cbf: matches!(s.constraint, ConstraintSpec::Cbf { .. }),
+    };
+    (it, slots, layout)
+}
+
+/// The cost's Hessian pattern and the constraint rows linearised at `it` (the patterns of the
+/// last step reused when its layout is the same).
+fn initial_rows(
+    s: &MpcSettings,
+    layout: &Layout,
+    prob: &Problem,
+    slots: &[usize],
+    it: &Iterate,
+    lin: &assemble::Lin,
+    patterns: Option<Patterns>,
+) -> (Pattern, Rows) {
+    let (mut trip, mut b) = (Vec::new(), Vec::new());
+    assemble::assemble(s, layout, prob, lin, it, &mut trip, &mut b);
+    let (cost_p, a) = match patterns {
+        Some(p) if p.layout == *layout => (p.cost, p.rows),
+        _ => (
+            cost_pattern(s, layout, prob, it, slots),
+            Pattern::from_triplets(layout.num_rows(), layout.num_vars(), &trip),
+        ),
+    };
+    let mut rows = Rows { trip, b, a };
+    rows.a.set_values(&rows.trip);
+    (cost_p, rows)
+}
+
 fn cost_pattern(
     s: &MpcSettings,
     l: &Layout,
