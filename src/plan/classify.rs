@@ -1,7 +1,9 @@
 //! Why a control step is unsolved: [`Unsolved::Infeasible`] when it is proved that no input
-//! meets the first horizon step's constraints, else [`Unsolved::NotConverged`].
+//! meets the first horizon step's constraints ([`first_step_infeasible`]) or that no input
+//! sequence meets the rows of some later horizon step ([`horizon_infeasible`]), else
+//! [`Unsolved::NotConverged`].
 //!
-//! What is proved: for every input `u_0` in the box `|F| <= max_force_n`,
+//! What the first-step proof proves: for every input `u_0` in the box `|F| <= max_force_n`,
 //! `|ddelta| <= max_steer_rate_rad_s`, the RK4 step from the (fixed) current state gives a
 //! robot position `p_1` at which some row of horizon step 1 is violated by more than
 //! `violation_tol_m`: a pedestrian's collision row (hard, chance or CBF
@@ -32,9 +34,42 @@ pub const MAX_BOXES: usize = 4096;
 pub fn classify(s: &MpcSettings, prob: &Problem, status: SolveStatus) -> Option<Unsolved> {
     match status {
         SolveStatus::Solved => None,
-        _ if first_step_infeasible(s, prob) => Some(Unsolved::Infeasible),
+        _ if first_step_infeasible(s, prob) || horizon_infeasible(s, prob) => {
+            Some(Unsolved::Infeasible)
+        }
         _ => Some(Unsolved::NotConverged),
     }
+}
+
+/// Whether it is proved that every plan violates some row of some horizon step `k` by more
+/// than `violation_tol_m`, from an enclosure of every position an input sequence in the input
+/// box reaches at step `k` (the interval RK4 step applied `k` times to the box, with no
+/// splitting; the state bounds left out, so the enclosure is larger than the problem's and the
+/// proof stays sound). A pedestrian's hard or chance row of step `k` depends on `p_k` alone.
+/// For the CBF, rows `1..=k` all met within the tolerance give
+/// `h_k(p_k) >= (1 - gamma)^k h_0 - tol * sum_{i<k} (1 - gamma)^i` (unrolled), so a bound of
+/// `h_k` over the enclosure below that proves a violation. Wall rows are those of
+/// [`first_step_infeasible`], at step `k`.
+pub fn horizon_infeasible(s: &MpcSettings, prob: &Problem) -> bool {
+    if prob.n == 0 || !prob.x0.iter().all(|v| v.is_finite()) {
+        return false;
+    }
+    let b = &s.bicycle;
+    let u = [
+        Interval::new(-b.max_force_n, b.max_force_n),
+        Interval::new(-b.max_steer_rate_rad_s, b.max_steer_rate_rad_s),
+    ];
+    let mut x: interval::StateBox = std::array::from_fn(|i| Interval::point(prob.x0[i]));
+    for k in 1..=prob.n {
+        x = interval::rk4_step_box(&x, &u, prob.dt_s, b);
+        if !x.iter().all(|i| i.lo.is_finite() && i.hi.is_finite()) {
+            return false;
+        }
+        if violated_over(s, prob, k, &x[0], &x[1]) {
+            return true;
+        }
+    }
+    false
 }
 
 /// Whether it is proved that every input violates some row of horizon step 1 by more than
@@ -53,7 +88,7 @@ pub fn first_step_infeasible(s: &MpcSettings, prob: &Problem) -> bool {
             return false;
         }
         let e = interval::rk4_step(&prob.x0, &u, prob.dt_s, b);
-        if violated_over(s, prob, &e[0], &e[1]) {
+        if violated_over(s, prob, 1, &e[0], &e[1]) {
             continue;
         }
         // split the side that is wider relative to the whole box
@@ -98,15 +133,20 @@ fn max_distance(px: &Interval, py: &Interval, mu: &Vector2<f64>) -> f64 {
     px.max_abs_from(mu[0]).hypot(py.max_abs_from(mu[1]))
 }
 
-/// An upper bound of track `t`'s step-1 collision row over every `p_1` in the box.
+/// An upper bound over every `p_k` in the box of what the rows of track `t` up to step `k`
+/// need to be at least `-violation_tol_m`: the step-`k` row for the hard and chance
+/// constraints; for the CBF, `h_k(p_k)` less the least value rows `1..=k` met within the
+/// tolerance allow it, `(1 - gamma)^k h_0 - tol * sum_{i<k} (1 - gamma)^i`, less `tol` (for
+/// `k = 1`: the step-1 row).
 fn collision_upper_bound(
     s: &MpcSettings,
     prob: &Problem,
     t: &Track,
+    k: usize,
     px: &Interval,
     py: &Interval,
 ) -> f64 {
-    let (mu, cov) = (t.mean_at(1), t.cov_at(1));
+    let (mu, cov) = (t.mean_at(k), t.cov_at(k));
     let d = max_distance(px, py, &mu);
     let (r, a0) = (s.robot_radius_m, t.radius_m);
     match s.constraint {
@@ -122,20 +162,27 @@ fn collision_upper_bound(
         }
         ConstraintSpec::Cbf { gamma } => {
             let h0 = constraints::barrier(&pos(&prob.x0), &t.mean_at(0), &t.cov_at(0), r, a0).0;
-            d - hard_radius(r, a0, &cov, 1.0) - (1.0 - gamma) * h0
+            let decay = 1.0 - gamma;
+            let (mut factor, mut slack_sum) = (1.0, 0.0);
+            for _ in 0..k {
+                slack_sum += factor;
+                factor *= decay;
+            }
+            let tol = s.violation_tol_m;
+            d - hard_radius(r, a0, &cov, 1.0) - (factor * h0 - tol * slack_sum) - tol
         }
     }
 }
 
-/// Whether some step-1 row is violated by more than `violation_tol_m` at every `p_1` in the
-/// box `px x py`.
-fn violated_over(s: &MpcSettings, prob: &Problem, px: &Interval, py: &Interval) -> bool {
+/// Whether some row up to step `k` is violated by more than `violation_tol_m` for every
+/// `p_k` in the box `px x py` (see [`collision_upper_bound`]).
+fn violated_over(s: &MpcSettings, prob: &Problem, k: usize, px: &Interval, py: &Interval) -> bool {
     let tol = s.violation_tol_m;
     let below = |v: f64| v.is_finite() && v < -tol;
     if prob
         .tracks
         .iter()
-        .any(|t| below(collision_upper_bound(s, prob, t, px, py)))
+        .any(|t| below(collision_upper_bound(s, prob, t, k, px, py)))
     {
         return true;
     }

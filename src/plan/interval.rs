@@ -1,7 +1,7 @@
 //! Closed intervals of reals with outward rounding, and the bicycle's RK4 step evaluated on
-//! them: an enclosure of every state one step can reach from a fixed state when the input
-//! ranges over a box. Used by [`super::classify`] to prove that no input meets the first
-//! horizon step's constraints.
+//! them: an enclosure of every state one step can reach from a fixed state (or a box of
+//! states) when the input ranges over a box. Used by [`super::classify`] to prove that no
+//! input meets the constraints.
 //!
 //! Hand-written rather than a crate (e.g. `inari`): the enclosure needs only `+`, `-`, `*`
 //! and `sin`/`cos` on narrow intervals, and `inari` asks for specific CPU features. Every
@@ -149,8 +149,16 @@ fn continuous(x: &StateBox, u: &[Interval; 2], p: &BicycleParams) -> StateBox {
 
 /// An enclosure of [`super::dynamics::rk4_step`]`(x, u, dt_s)` over every `u` in the box `u`.
 pub fn rk4_step(x: &State, u: &[Interval; 2], dt_s: f64, p: &BicycleParams) -> StateBox {
-    let h = dt_s;
     let x0: StateBox = std::array::from_fn(|i| Interval::point(x[i]));
+    rk4_step_box(&x0, u, dt_s, p)
+}
+
+/// An enclosure of [`super::dynamics::rk4_step`]`(x, u, dt_s)` over every `x` in the box
+/// `x0` and every `u` in the box `u` (applied step after step, an enclosure of every state
+/// an input sequence in the box reaches).
+pub fn rk4_step_box(x0: &StateBox, u: &[Interval; 2], dt_s: f64, p: &BicycleParams) -> StateBox {
+    let h = dt_s;
+    let x0 = *x0;
     let k1 = continuous(&x0, u, p);
     let k2 = continuous(&axpy(&x0, &k1, 0.5 * h), u, p);
     let k3 = continuous(&axpy(&x0, &k2, 0.5 * h), u, p);

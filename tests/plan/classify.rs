@@ -1,7 +1,7 @@
 //! Classification of unsolved steps: a first-step infeasibility proof against known answers
 //! (scenes where every input provably violates a first-step row, and scenes with a feasible
 //! first input next to them), and its soundness on a grid of inputs.
-use crowdspec::plan::classify::first_step_infeasible;
+use crowdspec::plan::classify::{first_step_infeasible, horizon_infeasible};
 use crowdspec::plan::dynamics::rk4_step;
 use crowdspec::plan::problem::Problem;
 use crowdspec::plan::{
@@ -161,4 +161,151 @@ fn planner_marks_the_infeasible_step_and_leaves_solved_steps_unmarked() {
     let out = mpc.step(&req);
     assert_eq!(out.status, SolveStatus::Solved);
     assert_eq!(out.unsolved, None);
+}
+
+/// A small deterministic generator for the soundness checks (xorshift64*).
+struct Rng(u64);
+
+impl Rng {
+    fn unit(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    /// An input in the box: a corner half the time (where extreme plans live), else uniform.
+    fn input(&mut self, s: &MpcSettings) -> Input {
+        let (f, d) = (s.bicycle.max_force_n, s.bicycle.max_steer_rate_rad_s);
+        if self.unit() < 0.5 {
+            let sign = |r: &mut Rng| if r.unit() < 0.5 { -1.0 } else { 1.0 };
+            Input::new(sign(self) * f, sign(self) * d)
+        } else {
+            Input::new(self.range(-f, f), self.range(-d, d))
+        }
+    }
+}
+
+/// Whether the input sequence `us` meets every row of every horizon step within
+/// `violation_tol_m` (state bounds ignored: the proof's enclosure ignores them too).
+fn sequence_meets(s: &MpcSettings, prob: &Problem, us: &[Input]) -> bool {
+    let tol = s.violation_tol_m;
+    let mut x = prob.x0;
+    let mut prev = Vector2::new(x[0], x[1]);
+    for (k, u) in (1..=prob.n).zip(us) {
+        x = rk4_step(&x, u, prob.dt_s, &s.bicycle);
+        let p = Vector2::new(x[0], x[1]);
+        if !prob
+            .tracks
+            .iter()
+            .all(|t| prob.collision_row(s, t, k, &p, &prev).value >= -tol)
+        {
+            return false;
+        }
+        if !(0..prob.num_walls()).all(|h| {
+            let w = prob.wall_plane(s, h, &p, &prev);
+            w.normal.dot(&p) - w.offset - s.wall_margin_m <= tol
+        }) {
+            return false;
+        }
+        prev = p;
+    }
+    true
+}
+
+/// How many of `tries` random input sequences meet every row of the horizon.
+fn feasible_sequences(s: &MpcSettings, prob: &Problem, rng: &mut Rng, tries: usize) -> usize {
+    (0..tries)
+        .filter(|_| {
+            let us: Vec<Input> = (0..prob.n).map(|_| rng.input(s)).collect();
+            sequence_meets(s, prob, &us)
+        })
+        .count()
+}
+
+/// A pedestrian running at a standing robot: every first input is fine (the first step's
+/// CBF row holds), but no plan keeps `h_k >= (1 - gamma)^k h_0` once the pedestrian arrives,
+/// and the horizon proof says so; a slower one is not claimed.
+#[test]
+fn cbf_infeasible_later_in_the_horizon_is_proved() {
+    let s = MpcSettings::default();
+    let mut rng = Rng(7);
+    let speeds = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0];
+    let head_on = |v: f64| problem(&s, robot(0.0), &forecast(&s, [3.0, 0.0], [-v, 0.0]), &[]);
+    // speeds whose first step is fine but whose horizon is proved infeasible
+    let proved: Vec<f64> = speeds
+        .into_iter()
+        .filter(|&v| !first_step_infeasible(&s, &head_on(v)) && horizon_infeasible(&s, &head_on(v)))
+        .collect();
+    assert!(
+        !proved.is_empty(),
+        "no speed proved only later in the horizon"
+    );
+    assert!(
+        !horizon_infeasible(&s, &head_on(0.5)),
+        "a slow walker is not claimed"
+    );
+    for v in proved {
+        assert_eq!(
+            feasible_sequences(&s, &head_on(v), &mut rng, 3000),
+            0,
+            "speed {v}"
+        );
+    }
+    // nobody near: nothing proved, and standing still meets every row
+    let far = forecast(&s, [30.0, 5.0], [0.0, 0.0]);
+    let prob = problem(&s, robot(0.0), &far, &[]);
+    assert!(!horizon_infeasible(&s, &prob));
+    assert!(sequence_meets(&s, &prob, &vec![Input::zeros(); prob.n]));
+}
+
+/// Soundness on random scenes of every constraint family: wherever the horizon proof claims
+/// infeasibility, none of 400 random input sequences meets every row; and it claims it in
+/// some scenes (the check is not vacuous).
+#[test]
+fn horizon_proof_is_sound_on_random_scenes() {
+    let mut rng = Rng(0x5eed);
+    let mut proved = 0;
+    for scene in 0..240 {
+        let constraint = match scene % 3 {
+            0 => ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            },
+            1 => ConstraintSpec::Chance { delta: 0.05 },
+            _ => ConstraintSpec::Cbf { gamma: 0.3 },
+        };
+        let s = MpcSettings {
+            constraint,
+            ..MpcSettings::default()
+        };
+        let n = s.horizon_steps;
+        let (p, v) = (
+            [rng.range(0.8, 6.0), rng.range(-2.0, 2.0)],
+            [rng.range(-3.0, 1.0), rng.range(-1.0, 1.0)],
+        );
+        let var = rng.range(0.0, 0.02);
+        let mean = (1..=n)
+            .map(|k| {
+                let t = k as f64 * s.dt_s;
+                Vector2::new(p[0] + v[0] * t, p[1] + v[1] * t)
+            })
+            .collect();
+        let covs = (1..=n)
+            .map(|k| Matrix2::identity() * var * k as f64)
+            .collect();
+        let f = Forecast::new(s.dt_s, n, vec![0], mean, covs);
+        let prob = problem(&s, robot(rng.range(0.0, 2.0)), &f, &[]);
+        if horizon_infeasible(&s, &prob) {
+            proved += 1;
+            assert_eq!(
+                feasible_sequences(&s, &prob, &mut rng, 400),
+                0,
+                "scene {scene}: {:?} p {p:?} v {v:?} var {var}",
+                s.constraint
+            );
+        }
+    }
+    assert!(proved >= 5, "only {proved} scenes proved");
 }
