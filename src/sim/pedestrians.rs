@@ -36,6 +36,8 @@ pub struct Crowd<'s> {
     next_positions: Vec<Option<Vector2<f64>>>,
     agents: Vec<Agent>,
     index: Vec<usize>,
+    /// The crowd models' buffers, reused from step to step.
+    buffers: crowd::StepBuffers,
 }
 
 impl<'s> Crowd<'s> {
@@ -53,6 +55,7 @@ impl<'s> Crowd<'s> {
             next_positions: Vec::with_capacity(n),
             agents: Vec::new(),
             index: Vec::new(),
+            buffers: crowd::StepBuffers::default(),
         };
         for (i, p) in scene.pedestrians.iter().enumerate() {
             c.positions[i] = p.at(0);
@@ -173,7 +176,9 @@ impl<'s> Crowd<'s> {
             });
             self.index.push(i);
         }
-        crowd::step(&mut self.agents, Some(robot), walls, dt_s);
+        let opts = crowd::StepOptions::default();
+        let (agents, bufs) = (&mut self.agents, &mut self.buffers);
+        crowd::step_in(bufs, agents, Some(robot), walls, dt_s, &opts);
         for (a, &i) in self.agents.iter().zip(&self.index) {
             if a.behavior.is_some() {
                 new_pos[i] = Some(a.position);

@@ -15,7 +15,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::{Agent, Behavior, RobotDisc, StepOptions, step_with, waypoint_velocity};
+use super::{
+    Agent, Behavior, RobotDisc, StepBuffers, StepOptions, step_in, step_with, waypoint_velocity,
+};
 use crate::sim::geometry::Segment;
 
 /// Corridor of the speed bench (m).
@@ -79,6 +81,7 @@ pub fn time_steps(b: Behavior, n: usize, steps: usize, dt_s: f64) -> SpeedRow {
         .map(|a| a.preferred_velocity.x.signum())
         .collect();
     let mut times = Vec::with_capacity(steps);
+    let mut bufs = StepBuffers::default();
     for _ in 0..steps {
         for (a, &dir) in agents.iter_mut().zip(&dirs) {
             let end = CORRIDOR_LENGTH_M / 2.0;
@@ -89,7 +92,14 @@ pub fn time_steps(b: Behavior, n: usize, steps: usize, dt_s: f64) -> SpeedRow {
             a.preferred_velocity = waypoint_velocity(a.position, target, WALK_SPEED_M_S, dt_s);
         }
         let t0 = Instant::now();
-        step_with(&mut agents, None, &walls, dt_s, &StepOptions::default());
+        step_in(
+            &mut bufs,
+            &mut agents,
+            None,
+            &walls,
+            dt_s,
+            &StepOptions::default(),
+        );
         times.push(t0.elapsed().as_secs_f64() * 1e6);
     }
     times.sort_by(f64::total_cmp);

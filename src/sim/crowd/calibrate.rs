@@ -17,7 +17,10 @@ use serde::Serialize;
 
 use super::params::ParamsFile;
 use super::tracking::{Displacement, DisplacementSum, v2};
-use super::{Agent, Behavior, OrcaParams, SocialForceParams, step, waypoint_velocity};
+use super::{
+    Agent, Behavior, OrcaParams, SocialForceParams, StepBuffers, StepOptions, step_in,
+    waypoint_velocity,
+};
 use crate::data::{Scene, Track};
 use crate::sim::geometry::Segment;
 
@@ -128,6 +131,7 @@ fn one_pedestrian(d: &Dataset, t: usize, b: Behavior, s: &CalibrationSettings) -
         ..DisplacementSum::default()
     };
     let mut agents = Vec::new();
+    let mut bufs = StepBuffers::default();
     for k in me.start_step..me.end_step() - 1 {
         agents.clear();
         agents.push(Agent {
@@ -154,7 +158,14 @@ fn one_pedestrian(d: &Dataset, t: usize, b: Behavior, s: &CalibrationSettings) -
                 });
             }
         }
-        step(&mut agents, None, &d.walls, dt);
+        step_in(
+            &mut bufs,
+            &mut agents,
+            None,
+            &d.walls,
+            dt,
+            &StepOptions::default(),
+        );
         p = agents[0].position;
         v = agents[0].velocity;
         sum.add((p - v2(rec[k + 1 - me.start_step])).norm());

@@ -21,6 +21,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod guard;
 pub mod orca;
+pub mod orca_lp;
 pub mod params;
 pub mod social_force;
 pub mod tracking;
@@ -121,8 +122,36 @@ impl Default for StepOptions {
     }
 }
 
+/// Buffers of a crowd's steps, kept by whoever steps the crowd and reused from step to
+/// step so that a step allocates nothing once they have grown; nothing in them carries
+/// over from one step to the next (the result of a step does not depend on them).
+#[derive(Debug, Default)]
+pub struct StepBuffers {
+    orca: orca::OrcaBuffers,
+    bodies: Vec<guard::Body>,
+}
+
 /// [`step`] with explicit options.
 pub fn step_with(
+    agents: &mut [Agent],
+    robot: Option<&RobotDisc>,
+    walls: &[Segment],
+    dt_s: f64,
+    opts: &StepOptions,
+) {
+    step_in(
+        &mut StepBuffers::default(),
+        agents,
+        robot,
+        walls,
+        dt_s,
+        opts,
+    );
+}
+
+/// [`step_with`] in the caller's buffers.
+pub fn step_in(
+    bufs: &mut StepBuffers,
     agents: &mut [Agent],
     robot: Option<&RobotDisc>,
     walls: &[Segment],
@@ -132,7 +161,7 @@ pub fn step_with(
     if !(dt_s > 0.0 && dt_s.is_finite()) {
         return;
     }
-    let orca = orca::velocities(agents, robot, walls, dt_s);
+    orca::velocities(agents, robot, walls, dt_s, &mut bufs.orca);
     let path = robot.map(|r| guard::RobotPath::of(r, dt_s));
     let around = guard::Surroundings {
         robot: path.as_ref(),
@@ -140,10 +169,10 @@ pub fn step_with(
         contact_guard: opts.contact_guard,
     };
     social_force::advance(agents, robot, &around, dt_s);
-    let mut bodies = Vec::new();
+    let (orca, bodies) = (&bufs.orca.moves, &mut bufs.bodies);
     for (k, &(i, v)) in orca.moves.iter().enumerate() {
         let (from, near) = (agents[i].position, Some(orca.candidates(k)));
-        let d = guard::guarded(agents, i, from, v * dt_s, &around, &mut bodies, near);
+        let d = guard::guarded(agents, i, from, v * dt_s, &around, bodies, near);
         let a = &mut agents[i];
         a.velocity = d / dt_s;
         a.position += d;

@@ -1,10 +1,13 @@
 //! Optimal reciprocal collision avoidance (van den Berg, Guy, Lin & Manocha 2011) through
-//! `dodgy_2d`, the maintained Rust port of RVO2.
+//! [`super::orca_lp`], a trimmed copy of the half-planes and linear program of `dodgy_2d`
+//! 0.5.5 (the maintained Rust port of RVO2) that gives its results bit for bit but reuses
+//! its buffers ([`OrcaBuffers`], kept by the crowd from step to step) instead of
+//! allocating per agent.
 //!
 //! Each reactive ORCA agent picks the velocity closest to its preferred one that keeps it
 //! clear of its neighbours for `time_horizon_s` and of the walls for `wall_time_horizon_s`
 //! (a linear program over velocity half-planes, speed capped at `max_speed_m_s`), then
-//! holds it for the step. How the pieces map onto `dodgy_2d`:
+//! holds it for the step. How the pieces map onto `dodgy_2d` (and the copy):
 //!
 //! - Avoidance responsibility: a reactive neighbour that avoids pedestrians shares the
 //!   avoidance half and half (ORCA's reciprocity); a non-reactive pedestrian and the robot
@@ -27,7 +30,7 @@
 //!   agent keeps the nearest in a sorted list of at most [`MAX_NEIGHBOURS`] (the same
 //!   neighbours, in the same order, as a full sort) and collects the pedestrians its guarded
 //!   move could touch, so the guard does not scan everyone again; the buffers are reused
-//!   from agent to agent.
+//!   from agent to agent and from step to step.
 //! - Walls: each [`Segment`] is a two-vertex closed obstacle (solid on both sides, as in
 //!   RVO2), kept when it is within reach of the agent in `wall_time_horizon_s`; the
 //!   obstacle margin is the agent's radius.
@@ -35,15 +38,13 @@
 //!   first ORCA agent of the step before the conversion, and results converted back.
 //! - Determinism: `dodgy_2d` draws a random direction (thread-local RNG) only when two
 //!   agents overlap with exactly the relative velocity that would bring their centres
-//!   together in one step; a neighbour whose centre coincides with the agent's is
-//!   therefore moved by [`COINCIDENT_NUDGE_M`] along a direction fixed by the two indices,
-//!   so that case is never passed to it. No other randomness is involved.
+//!   together in one step (the copy takes `+x` there); a neighbour whose centre coincides
+//!   with the agent's is moved by [`COINCIDENT_NUDGE_M`] along a direction fixed by the
+//!   two indices, so that case is never reached. No randomness is involved.
 
-use std::borrow::Cow;
-
-use dodgy_2d::{Agent as DAgent, AvoidanceOptions, Obstacle, Vec2};
 use nalgebra::Vector2;
 
+use super::orca_lp::{AvoidanceOptions, LpAgent, V2, Workspace};
 use super::{Agent, Behavior, OrcaParams, RobotDisc};
 use crate::sim::geometry::Segment;
 
@@ -69,20 +70,22 @@ impl Default for OrcaParams {
     }
 }
 
-/// The walls of one step in `dodgy_2d`'s terms, relative to `origin`.
-struct OrcaScene {
-    origin: Vector2<f64>,
-    obstacles: Vec<Obstacle>,
-}
-
-/// What one agent's velocity is computed from; reused from agent to agent (no allocation
-/// per agent).
-#[derive(Default)]
-struct Scratch {
-    /// The nearest pedestrians as `(centre distance, index)`, in that order.
+/// ORCA's buffers, reused from agent to agent and from step to step (kept by the crowd,
+/// see [`super::StepBuffers`]); nothing in them carries over from one step to the next.
+#[derive(Debug, Default)]
+pub struct OrcaBuffers {
+    /// The step's result.
+    pub(super) moves: OrcaMoves,
+    /// Every wall as a two-vertex closed obstacle, relative to the step's origin.
+    walls: Vec<[V2; 2]>,
+    /// Those within reach of the present agent.
+    reachable: Vec<[V2; 2]>,
+    /// The present agent's nearest pedestrians as `(centre distance, index)`, in that order.
     near: Vec<(f64, usize)>,
-    /// Them, and the robot, in `dodgy_2d`'s terms.
-    neighbours: Vec<Cow<'static, DAgent>>,
+    /// Them, and the robot, as ORCA sees them.
+    neighbours: Vec<LpAgent>,
+    /// The half-planes and the linear program's constraints.
+    lp: Workspace,
 }
 
 /// The new velocities of the ORCA agents, and for each the pedestrians its guarded move
@@ -102,54 +105,67 @@ impl OrcaMoves {
     pub(super) fn candidates(&self, k: usize) -> &[usize] {
         &self.candidates[self.starts[k]..self.starts[k + 1]]
     }
+
+    fn clear(&mut self) {
+        self.moves.clear();
+        self.starts.clear();
+        self.starts.push(0);
+        self.candidates.clear();
+    }
 }
 
-fn f32v(v: Vector2<f64>) -> Vec2 {
-    Vec2::new(v.x as f32, v.y as f32)
+fn f32v(v: Vector2<f64>) -> V2 {
+    V2::new(v.x as f32, v.y as f32)
 }
 
-/// New velocities of the ORCA agents, from the state at the start of the step; nothing is
-/// moved here. One pass over the other agents per agent gives both its nearest neighbours
-/// and its guard candidates.
+/// New velocities of the ORCA agents, from the state at the start of the step, into
+/// `bufs.moves`; nothing is moved here. One pass over the other agents per agent gives
+/// both its nearest neighbours and its guard candidates.
 pub(super) fn velocities(
     agents: &[Agent],
     robot: Option<&RobotDisc>,
     walls: &[Segment],
     dt_s: f64,
-) -> OrcaMoves {
-    let mut out = OrcaMoves {
-        starts: vec![0],
-        ..OrcaMoves::default()
-    };
+    bufs: &mut OrcaBuffers,
+) {
+    bufs.moves.clear();
     let is_orca = |a: &Agent| matches!(a.behavior, Some(Behavior::Orca(_)));
     let Some(first) = agents.iter().find(|a| is_orca(a)) else {
-        return out;
+        return;
     };
-    let scene = OrcaScene::new(first.position, walls);
-    let mut scratch = Scratch {
-        near: Vec::with_capacity(MAX_NEIGHBOURS + 1),
-        neighbours: Vec::with_capacity(MAX_NEIGHBOURS + 1),
-    };
-    let mut obstacles: Vec<Cow<'_, Obstacle>> = Vec::with_capacity(walls.len());
+    // `f32` inside: positions relative to the first ORCA agent of the step.
+    let origin = first.position;
+    bufs.walls.clear();
+    bufs.walls.extend(
+        walls
+            .iter()
+            .map(|w| [f32v(w.a - origin), f32v(w.b - origin)]),
+    );
     for (i, a) in agents.iter().enumerate() {
         let Some(Behavior::Orca(p)) = a.behavior else {
             continue;
         };
-        nearest(agents, i, &p, dt_s, &mut scratch.near, &mut out.candidates);
-        out.starts.push(out.candidates.len());
+        let OrcaBuffers {
+            moves,
+            near,
+            walls: all,
+            reachable,
+            ..
+        } = &mut *bufs;
+        nearest(agents, i, &p, dt_s, near, &mut moves.candidates);
+        moves.starts.push(moves.candidates.len());
         let reach = p.wall_time_horizon_s * a.max_speed_m_s + a.radius_m;
-        obstacles.clear();
-        obstacles.extend(
+        reachable.clear();
+        reachable.extend(
             walls
                 .iter()
-                .zip(&scene.obstacles)
+                .zip(all.iter())
                 .filter(|(w, _)| w.distance(&a.position) <= reach)
-                .map(|(_, o)| Cow::Borrowed(o)),
+                .map(|(_, o)| *o),
         );
-        let v = scene.velocity(agents, i, &p, robot, &obstacles, &mut scratch, dt_s);
-        out.moves.push((i, v));
+        let v = velocity(agents, i, &p, robot, origin, dt_s, bufs);
+        bufs.moves.moves.push((i, v));
     }
-    out
 }
 
 /// The [`MAX_NEIGHBOURS`] nearest pedestrians of agent `i` within its neighbour distance
@@ -208,104 +224,92 @@ fn nearest(
     }
 }
 
-impl OrcaScene {
-    fn new(origin: Vector2<f64>, walls: &[Segment]) -> Self {
-        let obstacles = walls
-            .iter()
-            .map(|w| Obstacle::Closed {
-                vertices: vec![f32v(w.a - origin), f32v(w.b - origin)],
-            })
-            .collect();
-        OrcaScene { origin, obstacles }
+/// The velocity of agent `i` among the neighbours in `bufs.near`, the robot and the walls
+/// in `bufs.reachable`, all relative to `origin`.
+fn velocity(
+    agents: &[Agent],
+    i: usize,
+    p: &OrcaParams,
+    robot: Option<&RobotDisc>,
+    origin: Vector2<f64>,
+    dt_s: f64,
+    bufs: &mut OrcaBuffers,
+) -> Vector2<f64> {
+    let a = &agents[i];
+    let me = LpAgent {
+        position: f32v(a.position - origin),
+        velocity: f32v(a.velocity),
+        radius: (a.radius_m + SAFETY_MARGIN_M) as f32,
+        avoidance_responsibility: 1.0,
+    };
+    neighbours(agents, i, p, origin, dt_s, &bufs.near, &mut bufs.neighbours);
+    if let Some(r) = robot.filter(|_| a.sees_robot) {
+        let mut pos = r.position;
+        if (pos - a.position).norm() < COINCIDENT_NUDGE_M {
+            pos = a.position + Vector2::new(COINCIDENT_NUDGE_M, 0.0);
+        }
+        bufs.neighbours.push(LpAgent {
+            position: f32v(pos - origin),
+            velocity: f32v(r.velocity),
+            radius: (r.radius_m + SAFETY_MARGIN_M) as f32,
+            avoidance_responsibility: 0.0,
+        });
     }
-
-    /// The velocity of agent `i` among the neighbours in `scratch.near`, the robot and
-    /// `obstacles` (the walls within its reach).
-    #[allow(clippy::too_many_arguments)]
-    fn velocity(
-        &self,
-        agents: &[Agent],
-        i: usize,
-        p: &OrcaParams,
-        robot: Option<&RobotDisc>,
-        obstacles: &[Cow<'_, Obstacle>],
-        scratch: &mut Scratch,
-        dt_s: f64,
-    ) -> Vector2<f64> {
-        let a = &agents[i];
-        let me = DAgent {
-            position: f32v(a.position - self.origin),
-            velocity: f32v(a.velocity),
-            radius: (a.radius_m + SAFETY_MARGIN_M) as f32,
-            avoidance_responsibility: 1.0,
-        };
-        self.neighbours(agents, i, p, dt_s, scratch);
-        if let Some(r) = robot.filter(|_| a.sees_robot) {
-            let mut pos = r.position;
-            if (pos - a.position).norm() < COINCIDENT_NUDGE_M {
-                pos = a.position + Vector2::new(COINCIDENT_NUDGE_M, 0.0);
-            }
-            scratch.neighbours.push(Cow::Owned(DAgent {
-                position: f32v(pos - self.origin),
-                velocity: f32v(r.velocity),
-                radius: (r.radius_m + SAFETY_MARGIN_M) as f32,
-                avoidance_responsibility: 0.0,
-            }));
-        }
-        let options = AvoidanceOptions {
-            obstacle_margin: (a.radius_m + SAFETY_MARGIN_M) as f32,
-            time_horizon: p.time_horizon_s as f32,
-            obstacle_time_horizon: p.wall_time_horizon_s as f32,
-        };
-        let v = me.compute_avoiding_velocity(
-            &scratch.neighbours,
-            obstacles,
-            f32v(a.preferred_velocity),
-            a.max_speed_m_s as f32,
-            dt_s as f32,
-            &options,
-        );
-        let v = Vector2::new(f64::from(v.x), f64::from(v.y));
-        // The f32 speed cap may exceed the f64 one by an ulp.
-        let s = v.norm();
-        if s > a.max_speed_m_s {
-            v * (a.max_speed_m_s / s)
-        } else {
-            v
-        }
+    let options = AvoidanceOptions {
+        obstacle_margin: (a.radius_m + SAFETY_MARGIN_M) as f32,
+        time_horizon: p.time_horizon_s as f32,
+        obstacle_time_horizon: p.wall_time_horizon_s as f32,
+    };
+    let v = me.avoiding_velocity(
+        &bufs.neighbours,
+        &bufs.reachable,
+        f32v(a.preferred_velocity),
+        a.max_speed_m_s as f32,
+        dt_s as f32,
+        &options,
+        &mut bufs.lp,
+    );
+    let v = Vector2::new(f64::from(v.x), f64::from(v.y));
+    // The f32 speed cap may exceed the f64 one by an ulp.
+    let s = v.norm();
+    if s > a.max_speed_m_s {
+        v * (a.max_speed_m_s / s)
+    } else {
+        v
     }
+}
 
-    /// The pedestrians of `scratch.near` in `dodgy_2d`'s terms, into `scratch.neighbours`.
-    fn neighbours(
-        &self,
-        agents: &[Agent],
-        i: usize,
-        p: &OrcaParams,
-        dt_s: f64,
-        scratch: &mut Scratch,
-    ) {
-        let a = &agents[i];
-        scratch.neighbours.clear();
-        for &(d, j) in &scratch.near {
-            let b = &agents[j];
-            let mut pos = b.position;
-            if d < COINCIDENT_NUDGE_M {
-                let sign = if j > i { 1.0 } else { -1.0 };
-                pos = a.position + Vector2::new(sign * COINCIDENT_NUDGE_M, 0.0);
-            }
-            let mut vel = b.velocity;
-            if b.behavior.is_some() && b.avoids_pedestrians {
-                let rel_vel = a.velocity - b.velocity;
-                let r = a.radius_m + b.radius_m + 2.0 * SAFETY_MARGIN_M;
-                vel -= vo_correction(pos - a.position, rel_vel, r, p.time_horizon_s, dt_s) * 0.5;
-            }
-            scratch.neighbours.push(Cow::Owned(DAgent {
-                position: f32v(pos - self.origin),
-                velocity: f32v(vel),
-                radius: (b.radius_m + SAFETY_MARGIN_M) as f32,
-                avoidance_responsibility: 0.0,
-            }));
+/// The pedestrians `near` agent `i` as ORCA sees them, relative to `origin`, into `out`.
+fn neighbours(
+    agents: &[Agent],
+    i: usize,
+    p: &OrcaParams,
+    origin: Vector2<f64>,
+    dt_s: f64,
+    near: &[(f64, usize)],
+    out: &mut Vec<LpAgent>,
+) {
+    let a = &agents[i];
+    out.clear();
+    for &(d, j) in near {
+        let b = &agents[j];
+        let mut pos = b.position;
+        if d < COINCIDENT_NUDGE_M {
+            let sign = if j > i { 1.0 } else { -1.0 };
+            pos = a.position + Vector2::new(sign * COINCIDENT_NUDGE_M, 0.0);
         }
+        let mut vel = b.velocity;
+        if b.behavior.is_some() && b.avoids_pedestrians {
+            let rel_vel = a.velocity - b.velocity;
+            let r = a.radius_m + b.radius_m + 2.0 * SAFETY_MARGIN_M;
+            vel -= vo_correction(pos - a.position, rel_vel, r, p.time_horizon_s, dt_s) * 0.5;
+        }
+        out.push(LpAgent {
+            position: f32v(pos - origin),
+            velocity: f32v(vel),
+            radius: (b.radius_m + SAFETY_MARGIN_M) as f32,
+            avoidance_responsibility: 0.0,
+        });
     }
 }
 

@@ -94,7 +94,10 @@ struct SfStep {
     start: Vec<Vector2<f64>>,
 }
 
-/// Move every social force agent by `dt_s` (see the module documentation).
+/// Move every social force agent by `dt_s` (see the module documentation). Inlined into
+/// [`super::step_in`], as before the ORCA buffers were kept across steps (out of line it
+/// cost 2 % more instructions per bench step).
+#[inline]
 pub(super) fn advance(
     agents: &mut [Agent],
     robot: Option<&RobotDisc>,

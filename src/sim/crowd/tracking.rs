@@ -9,7 +9,7 @@
 use nalgebra::Vector2;
 use serde::Serialize;
 
-use super::{Agent, Behavior, step, tracking_velocity};
+use super::{Agent, Behavior, StepBuffers, StepOptions, step_in, tracking_velocity};
 use crate::data::Scene;
 use crate::sim::geometry::Segment;
 
@@ -99,6 +99,7 @@ pub fn replay_displacement(
     let mut sum = DisplacementSum::default();
     let mut agents = Vec::new();
     let mut index = Vec::new();
+    let mut bufs = StepBuffers::default();
     for k in 0..scene.num_steps().saturating_sub(1) {
         agents.clear();
         index.clear();
@@ -123,7 +124,14 @@ pub fn replay_displacement(
             });
             index.push((t, next));
         }
-        step(&mut agents, None, walls, dt);
+        step_in(
+            &mut bufs,
+            &mut agents,
+            None,
+            walls,
+            dt,
+            &StepOptions::default(),
+        );
         for (a, &(t, next)) in agents.iter().zip(&index) {
             state[t] = Some((a.position, a.velocity));
             sum.add((a.position - next).norm());
