@@ -5,7 +5,7 @@
 
 use nalgebra::Vector2;
 
-use super::crowd::{self, Agent, RobotDisc, tracking_velocity, waypoint_velocity};
+use super::crowd::{self, Agent, RecordedPath, RobotDisc, tracking_velocity, waypoint_velocity};
 use super::geometry::Segment;
 use super::sample::{Driver, PedTruth, SampledScene};
 
@@ -164,6 +164,15 @@ impl<'s> Crowd<'s> {
                     (v, b, r.max_speed_m_s, r.sees_robot, r.avoids_pedestrians)
                 }
             };
+            // A reactive replay's recording over the step: its wall force is measured
+            // from there (see `crowd::social_force`).
+            let recorded = match p.reactive.as_ref().map(|r| &r.driver) {
+                Some(Driver::Recording) => p
+                    .at(self.step)
+                    .zip(p.at(self.step + 1))
+                    .map(|(now, next)| RecordedPath::between(now, next, dt_s)),
+                _ => None,
+            };
             self.agents.push(Agent {
                 position: q,
                 velocity: self.velocities[i],
@@ -173,6 +182,7 @@ impl<'s> Crowd<'s> {
                 behavior,
                 sees_robot: sees,
                 avoids_pedestrians: avoids,
+                recorded,
             });
             self.index.push(i);
         }

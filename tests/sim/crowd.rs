@@ -30,6 +30,7 @@ fn walker(b: Behavior, at: Vector2<f64>) -> Agent {
         behavior: Some(b),
         sees_robot: true,
         avoids_pedestrians: true,
+        recorded: None,
     }
 }
 

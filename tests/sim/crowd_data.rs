@@ -30,8 +30,13 @@ fn a_reactive_replay_without_robot_reproduces_its_recording() {
         orca.finish()
     );
     let sf = Behavior::SocialForce(SocialForceParams::default());
-    let sf = replay_displacement(&scene, sf, &[], &s).finish();
-    assert!(sf.mean_m < 0.10, "{sf:?}");
+    let plain = replay_displacement(&scene, sf, &[], &s).finish();
+    assert!(plain.mean_m < 0.10, "{plain:?}");
+    // In its corridor too: the walls push a replay only beyond what they pushed at the
+    // recorded position (0.165 m when they pushed whole; 0.061 m now).
+    let walls = hermes_walls("boa-300-050-070").expect("width");
+    let walled = replay_displacement(&scene, sf, &walls, &s).finish();
+    assert!(walled.mean_m < 0.10, "{walled:?}");
 }
 
 #[test]

@@ -67,6 +67,7 @@ pub fn corridor_crowd(b: Behavior, n: usize) -> Vec<Agent> {
                 behavior: Some(b),
                 sees_robot: true,
                 avoids_pedestrians: true,
+                recorded: None,
             }
         })
         .collect()
@@ -169,6 +170,7 @@ pub fn contact_study(b: Behavior, guard: bool, seed: u64, draws: usize, dt_s: f6
             behavior: Some(b),
             sees_robot: true,
             avoids_pedestrians: true,
+            recorded: None,
         }];
         let mut gap = f64::INFINITY;
         for _ in 0..(20.0 / dt_s).ceil() as usize {

@@ -143,6 +143,7 @@ fn one_pedestrian(d: &Dataset, t: usize, b: Behavior, s: &CalibrationSettings) -
             behavior: Some(b),
             sees_robot: true,
             avoids_pedestrians: true,
+            recorded: None,
         });
         for (o, other) in d.scene.tracks.iter().enumerate() {
             if let (true, Some(q)) = (o != t, other.at(k)) {
@@ -155,6 +156,7 @@ fn one_pedestrian(d: &Dataset, t: usize, b: Behavior, s: &CalibrationSettings) -
                     behavior: None,
                     sees_robot: false,
                     avoids_pedestrians: false,
+                    recorded: None,
                 });
             }
         }

@@ -82,6 +82,33 @@ pub struct Agent {
     pub sees_robot: bool,
     /// Whether the other pedestrians are (false for a replay that reacts to the robot only).
     pub avoids_pedestrians: bool,
+    /// A reactive replay's recording over this step; `None` for everyone else. The social
+    /// force model then applies the walls' force as its change from the recorded position,
+    /// `F_wall(p) - F_wall(recorded)` (see [`social_force`]).
+    pub recorded: Option<RecordedPath>,
+}
+
+/// Where a replayed pedestrian's recording is over one step: at its start, and its
+/// velocity until the next recorded position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordedPath {
+    pub position: Vector2<f64>,
+    pub velocity: Vector2<f64>,
+}
+
+impl RecordedPath {
+    /// The recording between `now` (this step) and `next` (the next one, `dt_s` later).
+    pub fn between(now: Vector2<f64>, next: Vector2<f64>, dt_s: f64) -> Self {
+        RecordedPath {
+            position: now,
+            velocity: (next - now) / dt_s.max(1e-9),
+        }
+    }
+
+    /// The recorded position `t_s` into the step.
+    pub fn at(&self, t_s: f64) -> Vector2<f64> {
+        self.position + self.velocity * t_s
+    }
 }
 
 /// What the pedestrians see of the robot at this step.

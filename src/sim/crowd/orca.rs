@@ -386,6 +386,7 @@ mod tests {
                 behavior: (k % 3 != 0).then_some(Behavior::Orca(p)),
                 sees_robot: true,
                 avoids_pedestrians: true,
+                recorded: None,
             })
             .collect();
         let (mut near, mut candidates) = (Vec::new(), Vec::new());

@@ -20,6 +20,18 @@
 //! (with its own radius) when `sees_robot`; the other pedestrians, reactive or not, count
 //! when `avoids_pedestrians`. The speed never exceeds `max_speed_m_s`.
 //!
+//! Walls and reactive replays: a replayed pedestrian's recording already shows how the
+//! person kept off the walls, so for one ([`super::Agent::recorded`]) the wall term is
+//! only what the wall pushes beyond what it pushed at the recorded position `r` at that
+//! instant, `sum_W A_w max(exp(-d_iW / B_w) - exp(-d_rW / B_w), 0) n_iW`: nothing while
+//! it walks on its recording, a push back out when the robot crowds it toward a wall.
+//! Applied whole, the wall force pushed HERMES corridor replays 0.147 m off their
+//! recordings on average with no robot present. The plain vector difference
+//! `F_wall(i) - F_wall(r)` is not used: where a recording passes closer to a wall than
+//! the disc's radius allows (the guard keeps the disc out), or around a wall's end, the
+//! subtracted force pushed pedestrians into the wall and round its end to the far side
+//! (errors up to 6 m).
+//!
 //! Integration: the step `dt` is split into substeps of at most [`MAX_SUBSTEP_S`]; in each,
 //! the drive is integrated exactly (`v0 + (v - v0) exp(-h / tau)`, stable for any `tau`),
 //! the forces as constant accelerations, and the position with the new velocity
@@ -110,8 +122,8 @@ pub(super) fn advance(
     let substeps = (dt_s / MAX_SUBSTEP_S).ceil().max(1.0) as usize;
     let h = dt_s / substeps as f64;
     let mut bodies = Vec::new();
-    for _ in 0..substeps {
-        st.forces(agents, robot, around.walls);
+    for k in 0..substeps {
+        st.forces(agents, robot, around.walls, k as f64 * h);
         st.integrate(agents, around, h, &mut bodies);
     }
 }
@@ -158,8 +170,9 @@ impl SfStep {
         })
     }
 
-    /// Interaction and wall forces on every mover, from the positions at this instant.
-    fn forces(&mut self, agents: &[Agent], robot: Option<&RobotDisc>, walls: &[Segment]) {
+    /// Interaction and wall forces on every mover, from the positions at this instant,
+    /// `t_s` into the step.
+    fn forces(&mut self, agents: &[Agent], robot: Option<&RobotDisc>, walls: &[Segment], t_s: f64) {
         for (k, &i) in self.movers.iter().enumerate() {
             let a = &agents[i];
             let p = &self.params[k];
@@ -177,11 +190,17 @@ impl SfStep {
             if let Some(r) = robot.filter(|_| a.sees_robot) {
                 f += repulsion(a, dir, r.position, a.radius_m + r.radius_m, p);
             }
-            for w in walls {
-                let away = a.position - w.closest_point(&a.position);
-                let d = away.norm();
-                if d > 1e-12 {
-                    f += away / d * (p.wall_a_m_s2 * (-d / p.wall_b_m).exp());
+            match a.recorded {
+                None => {
+                    for w in walls {
+                        f += wall_repulsion(w, a.position, None, p);
+                    }
+                }
+                Some(r) => {
+                    let at = r.at(t_s);
+                    for w in walls {
+                        f += wall_repulsion(w, a.position, Some(at), p);
+                    }
                 }
             }
             self.accel[k] = f;
@@ -236,6 +255,27 @@ fn interaction_range(p: &SocialForceParams) -> f64 {
     }
 }
 
+/// Acceleration from wall `w` on a pedestrian centred at `at`; with `recorded`, only the
+/// part beyond the wall's push at that recorded position (see the module documentation).
+fn wall_repulsion(
+    w: &Segment,
+    at: Vector2<f64>,
+    recorded: Option<Vector2<f64>>,
+    p: &SocialForceParams,
+) -> Vector2<f64> {
+    let away = at - w.closest_point(&at);
+    let d = away.norm();
+    if d <= 1e-12 {
+        return Vector2::zeros();
+    }
+    let push = |d: f64| (-d / p.wall_b_m).exp();
+    let strength = match recorded {
+        None => push(d),
+        Some(r) => (push(d) - push(w.distance(&r))).max(0.0),
+    };
+    away / d * (p.wall_a_m_s2 * strength)
+}
+
 /// Unit walking direction of `a`, if it has one.
 fn walking_direction(a: &Agent) -> Option<Vector2<f64>> {
     [a.velocity, a.preferred_velocity]
@@ -268,4 +308,48 @@ fn repulsion(
     let f = p.a_m_s2 * ((r_ij - d) / p.b_m).exp() * w;
     let right = Vector2::new(e.y, -e.x);
     n * f + right * (RIGHT_HAND_BIAS * f * cos_phi.max(0.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{RecordedPath, step};
+    use super::*;
+
+    /// A replayed pedestrian at rest, recorded at rest `recorded_gap_m` from a wall at
+    /// `x = 0`, placed `gap_m` from it: its velocity (along `x`) after one step.
+    fn after_one_step(gap_m: f64, recorded_gap_m: f64) -> f64 {
+        let wall = Segment {
+            a: Vector2::new(0.0, -5.0),
+            b: Vector2::new(0.0, 5.0),
+        };
+        let mut agents = [Agent {
+            position: Vector2::new(gap_m, 0.0),
+            velocity: Vector2::zeros(),
+            radius_m: 0.15,
+            preferred_velocity: Vector2::zeros(),
+            max_speed_m_s: 2.0,
+            behavior: Some(Behavior::SocialForce(SocialForceParams::default())),
+            sees_robot: true,
+            avoids_pedestrians: true,
+            recorded: Some(RecordedPath {
+                position: Vector2::new(recorded_gap_m, 0.0),
+                velocity: Vector2::zeros(),
+            }),
+        }];
+        step(&mut agents, None, &[wall], 0.4);
+        assert_eq!(agents[0].velocity.y, 0.0);
+        agents[0].velocity.x
+    }
+
+    #[test]
+    fn a_replay_feels_only_the_wall_s_push_beyond_its_recording() {
+        // On its recording: no wall force (the plain model pushes it off at 4.1 m/s^2).
+        assert_eq!(after_one_step(0.5, 0.5), 0.0);
+        // Crowded 0.3 m toward the wall: pushed back out, by the excess over the recorded
+        // push (50 (exp(-1) - exp(-2.5)) = 14.3 m/s^2 at the start of the step).
+        let v = after_one_step(0.2, 0.5);
+        assert!(v > 1.0, "{v}");
+        // Farther from the wall than recorded: the wall does not pull it back.
+        assert_eq!(after_one_step(0.8, 0.5), 0.0);
+    }
 }

@@ -9,7 +9,7 @@
 use nalgebra::Vector2;
 use serde::Serialize;
 
-use super::{Agent, Behavior, StepBuffers, StepOptions, step_in, tracking_velocity};
+use super::{Agent, Behavior, RecordedPath, StepBuffers, StepOptions, step_in, tracking_velocity};
 use crate::data::Scene;
 use crate::sim::geometry::Segment;
 
@@ -121,6 +121,7 @@ pub fn replay_displacement(
                 behavior: Some(behavior),
                 sees_robot: true,
                 avoids_pedestrians: s.avoids_pedestrians,
+                recorded: Some(RecordedPath::between(now, next, dt)),
             });
             index.push((t, next));
         }
@@ -138,4 +139,45 @@ pub fn replay_displacement(
         }
     }
     sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Track;
+    use crate::sim::crowd::SocialForceParams;
+
+    /// One pedestrian walking at 1.3 m/s along `y`, `gap_m` from a wall at `x = 0`, 30
+    /// steps of 0.4 s.
+    fn beside_a_wall(gap_m: f64) -> (Scene, Vec<Segment>) {
+        let positions = (0..30).map(|k| [gap_m, -6.0 + 0.52 * k as f64]).collect();
+        let scene = Scene {
+            name: "beside a wall".into(),
+            dt_s: 0.4,
+            tracks: vec![Track {
+                id: 1,
+                start_step: 0,
+                positions,
+            }],
+        };
+        let wall = Segment {
+            a: Vector2::new(0.0, -20.0),
+            b: Vector2::new(0.0, 20.0),
+        };
+        (scene, vec![wall])
+    }
+
+    #[test]
+    fn a_social_force_replay_beside_a_wall_keeps_to_its_recording() {
+        // At 0.3 m from the wall its force is 50 exp(-1.5) = 11 m/s^2: applied whole, it
+        // pushes the pedestrian off a recording that already keeps that distance.
+        let sf = Behavior::SocialForce(SocialForceParams::default());
+        for gap in [0.3, 0.5, 1.0] {
+            let (scene, walls) = beside_a_wall(gap);
+            let d = replay_displacement(&scene, sf, &walls, &ReplaySettings::default());
+            let d = d.finish();
+            assert_eq!(d.points, 29);
+            assert!(d.max_m < 1e-9, "gap {gap} m: {d:?}");
+        }
+    }
 }
