@@ -5,7 +5,7 @@
 
 use nalgebra::Vector2;
 
-use super::crowd::{self, Agent, RobotDisc, tracking_velocity, waypoint_velocity};
+use super::crowd::{self, Agent, RecordedPath, RobotDisc, tracking_velocity, waypoint_velocity};
 use super::geometry::Segment;
 use super::sample::{Driver, PedTruth, SampledScene};
 
@@ -36,6 +36,8 @@ pub struct Crowd<'s> {
     next_positions: Vec<Option<Vector2<f64>>>,
     agents: Vec<Agent>,
     index: Vec<usize>,
+    /// The crowd models' buffers, reused from step to step.
+    buffers: crowd::StepBuffers,
 }
 
 impl<'s> Crowd<'s> {
@@ -53,6 +55,7 @@ impl<'s> Crowd<'s> {
             next_positions: Vec::with_capacity(n),
             agents: Vec::new(),
             index: Vec::new(),
+            buffers: crowd::StepBuffers::default(),
         };
         for (i, p) in scene.pedestrians.iter().enumerate() {
             c.positions[i] = p.at(0);
@@ -161,6 +164,15 @@ impl<'s> Crowd<'s> {
                     (v, b, r.max_speed_m_s, r.sees_robot, r.avoids_pedestrians)
                 }
             };
+            // A reactive replay's recording over the step: its wall force is measured
+            // from there (see `crowd::social_force`).
+            let recorded = match p.reactive.as_ref().map(|r| &r.driver) {
+                Some(Driver::Recording) => p
+                    .at(self.step)
+                    .zip(p.at(self.step + 1))
+                    .map(|(now, next)| RecordedPath::between(now, next, dt_s)),
+                _ => None,
+            };
             self.agents.push(Agent {
                 position: q,
                 velocity: self.velocities[i],
@@ -170,10 +182,13 @@ impl<'s> Crowd<'s> {
                 behavior,
                 sees_robot: sees,
                 avoids_pedestrians: avoids,
+                recorded,
             });
             self.index.push(i);
         }
-        crowd::step(&mut self.agents, Some(robot), walls, dt_s);
+        let opts = crowd::StepOptions::default();
+        let (agents, bufs) = (&mut self.agents, &mut self.buffers);
+        crowd::step_in(bufs, agents, Some(robot), walls, dt_s, &opts);
         for (a, &i) in self.agents.iter().zip(&self.index) {
             if a.behavior.is_some() {
                 new_pos[i] = Some(a.position);

@@ -21,6 +21,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod guard;
 pub mod orca;
+pub mod orca_lp;
 pub mod params;
 pub mod social_force;
 pub mod tracking;
@@ -81,6 +82,33 @@ pub struct Agent {
     pub sees_robot: bool,
     /// Whether the other pedestrians are (false for a replay that reacts to the robot only).
     pub avoids_pedestrians: bool,
+    /// A reactive replay's recording over this step; `None` for everyone else. The social
+    /// force model then applies the walls' force as its change from the recorded position,
+    /// `F_wall(p) - F_wall(recorded)` (see [`social_force`]).
+    pub recorded: Option<RecordedPath>,
+}
+
+/// Where a replayed pedestrian's recording is over one step: at its start, and its
+/// velocity until the next recorded position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordedPath {
+    pub position: Vector2<f64>,
+    pub velocity: Vector2<f64>,
+}
+
+impl RecordedPath {
+    /// The recording between `now` (this step) and `next` (the next one, `dt_s` later).
+    pub fn between(now: Vector2<f64>, next: Vector2<f64>, dt_s: f64) -> Self {
+        RecordedPath {
+            position: now,
+            velocity: (next - now) / dt_s.max(1e-9),
+        }
+    }
+
+    /// The recorded position `t_s` into the step.
+    pub fn at(&self, t_s: f64) -> Vector2<f64> {
+        self.position + self.velocity * t_s
+    }
 }
 
 /// What the pedestrians see of the robot at this step.
@@ -121,8 +149,36 @@ impl Default for StepOptions {
     }
 }
 
+/// Buffers of a crowd's steps, kept by whoever steps the crowd and reused from step to
+/// step so that a step allocates nothing once they have grown; nothing in them carries
+/// over from one step to the next (the result of a step does not depend on them).
+#[derive(Debug, Default)]
+pub struct StepBuffers {
+    orca: orca::OrcaBuffers,
+    bodies: Vec<guard::Body>,
+}
+
 /// [`step`] with explicit options.
 pub fn step_with(
+    agents: &mut [Agent],
+    robot: Option<&RobotDisc>,
+    walls: &[Segment],
+    dt_s: f64,
+    opts: &StepOptions,
+) {
+    step_in(
+        &mut StepBuffers::default(),
+        agents,
+        robot,
+        walls,
+        dt_s,
+        opts,
+    );
+}
+
+/// [`step_with`] in the caller's buffers.
+pub fn step_in(
+    bufs: &mut StepBuffers,
     agents: &mut [Agent],
     robot: Option<&RobotDisc>,
     walls: &[Segment],
@@ -132,7 +188,7 @@ pub fn step_with(
     if !(dt_s > 0.0 && dt_s.is_finite()) {
         return;
     }
-    let orca = orca::velocities(agents, robot, walls, dt_s);
+    orca::velocities(agents, robot, walls, dt_s, &mut bufs.orca);
     let path = robot.map(|r| guard::RobotPath::of(r, dt_s));
     let around = guard::Surroundings {
         robot: path.as_ref(),
@@ -140,10 +196,10 @@ pub fn step_with(
         contact_guard: opts.contact_guard,
     };
     social_force::advance(agents, robot, &around, dt_s);
-    let mut bodies = Vec::new();
+    let (orca, bodies) = (&bufs.orca.moves, &mut bufs.bodies);
     for (k, &(i, v)) in orca.moves.iter().enumerate() {
         let (from, near) = (agents[i].position, Some(orca.candidates(k)));
-        let d = guard::guarded(agents, i, from, v * dt_s, &around, &mut bodies, near);
+        let d = guard::guarded(agents, i, from, v * dt_s, &around, bodies, near);
         let a = &mut agents[i];
         a.velocity = d / dt_s;
         a.position += d;
