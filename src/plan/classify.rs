@@ -44,8 +44,8 @@ pub fn classify(s: &MpcSettings, prob: &Problem, status: SolveStatus) -> Option<
 /// Whether it is proved that every plan violates some row of some horizon step `k` by more
 /// than `violation_tol_m`, from an enclosure of every position an input sequence in the input
 /// box reaches at step `k` (the interval RK4 step applied `k` times to the box, with no
-/// splitting; the state bounds left out, so the enclosure is larger than the problem's and the
-/// proof stays sound). A pedestrian's hard or chance row of step `k` depends on `p_k` alone.
+/// splitting, each step's box cut to that step's speed and steering-angle bounds, which every
+/// plan meets: the enclosure still holds every plan's position, so the proof is sound). A pedestrian's hard or chance row of step `k` depends on `p_k` alone.
 /// For the CBF, rows `1..=k` all met within the tolerance give
 /// `h_k(p_k) >= (1 - gamma)^k h_0 - tol * sum_{i<k} (1 - gamma)^i` (unrolled), so a bound of
 /// `h_k` over the enclosure below that proves a violation. Wall rows are those of
@@ -62,6 +62,14 @@ pub fn horizon_infeasible(s: &MpcSettings, prob: &Problem) -> bool {
     let mut x: interval::StateBox = std::array::from_fn(|i| Interval::point(prob.x0[i]));
     for k in 1..=prob.n {
         x = interval::rk4_step_box(&x, &u, prob.dt_s, b);
+        // every plan meets the step's speed and steering bounds (hard bounds of the QP)
+        let (Some(vx), Some(delta)) = (
+            x[3].intersect(prob.vx_lo[k - 1], prob.vx_hi[k - 1]),
+            x[6].intersect(prob.delta_lo[k - 1], prob.delta_hi[k - 1]),
+        ) else {
+            return false;
+        };
+        (x[3], x[6]) = (vx, delta);
         if !x.iter().all(|i| i.lo.is_finite() && i.hi.is_finite()) {
             return false;
         }

@@ -64,6 +64,12 @@ impl Interval {
     }
 
     /// The two halves.
+    /// The part of the interval within `[lo, hi]`, None when they do not meet.
+    pub fn intersect(&self, lo: f64, hi: f64) -> Option<Interval> {
+        let (a, b) = (self.lo.max(lo), self.hi.min(hi));
+        (a <= b).then_some(Interval { lo: a, hi: b })
+    }
+
     pub fn split(&self) -> (Interval, Interval) {
         let m = self.mid();
         (Interval::new(self.lo, m), Interval::new(m, self.hi))

@@ -188,14 +188,39 @@ impl Rng {
     }
 }
 
-/// Whether the input sequence `us` meets every row of every horizon step within
-/// `violation_tol_m` (state bounds ignored: the proof's enclosure ignores them too).
+/// Whether a state of step `k` meets the step's speed and steering-angle bounds.
+fn within_bounds(prob: &Problem, k: usize, x: &State) -> bool {
+    (prob.vx_lo[k - 1]..=prob.vx_hi[k - 1]).contains(&x[3])
+        && (prob.delta_lo[k - 1]..=prob.delta_hi[k - 1]).contains(&x[6])
+}
+
+/// A random plan: per step a random input, drawn again (up to 20 times, then the input that
+/// holds speed and steering) while the next state breaks the step's bounds.
+fn random_plan(s: &MpcSettings, prob: &Problem, rng: &mut Rng) -> Vec<Input> {
+    let mut x = prob.x0;
+    (1..=prob.n)
+        .map(|k| {
+            let u = (0..20)
+                .map(|_| rng.input(s))
+                .find(|u| within_bounds(prob, k, &rk4_step(&x, u, prob.dt_s, &s.bicycle)))
+                .unwrap_or_else(Input::zeros);
+            x = rk4_step(&x, &u, prob.dt_s, &s.bicycle);
+            u
+        })
+        .collect()
+}
+
+/// Whether the input sequence `us` is a plan (every state within its step's bounds) meeting
+/// every row of every horizon step within `violation_tol_m`.
 fn sequence_meets(s: &MpcSettings, prob: &Problem, us: &[Input]) -> bool {
     let tol = s.violation_tol_m;
     let mut x = prob.x0;
     let mut prev = Vector2::new(x[0], x[1]);
     for (k, u) in (1..=prob.n).zip(us) {
         x = rk4_step(&x, u, prob.dt_s, &s.bicycle);
+        if !within_bounds(prob, k, &x) {
+            return false;
+        }
         let p = Vector2::new(x[0], x[1]);
         if !prob
             .tracks
@@ -219,7 +244,7 @@ fn sequence_meets(s: &MpcSettings, prob: &Problem, us: &[Input]) -> bool {
 fn feasible_sequences(s: &MpcSettings, prob: &Problem, rng: &mut Rng, tries: usize) -> usize {
     (0..tries)
         .filter(|_| {
-            let us: Vec<Input> = (0..prob.n).map(|_| rng.input(s)).collect();
+            let us = random_plan(s, prob, rng);
             sequence_meets(s, prob, &us)
         })
         .count()
