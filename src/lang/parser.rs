@@ -136,85 +136,36 @@ impl Parser {
     /// the comments before the closer and whether a blank line precedes those comments.
     fn entries(&mut self, closer: Option<&Token>) -> (Vec<Entry>, Vec<String>, bool) {
         let mut entries = Vec::new();
-        // comment lines waiting for the next entry; "" separates paragraphs
-        let mut pending: Vec<String> = Vec::new();
-        let mut pending_blank = false;
-        let mut blank = false;
-        let mut newlines = 0usize;
-        let mut seen_content = false;
+        let mut trivia = PendingTrivia::default();
         loop {
             if self.fatal {
-                return (entries, pending, pending_blank);
+                return trivia.finish(entries);
             }
             let t = self.peek().clone();
             match &t.tok {
                 Tok::Newline | Tok::Punct(';') => {
                     self.bump();
                     if t.tok == Tok::Newline {
-                        newlines += 1;
-                        if newlines >= 2 && seen_content {
-                            blank = true;
-                        }
+                        trivia.newline();
                     }
                 }
                 Tok::Comment(c) => {
                     self.bump();
-                    if pending.is_empty() {
-                        pending_blank = blank;
-                    } else if blank {
-                        pending.push(String::new());
-                    }
-                    blank = false;
-                    pending.push(c.to_string());
-                    newlines = 0;
-                    seen_content = true;
+                    trivia.comment(c);
                 }
+                Tok::Punct('}') if closer.is_some() => return trivia.finish(entries),
                 Tok::Punct('}') => {
-                    if closer.is_some() {
-                        return (entries, pending, pending_blank);
-                    }
-                    let r = self.stray_brace(&t).unwrap_or_else(|| {
-                        Report::new(
-                            Code::UnbalancedBrace,
-                            self.file,
-                            t.start..t.end,
-                            "unmatched `}`",
-                        )
-                        .hint("remove it, or add the `{` it closes")
-                    });
-                    self.error(r);
+                    self.unmatched_brace(&t);
                     self.bump();
                 }
                 Tok::Eof => {
                     if let Some(open) = closer {
-                        self.error(
-                            Report::new(
-                                Code::UnbalancedBrace,
-                                self.file,
-                                t.start..t.end,
-                                "unexpected end of file: unclosed `{`",
-                            )
-                            .label(self.file, open.start..open.end, "this `{` is never closed")
-                            .hint("add the missing `}` (is the file truncated?)"),
-                        );
+                        self.unclosed_brace(&t, open);
                     }
-                    return (entries, pending, pending_blank);
+                    return trivia.finish(entries);
                 }
                 Tok::Ident(_) => {
-                    let blank_before = if pending.is_empty() {
-                        blank
-                    } else {
-                        pending_blank
-                    };
-                    let mut leading = std::mem::take(&mut pending);
-                    if !leading.is_empty() && blank {
-                        // a blank line between the comments and the entry is kept
-                        leading.push(String::new());
-                    }
-                    blank = false;
-                    pending_blank = false;
-                    newlines = 0;
-                    seen_content = true;
+                    let (blank_before, leading) = trivia.take_for_entry();
                     match self.entry() {
                         Ok(mut e) => {
                             e.trivia.blank_before = blank_before;
@@ -231,6 +182,34 @@ impl Parser {
                 }
             }
         }
+    }
+
+    /// A `}` that closes nothing.
+    fn unmatched_brace(&mut self, t: &Token) {
+        let r = self.stray_brace(t).unwrap_or_else(|| {
+            Report::new(
+                Code::UnbalancedBrace,
+                self.file,
+                t.start..t.end,
+                "unmatched `}`",
+            )
+            .hint("remove it, or add the `{` it closes")
+        });
+        self.error(r);
+    }
+
+    /// The end of the file `t` inside the block opened by `open`.
+    fn unclosed_brace(&mut self, t: &Token, open: &Token) {
+        self.error(
+            Report::new(
+                Code::UnbalancedBrace,
+                self.file,
+                t.start..t.end,
+                "unexpected end of file: unclosed `{`",
+            )
+            .label(self.file, open.start..open.end, "this `{` is never closed")
+            .hint("add the missing `}` (is the file truncated?)"),
+        );
     }
 
     /// Skip to the end of the current entry, balancing brackets.
@@ -729,5 +708,67 @@ fn open_char(close: char) -> char {
         ')' => '(',
         ']' => '[',
         _ => '{',
+    }
+}
+
+/// The comments and blank lines read since the last entry, waiting for the next one (or
+/// for the block's end).
+#[derive(Default)]
+struct PendingTrivia {
+    /// Comment lines; "" separates paragraphs.
+    pending: Vec<String>,
+    /// A blank line precedes the first pending comment.
+    pending_blank: bool,
+    /// A blank line since the last comment or entry.
+    blank: bool,
+    /// Newlines since the last comment or entry.
+    newlines: usize,
+    /// A comment or entry has been read in this block.
+    seen_content: bool,
+}
+
+impl PendingTrivia {
+    fn newline(&mut self) {
+        self.newlines += 1;
+        if self.newlines >= 2 && self.seen_content {
+            self.blank = true;
+        }
+    }
+
+    fn comment(&mut self, c: &str) {
+        if self.pending.is_empty() {
+            self.pending_blank = self.blank;
+        } else if self.blank {
+            self.pending.push(String::new());
+        }
+        self.blank = false;
+        self.pending.push(c.to_string());
+        self.newlines = 0;
+        self.seen_content = true;
+    }
+
+    /// An entry starts: whether a blank line precedes it (or its comments), and its leading
+    /// comments (with a blank line between them and the entry kept as "").
+    fn take_for_entry(&mut self) -> (bool, Vec<String>) {
+        let blank_before = if self.pending.is_empty() {
+            self.blank
+        } else {
+            self.pending_blank
+        };
+        let mut leading = std::mem::take(&mut self.pending);
+        if !leading.is_empty() && self.blank {
+            leading.push(String::new());
+        }
+        self.blank = false;
+        self.pending_blank = false;
+        self.newlines = 0;
+        self.seen_content = true;
+        (blank_before, leading)
+    }
+
+    /// The block ends: its entries, the comments left before the closer and whether a blank
+    /// line precedes them.
+    fn finish(self, entries: Vec<Entry>) -> (Vec<Entry>, Vec<String>, bool) {
+        (entries, self.pending, self.pending_blank)
     }
 }
