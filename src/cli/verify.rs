@@ -439,25 +439,7 @@ pub fn run_golden(g: &GlobalArgs, c: GoldenCommand) -> CliResult {
 
 pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
     let prepared = load(g, std::slice::from_ref(&a.file))?;
-    let p = match &a.scenario {
-        Some(name) => prepared
-            .iter()
-            .find(|p| &p.plan.name == name)
-            .ok_or_else(|| {
-                CliError::bad_input(format!(
-                    "{}: no scenario `{name}`; it has: {}",
-                    a.file.display(),
-                    prepared
-                        .iter()
-                        .map(|p| p.plan.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ))
-            })?,
-        None => prepared
-            .first()
-            .ok_or_else(|| CliError::bad_input("no scenario in the file"))?,
-    };
+    let p = replay_scenario(&a, &prepared)?;
     let planned = crate::verify::planned_runs(&p.plan, None);
     if a.run >= planned {
         return Err(CliError::bad_input(format!(
@@ -473,24 +455,7 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
             code: EXIT_ERROR,
             message: format!("run {}: {e}", a.run),
         })?;
-    let last = trace.robot.len().saturating_sub(1);
-    let steps: Vec<usize> = if a.times.is_empty() {
-        let mut v = vec![0, last / 3, 2 * last / 3, last];
-        v.dedup();
-        v
-    } else {
-        let end_s = last as f64 * p.plan.world.dt_s;
-        for t in a.times.iter().filter(|t| !(0.0..=end_s).contains(*t)) {
-            eprintln!(
-                "note: --times {t} s is outside the episode (0 to {end_s:.1} s); showing the {}",
-                if *t > end_s { "end" } else { "start" }
-            );
-        }
-        a.times
-            .iter()
-            .map(|t| ((t / p.plan.world.dt_s).round().max(0.0) as usize).min(last))
-            .collect()
-    };
+    let steps = picture_steps(&a.times, trace.robot.len(), p.plan.world.dt_s);
     let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("replay"));
     std::fs::create_dir_all(&dir)
         .map_err(|e| CliError::internal(format!("{}: {e}", dir.display())))?;
@@ -505,8 +470,8 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
     );
     let still = dir.join(format!("{stem}-run{}.svg", a.run));
     let anim = dir.join(format!("{stem}-run{}-anim.svg", a.run));
-    let write = |path: &Path, text: String| {
-        std::fs::write(path, text)
+    let write = |path: &Path, bytes: &[u8]| {
+        std::fs::write(path, bytes)
             .map_err(|e| CliError::internal(format!("{}: {e}", path.display())))
     };
     let settings = crate::report::svg::PictureSettings {
@@ -517,18 +482,60 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
     if a.png {
         let png = dir.join(format!("{stem}-run{}.png", a.run));
         let bytes = crate::report::png::svg_to_png(&still_svg).map_err(CliError::internal)?;
-        std::fs::write(&png, bytes)
-            .map_err(|e| CliError::internal(format!("{}: {e}", png.display())))?;
+        write(&png, &bytes)?;
         println!("wrote {}", png.display());
     }
-    write(&still, still_svg)?;
-    write(
-        &anim,
-        crate::report::svg::replay_animation_svg(&p.plan.world, &trace, &title),
-    )?;
+    write(&still, still_svg.as_bytes())?;
+    let anim_svg = crate::report::svg::replay_animation_svg(&p.plan.world, &trace, &title);
+    write(&anim, anim_svg.as_bytes())?;
     println!("{}", serde_json::to_string_pretty(&m).unwrap_or_default());
     println!("wrote {} and {}", still.display(), anim.display());
     Ok(EXIT_OK)
+}
+
+/// The scenario `replay` shows: the one named by `--scenario`, else the file's first.
+fn replay_scenario<'a>(a: &ReplayArgs, prepared: &'a [Prepared]) -> Result<&'a Prepared, CliError> {
+    match &a.scenario {
+        Some(name) => prepared
+            .iter()
+            .find(|p| &p.plan.name == name)
+            .ok_or_else(|| {
+                CliError::bad_input(format!(
+                    "{}: no scenario `{name}`; it has: {}",
+                    a.file.display(),
+                    prepared
+                        .iter()
+                        .map(|p| p.plan.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            }),
+        None => prepared
+            .first()
+            .ok_or_else(|| CliError::bad_input("no scenario in the file")),
+    }
+}
+
+/// The control steps the still picture shows: at `times` (seconds, clamped to the episode,
+/// with a note for each outside it), else the start, thirds and end of `frames` steps.
+fn picture_steps(times: &[f64], frames: usize, dt_s: f64) -> Vec<usize> {
+    let last = frames.saturating_sub(1);
+    if times.is_empty() {
+        let mut v = vec![0, last / 3, 2 * last / 3, last];
+        v.dedup();
+        return v;
+    }
+    let end_s = last as f64 * dt_s;
+    for t in times.iter().filter(|t| !(0.0..=end_s).contains(*t)) {
+        eprintln!(
+            "note: --times {t} s is outside the episode (0 to {end_s:.1} s); showing the {}",
+            if *t > end_s { "end" } else { "start" }
+        );
+    }
+    times
+        .iter()
+        .map(|t| ((t / dt_s).round().max(0.0) as usize).min(last))
+        .collect()
 }
 
 pub fn run_bench_mc(g: &GlobalArgs, a: BenchMcArgs) -> CliResult {
