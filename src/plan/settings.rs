@@ -199,6 +199,13 @@ impl MpcSettings {
 
     /// Check every field once; [`super::Mpc::new`] calls this.
     pub fn validate(&self) -> Result<(), PlanError> {
+        self.validate_problem()?;
+        self.validate_robot()?;
+        self.validate_solver()
+    }
+
+    /// The horizon, the pedestrians in the QP, the constraint and the cost weights.
+    fn validate_problem(&self) -> Result<(), PlanError> {
         let max = crate::scenario::defaults::MAX_HORIZON_STEPS as usize;
         if self.horizon_steps == 0 || self.horizon_steps > max {
             return Err(bad(
@@ -207,13 +214,7 @@ impl MpcSettings {
                 "must be at least 1 and at most scenario::defaults::MAX_HORIZON_STEPS",
             ));
         }
-        if self.max_pedestrians > 1000 {
-            return Err(bad(
-                "max_pedestrians",
-                self.max_pedestrians as f64,
-                "must be at most 1000",
-            ));
-        }
+        at_most_pedestrians("max_pedestrians", self.max_pedestrians)?;
         positive("dt_s", self.dt_s)?;
         match self.constraint {
             ConstraintSpec::Hard { sigma_multiple } => {
@@ -239,7 +240,11 @@ impl MpcSettings {
         for &s in &self.weights.s {
             non_negative("weights.s", s)?;
         }
-        non_negative("weights.terminal_scale", self.weights.terminal_scale)?;
+        non_negative("weights.terminal_scale", self.weights.terminal_scale)
+    }
+
+    /// The robot's and pedestrians' sizes and the bicycle model.
+    fn validate_robot(&self) -> Result<(), PlanError> {
         non_negative("robot_radius_m", self.robot_radius_m)?;
         non_negative(
             "default_pedestrian_radius_m",
@@ -253,7 +258,11 @@ impl MpcSettings {
         positive("bicycle.max_steer_rate_rad_s", b.max_steer_rate_rad_s)?;
         positive("bicycle.max_steer_rad", b.max_steer_rad)?;
         positive("bicycle.max_speed_m_s", b.max_speed_m_s)?;
-        non_negative("bicycle.max_reverse_speed_m_s", b.max_reverse_speed_m_s)?;
+        non_negative("bicycle.max_reverse_speed_m_s", b.max_reverse_speed_m_s)
+    }
+
+    /// Penalties, tolerances and iteration limits of the solver.
+    fn validate_solver(&self) -> Result<(), PlanError> {
         positive("slack_penalty", self.slack_penalty)?;
         positive("wall_slack_penalty", self.wall_slack_penalty)?;
         non_negative("wall_margin_m", self.wall_margin_m)?;
@@ -271,13 +280,7 @@ impl MpcSettings {
         if self.rti_max_qps == 0 {
             return Err(bad("rti_max_qps", 0.0, "must be >= 1"));
         }
-        if self.multi_start_pedestrians > 1000 {
-            return Err(bad(
-                "multi_start_pedestrians",
-                self.multi_start_pedestrians as f64,
-                "must be at most 1000",
-            ));
-        }
+        at_most_pedestrians("multi_start_pedestrians", self.multi_start_pedestrians)?;
         if self.qp_max_iterations == 0 {
             return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));
         }
@@ -285,7 +288,16 @@ impl MpcSettings {
         non_negative(
             "heading_reference_radius_m",
             self.heading_reference_radius_m,
-        )?;
-        Ok(())
+        )
     }
+}
+
+/// The most pedestrians a setting may name (QP slots, multi-start guesses).
+pub const MAX_SETTING_PEDESTRIANS: usize = 1000;
+
+fn at_most_pedestrians(field: &'static str, n: usize) -> Result<(), PlanError> {
+    if n > MAX_SETTING_PEDESTRIANS {
+        return Err(bad(field, n as f64, "must be at most 1000"));
+    }
+    Ok(())
 }
