@@ -201,14 +201,7 @@ impl StepState {
             }
             // the exact stage blocks at this iterate: the Newton attempt's Hessian, and
             // convexified the next QP's
-            let raw = hessian::hessian_blocks(
-                s,
-                &self.layout,
-                &self.prob,
-                &self.it,
-                &self.slots,
-                &self.curvature,
-            );
+            let raw = self.exact_blocks(s);
             if attempt && self.newton_step(s, &raw) {
                 self.relinearise(s);
                 continue;
@@ -220,17 +213,23 @@ impl StepState {
         }
     }
 
-    /// RTI preparation: the QP's Hessian and linear cost at the iterate (everything but the
-    /// current state, which enters in [`StepState::feedback_rti`]).
-    pub fn prepare_rti(&mut self, s: &MpcSettings) -> PreparedQp {
-        let raw = hessian::hessian_blocks(
+    /// The Lagrangian's exact stage blocks at the iterate, with the current curvature
+    /// multipliers.
+    fn exact_blocks(&self, s: &MpcSettings) -> Vec<RawBlock> {
+        hessian::hessian_blocks(
             s,
             &self.layout,
             &self.prob,
             &self.it,
             &self.slots,
             &self.curvature,
-        );
+        )
+    }
+
+    /// RTI preparation: the QP's Hessian and linear cost at the iterate (everything but the
+    /// current state, which enters in [`StepState::feedback_rti`]).
+    pub fn prepare_rti(&mut self, s: &MpcSettings) -> PreparedQp {
+        let raw = self.exact_blocks(s);
         let p_trip = hessian::qp_hessian(s, &self.layout, &raw);
         let q_qp = self.centred_cost(&p_trip);
         PreparedQp { p_trip, q_qp }
