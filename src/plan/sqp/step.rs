@@ -181,15 +181,10 @@ impl StepState {
         }
     }
 
-    /// Iterate until the KKT test passes, the QP budget is spent, or a QP fails. In RTI, the
-    /// preparation and the feedback at the state the step was set up at.
+    /// The converged SQP: iterate until the KKT test passes, the QP budget is spent, or a QP
+    /// fails. (RTI steps run [`StepState::prepare_rti`] and [`StepState::feedback_rti`].)
     pub fn solve(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>) {
-        if self.rti {
-            let prepared = self.prepare_rti(s);
-            let x0 = self.prob.x0;
-            self.feedback_rti(s, qp, prepared, &x0);
-            return;
-        }
+        debug_assert!(!self.rti, "an RTI step is prepared and fed back, not solved");
         loop {
             if self.stop_test(s) {
                 self.converged = true;
