@@ -170,12 +170,10 @@ fn collision_upper_bound(
         }
         ConstraintSpec::Cbf { gamma } => {
             let h0 = constraints::barrier(&pos(&prob.x0), &t.mean_at(0), &t.cov_at(0), r, a0).0;
-            let decay = 1.0 - gamma;
-            let (mut factor, mut slack_sum) = (1.0, 0.0);
-            for _ in 0..k {
-                slack_sum += factor;
-                factor *= decay;
-            }
+            // (1 - gamma)^k and sum_{i<k} (1 - gamma)^i = (1 - (1 - gamma)^k) / gamma (gamma > 0
+            // is validated)
+            let factor = (1.0 - gamma).powi(k as i32);
+            let slack_sum = (1.0 - factor) / gamma;
             let tol = s.violation_tol_m;
             d - hard_radius(r, a0, &cov, 1.0) - (factor * h0 - tol * slack_sum) - tol
         }
