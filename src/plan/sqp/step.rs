@@ -184,7 +184,10 @@ impl StepState {
     /// The converged SQP: iterate until the KKT test passes, the QP budget is spent, or a QP
     /// fails. (RTI steps run [`StepState::prepare_rti`] and [`StepState::feedback_rti`].)
     pub fn solve(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>) {
-        debug_assert!(!self.rti, "an RTI step is prepared and fed back, not solved");
+        debug_assert!(
+            !self.rti,
+            "an RTI step is prepared and fed back, not solved"
+        );
         loop {
             if self.stop_test(s) {
                 self.converged = true;
