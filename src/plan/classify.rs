@@ -30,13 +30,20 @@ use crate::scenario::ConstraintSpec;
 /// Input-box pieces the proof may examine before it gives up (not proved).
 pub const MAX_BOXES: usize = 4096;
 
-/// The class of a step with `status` (none when it is `Solved`).
-pub fn classify(s: &MpcSettings, prob: &Problem, status: SolveStatus) -> Option<Unsolved> {
+/// The class of a step with `status` (none when it is `Solved`); `locally_infeasible`: the
+/// step's phase-1 solve converged with slack (used only when no proof holds).
+pub fn classify(
+    s: &MpcSettings,
+    prob: &Problem,
+    status: SolveStatus,
+    locally_infeasible: bool,
+) -> Option<Unsolved> {
     match status {
         SolveStatus::Solved => None,
         _ if first_step_infeasible(s, prob) || horizon_infeasible(s, prob) => {
             Some(Unsolved::Infeasible)
         }
+        _ if locally_infeasible => Some(Unsolved::LocallyInfeasible),
         _ => Some(Unsolved::NotConverged),
     }
 }

@@ -34,7 +34,11 @@ pub enum Unsolved {
     /// Proved: every input violates a row of the first horizon step (a pedestrian's
     /// collision row or a wall) by more than `MpcSettings::violation_tol_m`.
     Infeasible,
-    /// Not proved infeasible: the solver ended without a constraint-respecting converged plan.
+    /// Not proved, but the phase-1 solve from the returned plan converged with slack: the
+    /// plan is a stationary point of the constraint violation, so no plan near it meets every
+    /// row (a distant one may). See `plan::sqp`'s `phase1` module.
+    LocallyInfeasible,
+    /// Neither: the solver ended without a constraint-respecting converged plan.
     NotConverged,
 }
 

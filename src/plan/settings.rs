@@ -111,6 +111,24 @@ pub struct MpcSettings {
     pub multi_start_max: u32,
     /// Pedestrians (most relevant first) whose left and right passes are guesses. Default 2.
     pub multi_start_pedestrians: usize,
+    /// Rollouts per round of the sampled phase-1 search ([`super::sqp`]'s `sampled` module)
+    /// that a converged-SQP step runs when its solves (the warm start's and any multi-start
+    /// guesses') all end with slack above `slack_tol_m`; the SQP is solved again from the
+    /// best rollout when that rollout meets every row, and that solve is kept when it is
+    /// clean. 0 = off; not used in RTI. Default 0 (off): with 400 samples and 20 rounds the
+    /// unsolved steps of the shipped corridor scenarios fell by a quarter to a third, but the
+    /// closed loop got worse in two of four (in following, plans that meet the CBF now lead the
+    /// robot into states where it is infeasible later and it turns away: goal 0.973 -> 0.873,
+    /// three collisions), measured in `book/src/planner.md#sampled-rescue`. Suggested when
+    /// on: 400.
+    pub rescue_samples: u32,
+    /// Rounds of the cross-entropy update of the sampled search (it stops early once the
+    /// whole elite set meets every row).
+    pub rescue_rounds: u32,
+    /// Whether a converged-SQP step that still ends with slack runs the phase-1 solve of
+    /// [`super::sqp`]'s `phase1` module, which classifies it
+    /// [`super::Unsolved::LocallyInfeasible`] when it converges with slack. Not used in RTI.
+    pub phase1_check: bool,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
     /// Weight (m/s) of the time of closest approach in the relevance score. Default 0.25.
@@ -148,6 +166,9 @@ impl Default for MpcSettings {
             rti_max_qps: 3,
             multi_start_max: 0,
             multi_start_pedestrians: 2,
+            rescue_samples: 0,
+            rescue_rounds: 20,
+            phase1_check: true,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,
@@ -281,6 +302,20 @@ impl MpcSettings {
             return Err(bad("rti_max_qps", 0.0, "must be >= 1"));
         }
         at_most_pedestrians("multi_start_pedestrians", self.multi_start_pedestrians)?;
+        if self.rescue_samples > MAX_RESCUE_SAMPLES {
+            return Err(bad(
+                "rescue_samples",
+                f64::from(self.rescue_samples),
+                "must be at most settings::MAX_RESCUE_SAMPLES (100000)",
+            ));
+        }
+        if self.rescue_samples > 0 && !(1..=MAX_RESCUE_ROUNDS).contains(&self.rescue_rounds) {
+            return Err(bad(
+                "rescue_rounds",
+                f64::from(self.rescue_rounds),
+                "must be in 1..=settings::MAX_RESCUE_ROUNDS (1000) when rescue_samples > 0",
+            ));
+        }
         if self.qp_max_iterations == 0 {
             return Err(bad("qp_max_iterations", 0.0, "must be >= 1"));
         }
@@ -294,6 +329,11 @@ impl MpcSettings {
 
 /// The most pedestrians a setting may name (QP slots, multi-start guesses).
 pub const MAX_SETTING_PEDESTRIANS: usize = 1000;
+
+/// Most rollouts per round the sampled rescue search may take (a bound on its time).
+pub const MAX_RESCUE_SAMPLES: u32 = 100_000;
+/// Most rounds the sampled rescue search may take.
+pub const MAX_RESCUE_ROUNDS: u32 = 1000;
 
 fn at_most_pedestrians(field: &'static str, n: usize) -> Result<(), PlanError> {
     if n > MAX_SETTING_PEDESTRIANS {

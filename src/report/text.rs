@@ -185,7 +185,7 @@ fn episode_lines(o: &mut String, s: &ScenarioResult) {
     );
     let _ = writeln!(
         o,
-        "  per episode: {:.2} s below {SAFETY_DISTANCE_M} m, {:.2} s intimate (<{INTIMATE_M} m), {:.2} s personal (<{PERSONAL_M} m); {} fallbacks, {} of {} steps not fully solved ({} infeasible, {} not converged); scene acceptance {:.3}",
+        "  per episode: {:.2} s below {SAFETY_DISTANCE_M} m, {:.2} s intimate (<{INTIMATE_M} m), {:.2} s personal (<{PERSONAL_M} m); {} fallbacks, {} of {} steps not fully solved ({} infeasible, {} locally infeasible, {} not converged); scene acceptance {:.3}",
         m.time_below_safety_s_mean,
         m.time_intimate_s_mean,
         m.time_personal_s_mean,
@@ -193,6 +193,7 @@ fn episode_lines(o: &mut String, s: &ScenarioResult) {
         m.unsolved_steps,
         m.control_steps,
         m.infeasible_steps,
+        m.locally_infeasible_steps,
         m.not_converged_steps,
         m.acceptance_rate
     );
@@ -283,13 +284,13 @@ fn rate_ci(rate: f64, n: u64) -> String {
 /// then the verdicts.
 pub fn check_markdown(r: &CheckResult) -> String {
     let mut o = String::new();
-    o.push_str("| scenario | n | success | collision | by robot | by pedestrian | wall | goal | length m | time to goal s | min dist m | unsolved steps (infeasible, not converged) | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    o.push_str("| scenario | n | success | collision | by robot | by pedestrian | wall | goal | length m | time to goal s | min dist m | unsolved steps (infeasible, locally infeasible, not converged) | solve ms (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for s in &r.scenarios {
         let m = &s.metrics;
         let n = s.runs_done as u64 - s.errors.len() as u64;
         let _ = writeln!(
             o,
-            "| {} | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} of {} ({}, {}) | {:.1} |",
+            "| {} | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} of {} ({}, {}, {}) | {:.1} |",
             md_code(&s.name),
             rate_ci(m.success_rate, n),
             rate_ci(m.collision_rate, n),
@@ -303,6 +304,7 @@ pub fn check_markdown(r: &CheckResult) -> String {
             m.unsolved_steps,
             m.control_steps,
             m.infeasible_steps,
+            m.locally_infeasible_steps,
             m.not_converged_steps,
             s.timing.solve_ms_mean
         );

@@ -92,10 +92,12 @@ pub struct EpisodeMetrics {
     pub fallbacks: u32,
     /// Steps whose status was not `Solved`.
     pub unsolved_steps: u32,
-    /// Of those, the steps proved infeasible at the first horizon step and the rest
-    /// ([`crate::plan::Unsolved`]).
+    /// Of those, the steps proved infeasible, those with a local infeasibility certificate,
+    /// and the rest ([`crate::plan::Unsolved`]).
     #[serde(default)]
     pub infeasible_steps: u32,
+    #[serde(default)]
+    pub locally_infeasible_steps: u32,
     #[serde(default)]
     pub not_converged_steps: u32,
     /// Minimum clearance to walls / obstacles (surface; negative = through a wall).
@@ -131,6 +133,7 @@ impl EpisodeMetrics {
             fallbacks: 0,
             unsolved_steps: 0,
             infeasible_steps: 0,
+            locally_infeasible_steps: 0,
             not_converged_steps: 0,
             min_wall_clearance_m: None,
             scene_attempts,
@@ -432,6 +435,7 @@ impl<'a> Episode<'a> {
             self.m.unsolved_steps += 1;
             match out.unsolved {
                 Some(Unsolved::Infeasible) => self.m.infeasible_steps += 1,
+                Some(Unsolved::LocallyInfeasible) => self.m.locally_infeasible_steps += 1,
                 _ => self.m.not_converged_steps += 1,
             }
         }

@@ -153,10 +153,12 @@ pub struct MetricSummary {
     pub fallbacks: u64,
     pub control_steps: u64,
     pub unsolved_steps: u64,
-    /// Of those, the steps proved infeasible at the first horizon step and the rest
-    /// (summed [`crate::sim::EpisodeMetrics`] counts).
+    /// Of those, the steps proved infeasible, those with a local infeasibility certificate,
+    /// and the rest (summed [`crate::sim::EpisodeMetrics`] counts).
     #[serde(default)]
     pub infeasible_steps: u64,
+    #[serde(default)]
+    pub locally_infeasible_steps: u64,
     #[serde(default)]
     pub not_converged_steps: u64,
     /// Accepted scenes / scene draws (1 = the assumptions never rejected a draw). The draws
@@ -565,6 +567,10 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     s.control_steps = ok.iter().map(|m| u64::from(m.steps)).sum();
     s.unsolved_steps = ok.iter().map(|m| u64::from(m.unsolved_steps)).sum();
     s.infeasible_steps = ok.iter().map(|m| u64::from(m.infeasible_steps)).sum();
+    s.locally_infeasible_steps = ok
+        .iter()
+        .map(|m| u64::from(m.locally_infeasible_steps))
+        .sum();
     s.not_converged_steps = ok.iter().map(|m| u64::from(m.not_converged_steps)).sum();
     let timing: Vec<&Timing> = ok.iter().map(|m| &m.timing).collect();
     t.solve_ms_mean = timing.iter().map(|x| x.solve_ms_mean).sum::<f64>() / n;

@@ -334,3 +334,110 @@ fn horizon_proof_is_sound_on_random_scenes() {
     }
     assert!(proved >= 5, "only {proved} scenes proved");
 }
+
+/// A standing pedestrian 2 m ahead of a robot driving at it, with a slack penalty so low
+/// that violating the hard row is cheaper than going around: the SQP converges with slack,
+/// but the problem is feasible (braking or swerving meets every row).
+fn cheap_slack_scene(s: &MpcSettings) -> (Forecast, State) {
+    (forecast(s, [2.0, 0.0], [0.0, 0.0]), robot(1.0))
+}
+
+#[test]
+fn a_feasible_step_with_an_inexact_slack_penalty_is_not_called_infeasible() {
+    let s = MpcSettings {
+        constraint: ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        slack_penalty: 1e-2,
+        ..MpcSettings::default()
+    };
+    let (f, x0) = cheap_slack_scene(&s);
+    let req = PlanRequest {
+        x0,
+        goal: Vector2::new(10.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[0.15],
+        half_planes: &[],
+        wall_segments: &[],
+    };
+    let prob = problem(&s, x0, &f, &[]);
+    let mut rng = Rng(11);
+    assert!(
+        feasible_sequences(&s, &prob, &mut rng, 3000) > 0,
+        "the scene must be feasible for this test to mean anything"
+    );
+    let mut mpc = Mpc::new(s).expect("valid settings");
+    let out = mpc.step(&req);
+    assert_eq!(out.status, SolveStatus::SolvedWithSlack);
+    let report = mpc.last_report().expect("a report");
+    assert!(
+        !report.locally_infeasible,
+        "phase 1 must find the feasible plan"
+    );
+    assert_eq!(out.unsolved, Some(Unsolved::NotConverged));
+}
+
+#[test]
+fn a_proved_infeasible_step_also_gets_the_phase_one_certificate() {
+    // a robot at full speed 0.9 m behind a standing pedestrian's hard disc (0.45 m): no plan
+    // exists, so a phase-1 solve that converges must end with slack
+    for (name, constraint) in [
+        (
+            "hard",
+            ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            },
+        ),
+        ("cbf", ConstraintSpec::Cbf { gamma: 0.3 }),
+        ("chance", ConstraintSpec::Chance { delta: 0.05 }),
+    ] {
+        let s = MpcSettings {
+            constraint,
+            ..MpcSettings::default()
+        };
+        let f = forecast(&s, [0.9, 0.0], [0.0, 0.0]);
+        let req = PlanRequest {
+            x0: robot(1.5),
+            goal: Vector2::new(10.0, 0.0),
+            forecast: &f,
+            pedestrian_radius_m: &[0.15],
+            half_planes: &[],
+            wall_segments: &[],
+        };
+        let mut mpc = Mpc::new(s).expect("valid settings");
+        let out = mpc.step(&req);
+        assert_eq!(
+            out.unsolved,
+            Some(Unsolved::Infeasible),
+            "{name}: the proof comes first"
+        );
+        let report = mpc.last_report().expect("a report");
+        assert!(
+            report.locally_infeasible,
+            "{name}: phase 1 converges with slack"
+        );
+        assert!(report.max_slack_m > s_tol(), "{name}");
+    }
+}
+
+fn s_tol() -> f64 {
+    MpcSettings::default().slack_tol_m
+}
+
+#[test]
+fn the_phase_one_certificate_is_classified_only_when_no_proof_holds() {
+    use crowdspec::plan::classify::classify;
+    let s = MpcSettings::default();
+    let far = forecast(&s, [8.0, 3.0], [0.0, 0.0]);
+    let prob = problem(&s, robot(0.5), &far, &[]);
+    let st = SolveStatus::SolvedWithSlack;
+    assert_eq!(
+        classify(&s, &prob, st, true),
+        Some(Unsolved::LocallyInfeasible)
+    );
+    assert_eq!(classify(&s, &prob, st, false), Some(Unsolved::NotConverged));
+    assert_eq!(classify(&s, &prob, SolveStatus::Solved, true), None);
+    let f = forecast(&s, [1.0, 0.0], [-1.5, 0.0]);
+    let proved = problem(&s, robot(1.5), &f, &[]);
+    assert_eq!(classify(&s, &proved, st, false), Some(Unsolved::Infeasible));
+}

@@ -25,6 +25,8 @@ mod kkt;
 mod merit;
 mod multistart;
 mod newton;
+mod phase1;
+mod sampled;
 mod step;
 #[cfg(test)]
 mod tests;
@@ -66,6 +68,9 @@ pub struct SolveReport {
     pub trace: Vec<(KktResidual, f64)>,
     /// Accepted active-set Newton steps (not counted as QPs in `StepOutcome::sqp_iterations`).
     pub newton_steps: u32,
+    /// The phase-1 solve from the returned plan converged with slack (a local infeasibility
+    /// certificate; false when it did not run or did not converge). See the `phase1` module.
+    pub locally_infeasible: bool,
 }
 
 /// What one control step leaves for the next: the plan for the warm start, the applied input
@@ -214,7 +219,67 @@ impl Mpc {
         if multistart::wanted(&self.s, &st) {
             st = self.multi_start(req, st);
         }
+        if self.s.rescue_samples > 0 && multistart::needs_rescue(&self.s, &st) {
+            st = self.sampled_rescue(req, st);
+        }
+        if self.s.phase1_check && multistart::needs_rescue(&self.s, &st) {
+            self.phase1(req, &mut st);
+        }
         st
+    }
+
+    /// The phase-1 solve from `st`'s plan ([`phase1`]): sets `st.locally_infeasible` when it
+    /// converges with slack; its QPs and QP time are counted in `st`.
+    fn phase1(&mut self, req: &PlanRequest<'_>, st: &mut StepState) {
+        let s1 = phase1::settings(&self.s);
+        let patterns = Some(Patterns {
+            layout: st.layout,
+            cost: st.cost_p.clone(),
+            rows: st.rows.a.clone(),
+        });
+        let guess = Some(st.it.clone());
+        let mut p = StepState::new(&s1, req, &self.memory, patterns, &mut self.qp, guess);
+        p.solve(&s1, &mut self.qp);
+        st.qps += p.qps;
+        st.qp_time_s += p.qp_time_s;
+        st.locally_infeasible = p.converged && multistart::needs_rescue(&s1, &p);
+    }
+
+    /// The sampled search ([`sampled::search`]) around the plan `first` ended with, then
+    /// around the guess it started from; when a search's best rollout meets every row, the SQP
+    /// is solved again from it, and that solve is kept when it is clean, or when it meets every
+    /// row without converging while `first` does not. The QPs and QP time of every solve are
+    /// counted.
+    fn sampled_rescue(&mut self, req: &PlanRequest<'_>, first: StepState) -> StepState {
+        let s = &self.s;
+        let budget = sampled::SampledSearch {
+            samples: s.rescue_samples as usize,
+            rounds: s.rescue_rounds as usize,
+        };
+        // around the plan the solve ended with, then around the guess it started from
+        let found = [&first.it.us, &first.start.us]
+            .into_iter()
+            .find_map(|seed| {
+                let (violation, guess) = sampled::search(s, &first.prob, seed, budget);
+                (violation <= 0.0).then_some(guess)
+            });
+        let Some(guess) = found else {
+            return first;
+        };
+        let patterns = Some(Patterns {
+            layout: first.layout,
+            cost: first.cost_p.clone(),
+            rows: first.rows.a.clone(),
+        });
+        let mut cand = StepState::new(s, req, &self.memory, patterns, &mut self.qp, Some(guess));
+        cand.solve(s, &mut self.qp);
+        let (qps, qp_time_s) = (first.qps + cand.qps, first.qp_time_s + cand.qp_time_s);
+        let better = multistart::clean(s, &cand)
+            || (multistart::respects_rows(s, &cand) && !multistart::respects_rows(s, &first));
+        let mut kept = if better { cand } else { first };
+        kept.qps = qps;
+        kept.qp_time_s = qp_time_s;
+        kept
     }
 
     /// Real-time iteration: the preparation at the state predicted by the last step (the
@@ -286,7 +351,8 @@ impl Mpc {
         let input = s.bicycle.clamp_input(&applied.us[0]);
         let feedback_time_s = t_feedback.elapsed().as_secs_f64();
         let (violations, wall_violation) = fallback::violations(s, &st.prob, &applied.xs);
-        let unsolved = super::classify::classify(s, &st.prob, applied.status);
+        let unsolved =
+            super::classify::classify(s, &st.prob, applied.status, st.locally_infeasible);
         let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
         let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
         let selected: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();
@@ -325,6 +391,7 @@ impl Mpc {
             iterate: applied.it,
             trace: st.trace,
             newton_steps: st.newton_steps,
+            locally_infeasible: st.locally_infeasible,
         });
         StepOutcome {
             input,

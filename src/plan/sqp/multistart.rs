@@ -30,10 +30,24 @@ const PASS_CLEARANCE_M: f64 = 0.2;
 /// iterations does not: measured on the canonical benchmark, retrying those raised the CBF
 /// median step time by 30 %.
 pub(super) fn wanted(s: &MpcSettings, st: &StepState) -> bool {
+    s.multi_start_max > 0 && needs_rescue(s, st)
+}
+
+/// Whether a converged-SQP solve ended with slack above `slack_tol_m` (no
+/// constraint-respecting plan found), so that other initial guesses may help.
+pub(super) fn needs_rescue(s: &MpcSettings, st: &StepState) -> bool {
     s.mode == SolverMode::Sqp
-        && s.multi_start_max > 0
         && !st.failed
         && (st.it.max_slack() > s.slack_tol_m || st.it.max_wall_slack() > s.slack_tol_m)
+}
+
+/// Whether a finished solve's iterate needs no slack above `slack_tol_m` (finite, not
+/// failed), converged or not.
+pub(super) fn respects_rows(s: &MpcSettings, st: &StepState) -> bool {
+    !st.failed
+        && st.it.all_finite()
+        && st.it.max_slack() <= s.slack_tol_m
+        && st.it.max_wall_slack() <= s.slack_tol_m
 }
 
 /// Whether a finished solve is clean: converged, finite, no slack above `slack_tol_m`.

@@ -82,6 +82,8 @@ pub(super) struct StepState {
     pub trace: Vec<(KktResidual, f64)>,
     /// How the rows of the first horizon step depend on `x_0` (for [`StepState::inject_state`]).
     pub first: FirstStage,
+    /// The phase-1 solve from the final plan converged with slack ([`super::phase1`]).
+    pub locally_infeasible: bool,
 }
 
 /// The `x_0` Jacobians of the rows that see the current state: the first dynamics rows
@@ -178,6 +180,7 @@ impl StepState {
             newton_steps: 0,
             trace: Vec::new(),
             first,
+            locally_infeasible: false,
         }
     }
 

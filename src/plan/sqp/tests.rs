@@ -241,3 +241,129 @@ fn only_complementarity_failing_is_told_apart() {
     let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
     assert!(!kkt::only_complementarity_fails(&s, &r), "{r:?}");
 }
+
+/// A corridor (centre `|y| <= 1.2`) with one pedestrian standing 3 m ahead of the robot (at
+/// 0.8 m/s, heading +x), 0.3 m to its left, its covariance growing 0.01 m^2 per step: the
+/// problem of one control step. (Standing: the CBF row `h_k >= (1 - gamma) h_{k-1}` cannot
+/// be met by a robot that cannot back away from a pedestrian walking at it at `v` once
+/// `h < v dt / gamma`, 1.47 m at 1.1 m/s.)
+fn oncoming(s: &MpcSettings) -> super::super::problem::Problem {
+    let n = s.horizon_steps;
+    let mean = (1..=n).map(|_| Vector2::new(3.0, 0.3)).collect();
+    let cov = (1..=n)
+        .map(|k| Matrix2::identity() * (0.01 * k as f64))
+        .collect();
+    let f = Forecast::new(s.dt_s, n, vec![0], mean, cov);
+    let walls = [
+        super::super::HalfPlane {
+            normal: Vector2::new(0.0, 1.0),
+            offset: 1.2,
+        },
+        super::super::HalfPlane {
+            normal: Vector2::new(0.0, -1.0),
+            offset: 1.2,
+        },
+    ];
+    let req = PlanRequest {
+        x0: State::from([0.0, 0.0, 0.0, 0.8, 0.0, 0.0, 0.0]),
+        goal: Vector2::new(10.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[0.3],
+        half_planes: &walls,
+        wall_segments: &[],
+    };
+    super::super::problem::Problem::new(&req, super::super::Input::zeros(), s)
+}
+
+/// The largest violation of `prob`'s rows by `it`'s states, with the problem's own rows
+/// ([`super::super::problem::Problem::collision_row`], `wall_plane`) and bounds.
+fn worst_row(s: &MpcSettings, prob: &super::super::problem::Problem, it: &Iterate) -> f64 {
+    let mut worst = f64::NEG_INFINITY;
+    for k in 1..=prob.n {
+        let (x, xm) = (&it.xs[k], &it.xs[k - 1]);
+        let (p, pm) = (Vector2::new(x[0], x[1]), Vector2::new(xm[0], xm[1]));
+        for t in &prob.tracks {
+            worst = worst.max(-prob.collision_row(s, t, k, &p, &pm).value);
+        }
+        for h in 0..prob.num_walls() {
+            let w = prob.wall_plane(s, h, &p, &pm);
+            worst = worst.max(w.normal.dot(&p) - w.offset);
+        }
+        worst = worst
+            .max(x[3] - prob.vx_hi[k - 1])
+            .max(prob.vx_lo[k - 1] - x[3])
+            .max(x[6] - prob.delta_hi[k - 1])
+            .max(prob.delta_lo[k - 1] - x[6]);
+    }
+    worst
+}
+
+#[test]
+fn the_sampled_search_finds_a_plan_that_meets_every_row_and_repeats_itself() {
+    for constraint in [
+        crate::scenario::ConstraintSpec::Cbf { gamma: 0.3 },
+        crate::scenario::ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        crate::scenario::ConstraintSpec::Chance { delta: 0.05 },
+    ] {
+        let s = MpcSettings {
+            constraint: constraint.clone(),
+            ..MpcSettings::default()
+        };
+        let prob = oncoming(&s);
+        // straight ahead at full force: the seed itself runs into the pedestrian
+        let seed = vec![super::super::Input::new(s.bicycle.max_force_n, 0.0); prob.n];
+        let straight = super::super::dynamics::rollout(&prob.x0, &seed, prob.dt_s, &s.bicycle);
+        let straight = Iterate::without_slack(straight, seed.clone());
+        assert!(worst_row(&s, &prob, &straight) > 0.1, "{constraint:?}");
+        let budget = super::sampled::SampledSearch {
+            samples: 400,
+            rounds: 20,
+        };
+        let (v, it) = super::sampled::search(&s, &prob, &seed, budget);
+        assert_eq!(v, 0.0, "{constraint:?}");
+        // the rollout meets the problem's own rows (the search's chance rows are conservative)
+        assert!(worst_row(&s, &prob, &it) <= 1e-12, "{constraint:?}");
+        let again = super::sampled::search(&s, &prob, &seed, budget);
+        assert_eq!(again.1, it, "seeded: the same problem gives the same guess");
+    }
+}
+
+#[test]
+fn the_sampled_search_reports_what_it_could_not_meet() {
+    // at 1.5 m/s, 0.9 m behind a standing pedestrian's hard disc (0.6 m): no plan exists
+    let s = MpcSettings {
+        constraint: crate::scenario::ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        ..MpcSettings::default()
+    };
+    let n = s.horizon_steps;
+    let f = Forecast::new(
+        s.dt_s,
+        n,
+        vec![0],
+        vec![Vector2::new(0.9, 0.0); n],
+        vec![Matrix2::zeros(); n],
+    );
+    let req = PlanRequest {
+        x0: State::from([0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]),
+        goal: Vector2::new(10.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[0.3],
+        half_planes: &[],
+        wall_segments: &[],
+    };
+    let prob = super::super::problem::Problem::new(&req, super::super::Input::zeros(), &s);
+    let budget = super::sampled::SampledSearch {
+        samples: 200,
+        rounds: 10,
+    };
+    let (v, it) = super::sampled::search(&s, &prob, &[], budget);
+    assert!(v > 0.0);
+    assert!(
+        (worst_row(&s, &prob, &it) - v).abs() < 1e-9,
+        "the same measure for hard rows"
+    );
+}
