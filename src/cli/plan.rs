@@ -3,7 +3,7 @@ use std::path::PathBuf;
 
 use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
 use crate::plan::bench::{BenchOptions, BenchReport, BenchResult, run_bench};
-use crate::plan::export::{EXPORT_SCHEMA_VERSION, OcpExport};
+use crate::plan::export::{EXPORT_SCHEMA_VERSION, ExportEpisode, OcpExport};
 use crate::plan::settings::MULTI_START_ALL;
 
 #[derive(Debug, clap::Args)]
@@ -123,6 +123,23 @@ pub fn render_text(r: &BenchReport) -> String {
     out
 }
 
+/// Write an OCP export file (schema in `book/src/ocp-export.md`).
+pub fn write_export(
+    path: &std::path::Path,
+    source: String,
+    episodes: Vec<ExportEpisode>,
+) -> Result<(), CliError> {
+    let file = OcpExport {
+        schema_version: EXPORT_SCHEMA_VERSION,
+        source,
+        episodes,
+    };
+    let text =
+        serde_json::to_string(&file).map_err(|e| CliError::internal(format!("export: {e}")))?;
+    std::fs::write(path, text)
+        .map_err(|e| CliError::internal(format!("cannot write {}: {e}", path.display())))
+}
+
 pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
     if a.repeats == 0 {
         return Err(CliError::bad_input("--repeats must be at least 1"));
@@ -143,19 +160,12 @@ pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
     let report = run_bench(machine_description(), &opts)
         .map_err(|e| CliError::internal(format!("bench planner: {e}")))?;
     if let Some(path) = &a.export {
-        let file = OcpExport {
-            schema_version: EXPORT_SCHEMA_VERSION,
-            source: format!(
-                "crowdspec {} bench planner, canonical scene seed {}",
-                env!("CARGO_PKG_VERSION"),
-                a.seed
-            ),
-            episodes: report.export.clone(),
-        };
-        let text =
-            serde_json::to_string(&file).map_err(|e| CliError::internal(format!("export: {e}")))?;
-        std::fs::write(path, text)
-            .map_err(|e| CliError::internal(format!("cannot write {}: {e}", path.display())))?;
+        let source = format!(
+            "crowdspec {} bench planner, canonical scene seed {}",
+            env!("CARGO_PKG_VERSION"),
+            a.seed
+        );
+        write_export(path, source, report.export.clone())?;
     }
     if a.json {
         let text = serde_json::to_string_pretty(&report)

@@ -419,6 +419,34 @@ struct Config {
     export: Option<String>,
 }
 
+/// Give each exported instance the per-step minimum of its times over the repeats (the
+/// figure the benchmark rows use; the instances are recorded in the first repeat, and every
+/// repeat solves the same problems).
+fn least_disturbed_times(
+    export: &mut [ExportEpisode],
+    configs: &[Config],
+    episodes: &[Vec<Episode>],
+) {
+    let exported = configs
+        .iter()
+        .zip(episodes)
+        .filter(|(c, _)| c.export.is_some());
+    for (e, (_, eps)) in export.iter_mut().zip(exported) {
+        for inst in &mut e.instances {
+            let min = |f: fn(&StepRecord) -> f64| {
+                eps.iter()
+                    .filter_map(|ep| ep.steps.get(inst.step))
+                    .map(f)
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let t = &mut inst.solution.timing;
+            t.solve_time_s = min(|s| s.solve_time_s);
+            t.qp_time_s = min(|s| s.qp_time_s);
+            t.feedback_time_s = min(|s| s.feedback_time_s);
+        }
+    }
+}
+
 /// Run the canonical benchmark (and the scaling study).
 ///
 /// The repeats are interleaved: each repeat runs every configuration once, in a fixed order,
@@ -484,6 +512,7 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
             }
         }
     }
+    least_disturbed_times(&mut export, &configs, &episodes);
     let mut rows: Vec<BenchResult> = configs
         .iter()
         .zip(&episodes)

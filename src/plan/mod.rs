@@ -96,6 +96,12 @@ pub struct StepOutcome {
 /// A closed-loop planner. One instance per episode (it keeps its warm start).
 pub trait Planner: Send {
     fn step(&mut self, request: &PlanRequest<'_>) -> StepOutcome;
+
+    /// The settings and solve report of the last step, for an OCP export
+    /// ([`export::OcpInstance::from_step`]); none for a planner without them.
+    fn solve_report(&self) -> Option<(&MpcSettings, &SolveReport)> {
+        None
+    }
 }
 
 pub mod bench;

@@ -396,6 +396,27 @@ fn bench_report_and_export_have_the_documented_shape() {
     let back: OcpInstance = serde_json::from_str(&text).expect("parse");
     assert_eq!(back.solution.inputs.len(), inst.solution.inputs.len());
     assert_eq!(back.selected, inst.selected);
+    // every instance's `cost` is the objective at its own states and inputs (what a reference
+    // solver recomputes; RTI iterates have large dynamics defects, so the cost of the rolled-out
+    // plan differs), and its times are those of the benchmark rows (the per-step minimum)
+    for e in &r.export {
+        for inst in &e.instances {
+            let sol = &inst.solution;
+            let c = inst.cost_of(&sol.states, &sol.inputs);
+            assert!(
+                (c - sol.cost).abs() <= 1e-9 * sol.cost.abs(),
+                "{} step {}: recomputed {c} vs exported {}",
+                e.name,
+                inst.step,
+                sol.cost
+            );
+            assert!(
+                sol.timing.solve_time_s > 0.0 && sol.timing.qp_time_s <= sol.timing.solve_time_s
+            );
+            assert_eq!(sol.defects.len(), inst.settings.horizon_steps);
+            assert!(inst.initial_guess.is_some());
+        }
+    }
 }
 
 #[test]

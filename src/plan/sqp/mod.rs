@@ -48,7 +48,9 @@ use warm::PreviousPlan;
 pub struct SolveReport {
     /// The step's OCP as the solver saw it (resampled forecast, bounds, walls).
     pub problem: Problem,
-    /// The problem's cost at the returned iterate (without the slack penalty).
+    /// The problem's cost of the applied plan (the returned iterate's inputs, clamped and
+    /// rolled out; without the slack penalty). [`ocp_cost`] of `iterate` gives that of the
+    /// multiple-shooting iterate itself.
     pub cost: f64,
     /// Largest collision slack of the returned iterate (m).
     pub max_slack_m: f64,
@@ -66,6 +68,15 @@ pub struct SolveReport {
     pub trace: Vec<(KktResidual, f64)>,
     /// Accepted active-set Newton steps (not counted as QPs in `StepOutcome::sqp_iterations`).
     pub newton_steps: u32,
+    /// The QP's layout (how `multipliers` splits into rows).
+    pub layout: Layout,
+    /// The multipliers of every QP row at the solver's last iterate (from its last QP or
+    /// Newton step, rows in [`Layout`] order, clarabel's signs: `y >= 0` on the inequality
+    /// rows); none when no QP gave any or a QP failed.
+    pub multipliers: Option<Vec<f64>>,
+    /// The iterate the solve started from (the shifted warm start, the cold roll-out or, after
+    /// a multi-start, the guess of the kept solve).
+    pub start: Iterate,
 }
 
 /// What one control step leaves for the next: the plan for the warm start, the applied input
@@ -154,7 +165,15 @@ impl Mpc {
     pub fn cost(&self, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
         merit::cost(&self.s, prob, xs, us)
     }
+}
 
+/// The OCP cost of states and inputs (stage 0 included, slack penalty excluded), as the
+/// solver computes it.
+pub fn ocp_cost(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
+    merit::cost(s, prob, xs, us)
+}
+
+impl Mpc {
     /// Brake (a non-finite state: nothing can be planned).
     fn brake_outcome(&mut self, x0: &State, t0: Instant) -> StepOutcome {
         let u = fallback::brake_input(&self.s, x0);
@@ -290,12 +309,13 @@ impl Mpc {
         let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
         let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
         let selected: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();
-        let full = match &st.y {
-            Some(y) if !st.failed && y.len() == l.num_rows() => {
-                Some((l, selected.clone(), y.clone()))
-            }
-            _ => None,
-        };
+        let multipliers =
+            st.y.as_ref()
+                .filter(|y| !st.failed && y.len() == l.num_rows())
+                .cloned();
+        let full = multipliers
+            .as_ref()
+            .map(|y| (l, selected.clone(), y.clone()));
         let curvature = match (&st.curvature.dynamics, &st.curvature.collision) {
             (Some(d), Some(c)) if !st.failed => {
                 Some((d.clone(), warm::keyed_collision(l.n, c, prob, slots)))
@@ -325,6 +345,9 @@ impl Mpc {
             iterate: applied.it,
             trace: st.trace,
             newton_steps: st.newton_steps,
+            layout: l,
+            multipliers,
+            start: st.start,
         });
         StepOutcome {
             input,
@@ -344,5 +367,9 @@ impl Mpc {
 impl Planner for Mpc {
     fn step(&mut self, req: &PlanRequest<'_>) -> StepOutcome {
         self.step_impl(req)
+    }
+
+    fn solve_report(&self) -> Option<(&MpcSettings, &SolveReport)> {
+        self.last.as_ref().map(|r| (&self.s, r))
     }
 }
