@@ -66,6 +66,10 @@ pub struct ReplayArgs {
     /// Output folder (default: `replay/`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also write the OCP instance of every control step of the run as JSON (the schema of
+    /// `bench planner --export`, `book/src/ocp-export.md`; one episode named `SCENARIO/runN`).
+    #[arg(long)]
+    pub export: Option<PathBuf>,
     /// Which scenario of the file (a sweep member's full name); default: the only / first one.
     #[arg(long)]
     pub scenario: Option<String>,
@@ -449,12 +453,29 @@ pub fn run_replay(g: &GlobalArgs, a: ReplayArgs) -> CliResult {
             planned.saturating_sub(1)
         )));
     }
-    let mut trace = crate::sim::Trace::default();
+    let mut trace = crate::sim::Trace {
+        instances: a.export.is_some().then(Vec::new),
+        ..crate::sim::Trace::default()
+    };
     let m = crate::sim::run_episode(&p.plan, &p.replay, &p.stack, a.run, Some(&mut trace))
         .map_err(|e| CliError {
             code: EXIT_ERROR,
             message: format!("run {}: {e}", a.run),
         })?;
+    if let Some(path) = &a.export {
+        let source = format!(
+            "crowdspec {} replay {} run {}",
+            env!("CARGO_PKG_VERSION"),
+            a.file.display(),
+            a.run
+        );
+        let episode = crate::plan::export::ExportEpisode {
+            name: format!("{}/run{}", p.plan.name, a.run),
+            instances: trace.instances.take().unwrap_or_default(),
+        };
+        super::plan::write_export(path, source, vec![episode])?;
+        println!("wrote {}", path.display());
+    }
     let steps = picture_steps(&a.times, trace.robot.len(), p.plan.world.dt_s);
     let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("replay"));
     std::fs::create_dir_all(&dir)

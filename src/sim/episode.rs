@@ -22,6 +22,7 @@ use super::geometry::{Walls, closest_approach, first_overlap};
 use super::pedestrians::Crowd;
 use super::sample::{ReplayData, SampleError, SampledScene, episode_steps, sample_scene};
 use super::seed::{STREAM_NOISE_BASE, stream_rng};
+use crate::plan::export::OcpInstance;
 use crate::plan::{
     HalfPlane, Input, PlanRequest, Planner, SolveStatus, State, StepOutcome, Unsolved,
 };
@@ -185,6 +186,9 @@ pub struct Trace {
     pub goal_tolerance_m: f64,
     /// Where the episode's collision happened, if it had one.
     pub contact: Option<TraceContact>,
+    /// When `Some` at the start, receives the OCP instance of every control step whose
+    /// planner reports one ([`Planner::solve_report`]), for `replay --export`.
+    pub instances: Option<Vec<OcpInstance>>,
 }
 
 /// A collision as pictures mark it.
@@ -246,6 +250,11 @@ pub fn simulate(
         let t0 = Instant::now();
         let forecast = ep.observe_and_predict(step)?;
         let out = ep.plan(&forecast, step)?;
+        if let Some(v) = trace.as_deref_mut().and_then(|t| t.instances.as_mut())
+            && let Some((s, report)) = ep.planner.solve_report()
+        {
+            v.push(OcpInstance::from_step(step, s, &out, report));
+        }
         let next = (stack.dynamics)(&ep.x, &out.input, ep.dt);
         if !next.iter().all(|v| v.is_finite()) {
             return Err(EpisodeError::NonFinite { step });

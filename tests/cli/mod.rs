@@ -2,5 +2,6 @@
 //! names end to end.
 
 mod conventions;
+mod export;
 mod long_names;
 mod progress;
