@@ -23,10 +23,14 @@ See tools/reference/README.md.
 """
 
 import argparse
+import atexit
 import json
 import math
+import os
+import shutil
 import statistics
 import sys
+import tempfile
 import time
 from statistics import NormalDist
 
@@ -306,6 +310,8 @@ class Template:
             nlp = {"x": self.w, "p": self.data.p, "f": self.f, "g": self.g}
             opts = {"print_time": False, "calc_lam_p": False}
             if jit:
+                # CasADi writes the generated C next to the working directory: main()
+                # runs in a temporary folder when --jit is given
                 opts.update({"jit": True, "compiler": "shell",
                              "jit_options": {"flags": ["-O2"], "verbose": False}})
             if name == "ipopt":
@@ -318,6 +324,16 @@ class Template:
 
 
 TEMPLATES = {}
+_JIT_DIR = []
+
+
+def jit_dir():
+    """A temporary folder for the compiled functions (removed at exit)."""
+    if not _JIT_DIR:
+        _JIT_DIR.append(tempfile.mkdtemp(prefix="resolve-jit-"))
+        atexit.register(shutil.rmtree, _JIT_DIR[0], True)
+    return _JIT_DIR[0]
+
 # The settings that enter the NLP (the rest are our solver's own: mode, tolerances, ...).
 MODEL_SETTINGS = ("horizon_steps", "dt_s", "constraint", "weights", "robot_radius_m",
                   "bicycle", "slack_penalty", "wall_slack_penalty", "wall_margin_m")
@@ -616,6 +632,10 @@ def main(argv):
     args = ap.parse_args(argv)
     with open(args.export) as fh:
         data = json.load(fh)
+    args.table = args.table and os.path.abspath(args.table)
+    args.json = args.json and os.path.abspath(args.json)
+    if args.jit:
+        os.chdir(jit_dir())
     if args.rows:
         report(data, [])
         return 0
