@@ -588,8 +588,8 @@ def summarize(rows, label):
     return lines
 
 
-COLUMNS = ["episode", "step", "status", "our_cost", "our_objective", "ipopt_objective",
-           "rel_diff", "ipopt_status", "ipopt_lower", "our_time_s", "fatrop_time_s",
+COLUMNS = ["episode", "step", "status", "our_cost", "ipopt_cost", "our_objective",
+           "ipopt_objective", "rel_diff", "ipopt_status", "ipopt_lower", "our_time_s", "fatrop_time_s",
            "fatrop_status", "ipopt_time_s", "cost_rel_err", "defect_diff", "defect_max",
            "zero_slack_ipopt_warm", "zero_slack_ipopt_cold", "feasible_hard_warm",
            "feasible_hard_cold"]
