@@ -184,3 +184,95 @@ pub fn contact_study(b: Behavior, guard: bool, seed: u64, draws: usize, dt_s: f6
     }
     row
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::crowd::{OrcaParams, RecordedPath, SocialForceParams};
+
+    /// FNV-1a over the bits of every agent's position and velocity.
+    fn fold(h: &mut u64, agents: &[Agent]) {
+        for a in agents {
+            for x in [a.position.x, a.position.y, a.velocity.x, a.velocity.y] {
+                for byte in x.to_bits().to_le_bytes() {
+                    *h = (*h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+                }
+            }
+        }
+    }
+
+    /// The corridor crowd of the speed bench, mixed: every third agent social force, every
+    /// fifth not reactive, some blind to the robot or to the others, one a reactive
+    /// replay; a robot walks up the corridor through them.
+    fn mixed_crowd(n: usize) -> Vec<Agent> {
+        let sf = Behavior::SocialForce(SocialForceParams::default());
+        let orca = Behavior::Orca(OrcaParams::default());
+        let mut agents = corridor_crowd(orca, n);
+        for (k, a) in agents.iter_mut().enumerate() {
+            if k % 3 == 0 {
+                a.behavior = Some(sf);
+            }
+            if k % 5 == 0 {
+                a.behavior = None;
+            }
+            a.sees_robot = k % 7 != 0;
+            a.avoids_pedestrians = k % 11 != 0;
+            a.radius_m = 0.18 + 0.01 * (k % 4) as f64;
+        }
+        agents[1].recorded = Some(RecordedPath {
+            position: agents[1].position,
+            velocity: agents[1].preferred_velocity,
+        });
+        agents
+    }
+
+    /// Bits of `steps` steps of `agents` in the corridor with a robot walking along it.
+    fn trajectory_hash(mut agents: Vec<Agent>, steps: usize) -> u64 {
+        let dt_s = 0.4;
+        let walls = corridor_walls();
+        let dirs: Vec<f64> = agents
+            .iter()
+            .map(|a| a.preferred_velocity.x.signum())
+            .collect();
+        let mut bufs = StepBuffers::default();
+        let mut h = 0xcbf2_9ce4_8422_2325_u64;
+        for s in 0..steps {
+            let robot = RobotDisc {
+                position: Vector2::new(-9.0 + 0.5 * s as f64 * dt_s, 0.1),
+                velocity: Vector2::new(0.5, 0.0),
+                radius_m: 0.3,
+            };
+            for (a, &dir) in agents.iter_mut().zip(&dirs) {
+                let end = CORRIDOR_LENGTH_M / 2.0;
+                if a.position.x * dir > end {
+                    a.position.x -= dir * CORRIDOR_LENGTH_M;
+                }
+                let target = Vector2::new(dir * (end + 5.0), a.position.y);
+                a.preferred_velocity = waypoint_velocity(a.position, target, WALK_SPEED_M_S, dt_s);
+            }
+            let opts = StepOptions::default();
+            step_in(&mut bufs, &mut agents, Some(&robot), &walls, dt_s, &opts);
+            fold(&mut h, &agents);
+        }
+        h
+    }
+
+    /// The crowd steps give the same bits as when these hashes were recorded (commit
+    /// c36be6d, before the speed-ups of the neighbour search): a pure speed-up keeps them.
+    #[test]
+    fn the_bench_crowds_move_bit_for_bit_as_recorded() {
+        let sf = Behavior::SocialForce(SocialForceParams::default());
+        let orca = Behavior::Orca(OrcaParams::default());
+        let got = [
+            trajectory_hash(corridor_crowd(sf, 50), 60),
+            trajectory_hash(corridor_crowd(orca, 50), 60),
+            trajectory_hash(mixed_crowd(50), 60),
+        ];
+        let recorded = [
+            0xd369_d1a0_2732_8538,
+            0x06ff_2d6f_f773_b729,
+            0xe277_00bd_e9f4_e0da,
+        ];
+        assert_eq!(got, recorded, "{got:#x?}");
+    }
+}
