@@ -155,6 +155,7 @@ impl Default for StepOptions {
 #[derive(Debug, Default)]
 pub struct StepBuffers {
     orca: orca::OrcaBuffers,
+    social: social_force::SfStep,
     bodies: Vec<guard::Body>,
 }
 
@@ -195,7 +196,7 @@ pub fn step_in(
         walls,
         contact_guard: opts.contact_guard,
     };
-    social_force::advance(agents, robot, &around, dt_s);
+    social_force::advance(&mut bufs.social, agents, robot, &around, dt_s);
     let (orca, bodies) = (&bufs.orca.moves, &mut bufs.bodies);
     for (k, &(i, v)) in orca.moves.iter().enumerate() {
         let (from, near) = (agents[i].position, Some(orca.candidates(k)));

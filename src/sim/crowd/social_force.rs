@@ -89,8 +89,12 @@ impl Default for SocialForceParams {
     }
 }
 
-/// Per-step state of the social force agents: who they are and whom each may feel.
-struct SfStep {
+/// Per-step state of the social force agents: who they are and whom each may feel. Kept
+/// by the crowd ([`super::StepBuffers`]) and refilled every step, so that a step allocates
+/// nothing once the buffers have grown; nothing in it carries over from one step to the
+/// next.
+#[derive(Debug, Default)]
+pub struct SfStep {
     /// Indices (into the agent slice) of the social force agents.
     movers: Vec<usize>,
     /// Their parameters, in the order of `movers`.
@@ -100,74 +104,99 @@ struct SfStep {
     /// Neighbour list: `neighbours[starts[k]..starts[k + 1]]` for mover `k`.
     starts: Vec<usize>,
     neighbours: Vec<usize>,
+    /// Guard candidates, `guard_near[guard_starts[k]..guard_starts[k + 1]]` for mover `k`:
+    /// every pedestrian its guarded move could touch (see [`Self::fill`]), in slice order.
+    guard_starts: Vec<usize>,
+    guard_near: Vec<usize>,
     /// Forces of the current substep, in the order of `movers`.
     accel: Vec<Vector2<f64>>,
     /// Where each mover was at the start of the step.
     start: Vec<Vector2<f64>>,
+    /// Scratch space of the guard.
+    bodies: Vec<guard::Body>,
 }
 
-/// Move every social force agent by `dt_s` (see the module documentation). Inlined into
-/// [`super::step_in`], as before the ORCA buffers were kept across steps (out of line it
-/// cost 2 % more instructions per bench step).
+/// Move every social force agent by `dt_s` (see the module documentation), in the step
+/// state `st` (refilled here). Inlined into [`super::step_in`], as before the ORCA buffers
+/// were kept across steps (out of line it cost 2 % more instructions per bench step).
 #[inline]
 pub(super) fn advance(
+    st: &mut SfStep,
     agents: &mut [Agent],
     robot: Option<&RobotDisc>,
     around: &guard::Surroundings<'_>,
     dt_s: f64,
 ) {
-    let Some(mut st) = SfStep::new(agents, dt_s) else {
+    if !st.fill(agents, dt_s) {
         return;
-    };
+    }
     let substeps = (dt_s / MAX_SUBSTEP_S).ceil().max(1.0) as usize;
     let h = dt_s / substeps as f64;
-    let mut bodies = Vec::new();
     for k in 0..substeps {
         st.forces(agents, robot, around.walls, k as f64 * h);
-        st.integrate(agents, around, h, &mut bodies);
+        st.integrate(agents, around, h);
     }
 }
 
 impl SfStep {
-    fn new(agents: &[Agent], dt_s: f64) -> Option<Self> {
-        let mut movers = Vec::new();
-        let mut params = Vec::new();
+    /// Refill for the agents at the start of a step; `false` when none is a social force
+    /// agent.
+    ///
+    /// Besides its interaction neighbours, each mover gets the pedestrians its guarded
+    /// move could touch: those within both radii and both moves at their speed caps
+    /// ([`super::reach_in_step`]). Within the step a mover's straight move from its start
+    /// is at most its speed cap times `dt_s` long, and another pedestrian is at most its
+    /// own cap times `dt_s` from where it started, so every body the guard keeps
+    /// ([`guard::bodies_near`]) is among them, in the same (slice) order.
+    fn fill(&mut self, agents: &[Agent], dt_s: f64) -> bool {
+        self.movers.clear();
+        self.params.clear();
         for (i, a) in agents.iter().enumerate() {
             if let Some(Behavior::SocialForce(p)) = a.behavior {
-                movers.push(i);
-                params.push(p);
+                self.movers.push(i);
+                self.params.push(p);
             }
         }
-        if movers.is_empty() {
-            return None;
+        if self.movers.is_empty() {
+            return false;
         }
-        let mut starts = Vec::with_capacity(movers.len() + 1);
-        let mut neighbours = Vec::new();
-        starts.push(0);
-        let ranges: Vec<f64> = params.iter().map(interaction_range).collect();
-        for ((&i, p), &range) in movers.iter().zip(&params).zip(&ranges) {
+        self.ranges.clear();
+        self.ranges
+            .extend(self.params.iter().map(interaction_range));
+        self.starts.clear();
+        self.neighbours.clear();
+        self.guard_starts.clear();
+        self.guard_near.clear();
+        self.starts.push(0);
+        self.guard_starts.push(0);
+        for ((&i, p), &range) in self.movers.iter().zip(&self.params).zip(&self.ranges) {
             let a = &agents[i];
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
                 for (j, b) in agents.iter().enumerate() {
-                    let reach = range + a.radius_m + b.radius_m + super::reach_in_step(a, b, dt_s);
-                    if j != i && (a.position - b.position).norm_squared() < reach * reach {
-                        neighbours.push(j);
+                    if j == i {
+                        continue;
+                    }
+                    let d2 = (a.position - b.position).norm_squared();
+                    let moves = super::reach_in_step(a, b, dt_s);
+                    let reach = range + a.radius_m + b.radius_m + moves;
+                    let touch = a.radius_m + b.radius_m + moves;
+                    if d2 < reach * reach {
+                        self.neighbours.push(j);
+                    }
+                    if d2 <= touch * touch {
+                        self.guard_near.push(j);
                     }
                 }
             }
-            starts.push(neighbours.len());
+            self.starts.push(self.neighbours.len());
+            self.guard_starts.push(self.guard_near.len());
         }
-        let accel = vec![Vector2::zeros(); movers.len()];
-        let start = movers.iter().map(|&i| agents[i].position).collect();
-        Some(SfStep {
-            movers,
-            params,
-            ranges,
-            starts,
-            neighbours,
-            accel,
-            start,
-        })
+        self.accel.clear();
+        self.accel.resize(self.movers.len(), Vector2::zeros());
+        self.start.clear();
+        self.start
+            .extend(self.movers.iter().map(|&i| agents[i].position));
+        true
     }
 
     /// Interaction and wall forces on every mover, from the positions at this instant,
@@ -209,13 +238,7 @@ impl SfStep {
 
     /// One substep of length `h` for every mover. The guard keeps the straight move from
     /// the step's start to the substep's end clear (that move is what the episode checks).
-    fn integrate(
-        &self,
-        agents: &mut [Agent],
-        around: &guard::Surroundings<'_>,
-        h: f64,
-        bodies: &mut Vec<guard::Body>,
-    ) {
+    fn integrate(&mut self, agents: &mut [Agent], around: &guard::Surroundings<'_>, h: f64) {
         for (k, &i) in self.movers.iter().enumerate() {
             let a = &agents[i];
             let p = &self.params[k];
@@ -225,14 +248,14 @@ impl SfStep {
             if s > a.max_speed_m_s {
                 v *= a.max_speed_m_s / s;
             }
-            // Every pedestrian within reach of this step's move is in the neighbour list
+            // Every pedestrian within reach of this step's move is in the guard list
             // (built with the whole step's travel), unless the repulsion is off.
-            let list = &self.neighbours[self.starts[k]..self.starts[k + 1]];
+            let list = &self.guard_near[self.guard_starts[k]..self.guard_starts[k + 1]];
             let candidates = (p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2).then_some(list);
             let d = v * h;
             let from = self.start[k];
             let chord = a.position + d - from;
-            let g = guard::guarded(agents, i, from, chord, around, bodies, candidates);
+            let g = guard::guarded(agents, i, from, chord, around, &mut self.bodies, candidates);
             let a = &mut agents[i];
             if g == chord {
                 a.velocity = d / h;
