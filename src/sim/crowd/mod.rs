@@ -19,6 +19,7 @@ use super::geometry::Segment;
 
 pub mod bench;
 pub mod calibrate;
+pub mod grid;
 pub mod guard;
 pub mod orca;
 pub mod orca_lp;
@@ -208,7 +209,7 @@ pub fn step_in(
 }
 
 /// Slack on [`reach_in_step`] for rounding (m).
-const REACH_SLACK_M: f64 = 1e-9;
+pub(crate) const REACH_SLACK_M: f64 = 1e-9;
 
 /// How far two agents can close in on each other within a step of `dt_s`: each moves at
 /// most its speed cap, and a non-reactive one not at all while the models move the others.

@@ -44,6 +44,7 @@
 
 use nalgebra::Vector2;
 
+use super::grid::CellGrid;
 use super::orca_lp::{AvoidanceOptions, LpAgent, V2, Workspace};
 use super::{Agent, Behavior, OrcaParams, RobotDisc};
 use crate::sim::geometry::Segment;
@@ -82,6 +83,8 @@ pub struct OrcaBuffers {
     reachable: Vec<[V2; 2]>,
     /// The present agent's nearest pedestrians as `(centre distance, index)`, in that order.
     near: Vec<(f64, usize)>,
+    /// The cell list of the step's positions.
+    grid: CellGrid,
     /// Them, and the robot, as ORCA sees them.
     neighbours: Vec<LpAgent>,
     /// The half-planes and the linear program's constraints.
@@ -141,6 +144,8 @@ pub(super) fn velocities(
             .iter()
             .map(|w| [f32v(w.a - origin), f32v(w.b - origin)]),
     );
+    bufs.grid.build(agents);
+    let others = Others::of(agents);
     for (i, a) in agents.iter().enumerate() {
         let Some(Behavior::Orca(p)) = a.behavior else {
             continue;
@@ -150,9 +155,15 @@ pub(super) fn velocities(
             near,
             walls: all,
             reachable,
+            grid,
             ..
         } = &mut *bufs;
-        nearest(agents, i, &p, dt_s, near, &mut moves.candidates);
+        let search = Search {
+            grid,
+            others: &others,
+            dt_s,
+        };
+        nearest(agents, i, &p, &search, near, &mut moves.candidates);
         moves.starts.push(moves.candidates.len());
         let reach = p.wall_time_horizon_s * a.max_speed_m_s + a.radius_m;
         reachable.clear();
@@ -168,15 +179,60 @@ pub(super) fn velocities(
     }
 }
 
+/// The largest radius of all agents, and the largest speed cap of the reactive ones, at
+/// this step: bounds on how close another agent can come within a step.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Others {
+    pub radius_m: f64,
+    pub reactive_speed_m_s: f64,
+}
+
+impl Others {
+    pub(super) fn of(agents: &[Agent]) -> Self {
+        let mut o = Others {
+            radius_m: 0.0,
+            reactive_speed_m_s: 0.0,
+        };
+        for b in agents {
+            o.radius_m = o.radius_m.max(b.radius_m);
+            if b.behavior.is_some() {
+                o.reactive_speed_m_s = o.reactive_speed_m_s.max(b.max_speed_m_s);
+            }
+        }
+        o
+    }
+
+    /// At least `a.radius_m + b.radius_m + reach_in_step(a, b, dt_s)` for every agent `b`
+    /// (the same sums in the same order, each term at least as large, so also after
+    /// rounding; NaN when a term is).
+    pub(super) fn touch_bound(&self, a: &Agent, dt_s: f64) -> f64 {
+        let moves = (a.max_speed_m_s + self.reactive_speed_m_s) * dt_s + super::REACH_SLACK_M;
+        a.radius_m + self.radius_m + moves
+    }
+}
+
+/// What a neighbour search of one step looks in.
+struct Search<'a> {
+    grid: &'a CellGrid,
+    others: &'a Others,
+    dt_s: f64,
+}
+
 /// The [`MAX_NEIGHBOURS`] nearest pedestrians of agent `i` within its neighbour distance
 /// into `near` (sorted by distance, then index), and every pedestrian its guarded move
-/// could touch appended to `candidates` (see [`super::guard::bodies_near`]); nothing when
-/// it does not avoid pedestrians.
+/// could touch appended to `candidates` in slice order (see [`super::guard::bodies_near`]);
+/// nothing when it does not avoid pedestrians.
+///
+/// The grid search visits everyone within the larger of the guard's reach and the
+/// distance a nearer neighbour could still have (the neighbour distance until the list is
+/// full, then the distance of its farthest), in ring order; the nearest are kept by
+/// distance then index, a total order, so the list is that of a full sort whatever the
+/// order of the visits, and the candidates are sorted back into slice order.
 fn nearest(
     agents: &[Agent],
     i: usize,
     p: &OrcaParams,
-    dt_s: f64,
+    s: &Search<'_>,
     near: &mut Vec<(f64, usize)>,
     candidates: &mut Vec<usize>,
 ) {
@@ -188,40 +244,50 @@ fn nearest(
     let before = |x: &(f64, usize), y: &(f64, usize)| {
         x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)) == std::cmp::Ordering::Less
     };
-    // Squared distance of the farthest kept neighbour once the list is full: a candidate
-    // farther than that cannot enter (with an equal distance it comes later in index order).
-    let mut worst2 = f64::INFINITY;
-    for (j, b) in agents.iter().enumerate() {
+    let first = candidates.len();
+    let touch = s.others.touch_bound(a, s.dt_s);
+    // Squared distance and index of the farthest kept neighbour once the list is full: a
+    // candidate farther than that, or as far with a larger index, cannot enter.
+    let mut worst = (f64::INFINITY, usize::MAX);
+    let mut radius = touch.max(p.neighbour_distance_m);
+    s.grid.search(a.position, radius, |j| {
+        let b = &agents[j];
         if j == i {
-            continue;
+            return radius;
         }
         let (dx, dy) = (b.position.x - a.position.x, b.position.y - a.position.y);
         let d2 = dx * dx + dy * dy;
-        let reach = a.radius_m + b.radius_m + super::reach_in_step(a, b, dt_s);
+        let reach = a.radius_m + b.radius_m + super::reach_in_step(a, b, s.dt_s);
         if d2 <= reach * reach {
             candidates.push(j);
         }
-        if d2 > worst2 {
-            continue;
+        if d2 > worst.0 && j > worst.1 {
+            return radius;
         }
         let d = (b.position - a.position).norm();
         if d > p.neighbour_distance_m {
-            continue;
+            return radius;
         }
         let c = (d, j);
         if near.len() == MAX_NEIGHBOURS && !near.last().is_some_and(|l| before(&c, l)) {
-            continue;
+            return radius;
         }
-        let at = near.partition_point(|x| before(x, &c));
-        near.insert(at, c);
-        if near.len() > MAX_NEIGHBOURS {
-            near.pop();
+        // Insertion into the sorted list (at most one longer than it may be).
+        near.push(c);
+        let mut k = near.len() - 1;
+        while k > 0 && before(&near[k], &near[k - 1]) {
+            near.swap(k, k - 1);
+            k -= 1;
         }
+        near.truncate(MAX_NEIGHBOURS);
         if near.len() == MAX_NEIGHBOURS {
-            let (_, w) = near[MAX_NEIGHBOURS - 1];
-            worst2 = (agents[w].position - a.position).norm_squared();
+            let (dw, w) = near[MAX_NEIGHBOURS - 1];
+            worst = ((agents[w].position - a.position).norm_squared(), w);
+            radius = touch.max(dw);
         }
-    }
+        radius
+    });
+    candidates[first..].sort_unstable();
 }
 
 /// The velocity of agent `i` among the neighbours in `bufs.near`, the robot and the walls
@@ -390,9 +456,17 @@ mod tests {
             })
             .collect();
         let (mut near, mut candidates) = (Vec::new(), Vec::new());
-        for i in [0, 5, 7, 8] {
+        let mut grid = CellGrid::default();
+        grid.build(&agents);
+        let others = Others::of(&agents);
+        let search = Search {
+            grid: &grid,
+            others: &others,
+            dt_s: 0.4,
+        };
+        for i in 0..agents.len() {
             candidates.clear();
-            nearest(&agents, i, &p, 0.4, &mut near, &mut candidates);
+            nearest(&agents, i, &p, &search, &mut near, &mut candidates);
             let a = &agents[i];
             let mut all: Vec<(f64, usize)> = (0..agents.len())
                 .filter(|&j| j != i)
