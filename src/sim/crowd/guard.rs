@@ -83,29 +83,37 @@ pub fn limit_step(
 ) -> Vector2<f64> {
     let mut d = d;
     // A slide along something the agent already touches may turn the move toward
-    // something else: a second pass catches that.
+    // something else: a second pass catches that. A first pass that changed nothing
+    // would give the same again, so the second is only made after a change.
     for _ in 0..2 {
+        let before = d;
         if let Some(r) = robot {
             let reach = radius_m + r.radius_m + ROBOT_CLEARANCE_M;
-            if r.path.distance(&from) <= reach + d.norm() {
-                d = limit_against(from, d, reach, &r.path);
+            let start = r.path.distance(&from);
+            if start <= reach + d.norm() {
+                d = limit_against(from, d, reach, &r.path, start);
             }
         }
         for b in bodies {
             let reach = radius_m + b.radius_m;
-            if (from - b.centre).norm() <= reach + d.norm() {
+            let start = (from - b.centre).norm();
+            if start <= reach + d.norm() {
                 let point = Segment {
                     a: b.centre,
                     b: b.centre,
                 };
-                d = limit_against(from, d, reach, &point);
+                d = limit_against(from, d, reach, &point, start);
             }
         }
         let travel = d.norm();
         for w in walls {
-            if w.distance(&from) <= radius_m + travel {
-                d = limit_against(from, d, radius_m, w);
+            let start = w.distance(&from);
+            if start <= radius_m + travel {
+                d = limit_against(from, d, radius_m, w, start);
             }
+        }
+        if d == before {
+            break;
         }
     }
     d
@@ -178,9 +186,16 @@ pub fn bodies_near(
 
 /// Shorten `d` so that the distance from `from + t d` to `seg` stays at least `reach` for
 /// all `t` in `[0, 1]`; when `from` is already within `reach`, drop the part of `d` that
-/// points toward `seg` instead (the agent may slide along it or leave).
-fn limit_against(from: Vector2<f64>, d: Vector2<f64>, reach: f64, seg: &Segment) -> Vector2<f64> {
-    let start = seg.distance(&from);
+/// points toward `seg` instead (the agent may slide along it or leave). `start` is the
+/// distance from `from` to `seg` (`seg.distance(&from)`, or for a point segment the
+/// centre distance, which is the same number).
+fn limit_against(
+    from: Vector2<f64>,
+    d: Vector2<f64>,
+    reach: f64,
+    seg: &Segment,
+    start: f64,
+) -> Vector2<f64> {
     if start < reach {
         let c = seg.closest_point(&from);
         let away = from - c;
