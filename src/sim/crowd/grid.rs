@@ -35,18 +35,26 @@ pub const RING_TOLERANCE: f64 = 1e-9;
 
 /// The cell list of one step (see the module documentation). Its buffers are reused from
 /// step to step; nothing in them carries over.
+///
+/// The grid works in coordinates `(u, v)`: `u` along the crowd's longer extent (`x`, or
+/// `y` when the crowd is taller than wide) and `v` across it, and numbers its cells
+/// `iu * nv + iv`, so that the cells of one `u` (a column across the crowd) are
+/// consecutive in `items`. A ring is then its two side columns as two runs, plus single
+/// cells above and below, of which a crowd only a few cells across has few.
 #[derive(Debug, Default)]
 pub struct CellGrid {
-    /// Lower corner of cell `(0, 0)` (m).
-    origin: Vector2<f64>,
+    /// Whether `u` is `y` (and `v` is `x`).
+    swapped: bool,
+    /// Lower corner of cell `(0, 0)` in `(u, v)` (m).
+    origin: (f64, f64),
     /// Side of a cell (m).
     cell_m: f64,
-    /// Cells along `x` and `y` (at least 1 each once built).
-    nx: usize,
-    ny: usize,
+    /// Cells along `u` and `v` (at least 1 each once built).
+    nu: usize,
+    nv: usize,
     /// Slack taken off every ring bound (m), see [`RING_TOLERANCE`].
     tolerance_m: f64,
-    /// The agents of cell `c = iy * nx + ix`: `items[starts[c]..starts[c + 1]]`, in slice
+    /// The agents of cell `c = iu * nv + iv`: `items[starts[c]..starts[c + 1]]`, in slice
     /// order.
     starts: Vec<usize>,
     items: Vec<usize>,
@@ -58,7 +66,9 @@ impl CellGrid {
     /// Rebuild for the positions of `agents`.
     pub fn build(&mut self, agents: &[Agent]) {
         let (lo, hi) = bounds(agents);
-        let (w, h) = (hi.x - lo.x, hi.y - lo.y);
+        self.swapped = hi.y - lo.y > hi.x - lo.x;
+        let (lo, hi) = (self.uv(lo), self.uv(hi));
+        let (w, h) = (hi.0 - lo.0, hi.1 - lo.1);
         self.origin = lo;
         if !(w.is_finite() && h.is_finite()) {
             self.one_cell(agents.len());
@@ -70,23 +80,28 @@ impl CellGrid {
         while count(cell).0 * count(cell).1 > cap {
             cell *= 2.0;
         }
-        let (nx, ny) = count(cell);
-        (self.nx, self.ny, self.cell_m) = (nx as usize, ny as usize, cell);
-        let scale = [lo.x, lo.y, hi.x, hi.y]
+        let (nu, nv) = count(cell);
+        (self.nu, self.nv, self.cell_m) = (nu as usize, nv as usize, cell);
+        let scale = [lo.0, lo.1, hi.0, hi.1]
             .iter()
-            .fold(1.0, |m, v| v.abs().max(m));
+            .fold(1.0, |m: f64, v| v.abs().max(m));
         self.tolerance_m = RING_TOLERANCE * (1.0 + scale);
         self.cell_of.clear();
         for a in agents {
-            let (ix, iy) = self.cell_at(a.position);
-            self.cell_of.push(iy * self.nx + ix);
+            let (iu, iv) = self.cell_at(self.uv(a.position));
+            self.cell_of.push(iu * self.nv + iv);
         }
         self.fill(agents.len());
     }
 
+    /// `p` in the grid's coordinates `(u, v)`.
+    fn uv(&self, p: Vector2<f64>) -> (f64, f64) {
+        if self.swapped { (p.y, p.x) } else { (p.x, p.y) }
+    }
+
     /// Everything in one cell (a search visits every agent).
     fn one_cell(&mut self, n: usize) {
-        (self.nx, self.ny, self.cell_m) = (1, 1, f64::INFINITY);
+        (self.nu, self.nv, self.cell_m) = (1, 1, f64::INFINITY);
         self.tolerance_m = 0.0;
         self.cell_of.clear();
         self.cell_of.resize(n, 0);
@@ -95,7 +110,7 @@ impl CellGrid {
 
     /// The cell lists from `cell_of` (a counting sort that keeps slice order).
     fn fill(&mut self, n: usize) {
-        let cells = self.nx * self.ny;
+        let cells = self.nu * self.nv;
         self.starts.clear();
         self.starts.resize(cells + 1, 0);
         for &c in &self.cell_of {
@@ -114,12 +129,12 @@ impl CellGrid {
         }
     }
 
-    /// The cell holding `p`, clamped to the grid.
-    fn cell_at(&self, p: Vector2<f64>) -> (usize, usize) {
-        let index = |v: f64, lo: f64, n: usize| (((v - lo) / self.cell_m) as usize).min(n - 1);
+    /// The cell holding `(u, v)`, clamped to the grid.
+    fn cell_at(&self, (u, v): (f64, f64)) -> (usize, usize) {
+        let index = |x: f64, lo: f64, n: usize| (((x - lo) / self.cell_m) as usize).min(n - 1);
         (
-            index(p.x, self.origin.x, self.nx),
-            index(p.y, self.origin.y, self.ny),
+            index(u, self.origin.0, self.nu),
+            index(v, self.origin.1, self.nv),
         )
     }
 
@@ -133,47 +148,102 @@ impl CellGrid {
         if self.starts.is_empty() {
             return;
         }
-        let (ix, iy) = self.cell_at(p);
-        let (nx, ny) = (self.nx, self.ny);
-        let last_ring = ix.max(nx - 1 - ix).max(iy).max(ny - 1 - iy);
+        let p = self.uv(p);
+        let (iu, iv) = self.cell_at(p);
+        let (nu, nv) = (self.nu, self.nv);
+        let last_ring = iu.max(nu - 1 - iu).max(iv).max(nv - 1 - iv);
         let mut radius = radius_m;
+        // The agents of cells `iv0..=iv1` of column `u`, one run of `items`.
+        let mut run = |u: usize, iv0: usize, iv1: usize, radius: &mut f64| {
+            let c = u * nv;
+            for &j in &self.items[self.starts[c + iv0]..self.starts[c + iv1 + 1]] {
+                *radius = visit(j);
+            }
+        };
         for r in 0..=last_ring {
-            if r > 0 && self.ring_bound(p, ix, iy, r) > radius {
+            if r > 0 && self.ring_bound(p, iu, iv, r) > radius {
                 break;
             }
-            let (y0, y1) = (iy.saturating_sub(r), (iy + r).min(ny - 1));
-            let (x0, x1) = (ix.saturating_sub(r), (ix + r).min(nx - 1));
-            for y in y0..=y1 {
-                let row = y * nx;
-                // Cells of a row are consecutive in `items`: a top or bottom row of the
-                // ring is one run, a row in between its two end cells (one in ring 0).
-                let runs = if y + r == iy || y == iy + r {
-                    [Some((x0, x1)), None]
-                } else {
-                    let left = (x0 + r == ix).then_some((x0, x0));
-                    let right = (ix + r <= x1).then_some((ix + r, ix + r));
-                    [left, right]
-                };
-                for (a, b) in runs.into_iter().flatten() {
-                    let items = &self.items[self.starts[row + a]..self.starts[row + b + 1]];
-                    for &j in items {
-                        radius = visit(j);
-                    }
+            let (v0, v1) = (iv.saturating_sub(r), (iv + r).min(nv - 1));
+            // The two side columns of the ring (one in ring 0) ...
+            if iu >= r {
+                run(iu - r, v0, v1, &mut radius);
+            }
+            if r > 0 && iu + r < nu {
+                run(iu + r, v0, v1, &mut radius);
+            }
+            if r == 0 {
+                continue;
+            }
+            // ... and the cells above and below it in the columns in between.
+            let (u0, u1) = ((iu + 1).saturating_sub(r), (iu + r - 1).min(nu - 1));
+            for u in u0..=u1 {
+                if iv >= r {
+                    run(u, iv - r, iv - r, &mut radius);
+                }
+                if iv + r < nv {
+                    run(u, iv + r, iv + r, &mut radius);
                 }
             }
         }
     }
 
-    /// A lower bound on the distance from `p` (in cell `(ix, iy)`) to any point of ring
+    /// A lower bound on the distance from `p` (in cell `(iu, iv)`) to any point of ring
     /// `r >= 1`: the distance to the edge of the block of rings `0..r`, less the tolerance.
-    fn ring_bound(&self, p: Vector2<f64>, ix: usize, iy: usize, r: usize) -> f64 {
+    fn ring_bound(&self, p: (f64, f64), iu: usize, iv: usize, r: usize) -> f64 {
         let (c, inner) = (self.cell_m, (r - 1) as f64);
-        let x_lo = self.origin.x + (ix as f64 - inner) * c;
-        let x_hi = self.origin.x + (ix as f64 + inner + 1.0) * c;
-        let y_lo = self.origin.y + (iy as f64 - inner) * c;
-        let y_hi = self.origin.y + (iy as f64 + inner + 1.0) * c;
-        let d = (p.x - x_lo).min(x_hi - p.x).min(p.y - y_lo).min(y_hi - p.y);
+        let u_lo = self.origin.0 + (iu as f64 - inner) * c;
+        let u_hi = self.origin.0 + (iu as f64 + inner + 1.0) * c;
+        let v_lo = self.origin.1 + (iv as f64 - inner) * c;
+        let v_hi = self.origin.1 + (iv as f64 + inner + 1.0) * c;
+        let d = (p.0 - u_lo).min(u_hi - p.0).min(p.1 - v_lo).min(v_hi - p.1);
         d - self.tolerance_m
+    }
+}
+
+/// The largest radius of all agents, and the largest speed cap of the reactive ones, at
+/// this step: bounds on how close another agent can come within a step.
+#[derive(Debug, Clone, Copy)]
+pub struct Others {
+    pub radius_m: f64,
+    pub reactive_speed_m_s: f64,
+}
+
+impl Others {
+    pub fn of(agents: &[Agent]) -> Self {
+        let mut o = Others {
+            radius_m: 0.0,
+            reactive_speed_m_s: 0.0,
+        };
+        for b in agents {
+            o.radius_m = o.radius_m.max(b.radius_m);
+            if b.behavior.is_some() {
+                o.reactive_speed_m_s = o.reactive_speed_m_s.max(b.max_speed_m_s);
+            }
+        }
+        o
+    }
+
+    /// At least [`super::reach_in_step`]`(a, b, dt_s)` for every agent `b` (the same sum
+    /// in the same order with each term at least as large, so also after rounding).
+    pub fn moves_bound(&self, a: &Agent, dt_s: f64) -> f64 {
+        (a.max_speed_m_s + self.reactive_speed_m_s) * dt_s + super::REACH_SLACK_M
+    }
+
+    /// At least `a.radius_m + b.radius_m + reach_in_step(a, b, dt_s)` for every agent `b`
+    /// (as [`Self::moves_bound`]; NaN when a term is).
+    pub fn touch_bound(&self, a: &Agent, dt_s: f64) -> f64 {
+        a.radius_m + self.radius_m + self.moves_bound(a, dt_s)
+    }
+}
+
+/// The larger of two search radii, infinite when either is NaN (a NaN bound lets a
+/// caller's test pass or fail in ways no radius can bound, so the search visits all).
+pub fn search_radius(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::INFINITY
+    } else {
+        a.max(b)
     }
 }
 

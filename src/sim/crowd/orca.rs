@@ -44,7 +44,7 @@
 
 use nalgebra::Vector2;
 
-use super::grid::CellGrid;
+use super::grid::{CellGrid, Others, search_radius};
 use super::orca_lp::{AvoidanceOptions, LpAgent, V2, Workspace};
 use super::{Agent, Behavior, OrcaParams, RobotDisc};
 use crate::sim::geometry::Segment;
@@ -179,38 +179,6 @@ pub(super) fn velocities(
     }
 }
 
-/// The largest radius of all agents, and the largest speed cap of the reactive ones, at
-/// this step: bounds on how close another agent can come within a step.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Others {
-    pub radius_m: f64,
-    pub reactive_speed_m_s: f64,
-}
-
-impl Others {
-    pub(super) fn of(agents: &[Agent]) -> Self {
-        let mut o = Others {
-            radius_m: 0.0,
-            reactive_speed_m_s: 0.0,
-        };
-        for b in agents {
-            o.radius_m = o.radius_m.max(b.radius_m);
-            if b.behavior.is_some() {
-                o.reactive_speed_m_s = o.reactive_speed_m_s.max(b.max_speed_m_s);
-            }
-        }
-        o
-    }
-
-    /// At least `a.radius_m + b.radius_m + reach_in_step(a, b, dt_s)` for every agent `b`
-    /// (the same sums in the same order, each term at least as large, so also after
-    /// rounding; NaN when a term is).
-    pub(super) fn touch_bound(&self, a: &Agent, dt_s: f64) -> f64 {
-        let moves = (a.max_speed_m_s + self.reactive_speed_m_s) * dt_s + super::REACH_SLACK_M;
-        a.radius_m + self.radius_m + moves
-    }
-}
-
 /// What a neighbour search of one step looks in.
 struct Search<'a> {
     grid: &'a CellGrid,
@@ -249,7 +217,7 @@ fn nearest(
     // Squared distance and index of the farthest kept neighbour once the list is full: a
     // candidate farther than that, or as far with a larger index, cannot enter.
     let mut worst = (f64::INFINITY, usize::MAX);
-    let mut radius = touch.max(p.neighbour_distance_m);
+    let mut radius = search_radius(touch, p.neighbour_distance_m);
     s.grid.search(a.position, radius, |j| {
         let b = &agents[j];
         if j == i {
