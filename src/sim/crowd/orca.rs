@@ -54,6 +54,9 @@ pub const MAX_NEIGHBOURS: usize = 10;
 /// Added to every radius inside ORCA (m), as CrowdNav's ORCA does (`radius + 0.01`), so
 /// that rounding in the `f32` half-planes keeps the discs apart rather than in contact.
 pub const SAFETY_MARGIN_M: f64 = 0.01;
+/// Relative margin on a squared distance beyond which its rounded square root is surely
+/// larger than that of the unenlarged one (a few ulps suffice; see [`nearest`]).
+const PRUNE_MARGIN: f64 = 1e-12;
 /// Offset given to a neighbour whose centre coincides with the agent's (m).
 pub const COINCIDENT_NUDGE_M: f64 = 1e-4;
 
@@ -214,9 +217,11 @@ fn nearest(
     };
     let first = candidates.len();
     let touch = s.others.touch_bound(a, s.dt_s);
-    // Squared distance and index of the farthest kept neighbour once the list is full: a
-    // candidate farther than that, or as far with a larger index, cannot enter.
-    let mut worst = (f64::INFINITY, usize::MAX);
+    // Squared distance and index of the farthest kept neighbour once the list is full, and
+    // that squared distance enlarged by [`PRUNE_MARGIN`]: a candidate with a larger squared
+    // distance and a larger index, or with a squared distance beyond the enlarged one
+    // (whose rounded square root is then larger too), cannot enter.
+    let mut worst = (f64::INFINITY, usize::MAX, f64::INFINITY);
     let mut radius = search_radius(touch, p.neighbour_distance_m);
     s.grid.search(a.position, radius, |j| {
         let b = &agents[j];
@@ -229,7 +234,7 @@ fn nearest(
         if d2 <= reach * reach {
             candidates.push(j);
         }
-        if d2 > worst.0 && j > worst.1 {
+        if d2 > worst.0 && (j > worst.1 || d2 > worst.2) {
             return radius;
         }
         let d = (b.position - a.position).norm();
@@ -250,7 +255,8 @@ fn nearest(
         near.truncate(MAX_NEIGHBOURS);
         if near.len() == MAX_NEIGHBOURS {
             let (dw, w) = near[MAX_NEIGHBOURS - 1];
-            worst = ((agents[w].position - a.position).norm_squared(), w);
+            let w2 = (agents[w].position - a.position).norm_squared();
+            worst = (w2, w, w2 * (1.0 + PRUNE_MARGIN));
             radius = touch.max(dw);
         }
         radius
