@@ -113,7 +113,21 @@ pub struct SfStep {
     /// Where each mover was at the start of the step.
     start: Vec<Vector2<f64>>,
     /// Scratch space of the guard.
-    bodies: Vec<guard::Body>,
+    guard_bodies: Vec<guard::Body>,
+    /// Every agent's position, radius and move cap at the start of the step, in slice
+    /// order, for the scan of all pairs.
+    bodies: Bodies,
+    /// `exp(-h / tau_s)` of each mover for the substep length `h`.
+    decay: Vec<f64>,
+}
+
+/// Every agent's position, radius (m) and speed cap for [`super::reach_in_step`] (m/s; 0
+/// for a non-reactive one), as arrays.
+#[derive(Debug, Default)]
+struct Bodies {
+    positions: Vec<Vector2<f64>>,
+    radii: Vec<f64>,
+    speeds: Vec<f64>,
 }
 
 /// Move every social force agent by `dt_s` (see the module documentation), in the step
@@ -132,6 +146,9 @@ pub(super) fn advance(
     }
     let substeps = (dt_s / MAX_SUBSTEP_S).ceil().max(1.0) as usize;
     let h = dt_s / substeps as f64;
+    st.decay.clear();
+    st.decay
+        .extend(st.params.iter().map(|p| (-h / p.tau_s).exp()));
     for k in 0..substeps {
         st.forces(agents, robot, around.walls, k as f64 * h);
         st.integrate(agents, around, h);
@@ -169,17 +186,35 @@ impl SfStep {
         self.guard_near.clear();
         self.starts.push(0);
         self.guard_starts.push(0);
+        let Self { bodies: b, .. } = self;
+        b.positions.clear();
+        b.radii.clear();
+        b.speeds.clear();
+        for a in agents {
+            b.positions.push(a.position);
+            b.radii.push(a.radius_m);
+            // The other's move in `reach_in_step`: a non-reactive one does not move.
+            b.speeds.push(if a.behavior.is_some() {
+                a.max_speed_m_s
+            } else {
+                0.0
+            });
+        }
         for ((&i, p), &range) in self.movers.iter().zip(&self.params).zip(&self.ranges) {
             let a = &agents[i];
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
-                for (j, b) in agents.iter().enumerate() {
+                let b = &self.bodies;
+                let (ra, va) = (a.radius_m, a.max_speed_m_s);
+                let others = b.positions.iter().zip(&b.radii).zip(&b.speeds);
+                for (j, ((&pb, &rb), &vb)) in others.enumerate() {
                     if j == i {
                         continue;
                     }
-                    let d2 = (a.position - b.position).norm_squared();
-                    let moves = super::reach_in_step(a, b, dt_s);
-                    let reach = range + a.radius_m + b.radius_m + moves;
-                    let touch = a.radius_m + b.radius_m + moves;
+                    let d2 = (a.position - pb).norm_squared();
+                    // `reach_in_step(a, b, dt_s)`, written out on the arrays.
+                    let moves = (va + vb) * dt_s + super::REACH_SLACK_M;
+                    let reach = range + ra + rb + moves;
+                    let touch = ra + rb + moves;
                     if d2 < reach * reach {
                         self.neighbours.push(j);
                     }
@@ -212,8 +247,10 @@ impl SfStep {
                 let b = &agents[j];
                 let r_ij = a.radius_m + b.radius_m;
                 let reach = range + r_ij;
-                if (a.position - b.position).norm_squared() < reach * reach {
-                    f += repulsion(a, dir, b.position, r_ij, p);
+                let diff = a.position - b.position;
+                let d2 = diff.norm_squared();
+                if d2 < reach * reach {
+                    f += repulsion_from(dir, diff, d2.sqrt(), r_ij, p);
                 }
             }
             if let Some(r) = robot.filter(|_| a.sees_robot) {
@@ -243,7 +280,7 @@ impl SfStep {
             let a = &agents[i];
             let p = &self.params[k];
             let v0 = a.preferred_velocity;
-            let mut v = v0 + (a.velocity - v0) * (-h / p.tau_s).exp() + self.accel[k] * h;
+            let mut v = v0 + (a.velocity - v0) * self.decay[k] + self.accel[k] * h;
             let s = v.norm();
             if s > a.max_speed_m_s {
                 v *= a.max_speed_m_s / s;
@@ -255,7 +292,8 @@ impl SfStep {
             let d = v * h;
             let from = self.start[k];
             let chord = a.position + d - from;
-            let g = guard::guarded(agents, i, from, chord, around, &mut self.bodies, candidates);
+            let bodies = &mut self.guard_bodies;
+            let g = guard::guarded(agents, i, from, chord, around, bodies, candidates);
             let a = &mut agents[i];
             if g == chord {
                 a.velocity = d / h;
@@ -317,7 +355,18 @@ fn repulsion(
     p: &SocialForceParams,
 ) -> Vector2<f64> {
     let diff = a.position - other;
-    let d = diff.norm();
+    repulsion_from(dir, diff, diff.norm(), r_ij, p)
+}
+
+/// [`repulsion`] from the offset `diff` of the pedestrian from the body and its length `d`
+/// (`diff.norm()`, which is the square root of `diff.norm_squared()`).
+fn repulsion_from(
+    dir: Option<Vector2<f64>>,
+    diff: Vector2<f64>,
+    d: f64,
+    r_ij: f64,
+    p: &SocialForceParams,
+) -> Vector2<f64> {
     if d < 1e-12 {
         return Vector2::zeros();
     }
