@@ -59,6 +59,8 @@ pub struct CellGrid {
     /// order.
     starts: Vec<usize>,
     items: Vec<usize>,
+    /// What a search hands its visitor of each of them, in the order of `items`.
+    item_data: Vec<Item>,
     /// Scratch: the cell of each agent.
     cell_of: Vec<usize>,
 }
@@ -73,6 +75,7 @@ impl CellGrid {
         self.origin = lo;
         if !(w.is_finite() && h.is_finite()) {
             self.one_cell(agents.len());
+            self.fill_data(agents);
             return;
         }
         let cap = (MAX_CELLS_PER_AGENT * agents.len() + MIN_CELLS) as f64;
@@ -93,6 +96,7 @@ impl CellGrid {
             self.cell_of.push(iu * self.nv + iv);
         }
         self.fill(agents.len());
+        self.fill_data(agents);
     }
 
     /// `p` in the grid's coordinates `(u, v)`.
@@ -130,6 +134,13 @@ impl CellGrid {
         }
     }
 
+    /// `item_data` for the agents in `items`.
+    fn fill_data(&mut self, agents: &[Agent]) {
+        self.item_data.clear();
+        self.item_data
+            .extend(self.items.iter().map(|&j| Item::of(j, &agents[j])));
+    }
+
     /// The cell holding `(u, v)`, clamped to the grid.
     fn cell_at(&self, (u, v): (f64, f64)) -> (usize, usize) {
         let index = |x: f64, lo: f64, n: usize| (((x - lo) / self.cell_m) as usize).min(n - 1);
@@ -145,7 +156,7 @@ impl CellGrid {
     /// what it looks for). Every agent within the radius in force when its ring is reached
     /// is visited, once; others may be too. The order is that of the rings, not of the
     /// slice.
-    pub fn search(&self, p: Vector2<f64>, radius_m: f64, mut visit: impl FnMut(usize) -> f64) {
+    pub fn search(&self, p: Vector2<f64>, radius_m: f64, mut visit: impl FnMut(&Item) -> f64) {
         if self.starts.is_empty() {
             return;
         }
@@ -157,8 +168,8 @@ impl CellGrid {
         // The agents of cells `iv0..=iv1` of column `u`, one run of `items`.
         let mut run = |u: usize, iv0: usize, iv1: usize, radius: &mut f64| {
             let c = u * nv;
-            for &j in &self.items[self.starts[c + iv0]..self.starts[c + iv1 + 1]] {
-                *radius = visit(j);
+            for item in &self.item_data[self.starts[c + iv0]..self.starts[c + iv1 + 1]] {
+                *radius = visit(item);
             }
         };
         for r in 0..=last_ring {
@@ -202,6 +213,29 @@ impl CellGrid {
     }
 }
 
+/// One agent as a search hands it to its visitor: what the neighbour tests read, stored in
+/// cell order so that a search reads it in sequence.
+#[derive(Debug, Clone, Copy)]
+pub struct Item {
+    /// Index in the agent slice.
+    pub index: usize,
+    pub position: Vector2<f64>,
+    pub radius_m: f64,
+    /// [`super::move_speed`] of the agent.
+    pub move_speed_m_s: f64,
+}
+
+impl Item {
+    fn of(index: usize, b: &Agent) -> Self {
+        Item {
+            index,
+            position: b.position,
+            radius_m: b.radius_m,
+            move_speed_m_s: super::move_speed(b),
+        }
+    }
+}
+
 /// The largest radius of all agents, and the largest speed cap of the reactive ones, at
 /// this step: bounds on how close another agent can come within a step.
 #[derive(Debug, Clone, Copy)]
@@ -218,20 +252,18 @@ impl Others {
         };
         for b in agents {
             o.radius_m = o.radius_m.max(b.radius_m);
-            if b.behavior.is_some() {
-                o.reactive_speed_m_s = o.reactive_speed_m_s.max(b.max_speed_m_s);
-            }
+            o.reactive_speed_m_s = o.reactive_speed_m_s.max(super::move_speed(b));
         }
         o
     }
 
-    /// At least [`super::reach_in_step`]`(a, b, dt_s)` for every agent `b` (the same sum
-    /// in the same order with each term at least as large, so also after rounding).
+    /// At least [`super::closing_in_step`] of `a` and every agent `b` (the same sum with
+    /// each term at least as large, so also after rounding).
     pub fn moves_bound(&self, a: &Agent, dt_s: f64) -> f64 {
-        (a.max_speed_m_s + self.reactive_speed_m_s) * dt_s + super::REACH_SLACK_M
+        super::closing_in_step(a.max_speed_m_s, self.reactive_speed_m_s, dt_s)
     }
 
-    /// At least `a.radius_m + b.radius_m + reach_in_step(a, b, dt_s)` for every agent `b`
+    /// At least `a.radius_m + b.radius_m + closing_in_step(..)` for every agent `b`
     /// (as [`Self::moves_bound`]; NaN when a term is).
     pub fn touch_bound(&self, a: &Agent, dt_s: f64) -> f64 {
         a.radius_m + self.radius_m + self.moves_bound(a, dt_s)
@@ -290,8 +322,8 @@ mod tests {
     /// was visited twice.
     fn visited(g: &CellGrid, agents: &[Agent], i: usize, radius: f64) -> (Vec<usize>, bool) {
         let mut seen = Vec::new();
-        g.search(agents[i].position, radius, |j| {
-            seen.push(j);
+        g.search(agents[i].position, radius, |b| {
+            seen.push(b.index);
             radius
         });
         let n = seen.len();

@@ -208,18 +208,25 @@ pub fn step_in(
     }
 }
 
-/// Slack on [`reach_in_step`] for rounding (m).
-pub(crate) const REACH_SLACK_M: f64 = 1e-9;
+/// Slack on [`closing_in_step`] for rounding (m).
+const REACH_SLACK_M: f64 = 1e-9;
 
-/// How far two agents can close in on each other within a step of `dt_s`: each moves at
-/// most its speed cap, and a non-reactive one not at all while the models move the others.
-fn reach_in_step(a: &Agent, b: &Agent, dt_s: f64) -> f64 {
-    let vb = if b.behavior.is_some() {
+/// How far two agents can close in on each other within a step of `dt_s` when one moves at
+/// most `va` and the other at most `vb` (m/s; [`move_speed`]): each moves at most its
+/// speed cap, and a non-reactive one not at all while the models move the others. Every
+/// neighbour test of the models adds this to the sum of the two radii.
+fn closing_in_step(va: f64, vb: f64, dt_s: f64) -> f64 {
+    (va + vb) * dt_s + REACH_SLACK_M
+}
+
+/// The speed at which `b` may move while the models move the others (m/s): its speed cap
+/// when it is reactive, 0 when it is not.
+fn move_speed(b: &Agent) -> f64 {
+    if b.behavior.is_some() {
         b.max_speed_m_s
     } else {
         0.0
-    };
-    (a.max_speed_m_s + vb) * dt_s + REACH_SLACK_M
+    }
 }
 
 /// Preferred velocity of a pedestrian walking to `target` at `speed`: straight at it,

@@ -223,14 +223,16 @@ fn nearest(
     // (whose rounded square root is then larger too), cannot enter.
     let mut worst = (f64::INFINITY, usize::MAX, f64::INFINITY);
     let mut radius = search_radius(touch, p.neighbour_distance_m);
-    s.grid.search(a.position, radius, |j| {
-        let b = &agents[j];
+    let (ra, va) = (a.radius_m, a.max_speed_m_s);
+    s.grid.search(a.position, radius, |b| {
+        let j = b.index;
         if j == i {
             return radius;
         }
         let (dx, dy) = (b.position.x - a.position.x, b.position.y - a.position.y);
         let d2 = dx * dx + dy * dy;
-        let reach = a.radius_m + b.radius_m + super::reach_in_step(a, b, s.dt_s);
+        let moves = super::closing_in_step(va, b.move_speed_m_s, s.dt_s);
+        let reach = ra + b.radius_m + moves;
         if d2 <= reach * reach {
             candidates.push(j);
         }

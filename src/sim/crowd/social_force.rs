@@ -121,7 +121,7 @@ pub struct SfStep {
     decay: Vec<f64>,
 }
 
-/// Every agent's position, radius (m) and speed cap for [`super::reach_in_step`] (m/s; 0
+/// Every agent's position, radius (m) and [`super::move_speed`] (m/s; 0
 /// for a non-reactive one), as arrays.
 #[derive(Debug, Default)]
 struct Bodies {
@@ -161,7 +161,7 @@ impl SfStep {
     ///
     /// Besides its interaction neighbours, each mover gets the pedestrians its guarded
     /// move could touch: those within both radii and both moves at their speed caps
-    /// ([`super::reach_in_step`]). Within the step a mover's straight move from its start
+    /// ([`super::closing_in_step`]). Within the step a mover's straight move from its start
     /// is at most its speed cap times `dt_s` long, and another pedestrian is at most its
     /// own cap times `dt_s` from where it started, so every body the guard keeps
     /// ([`guard::bodies_near`]) is among them, in the same (slice) order.
@@ -211,8 +211,7 @@ impl SfStep {
                         continue;
                     }
                     let d2 = (a.position - pb).norm_squared();
-                    // `reach_in_step(a, b, dt_s)`, written out on the arrays.
-                    let moves = (va + vb) * dt_s + super::REACH_SLACK_M;
+                    let moves = super::closing_in_step(va, vb, dt_s);
                     let reach = range + ra + rb + moves;
                     let touch = ra + rb + moves;
                     if d2 < reach * reach {
