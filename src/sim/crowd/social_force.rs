@@ -205,22 +205,25 @@ impl SfStep {
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
                 let b = &self.bodies;
                 let (ra, va) = (a.radius_m, a.max_speed_m_s);
+                // Without branches on the tests (half of them go either way in a crowd,
+                // which the branch predictor cannot guess): every index is written at the
+                // end of each list, which grows only when the test holds.
+                let (mut n, mut g) = (self.neighbours.len(), self.guard_near.len());
+                self.neighbours.resize(n + agents.len(), 0);
+                self.guard_near.resize(g + agents.len(), 0);
                 let others = b.positions.iter().zip(&b.radii).zip(&b.speeds);
                 for (j, ((&pb, &rb), &vb)) in others.enumerate() {
-                    if j == i {
-                        continue;
-                    }
                     let d2 = (a.position - pb).norm_squared();
                     let moves = super::closing_in_step(va, vb, dt_s);
                     let reach = range + ra + rb + moves;
                     let touch = ra + rb + moves;
-                    if d2 < reach * reach {
-                        self.neighbours.push(j);
-                    }
-                    if d2 <= touch * touch {
-                        self.guard_near.push(j);
-                    }
+                    self.neighbours[n] = j;
+                    n += usize::from(j != i && d2 < reach * reach);
+                    self.guard_near[g] = j;
+                    g += usize::from(j != i && d2 <= touch * touch);
                 }
+                self.neighbours.truncate(n);
+                self.guard_near.truncate(g);
             }
             self.starts.push(self.neighbours.len());
             self.guard_starts.push(self.guard_near.len());
