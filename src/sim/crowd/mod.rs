@@ -19,6 +19,7 @@ use super::geometry::Segment;
 
 pub mod bench;
 pub mod calibrate;
+pub mod grid;
 pub mod guard;
 pub mod orca;
 pub mod orca_lp;
@@ -155,6 +156,7 @@ impl Default for StepOptions {
 #[derive(Debug, Default)]
 pub struct StepBuffers {
     orca: orca::OrcaBuffers,
+    social: social_force::SfStep,
     bodies: Vec<guard::Body>,
 }
 
@@ -195,7 +197,7 @@ pub fn step_in(
         walls,
         contact_guard: opts.contact_guard,
     };
-    social_force::advance(agents, robot, &around, dt_s);
+    social_force::advance(&mut bufs.social, agents, robot, &around, dt_s);
     let (orca, bodies) = (&bufs.orca.moves, &mut bufs.bodies);
     for (k, &(i, v)) in orca.moves.iter().enumerate() {
         let (from, near) = (agents[i].position, Some(orca.candidates(k)));
@@ -206,18 +208,25 @@ pub fn step_in(
     }
 }
 
-/// Slack on [`reach_in_step`] for rounding (m).
+/// Slack on [`closing_in_step`] for rounding (m).
 const REACH_SLACK_M: f64 = 1e-9;
 
-/// How far two agents can close in on each other within a step of `dt_s`: each moves at
-/// most its speed cap, and a non-reactive one not at all while the models move the others.
-fn reach_in_step(a: &Agent, b: &Agent, dt_s: f64) -> f64 {
-    let vb = if b.behavior.is_some() {
+/// How far two agents can close in on each other within a step of `dt_s` when one moves at
+/// most `va` and the other at most `vb` (m/s; [`move_speed`]): each moves at most its
+/// speed cap, and a non-reactive one not at all while the models move the others. Every
+/// neighbour test of the models adds this to the sum of the two radii.
+fn closing_in_step(va: f64, vb: f64, dt_s: f64) -> f64 {
+    (va + vb) * dt_s + REACH_SLACK_M
+}
+
+/// The speed at which `b` may move while the models move the others (m/s): its speed cap
+/// when it is reactive, 0 when it is not.
+fn move_speed(b: &Agent) -> f64 {
+    if b.behavior.is_some() {
         b.max_speed_m_s
     } else {
         0.0
-    };
-    (a.max_speed_m_s + vb) * dt_s + REACH_SLACK_M
+    }
 }
 
 /// Preferred velocity of a pedestrian walking to `target` at `speed`: straight at it,

@@ -89,8 +89,12 @@ impl Default for SocialForceParams {
     }
 }
 
-/// Per-step state of the social force agents: who they are and whom each may feel.
-struct SfStep {
+/// Per-step state of the social force agents: who they are and whom each may feel. Kept
+/// by the crowd ([`super::StepBuffers`]) and refilled every step, so that a step allocates
+/// nothing once the buffers have grown; nothing in it carries over from one step to the
+/// next.
+#[derive(Debug, Default)]
+pub struct SfStep {
     /// Indices (into the agent slice) of the social force agents.
     movers: Vec<usize>,
     /// Their parameters, in the order of `movers`.
@@ -100,74 +104,136 @@ struct SfStep {
     /// Neighbour list: `neighbours[starts[k]..starts[k + 1]]` for mover `k`.
     starts: Vec<usize>,
     neighbours: Vec<usize>,
+    /// Guard candidates, `guard_near[guard_starts[k]..guard_starts[k + 1]]` for mover `k`:
+    /// every pedestrian its guarded move could touch (see [`Self::fill`]), in slice order.
+    guard_starts: Vec<usize>,
+    guard_near: Vec<usize>,
     /// Forces of the current substep, in the order of `movers`.
     accel: Vec<Vector2<f64>>,
     /// Where each mover was at the start of the step.
     start: Vec<Vector2<f64>>,
+    /// Scratch space of the guard.
+    guard_bodies: Vec<guard::Body>,
+    /// Every agent's position, radius and move cap at the start of the step, in slice
+    /// order, for the scan of all pairs.
+    bodies: Bodies,
+    /// `exp(-h / tau_s)` of each mover for the substep length `h`.
+    decay: Vec<f64>,
 }
 
-/// Move every social force agent by `dt_s` (see the module documentation). Inlined into
-/// [`super::step_in`], as before the ORCA buffers were kept across steps (out of line it
-/// cost 2 % more instructions per bench step).
+/// Every agent's position, radius (m) and [`super::move_speed`] (m/s; 0
+/// for a non-reactive one), as arrays.
+#[derive(Debug, Default)]
+struct Bodies {
+    positions: Vec<Vector2<f64>>,
+    radii: Vec<f64>,
+    speeds: Vec<f64>,
+}
+
+/// Move every social force agent by `dt_s` (see the module documentation), in the step
+/// state `st` (refilled here). Inlined into [`super::step_in`], as before the ORCA buffers
+/// were kept across steps (out of line it cost 2 % more instructions per bench step).
 #[inline]
 pub(super) fn advance(
+    st: &mut SfStep,
     agents: &mut [Agent],
     robot: Option<&RobotDisc>,
     around: &guard::Surroundings<'_>,
     dt_s: f64,
 ) {
-    let Some(mut st) = SfStep::new(agents, dt_s) else {
+    if !st.fill(agents, dt_s) {
         return;
-    };
+    }
     let substeps = (dt_s / MAX_SUBSTEP_S).ceil().max(1.0) as usize;
     let h = dt_s / substeps as f64;
-    let mut bodies = Vec::new();
+    st.decay.clear();
+    st.decay
+        .extend(st.params.iter().map(|p| (-h / p.tau_s).exp()));
     for k in 0..substeps {
         st.forces(agents, robot, around.walls, k as f64 * h);
-        st.integrate(agents, around, h, &mut bodies);
+        st.integrate(agents, around, h);
     }
 }
 
 impl SfStep {
-    fn new(agents: &[Agent], dt_s: f64) -> Option<Self> {
-        let mut movers = Vec::new();
-        let mut params = Vec::new();
+    /// Refill for the agents at the start of a step; `false` when none is a social force
+    /// agent.
+    ///
+    /// Besides its interaction neighbours, each mover gets the pedestrians its guarded
+    /// move could touch: those within both radii and both moves at their speed caps
+    /// ([`super::closing_in_step`]). Within the step a mover's straight move from its start
+    /// is at most its speed cap times `dt_s` long, and another pedestrian is at most its
+    /// own cap times `dt_s` from where it started, so every body the guard keeps
+    /// ([`guard::bodies_near`]) is among them, in the same (slice) order.
+    fn fill(&mut self, agents: &[Agent], dt_s: f64) -> bool {
+        self.movers.clear();
+        self.params.clear();
         for (i, a) in agents.iter().enumerate() {
             if let Some(Behavior::SocialForce(p)) = a.behavior {
-                movers.push(i);
-                params.push(p);
+                self.movers.push(i);
+                self.params.push(p);
             }
         }
-        if movers.is_empty() {
-            return None;
+        if self.movers.is_empty() {
+            return false;
         }
-        let mut starts = Vec::with_capacity(movers.len() + 1);
-        let mut neighbours = Vec::new();
-        starts.push(0);
-        let ranges: Vec<f64> = params.iter().map(interaction_range).collect();
-        for ((&i, p), &range) in movers.iter().zip(&params).zip(&ranges) {
+        self.ranges.clear();
+        self.ranges
+            .extend(self.params.iter().map(interaction_range));
+        self.starts.clear();
+        self.neighbours.clear();
+        self.guard_starts.clear();
+        self.guard_near.clear();
+        self.starts.push(0);
+        self.guard_starts.push(0);
+        let Self { bodies: b, .. } = self;
+        b.positions.clear();
+        b.radii.clear();
+        b.speeds.clear();
+        for a in agents {
+            b.positions.push(a.position);
+            b.radii.push(a.radius_m);
+            // The other's move in `reach_in_step`: a non-reactive one does not move.
+            b.speeds.push(if a.behavior.is_some() {
+                a.max_speed_m_s
+            } else {
+                0.0
+            });
+        }
+        for ((&i, p), &range) in self.movers.iter().zip(&self.params).zip(&self.ranges) {
             let a = &agents[i];
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
-                for (j, b) in agents.iter().enumerate() {
-                    let reach = range + a.radius_m + b.radius_m + super::reach_in_step(a, b, dt_s);
-                    if j != i && (a.position - b.position).norm_squared() < reach * reach {
-                        neighbours.push(j);
-                    }
+                let b = &self.bodies;
+                let (ra, va) = (a.radius_m, a.max_speed_m_s);
+                // Without branches on the tests (half of them go either way in a crowd,
+                // which the branch predictor cannot guess): every index is written at the
+                // end of each list, which grows only when the test holds.
+                let (mut n, mut g) = (self.neighbours.len(), self.guard_near.len());
+                self.neighbours.resize(n + agents.len(), 0);
+                self.guard_near.resize(g + agents.len(), 0);
+                let others = b.positions.iter().zip(&b.radii).zip(&b.speeds);
+                for (j, ((&pb, &rb), &vb)) in others.enumerate() {
+                    let d2 = (a.position - pb).norm_squared();
+                    let moves = super::closing_in_step(va, vb, dt_s);
+                    let reach = range + ra + rb + moves;
+                    let touch = ra + rb + moves;
+                    self.neighbours[n] = j;
+                    n += usize::from(j != i && d2 < reach * reach);
+                    self.guard_near[g] = j;
+                    g += usize::from(j != i && d2 <= touch * touch);
                 }
+                self.neighbours.truncate(n);
+                self.guard_near.truncate(g);
             }
-            starts.push(neighbours.len());
+            self.starts.push(self.neighbours.len());
+            self.guard_starts.push(self.guard_near.len());
         }
-        let accel = vec![Vector2::zeros(); movers.len()];
-        let start = movers.iter().map(|&i| agents[i].position).collect();
-        Some(SfStep {
-            movers,
-            params,
-            ranges,
-            starts,
-            neighbours,
-            accel,
-            start,
-        })
+        self.accel.clear();
+        self.accel.resize(self.movers.len(), Vector2::zeros());
+        self.start.clear();
+        self.start
+            .extend(self.movers.iter().map(|&i| agents[i].position));
+        true
     }
 
     /// Interaction and wall forces on every mover, from the positions at this instant,
@@ -183,8 +249,10 @@ impl SfStep {
                 let b = &agents[j];
                 let r_ij = a.radius_m + b.radius_m;
                 let reach = range + r_ij;
-                if (a.position - b.position).norm_squared() < reach * reach {
-                    f += repulsion(a, dir, b.position, r_ij, p);
+                let diff = a.position - b.position;
+                let d2 = diff.norm_squared();
+                if d2 < reach * reach {
+                    f += repulsion_from(dir, diff, d2.sqrt(), r_ij, p);
                 }
             }
             if let Some(r) = robot.filter(|_| a.sees_robot) {
@@ -209,29 +277,24 @@ impl SfStep {
 
     /// One substep of length `h` for every mover. The guard keeps the straight move from
     /// the step's start to the substep's end clear (that move is what the episode checks).
-    fn integrate(
-        &self,
-        agents: &mut [Agent],
-        around: &guard::Surroundings<'_>,
-        h: f64,
-        bodies: &mut Vec<guard::Body>,
-    ) {
+    fn integrate(&mut self, agents: &mut [Agent], around: &guard::Surroundings<'_>, h: f64) {
         for (k, &i) in self.movers.iter().enumerate() {
             let a = &agents[i];
             let p = &self.params[k];
             let v0 = a.preferred_velocity;
-            let mut v = v0 + (a.velocity - v0) * (-h / p.tau_s).exp() + self.accel[k] * h;
+            let mut v = v0 + (a.velocity - v0) * self.decay[k] + self.accel[k] * h;
             let s = v.norm();
             if s > a.max_speed_m_s {
                 v *= a.max_speed_m_s / s;
             }
-            // Every pedestrian within reach of this step's move is in the neighbour list
+            // Every pedestrian within reach of this step's move is in the guard list
             // (built with the whole step's travel), unless the repulsion is off.
-            let list = &self.neighbours[self.starts[k]..self.starts[k + 1]];
+            let list = &self.guard_near[self.guard_starts[k]..self.guard_starts[k + 1]];
             let candidates = (p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2).then_some(list);
             let d = v * h;
             let from = self.start[k];
             let chord = a.position + d - from;
+            let bodies = &mut self.guard_bodies;
             let g = guard::guarded(agents, i, from, chord, around, bodies, candidates);
             let a = &mut agents[i];
             if g == chord {
@@ -294,7 +357,18 @@ fn repulsion(
     p: &SocialForceParams,
 ) -> Vector2<f64> {
     let diff = a.position - other;
-    let d = diff.norm();
+    repulsion_from(dir, diff, diff.norm(), r_ij, p)
+}
+
+/// [`repulsion`] from the offset `diff` of the pedestrian from the body and its length `d`
+/// (`diff.norm()`, which is the square root of `diff.norm_squared()`).
+fn repulsion_from(
+    dir: Option<Vector2<f64>>,
+    diff: Vector2<f64>,
+    d: f64,
+    r_ij: f64,
+    p: &SocialForceParams,
+) -> Vector2<f64> {
     if d < 1e-12 {
         return Vector2::zeros();
     }
