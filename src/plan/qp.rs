@@ -198,7 +198,8 @@ pub struct QpSolver {
     solver: DefaultSolver<f64>,
     qbuf: Vec<f64>,
     bbuf: Vec<f64>,
-    tol: f64,
+    /// The gap (absolute, relative) tolerances now set.
+    tol: (f64, f64),
     /// Interior-point iterations over all solves.
     pub ipm_iterations: u64,
     /// Number of solves.
@@ -271,8 +272,8 @@ impl QpSolver {
             p,
             solver,
             tol: match s.mode {
-                crate::scenario::SolverMode::Sqp => s.qp_tol,
-                crate::scenario::SolverMode::Rti => s.rti_qp_tol,
+                crate::scenario::SolverMode::Sqp => (s.qp_tol, s.qp_tol),
+                crate::scenario::SolverMode::Rti => (s.rti_qp_tol, s.rti_qp_tol),
             },
             qbuf: q.to_vec(),
             bbuf: b.to_vec(),
@@ -313,17 +314,26 @@ impl QpSolver {
     /// Set clarabel's gap, feasibility and KKT-ratio tolerances for the next solves (no-op when
     /// unchanged). Returns false if clarabel rejected the update (the old ones stay).
     pub fn set_tolerance(&mut self, tol: f64) -> bool {
-        if self.tol == tol {
+        self.set_tolerances(tol, tol)
+    }
+
+    /// [`Self::set_tolerance`] with its own relative gap tolerance `gap_rel`. Clarabel stops
+    /// when the absolute OR the relative duality gap is below its tolerance, and the QP's
+    /// objective carries large constant-like terms (the cost around the reference, the slack
+    /// penalties), so a relative gap of `tol` can leave single complementarity products far
+    /// above `tol`; a tiny `gap_rel` lets the absolute gap decide.
+    pub fn set_tolerances(&mut self, tol: f64, gap_rel: f64) -> bool {
+        if self.tol == (tol, gap_rel) {
             return true;
         }
         let mut st = self.solver.settings().clone();
         st.tol_gap_abs = tol;
-        st.tol_gap_rel = tol;
+        st.tol_gap_rel = gap_rel;
         st.tol_feas = tol;
         st.tol_ktratio = tol;
         let ok = self.solver.update_settings(st).is_ok();
         if ok {
-            self.tol = tol;
+            self.tol = (tol, gap_rel);
         }
         ok
     }

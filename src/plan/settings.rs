@@ -86,8 +86,15 @@ pub struct MpcSettings {
     /// Clarabel tolerances in SQP mode for the rest of a control step once a line search has
     /// failed (no merit decrease along the QP step): near a solution with a tiny objective, e.g.
     /// the robot parked at its goal, a QP solved to `qp_tol` = 1e-6 gives a direction and
-    /// multipliers too inexact for the line search and the KKT test. Default 1e-8.
+    /// multipliers too inexact for the line search and the KKT test. Also used once only the
+    /// complementarity part of the KKT test fails. Default 1e-8.
     pub qp_tol_strict: f64,
+    /// Clarabel's relative gap tolerance with `qp_tol_strict` (clarabel stops when the absolute
+    /// or the relative gap is small enough, and the relative one, with an objective of order
+    /// 1e3, let single complementarity products of 2e-5 stand, twice `kkt_complementarity_tol`,
+    /// so that converged steps ran to the iteration limit). Default 1e-12: the absolute gap
+    /// decides.
+    pub qp_gap_rel_strict: f64,
     /// Clarabel tolerances in RTI mode (one QP, no line search). Default 1e-5, the order of
     /// `slack_tol_m`: a QP less accurate than the slack threshold turns feasibility errors into
     /// slack (measured: 1e-4 is 10 % faster at 20 pedestrians but at 100 pedestrians gives 36
@@ -162,6 +169,7 @@ impl Default for MpcSettings {
             active_set_newton: true,
             qp_tol: 1e-6,
             qp_tol_strict: 1e-8,
+            qp_gap_rel_strict: 1e-12,
             rti_qp_tol: 1e-5,
             rti_max_qps: 3,
             multi_start_max: 0,
@@ -298,6 +306,7 @@ impl MpcSettings {
         positive("qp_tol", self.qp_tol)?;
         positive("rti_qp_tol", self.rti_qp_tol)?;
         positive("qp_tol_strict", self.qp_tol_strict)?;
+        positive("qp_gap_rel_strict", self.qp_gap_rel_strict)?;
         if self.rti_max_qps == 0 {
             return Err(bad("rti_max_qps", 0.0, "must be >= 1"));
         }

@@ -81,3 +81,38 @@ fn almost_solved_is_not_solved() {
     }
     assert!(almost > 0, "no iteration cap gave AlmostSolved");
 }
+
+/// The largest complementarity product `y_r (b_r - A_r z)` over the inequality rows (those
+/// after the 7 N dynamics rows).
+fn max_product(l: &Layout, a: &Triplets, b: &[f64], z: &[f64], y: &[f64]) -> f64 {
+    let mut az = vec![0.0; b.len()];
+    for &(r, c, v) in a {
+        az[r] += v * z[c];
+    }
+    (l.num_dyn_rows()..b.len())
+        .map(|r| y[r].max(0.0) * (b[r] - az[r]).max(0.0))
+        .fold(0.0, f64::max)
+}
+
+/// A QP whose objective is of order 1e5 (a large linear price on the force, whose bound is
+/// active): with the relative gap tolerance equal to the absolute one (1e-8), clarabel stops
+/// on the relative gap and leaves complementarity products far above 1e-8; with the strict
+/// relative tolerance the absolute gap decides.
+#[test]
+fn the_strict_tolerance_bounds_the_complementarity_products_absolutely() {
+    let (l, a, p, mut q, b) = one_step_qp();
+    q[l.u(0, 0)] = -1e5;
+    let s = MpcSettings::default();
+    let solve = |gap_rel: f64| {
+        let mut qp = QpSolver::new(l, &s, &a, &p, &q, &b).expect("solver");
+        assert!(qp.set_tolerances(s.qp_tol_strict, gap_rel));
+        let (mut z, mut y) = (Vec::new(), Vec::new());
+        assert_eq!(qp.solve_current(&mut z, &mut y), QpOutcome::Solved);
+        max_product(&l, &a, &b, &z, &y)
+    };
+    let loose = solve(s.qp_tol_strict);
+    let strict = solve(s.qp_gap_rel_strict);
+    // measured: 1.7e-4 and 1.7e-8
+    assert!(loose > 1e-5, "the relative gap lets {loose:.3e} stand");
+    assert!(strict <= 10.0 * s.qp_tol_strict, "{strict:.3e}");
+}

@@ -446,13 +446,13 @@ impl StepState {
         p_trip: &[(usize, usize, f64)],
         q_qp: &[f64],
     ) -> Option<(Vec<f64>, Vec<f64>)> {
-        let tol = match (self.rti, self.strict_qp) {
-            (true, _) => s.rti_qp_tol,
-            (false, false) => s.qp_tol,
-            (false, true) => s.qp_tol_strict,
+        let (tol, gap_rel) = match (self.rti, self.strict_qp) {
+            (true, _) => (s.rti_qp_tol, s.rti_qp_tol),
+            (false, false) => (s.qp_tol, s.qp_tol),
+            (false, true) => (s.qp_tol_strict, s.qp_gap_rel_strict),
         };
         if let Some(qp) = qp.as_mut() {
-            qp.set_tolerance(tol);
+            qp.set_tolerances(tol, gap_rel);
         }
         let (mut zq, mut yq) = (Vec::new(), Vec::new());
         let (trip, b) = (&self.rows.trip, &self.rows.b);
@@ -461,7 +461,7 @@ impl StepState {
             Some(qp) => qp.solve(trip, p_trip, q_qp, b, &mut zq, &mut yq),
             None => match QpSolver::new(self.layout, s, trip, p_trip, q_qp, b) {
                 Ok(mut fresh) => {
-                    fresh.set_tolerance(tol);
+                    fresh.set_tolerances(tol, gap_rel);
                     let o = fresh.solve_current(&mut zq, &mut yq);
                     *qp = Some(fresh);
                     o
