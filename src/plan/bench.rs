@@ -453,7 +453,10 @@ fn least_disturbed_times(
 /// so the per-step minimum of a configuration combines runs several seconds apart and a slow
 /// phase of the machine (seen on shared virtual machines: the same run 30 % slower for a few
 /// seconds) does not bias one configuration.
-pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, PlanError> {
+/// The benchmark's configurations: the canonical ones (every constraint in both modes at 20
+/// pedestrians and the default horizon, exported when asked) first, then the scaling sweep
+/// when on; and how many are canonical.
+fn bench_configs(opts: &BenchOptions) -> (Vec<Config>, usize) {
     // every constraint in both modes at one scene size and horizon; canonical rows are exported
     let configs_at = |peds: usize, n: usize, canonical: bool| {
         let scene = canonical_scene(peds, opts.seed);
@@ -491,6 +494,11 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
             configs.extend(configs_at(peds, n, false));
         }
     }
+    (configs, canonical)
+}
+
+pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, PlanError> {
+    let (configs, canonical) = bench_configs(opts);
     let mut episodes: Vec<Vec<Episode>> = vec![Vec::new(); configs.len()];
     let mut export = Vec::new();
     for r in 0..opts.repeats.max(1) {
