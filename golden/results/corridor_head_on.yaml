@@ -51,7 +51,7 @@ metrics:
   time_intimate_s_mean: 0.021
   time_personal_s_mean: 0.603
   fallbacks: 0
-  unsolved_steps: 710
+  unsolved_steps: 697
   control_steps: 3216
   acceptance_rate: 1.0
   scene_draws: 150
@@ -673,7 +673,7 @@ per_run:
   - 5
   - 9
   - 4
-  - 6
+  - 5
   - 4
   - 5
   - 4
@@ -681,7 +681,7 @@ per_run:
   - 6
   - 5
   - 3
-  - 6
+  - 5
   - 3
   - 4
   - 4
@@ -691,14 +691,14 @@ per_run:
   - 3
   - 6
   - 5
-  - 4
   - 3
-  - 7
+  - 2
+  - 6
   - 6
   - 4
   - 4
   - 8
-  - 4
+  - 3
   - 11
   - 4
   - 3
@@ -713,7 +713,7 @@ per_run:
   - 3
   - 4
   - 6
-  - 5
+  - 4
   - 6
   - 4
   - 5
@@ -741,7 +741,7 @@ per_run:
   - 4
   - 5
   - 5
-  - 4
+  - 3
   - 5
   - 3
   - 5
@@ -749,7 +749,7 @@ per_run:
   - 3
   - 4
   - 6
-  - 5
+  - 4
   - 4
   - 4
   - 3
@@ -788,29 +788,29 @@ per_run:
   - 4
   - 10
   - 3
-  - 4
+  - 3
   - 5
   - 2
   - 6
   - 4
   - 4
   - 4
-  - 6
+  - 5
   - 3
   - 9
-  - 3
+  - 2
   - 4
   - 3
   - 5
   - 4
   - 6
   - 3
-  - 6
+  - 5
   - 3
   - 5
   - 11
   - 5
   - 4
 timing:
-  solve_ms_median: 5.046
-  step_ms_median: 5.05
+  solve_ms_median: 5.157
+  step_ms_median: 5.168
