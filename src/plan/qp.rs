@@ -311,13 +311,9 @@ impl QpSolver {
         self.solve_current(z, y)
     }
 
-    /// Set clarabel's gap, feasibility and KKT-ratio tolerances for the next solves (no-op when
-    /// unchanged). Returns false if clarabel rejected the update (the old ones stay).
-    pub fn set_tolerance(&mut self, tol: f64) -> bool {
-        self.set_tolerances(tol, tol)
-    }
-
-    /// [`Self::set_tolerance`] with its own relative gap tolerance `gap_rel`. Clarabel stops
+    /// Set clarabel's absolute gap, feasibility and KKT-ratio tolerances to `tol` and its
+    /// relative gap tolerance to `gap_rel` for the next solves (no-op when unchanged). Returns
+    /// false if clarabel rejected the update (the old ones stay). Clarabel stops
     /// when the absolute OR the relative duality gap is below its tolerance, and the QP's
     /// objective carries large constant-like terms (the cost around the reference, the slack
     /// penalties), so a relative gap of `tol` can leave single complementarity products far

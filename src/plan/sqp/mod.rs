@@ -114,6 +114,26 @@ struct Patterns {
     rows: Pattern,
 }
 
+/// The step solved again with settings `s` from `guess` (a multi-start guess, the sampled
+/// rescue's rollout, the phase-1 start), with `like`'s QP patterns (the same layout).
+fn solve_from(
+    s: &MpcSettings,
+    req: &PlanRequest<'_>,
+    memory: &Memory,
+    qp: &mut Option<QpSolver>,
+    like: &StepState,
+    guess: Iterate,
+) -> StepState {
+    let patterns = Some(Patterns {
+        layout: like.layout,
+        cost: like.cost_p.clone(),
+        rows: like.rows.a.clone(),
+    });
+    let mut st = StepState::new(s, req, memory, patterns, qp, Some(guess));
+    st.solve(s, qp);
+    st
+}
+
 /// Nonlinear MPC. One instance per episode: it keeps the warm start and the clarabel solver.
 pub struct Mpc {
     s: MpcSettings,
@@ -251,14 +271,7 @@ impl Mpc {
     /// converges with slack; its QPs and QP time are counted in `st`.
     fn phase1(&mut self, req: &PlanRequest<'_>, st: &mut StepState) {
         let s1 = phase1::settings(&self.s);
-        let patterns = Some(Patterns {
-            layout: st.layout,
-            cost: st.cost_p.clone(),
-            rows: st.rows.a.clone(),
-        });
-        let guess = Some(st.it.clone());
-        let mut p = StepState::new(&s1, req, &self.memory, patterns, &mut self.qp, guess);
-        p.solve(&s1, &mut self.qp);
+        let p = solve_from(&s1, req, &self.memory, &mut self.qp, st, st.it.clone());
         st.qps += p.qps;
         st.qp_time_s += p.qp_time_s;
         st.locally_infeasible = p.converged && multistart::needs_rescue(&s1, &p);
@@ -285,13 +298,7 @@ impl Mpc {
         let Some(guess) = found else {
             return first;
         };
-        let patterns = Some(Patterns {
-            layout: first.layout,
-            cost: first.cost_p.clone(),
-            rows: first.rows.a.clone(),
-        });
-        let mut cand = StepState::new(s, req, &self.memory, patterns, &mut self.qp, Some(guess));
-        cand.solve(s, &mut self.qp);
+        let cand = solve_from(s, req, &self.memory, &mut self.qp, &first, guess);
         let (qps, qp_time_s) = (first.qps + cand.qps, first.qp_time_s + cand.qp_time_s);
         let better = multistart::clean(s, &cand)
             || (multistart::respects_rows(s, &cand) && !multistart::respects_rows(s, &first));
@@ -337,14 +344,7 @@ impl Mpc {
         let (mut qps, mut qp_time_s) = (first.qps, first.qp_time_s);
         let mut kept = first;
         for guess in starts {
-            let patterns = Some(Patterns {
-                layout: kept.layout,
-                cost: kept.cost_p.clone(),
-                rows: kept.rows.a.clone(),
-            });
-            let mut cand =
-                StepState::new(s, req, &self.memory, patterns, &mut self.qp, Some(guess));
-            cand.solve(s, &mut self.qp);
+            let cand = solve_from(s, req, &self.memory, &mut self.qp, &kept, guess);
             qps += cand.qps;
             qp_time_s += cand.qp_time_s;
             if multistart::clean(s, &cand) {

@@ -52,11 +52,7 @@ pub(super) fn respects_rows(s: &MpcSettings, st: &StepState) -> bool {
 
 /// Whether a finished solve is clean: converged, finite, no slack above `slack_tol_m`.
 pub(super) fn clean(s: &MpcSettings, st: &StepState) -> bool {
-    st.converged
-        && !st.failed
-        && st.it.all_finite()
-        && st.it.max_slack() <= s.slack_tol_m
-        && st.it.max_wall_slack() <= s.slack_tol_m
+    st.converged && respects_rows(s, st)
 }
 
 /// The initial guesses to try after the warm start `warm_it` (the iterate the first solve

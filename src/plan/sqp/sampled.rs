@@ -124,7 +124,8 @@ fn violation(s: &MpcSettings, prob: &Problem, rows: &Rows, xs: &[State]) -> f64 
     worst
 }
 
-/// A scored rollout: `(violation clipped at 0, cost, inputs)`; lower is better, violation first.
+/// A scored rollout: `(violation clipped at 0, cost (infinite unless the violation is 0),
+/// inputs)`; lower is better, violation first.
 type Scored = (f64, f64, Vec<Input>);
 
 /// The rollout of `us` from `x0` with each input first moved, within the input box, to the
@@ -176,7 +177,13 @@ fn score(s: &MpcSettings, prob: &Problem, rows: &Rows, us: Vec<Input>) -> Scored
     } else {
         f64::INFINITY
     };
-    let c = merit::cost(s, prob, &xs, &us);
+    // the cost only ranks rollouts that meet every row (violation 0): the others are ranked
+    // by their violation, so their cost is not computed
+    let c = if v == 0.0 {
+        merit::cost(s, prob, &xs, &us)
+    } else {
+        f64::INFINITY
+    };
     (v, if c.is_finite() { c } else { f64::INFINITY }, us)
 }
 

@@ -73,6 +73,19 @@ pub fn corridor_crowd(b: Behavior, n: usize) -> Vec<Agent> {
         .collect()
 }
 
+/// Each agent walks along the corridor in its direction `dirs` (+1 or -1): one past the end
+/// re-enters at the other, and its preferred velocity points 5 m beyond the end.
+fn steer_along_corridor(agents: &mut [Agent], dirs: &[f64], dt_s: f64) {
+    for (a, &dir) in agents.iter_mut().zip(dirs) {
+        let end = CORRIDOR_LENGTH_M / 2.0;
+        if a.position.x * dir > end {
+            a.position.x -= dir * CORRIDOR_LENGTH_M;
+        }
+        let target = Vector2::new(dir * (end + 5.0), a.position.y);
+        a.preferred_velocity = waypoint_velocity(a.position, target, WALK_SPEED_M_S, dt_s);
+    }
+}
+
 /// Time `steps` steps of `n` pedestrians of `b` in the corridor.
 pub fn time_steps(b: Behavior, n: usize, steps: usize, dt_s: f64) -> SpeedRow {
     let walls = corridor_walls();
@@ -84,14 +97,7 @@ pub fn time_steps(b: Behavior, n: usize, steps: usize, dt_s: f64) -> SpeedRow {
     let mut times = Vec::with_capacity(steps);
     let mut bufs = StepBuffers::default();
     for _ in 0..steps {
-        for (a, &dir) in agents.iter_mut().zip(&dirs) {
-            let end = CORRIDOR_LENGTH_M / 2.0;
-            if a.position.x * dir > end {
-                a.position.x -= dir * CORRIDOR_LENGTH_M;
-            }
-            let target = Vector2::new(dir * (end + 5.0), a.position.y);
-            a.preferred_velocity = waypoint_velocity(a.position, target, WALK_SPEED_M_S, dt_s);
-        }
+        steer_along_corridor(&mut agents, &dirs, dt_s);
         let t0 = Instant::now();
         step_in(
             &mut bufs,
@@ -242,14 +248,7 @@ mod tests {
                 velocity: Vector2::new(0.5, 0.0),
                 radius_m: 0.3,
             };
-            for (a, &dir) in agents.iter_mut().zip(&dirs) {
-                let end = CORRIDOR_LENGTH_M / 2.0;
-                if a.position.x * dir > end {
-                    a.position.x -= dir * CORRIDOR_LENGTH_M;
-                }
-                let target = Vector2::new(dir * (end + 5.0), a.position.y);
-                a.preferred_velocity = waypoint_velocity(a.position, target, WALK_SPEED_M_S, dt_s);
-            }
+            steer_along_corridor(&mut agents, &dirs, dt_s);
             let opts = StepOptions::default();
             step_in(&mut bufs, &mut agents, Some(&robot), &walls, dt_s, &opts);
             fold(&mut h, &agents);
