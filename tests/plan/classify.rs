@@ -441,3 +441,65 @@ fn the_phase_one_certificate_is_classified_only_when_no_proof_holds() {
     let proved = problem(&s, robot(1.5), &f, &[]);
     assert_eq!(classify(&s, &proved, st, false), Some(Unsolved::Infeasible));
 }
+
+/// On random scenes of every constraint family that the horizon proof shows infeasible (no
+/// plan meets every row, so a phase-1 solve can only end with slack), the phase-1 solve must
+/// also converge, or the certificate says nothing. With its KKT test absolute (the NLP's
+/// divisors come from the cost, which phase 1 scales to almost nothing) it converged in 17
+/// of 93 such scenes; relative to the slack penalty, in 78; with twice the QPs, in 91.
+#[test]
+fn the_phase_one_solve_converges_on_proved_infeasible_scenes() {
+    let mut rng = Rng(0xfea5);
+    let (mut proved, mut certified) = (0, 0);
+    for scene in 0..300 {
+        let constraint = match scene % 3 {
+            0 => ConstraintSpec::Hard {
+                sigma_multiple: 1.0,
+            },
+            1 => ConstraintSpec::Chance { delta: 0.05 },
+            _ => ConstraintSpec::Cbf { gamma: 0.3 },
+        };
+        let s = MpcSettings {
+            constraint,
+            ..MpcSettings::default()
+        };
+        let n = s.horizon_steps;
+        let (p, v) = (
+            [rng.range(0.8, 3.5), rng.range(-1.0, 1.0)],
+            [rng.range(-3.0, 0.0), rng.range(-0.5, 0.5)],
+        );
+        let var = rng.range(0.0, 0.02);
+        let mean = (1..=n)
+            .map(|k| {
+                let t = k as f64 * s.dt_s;
+                Vector2::new(p[0] + v[0] * t, p[1] + v[1] * t)
+            })
+            .collect();
+        let covs = (1..=n)
+            .map(|k| Matrix2::identity() * var * k as f64)
+            .collect();
+        let f = Forecast::new(s.dt_s, n, vec![0], mean, covs);
+        let x0 = robot(rng.range(0.5, 2.0));
+        if !horizon_infeasible(&s, &problem(&s, x0, &f, &[])) {
+            continue;
+        }
+        proved += 1;
+        let req = PlanRequest {
+            x0,
+            goal: Vector2::new(10.0, 0.0),
+            forecast: &f,
+            pedestrian_radius_m: &[0.15],
+            half_planes: &[],
+            wall_segments: &[],
+        };
+        let mut mpc = Mpc::new(s).expect("valid settings");
+        let out = mpc.step(&req);
+        assert_eq!(out.unsolved, Some(Unsolved::Infeasible), "scene {scene}");
+        certified += usize::from(mpc.last_report().expect("a report").locally_infeasible);
+    }
+    assert!(proved >= 50, "only {proved} scenes proved");
+    assert!(
+        certified * 20 >= proved * 19,
+        "{certified} of {proved} certified"
+    );
+}

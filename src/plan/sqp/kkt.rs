@@ -27,7 +27,14 @@ pub(super) fn multiplier_scale(l: &Layout, y: &[f64]) -> f64 {
 }
 
 /// KKT residuals at `z` with multipliers `y`, for the cost `0.5 z' P z + q' z` (`cost_p` the
-/// upper triangle of `P`) and the constraint rows `rows` linearised at `z`.
+/// upper triangle of `P`) and the constraint rows `rows` linearised at `z`. `floor` is the
+/// least divisor of the stationarity residual (otherwise `1 +` the largest cost gradient of
+/// the inputs and states) and of the complementarity residual (otherwise
+/// [`multiplier_scale`]). The NLP passes 1, which changes neither divisor (both are
+/// at least 1). The phase-1 problem passes its slack penalty: its objective is the penalised
+/// violation, so its gradient and its multipliers are of the order of the penalty (the cost
+/// is scaled down to a regulariser), and the tolerances then read relative to it as the
+/// NLP's read relative to its cost.
 pub(super) fn residual(
     l: &Layout,
     cost_p: &Pattern,
@@ -35,6 +42,7 @@ pub(super) fn residual(
     rows: &Rows,
     z: &[f64],
     y: &[f64],
+    floor: f64,
 ) -> KktResidual {
     let nv = l.num_vars();
     let mut grad = vec![0.0; nv];
@@ -67,9 +75,9 @@ pub(super) fn residual(
         }
     }
     KktResidual {
-        stationarity: stat / (1.0 + gnorm),
+        stationarity: stat / (1.0 + gnorm).max(floor),
         primal,
-        complementarity: compl / multiplier_scale(l, y),
+        complementarity: compl / multiplier_scale(l, y).max(floor),
     }
 }
 

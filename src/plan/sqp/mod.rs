@@ -124,14 +124,26 @@ fn solve_from(
     like: &StepState,
     guess: Iterate,
 ) -> StepState {
+    let mut st = start_from(s, req, memory, qp, like, guess);
+    st.solve(s, qp);
+    st
+}
+
+/// The step state [`solve_from`] solves: `like`'s problem from `guess`, not yet solved.
+fn start_from(
+    s: &MpcSettings,
+    req: &PlanRequest<'_>,
+    memory: &Memory,
+    qp: &mut Option<QpSolver>,
+    like: &StepState,
+    guess: Iterate,
+) -> StepState {
     let patterns = Some(Patterns {
         layout: like.layout,
         cost: like.cost_p.clone(),
         rows: like.rows.a.clone(),
     });
-    let mut st = StepState::new(s, req, memory, patterns, qp, Some(guess));
-    st.solve(s, qp);
-    st
+    StepState::new(s, req, memory, patterns, qp, Some(guess))
 }
 
 /// Nonlinear MPC. One instance per episode: it keeps the warm start and the clarabel solver.
@@ -271,7 +283,9 @@ impl Mpc {
     /// converges with slack; its QPs and QP time are counted in `st`.
     fn phase1(&mut self, req: &PlanRequest<'_>, st: &mut StepState) {
         let s1 = phase1::settings(&self.s);
-        let p = solve_from(&s1, req, &self.memory, &mut self.qp, st, st.it.clone());
+        let mut p = start_from(&s1, req, &self.memory, &mut self.qp, st, st.it.clone());
+        p.kkt_floor = phase1::kkt_floor(&self.s);
+        p.solve(&s1, &mut self.qp);
         st.qps += p.qps;
         st.qp_time_s += p.qp_time_s;
         st.locally_infeasible = p.converged && multistart::needs_rescue(&s1, &p);

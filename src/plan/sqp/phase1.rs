@@ -13,10 +13,14 @@ use super::super::settings::MpcSettings;
 /// kept only as a tiny regulariser of the QPs.
 pub const COST_SCALE: f64 = 1e-6;
 
+/// Factor on `max_sqp_iterations` for the phase-1 solve. With the NLP's 40 QPs it converged on
+/// 78 of the 93 proved-infeasible random scenes of the test
+/// `the_phase_one_solve_converges_on_proved_infeasible_scenes`, with 80 QPs on 91 (the rest end
+/// with dynamics defects of 1e-5 to 1e-2 m). It runs only on steps that end with slack.
+pub const QP_BUDGET_FACTOR: u32 = 2;
+
 /// The phase-1 problem's settings: `s` with the cost weights scaled by [`COST_SCALE`] (the
-/// slack penalties stay, so the KKT test's stationarity, which is scaled by the cost's
-/// gradient and not by the multipliers, is strict: about `1e-7` of the penalty), and no
-/// further rescue inside it.
+/// slack penalties stay), [`QP_BUDGET_FACTOR`] times the QPs, and no further rescue inside it.
 pub(super) fn settings(s: &MpcSettings) -> MpcSettings {
     let mut p = s.clone();
     let w = &mut p.weights;
@@ -26,5 +30,16 @@ pub(super) fn settings(s: &MpcSettings) -> MpcSettings {
     p.multi_start_max = 0;
     p.rescue_samples = 0;
     p.phase1_check = false;
+    p.max_sqp_iterations = s.max_sqp_iterations.saturating_mul(QP_BUDGET_FACTOR);
     p
+}
+
+/// The least divisor of the phase-1 solve's KKT residuals: the collision rows' slack penalty,
+/// the scale of its objective's gradient and of its multipliers. Without it the test was
+/// absolute (the NLP's divisors are set by the cost, here scaled to almost nothing), so
+/// stationarity asked for about `1e-7` of the penalty, below what the QPs' tolerances
+/// resolve: on 30 runs of `corridor_following`, 53 of the 75 steps left unclassified had run
+/// the phase-1 solve to its QP limit (measured in `book/src/planner.md`).
+pub(super) fn kkt_floor(s: &MpcSettings) -> f64 {
+    s.slack_penalty
 }

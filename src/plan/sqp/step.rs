@@ -62,6 +62,9 @@ pub(super) struct StepState {
     pub merit_weights: Vec<f64>,
     /// The last KKT residual computed.
     pub kkt: KktResidual,
+    /// The least divisor of the stationarity and complementarity residuals
+    /// ([`kkt::residual`]): 1 for the NLP, the slack penalty for the phase-1 problem.
+    pub kkt_floor: f64,
     pub converged: bool,
     /// A QP failed or the iterate stopped being finite.
     pub failed: bool,
@@ -168,6 +171,7 @@ impl StepState {
             carried_y,
             curvature,
             kkt: KktResidual::default(),
+            kkt_floor: 1.0,
             converged: false,
             failed: false,
             strict_qp: false,
@@ -330,6 +334,7 @@ impl StepState {
                 &self.rows,
                 &self.z,
                 &y0,
+                self.kkt_floor,
             );
             if kkt::accepts(s, &r) {
                 self.kkt = r;
@@ -339,8 +344,15 @@ impl StepState {
         }
         match (&self.y, self.rti) {
             (Some(y), false) => {
-                self.kkt =
-                    kkt::residual(&self.layout, &self.cost_p, &self.q, &self.rows, &self.z, y);
+                self.kkt = kkt::residual(
+                    &self.layout,
+                    &self.cost_p,
+                    &self.q,
+                    &self.rows,
+                    &self.z,
+                    y,
+                    self.kkt_floor,
+                );
                 // only complementarity left: the QP's interior-point products (of the order
                 // of its gap) are what remains, so solve the next QPs to `qp_tol_strict`
                 self.strict_qp |= kkt::only_complementarity_fails(s, &self.kkt);

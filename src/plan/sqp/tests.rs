@@ -87,7 +87,7 @@ fn kkt_accepts_the_toy_solution() {
     let l = one_step();
     let (p, q, rows) = toy_nlp(&l);
     let (z, y) = toy_point(&l, 0.5, 0.0, 0.5, PENALTY - 0.5);
-    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y, 1.0);
     assert!(kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
 }
 
@@ -99,7 +99,7 @@ fn kkt_complementarity_is_not_scaled_by_the_slack_sign_multiplier() {
     let l = one_step();
     let (p, q, rows) = toy_nlp(&l);
     let (z, y) = toy_point(&l, 0.45, 0.0, 0.55, PENALTY - 0.55);
-    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y, 1.0);
     assert!(r.complementarity > 1e-2, "{r:?}");
     assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
 }
@@ -112,7 +112,7 @@ fn kkt_stationarity_covers_the_slack_variables() {
     let l = one_step();
     let (p, q, rows) = toy_nlp(&l);
     let (z, y) = toy_point(&l, 1.0, 0.5, 0.0, 0.0);
-    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y, 1.0);
     assert!(r.stationarity > 1.0, "{r:?}");
     assert!(!kkt::accepts(&MpcSettings::default(), &r), "{r:?}");
 }
@@ -235,10 +235,10 @@ fn only_complementarity_failing_is_told_apart() {
     let (p, q, rows) = toy_nlp(&l);
     let s = MpcSettings::default();
     let (z, y) = toy_point(&l, 0.45, 0.0, 0.55, PENALTY - 0.55);
-    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y, 1.0);
     assert!(kkt::only_complementarity_fails(&s, &r), "{r:?}");
     let (z, y) = toy_point(&l, 1.0, 0.5, 0.0, 0.0);
-    let r = kkt::residual(&l, &p, &q, &rows, &z, &y);
+    let r = kkt::residual(&l, &p, &q, &rows, &z, &y, 1.0);
     assert!(!kkt::only_complementarity_fails(&s, &r), "{r:?}");
 }
 
