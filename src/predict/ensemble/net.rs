@@ -610,7 +610,7 @@ unsafe fn matmul_t_fma(
 }
 
 /// Attention of one pedestrian at one decoder step (AVX2 + FMA), the same formulas as the
-/// portable loop in [`forward_generic`]: the 8 scores `d . (W_a E_t)` as one vector
+/// portable loops of [`attend`]: the 8 scores `d . (W_a E_t)` as one vector
 /// (`ewt` is `W_a E_t` stored `(hd, 8)`), their softmax, and `a += sum_t alpha_t (W_cc E_t)`
 /// (`ce` stored `(8, hd)`) with the accumulators in registers. `hd` must be a multiple of 8.
 #[cfg(target_arch = "x86_64")]
@@ -716,6 +716,59 @@ fn gru_block<const FMA: bool>(
     }
 }
 
+/// Working memory of [`forward_generic`], allocated once per call and reused by every block
+/// of `BLOCK` pedestrians (row `p` of each buffer is pedestrian `p` of the block).
+struct Scratch {
+    /// Hidden width `hd`.
+    hd: usize,
+    /// Input-side GRU gates `(BLOCK, 3 hd)`; also `W_cc E_t` on its way to `ce`.
+    gi: Vec<f32>,
+    /// Hidden-side GRU gates `(BLOCK, 3 hd)`.
+    gh: Vec<f32>,
+    /// `e[(p * OBS_LEN + t) * hd ..]`: encoder state t of pedestrian p.
+    e: Vec<f32>,
+    /// `ew[(p * hd + j) * OBS_LEN + t]`: `W_a E_t`, stored transposed so that the 8 scores of
+    /// a decoder step are one vector accumulated over j.
+    ew: Vec<f32>,
+    /// GRU state `(BLOCK, hd)`: the encoder's, then the decoder's.
+    h: Vec<f32>,
+    /// Encoder input of one step `(BLOCK, IN_DIM)`.
+    x: Vec<f32>,
+    /// Encoder states of one step `(BLOCK, hd)`, gathered for the products.
+    cat: Vec<f32>,
+    /// `ce[(p * OBS_LEN + t) * hd ..]`: `W_cc E_t` (context half of the combination layer).
+    ce: Vec<f32>,
+    /// `(BLOCK, hd)`: `W_a E_t` of one encoder step, then the combination layer of a decoder
+    /// step.
+    a: Vec<f32>,
+    /// The `OUT_DIM` outputs of each pedestrian at one decoder step.
+    o: [f32; BLOCK * OUT_DIM],
+    /// The decoder input: the previous step's mean over the position scale.
+    prev: [f32; BLOCK * DEC_IN],
+}
+
+impl Scratch {
+    /// Zeroed buffers for hidden width `hd`.
+    fn new(hd: usize) -> Self {
+        Scratch {
+            hd,
+            gi: vec![0f32; BLOCK * 3 * hd],
+            gh: vec![0f32; BLOCK * 3 * hd],
+            e: vec![0f32; BLOCK * OBS_LEN * hd],
+            ew: vec![0f32; BLOCK * OBS_LEN * hd],
+            h: vec![0f32; BLOCK * hd],
+            x: vec![0f32; BLOCK * IN_DIM],
+            cat: vec![0f32; BLOCK * hd],
+            ce: vec![0f32; BLOCK * OBS_LEN * hd],
+            a: vec![0f32; BLOCK * hd],
+            o: [0f32; BLOCK * OUT_DIM],
+            prev: [0f32; BLOCK * DEC_IN],
+        }
+    }
+}
+
+/// The body of [`forward_fast`], for one instruction set: pedestrians go through the network
+/// `BLOCK` at a time (encoder, attention keys, then the decoder steps).
 #[inline(always)]
 fn forward_generic<const FMA: bool>(
     f: &FastWeights,
@@ -724,7 +777,6 @@ fn forward_generic<const FMA: bool>(
     pos_scale_m: f32,
 ) -> Vec<[StepOut; PRED_LEN]> {
     let w = &f.w;
-    let hd = w.hidden;
     let enc = Gru {
         w_ih: &f.enc_wt_ih,
         w_hh: &f.enc_wt_hh,
@@ -737,151 +789,218 @@ fn forward_generic<const FMA: bool>(
         b_ih: &w.dec_b_ih,
         b_hh: &w.dec_b_hh,
     };
-    let mut gi = vec![0f32; BLOCK * 3 * hd];
-    let mut gh = vec![0f32; BLOCK * 3 * hd];
-    // e[(p * OBS_LEN + t) * hd ..]: encoder state t of pedestrian p
-    let mut e = vec![0f32; BLOCK * OBS_LEN * hd];
-    let mut ew = vec![0f32; BLOCK * OBS_LEN * hd];
-    let mut h = vec![0f32; BLOCK * hd];
-    let mut x = vec![0f32; BLOCK * IN_DIM];
-    let mut cat = vec![0f32; BLOCK * hd];
-    // ce[(p * OBS_LEN + t) * hd ..]: W_cc E_t (context half of the combination layer)
-    let mut ce = vec![0f32; BLOCK * OBS_LEN * hd];
-    let mut a = vec![0f32; BLOCK * hd];
-    let mut o = [0f32; BLOCK * OUT_DIM];
-    let mut prev = [0f32; BLOCK * DEC_IN];
+    let mut s = Scratch::new(w.hidden);
     let mut out = Vec::with_capacity(features.len());
     for start in (0..features.len()).step_by(BLOCK) {
         let np = BLOCK.min(features.len() - start);
         // pad a short block by repeating its last pedestrian
         let idx: [usize; BLOCK] = std::array::from_fn(|p| start + p.min(np - 1));
-        h.iter_mut().for_each(|v| *v = 0.0);
-        for t in 0..OBS_LEN {
-            for (p, &i) in idx.iter().enumerate() {
-                x[p * IN_DIM..(p + 1) * IN_DIM]
-                    .copy_from_slice(&features[i][t * IN_DIM..(t + 1) * IN_DIM]);
-            }
-            gru_block::<FMA>(&enc, &x, IN_DIM, &mut h, t == 0, hd, &mut gi, &mut gh);
-            for p in 0..BLOCK {
-                let dst = (p * OBS_LEN + t) * hd;
-                e[dst..dst + hd].copy_from_slice(&h[p * hd..(p + 1) * hd]);
-            }
-        }
-        // W_a E_t for all (p, t): BLOCK rows at a time
-        for t in 0..OBS_LEN {
-            for p in 0..BLOCK {
-                let src = (p * OBS_LEN + t) * hd;
-                cat[p * hd..(p + 1) * hd].copy_from_slice(&e[src..src + hd]);
-            }
-            matmul_t::<FMA>(&f.att_wt, None, &cat[..BLOCK * hd], hd, &mut a, hd);
-            // the context half of the combination layer, applied to each encoder state once:
-            // W_cc c_k = sum_t alpha_t (W_cc E_t), so a decoder step needs 8 axpys instead of
-            // a 64 x 64 product
-            matmul_t::<FMA>(
-                &f.comb_wt[hd * hd..],
-                None,
-                &cat[..BLOCK * hd],
-                hd,
-                &mut gi,
-                hd,
-            );
-            for p in 0..BLOCK {
-                let dst = (p * OBS_LEN + t) * hd;
-                ce[dst..dst + hd].copy_from_slice(&gi[p * hd..(p + 1) * hd]);
-            }
-            // stored transposed, `ew[(p * hd + j) * OBS_LEN + t]`, so that the 8 scores of a
-            // decoder step are one vector accumulated over j
-            for p in 0..BLOCK {
-                for j in 0..hd {
-                    ew[(p * hd + j) * OBS_LEN + t] = a[p * hd + j];
-                }
-            }
-        }
-        prev.iter_mut().for_each(|v| *v = 0.0);
+        encode_block::<FMA>(&enc, features, &idx, &mut s);
+        attention_keys::<FMA>(f, &mut s);
+        s.prev.iter_mut().for_each(|v| *v = 0.0);
+        let cv_m: [f32; BLOCK] = std::array::from_fn(|p| cv_step_m[idx[p]]);
         let mut steps = [[StepOut::default(); PRED_LEN]; BLOCK];
-        #[allow(clippy::needless_range_loop)] // k indexes the second dimension of `steps`
         for k in 0..PRED_LEN {
-            gru_block::<FMA>(&dec, &prev, DEC_IN, &mut h, false, hd, &mut gi, &mut gh);
-            // decoder half of the combination layer: a = W_cd d_k + b_c (+ the context below)
-            matmul_t::<FMA>(&f.comb_wt[..hd * hd], Some(&w.comb_b), &h, hd, &mut a, hd);
-            for p in 0..BLOCK {
-                let hp = &h[p * hd..(p + 1) * hd];
-                let ewp = &ew[p * hd * OBS_LEN..(p + 1) * hd * OBS_LEN];
-                let cep = &ce[p * OBS_LEN * hd..(p + 1) * OBS_LEN * hd];
-                #[cfg(target_arch = "x86_64")]
-                if FMA && hd.is_multiple_of(8) {
-                    // SAFETY: `FMA` paths run only after AVX2 + FMA detection (see `matmul_t`).
-                    unsafe { attention_fma(hp, ewp, cep, &mut a[p * hd..(p + 1) * hd], hd) };
-                    continue;
-                }
-                // four partial sums over j (j mod 4), so that the accumulation is not one
-                // chain of 64 dependent multiply-adds
-                let mut part = [[0f32; OBS_LEN]; 4];
-                for (hj4, rows) in hp.chunks_exact(4).zip(ewp.chunks_exact(4 * OBS_LEN)) {
-                    for (q, (&hj, row)) in hj4.iter().zip(rows.chunks_exact(OBS_LEN)).enumerate() {
-                        for (sc, &r) in part[q].iter_mut().zip(row) {
-                            *sc = if FMA {
-                                hj.mul_add(r, *sc)
-                            } else {
-                                *sc + hj * r
-                            };
-                        }
-                    }
-                }
-                let done = hd - hd % 4;
-                for (&hj, row) in hp[done..]
-                    .iter()
-                    .zip(ewp[done * OBS_LEN..].chunks_exact(OBS_LEN))
-                {
-                    for (sc, &r) in part[0].iter_mut().zip(row) {
-                        *sc = if FMA {
-                            hj.mul_add(r, *sc)
-                        } else {
-                            *sc + hj * r
-                        };
-                    }
-                }
-                let score: [f32; OBS_LEN] =
-                    std::array::from_fn(|t| (part[0][t] + part[1][t]) + (part[2][t] + part[3][t]));
-                let mut score = score;
-                let mx = score.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-                for sc in &mut score {
-                    *sc = exp_approx(*sc - mx);
-                }
-                let z: f32 = score.iter().sum();
-                let ap = &mut a[p * hd..(p + 1) * hd];
-                for (t, sc) in score.iter().enumerate() {
-                    let al = sc / z;
-                    for (av, cv) in ap.iter_mut().zip(&cep[t * hd..(t + 1) * hd]) {
-                        *av += al * cv;
-                    }
-                }
-            }
-            activation_inplace::<FMA, true>(&mut a);
-            // 5 outputs: row-major dot products vectorise better than the transposed form
-            for p in 0..BLOCK {
-                let ap = &a[p * hd..(p + 1) * hd];
-                for j in 0..OUT_DIM {
-                    o[p * OUT_DIM + j] = w.out_b[j] + dot(&w.out_w[j * hd..(j + 1) * hd], ap);
-                }
-            }
-            for p in 0..BLOCK {
-                let o = &o[p * OUT_DIM..(p + 1) * OUT_DIM];
-                let cv = cv_step_m[idx[p]];
-                let mean = [cv * (k + 1) as f32 + pos_scale_m * o[0], pos_scale_m * o[1]];
-                steps[p][k] = StepOut {
-                    mean,
-                    chol: [
-                        pos_scale_m * (softplus(o[2]) + f.min_diag),
-                        pos_scale_m * o[3],
-                        pos_scale_m * (softplus(o[4]) + f.min_diag),
-                    ],
-                };
-                prev[p * DEC_IN] = mean[0] / pos_scale_m;
-                prev[p * DEC_IN + 1] = mean[1] / pos_scale_m;
-            }
+            decode_step::<FMA>(f, &dec, &mut s);
+            emit_step(f, &mut s, k, &cv_m, pos_scale_m, &mut steps);
         }
         out.extend_from_slice(&steps[..np]);
     }
     out
+}
+
+/// Run the encoder over the `OBS_LEN` observed steps of the pedestrians `idx` of `features`,
+/// from a zero state, keeping every state in `s.e` (the last one stays in `s.h`).
+#[inline(always)]
+fn encode_block<const FMA: bool>(
+    enc: &Gru<'_>,
+    features: &[[f32; OBS_LEN * IN_DIM]],
+    idx: &[usize; BLOCK],
+    s: &mut Scratch,
+) {
+    let hd = s.hd;
+    s.h.iter_mut().for_each(|v| *v = 0.0);
+    for t in 0..OBS_LEN {
+        for (p, &i) in idx.iter().enumerate() {
+            s.x[p * IN_DIM..(p + 1) * IN_DIM]
+                .copy_from_slice(&features[i][t * IN_DIM..(t + 1) * IN_DIM]);
+        }
+        gru_block::<FMA>(
+            enc,
+            &s.x,
+            IN_DIM,
+            &mut s.h,
+            t == 0,
+            hd,
+            &mut s.gi,
+            &mut s.gh,
+        );
+        for p in 0..BLOCK {
+            let dst = (p * OBS_LEN + t) * hd;
+            s.e[dst..dst + hd].copy_from_slice(&s.h[p * hd..(p + 1) * hd]);
+        }
+    }
+}
+
+/// What the decoder steps need of the encoder states `s.e`: `W_a E_t` (into `s.ew`,
+/// transposed) and `W_cc E_t` (into `s.ce`), for all (p, t), `BLOCK` rows at a time.
+#[inline(always)]
+fn attention_keys<const FMA: bool>(f: &FastWeights, s: &mut Scratch) {
+    let hd = s.hd;
+    for t in 0..OBS_LEN {
+        for p in 0..BLOCK {
+            let src = (p * OBS_LEN + t) * hd;
+            s.cat[p * hd..(p + 1) * hd].copy_from_slice(&s.e[src..src + hd]);
+        }
+        matmul_t::<FMA>(&f.att_wt, None, &s.cat[..BLOCK * hd], hd, &mut s.a, hd);
+        // the context half of the combination layer, applied to each encoder state once:
+        // W_cc c_k = sum_t alpha_t (W_cc E_t), so a decoder step needs 8 axpys instead of
+        // a 64 x 64 product
+        matmul_t::<FMA>(
+            &f.comb_wt[hd * hd..],
+            None,
+            &s.cat[..BLOCK * hd],
+            hd,
+            &mut s.gi,
+            hd,
+        );
+        for p in 0..BLOCK {
+            let dst = (p * OBS_LEN + t) * hd;
+            s.ce[dst..dst + hd].copy_from_slice(&s.gi[p * hd..(p + 1) * hd]);
+        }
+        // stored transposed, `ew[(p * hd + j) * OBS_LEN + t]`, so that the 8 scores of a
+        // decoder step are one vector accumulated over j
+        for p in 0..BLOCK {
+            for j in 0..hd {
+                s.ew[(p * hd + j) * OBS_LEN + t] = s.a[p * hd + j];
+            }
+        }
+    }
+}
+
+/// One decoder step for the block: the GRU on `s.prev`, then the combination layer
+/// `tanh(W_cd d_k + b_c + W_cc c_k)` with the attention context `c_k`, into `s.a`.
+#[inline(always)]
+fn decode_step<const FMA: bool>(f: &FastWeights, dec: &Gru<'_>, s: &mut Scratch) {
+    let hd = s.hd;
+    gru_block::<FMA>(
+        dec, &s.prev, DEC_IN, &mut s.h, false, hd, &mut s.gi, &mut s.gh,
+    );
+    // decoder half of the combination layer: a = W_cd d_k + b_c (+ the context below)
+    matmul_t::<FMA>(
+        &f.comb_wt[..hd * hd],
+        Some(&f.w.comb_b),
+        &s.h,
+        hd,
+        &mut s.a,
+        hd,
+    );
+    for p in 0..BLOCK {
+        attend::<FMA>(
+            &s.h[p * hd..(p + 1) * hd],
+            &s.ew[p * hd * OBS_LEN..(p + 1) * hd * OBS_LEN],
+            &s.ce[p * OBS_LEN * hd..(p + 1) * OBS_LEN * hd],
+            &mut s.a[p * hd..(p + 1) * hd],
+            hd,
+        );
+    }
+    activation_inplace::<FMA, true>(&mut s.a);
+}
+
+/// Attention of one pedestrian at one decoder step: the scores `d . (W_a E_t)` of the
+/// decoder state `hp` (`ewp` is `W_a E_t` stored `(hd, 8)`), their softmax, and
+/// `ap += sum_t alpha_t (W_cc E_t)` (`cep` stored `(8, hd)`). [`attention_fma`] where it
+/// applies, otherwise the portable loops.
+#[inline(always)]
+fn attend<const FMA: bool>(hp: &[f32], ewp: &[f32], cep: &[f32], ap: &mut [f32], hd: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if FMA && hd.is_multiple_of(8) {
+        // SAFETY: `FMA` paths run only after AVX2 + FMA detection (see `matmul_t`).
+        unsafe { attention_fma(hp, ewp, cep, ap, hd) };
+        return;
+    }
+    let mut score = attention_scores::<FMA>(hp, ewp, hd);
+    let mx = score.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+    for sc in &mut score {
+        *sc = exp_approx(*sc - mx);
+    }
+    let z: f32 = score.iter().sum();
+    for (t, sc) in score.iter().enumerate() {
+        let al = sc / z;
+        for (av, cv) in ap.iter_mut().zip(&cep[t * hd..(t + 1) * hd]) {
+            *av += al * cv;
+        }
+    }
+}
+
+/// The `OBS_LEN` attention scores `d . (W_a E_t)` of the decoder state `hp` (portable).
+#[inline(always)]
+fn attention_scores<const FMA: bool>(hp: &[f32], ewp: &[f32], hd: usize) -> [f32; OBS_LEN] {
+    // four partial sums over j (j mod 4), so that the accumulation is not one
+    // chain of 64 dependent multiply-adds
+    let mut part = [[0f32; OBS_LEN]; 4];
+    for (hj4, rows) in hp.chunks_exact(4).zip(ewp.chunks_exact(4 * OBS_LEN)) {
+        for (q, (&hj, row)) in hj4.iter().zip(rows.chunks_exact(OBS_LEN)).enumerate() {
+            for (sc, &r) in part[q].iter_mut().zip(row) {
+                *sc = if FMA {
+                    hj.mul_add(r, *sc)
+                } else {
+                    *sc + hj * r
+                };
+            }
+        }
+    }
+    let done = hd - hd % 4;
+    for (&hj, row) in hp[done..]
+        .iter()
+        .zip(ewp[done * OBS_LEN..].chunks_exact(OBS_LEN))
+    {
+        for (sc, &r) in part[0].iter_mut().zip(row) {
+            *sc = if FMA {
+                hj.mul_add(r, *sc)
+            } else {
+                *sc + hj * r
+            };
+        }
+    }
+    std::array::from_fn(|t| (part[0][t] + part[1][t]) + (part[2][t] + part[3][t]))
+}
+
+/// The outputs of decoder step `k` from the combination layer `s.a`: per pedestrian the mean
+/// (`cv_m[p]`, its constant-velocity displacement per step, times `k + 1`, plus the scaled
+/// offset) and the Cholesky factor into `steps[p][k]`, and the mean fed back into `s.prev`.
+#[inline(always)]
+fn emit_step(
+    f: &FastWeights,
+    s: &mut Scratch,
+    k: usize,
+    cv_m: &[f32; BLOCK],
+    pos_scale_m: f32,
+    steps: &mut [[StepOut; PRED_LEN]; BLOCK],
+) {
+    let (w, hd) = (&f.w, s.hd);
+    // 5 outputs: row-major dot products vectorise better than the transposed form
+    for p in 0..BLOCK {
+        let ap = &s.a[p * hd..(p + 1) * hd];
+        for j in 0..OUT_DIM {
+            s.o[p * OUT_DIM + j] = w.out_b[j] + dot(&w.out_w[j * hd..(j + 1) * hd], ap);
+        }
+    }
+    for p in 0..BLOCK {
+        let o = &s.o[p * OUT_DIM..(p + 1) * OUT_DIM];
+        let mean = [
+            cv_m[p] * (k + 1) as f32 + pos_scale_m * o[0],
+            pos_scale_m * o[1],
+        ];
+        steps[p][k] = StepOut {
+            mean,
+            chol: [
+                pos_scale_m * (softplus(o[2]) + f.min_diag),
+                pos_scale_m * o[3],
+                pos_scale_m * (softplus(o[4]) + f.min_diag),
+            ],
+        };
+        s.prev[p * DEC_IN] = mean[0] / pos_scale_m;
+        s.prev[p * DEC_IN + 1] = mean[1] / pos_scale_m;
+    }
 }
