@@ -232,8 +232,35 @@ impl Parser {
         }
     }
 
+    /// One entry: `[override] key value* [{ block }]` and its terminator (a trailing
+    /// comment goes into the entry's trivia).
     fn entry(&mut self) -> PResult<Entry> {
         let first = self.bump();
+        let (is_override, key) = self.entry_key(&first)?;
+        let mut values = Vec::new();
+        while self.starts_value() {
+            values.push(self.value()?);
+        }
+        let mut block = None;
+        if self.is_punct('{') {
+            block = Some(self.block()?);
+        }
+        let end = self.toks[self.pos.saturating_sub(1)].end;
+        let trivia = self.entry_terminator(&key, block.is_some())?;
+        Ok(Entry {
+            is_override,
+            key,
+            values,
+            block,
+            trivia,
+            span: self.span(first.start, end),
+        })
+    }
+
+    /// The key of the entry whose first token `first` was just consumed, after an optional
+    /// `override` (consumed too): whether the entry overrides, and the key. Err: `first` is no
+    /// identifier, `override` has no key after it, or the key is a dotted path.
+    fn entry_key(&mut self, first: &Token) -> PResult<(bool, Ident)> {
         let Tok::Ident(mut name) = first.tok.clone() else {
             return Err(());
         };
@@ -267,15 +294,13 @@ impl Parser {
             name: name.to_string(),
             span: self.span(key_tok.start, key_tok.end),
         };
-        let mut values = Vec::new();
-        while self.starts_value() {
-            values.push(self.value()?);
-        }
-        let mut block = None;
-        if self.is_punct('{') {
-            block = Some(self.block()?);
-        }
-        let end = self.toks[self.pos.saturating_sub(1)].end;
+        Ok((is_override, key))
+    }
+
+    /// What ends the entry `key` (`has_block`: it has a block): a comment (consumed and
+    /// returned as trailing trivia), or a new line, `;`, `}` or the end of the file (left
+    /// for the caller). Err: anything else, reported here.
+    fn entry_terminator(&mut self, key: &Ident, has_block: bool) -> PResult<Trivia> {
         let mut trivia = Trivia::default();
         // terminator
         match self.peek().tok.clone() {
@@ -303,7 +328,7 @@ impl Parser {
                 return Err(());
             }
             _ => {
-                let expected: &[&str] = if block.is_some() {
+                let expected: &[&str] = if has_block {
                     &["end of line"]
                 } else {
                     &["a value", "`{`", "end of line"]
@@ -312,14 +337,7 @@ impl Parser {
                 return Err(());
             }
         }
-        Ok(Entry {
-            is_override,
-            key,
-            values,
-            block,
-            trivia,
-            span: self.span(first.start, end),
-        })
+        Ok(trivia)
     }
 
     /// Indentation (bytes) of token `i`'s line, and whether `i` is the first token on it.
@@ -414,21 +432,12 @@ impl Parser {
         }
     }
 
+    /// One value: a number with an optional unit, a string, a path, a call (`name(...)` or
+    /// `(...)`), or a list `[...]`.
     fn value(&mut self) -> PResult<Value> {
         let t = self.peek().clone();
         match t.tok.clone() {
-            Tok::Number(text) => {
-                self.bump();
-                let unit = self.unit()?;
-                let end = unit.as_ref().map(|u| u.span.end).unwrap_or(t.end);
-                Ok(Value {
-                    kind: ValueKind::Number {
-                        text: text.to_string(),
-                        unit,
-                    },
-                    span: self.span(t.start, end),
-                })
-            }
+            Tok::Number(text) => self.number_value(&t, &text),
             Tok::Str(s) => {
                 self.bump();
                 Ok(Value {
@@ -436,27 +445,7 @@ impl Parser {
                     span: self.span(t.start, t.end),
                 })
             }
-            Tok::Ident(name) => {
-                self.bump();
-                let next = self.peek().clone();
-                if next.tok == Tok::Punct('(') && next.start == t.end && !name.contains('.') {
-                    let (args, end) = self.args()?;
-                    return Ok(Value {
-                        kind: ValueKind::Call {
-                            name: Some(Ident {
-                                name: name.to_string(),
-                                span: self.span(t.start, t.end),
-                            }),
-                            args,
-                        },
-                        span: self.span(t.start, end),
-                    });
-                }
-                Ok(Value {
-                    kind: ValueKind::Path(name.split('.').map(str::to_string).collect()),
-                    span: self.span(t.start, t.end),
-                })
-            }
+            Tok::Ident(name) => self.name_value(&t, &name),
             Tok::Punct('(') => {
                 let (args, end) = self.args()?;
                 Ok(Value {
@@ -464,40 +453,82 @@ impl Parser {
                     span: self.span(t.start, end),
                 })
             }
-            Tok::Punct('[') => {
-                let open = self.bump();
-                self.enter(&open)?;
-                let mut items = Vec::new();
-                loop {
-                    self.skip_nl();
-                    if self.is_punct(']') {
-                        break;
-                    }
-                    if !self.starts_value() {
-                        self.unclosed(&open, ']');
-                        return Err(());
-                    }
-                    items.push(self.value()?);
-                    self.skip_nl();
-                    if self.is_punct(',') {
-                        self.bump();
-                    } else if !self.is_punct(']') {
-                        self.unclosed(&open, ']');
-                        return Err(());
-                    }
-                }
-                let close = self.bump();
-                self.depth -= 1;
-                Ok(Value {
-                    kind: ValueKind::List(items),
-                    span: self.span(open.start, close.end),
-                })
-            }
+            Tok::Punct('[') => self.list_value(),
             _ => {
                 self.unexpected("a value", &["a number", "a string", "a name", "`(`", "`[`"]);
                 Err(())
             }
         }
+    }
+
+    /// The number `text` at token `t` (not yet consumed) and its optional unit.
+    fn number_value(&mut self, t: &Token, text: &str) -> PResult<Value> {
+        self.bump();
+        let unit = self.unit()?;
+        let end = unit.as_ref().map(|u| u.span.end).unwrap_or(t.end);
+        Ok(Value {
+            kind: ValueKind::Number {
+                text: text.to_string(),
+                unit,
+            },
+            span: self.span(t.start, end),
+        })
+    }
+
+    /// The name `name` at token `t` (not yet consumed): a call when a `(` follows with no
+    /// space (and the name is no dotted path), otherwise a path.
+    fn name_value(&mut self, t: &Token, name: &str) -> PResult<Value> {
+        self.bump();
+        let next = self.peek().clone();
+        if next.tok == Tok::Punct('(') && next.start == t.end && !name.contains('.') {
+            let (args, end) = self.args()?;
+            return Ok(Value {
+                kind: ValueKind::Call {
+                    name: Some(Ident {
+                        name: name.to_string(),
+                        span: self.span(t.start, t.end),
+                    }),
+                    args,
+                },
+                span: self.span(t.start, end),
+            });
+        }
+        Ok(Value {
+            kind: ValueKind::Path(name.split('.').map(str::to_string).collect()),
+            span: self.span(t.start, t.end),
+        })
+    }
+
+    /// A list `[a, b, ...]` (new lines allowed between items, a trailing comma too), at its
+    /// `[` (not yet consumed).
+    fn list_value(&mut self) -> PResult<Value> {
+        let open = self.bump();
+        self.enter(&open)?;
+        let mut items = Vec::new();
+        loop {
+            self.skip_nl();
+            if self.is_punct(']') {
+                break;
+            }
+            if !self.starts_value() {
+                self.unclosed(&open, ']');
+                return Err(());
+            }
+            items.push(self.value()?);
+            self.skip_nl();
+            if self.is_punct(',') {
+                self.bump();
+            } else if !self.is_punct(']') {
+                self.unclosed(&open, ']');
+                return Err(());
+            }
+        }
+        let close = self.bump();
+        self.depth -= 1;
+        Ok(Value {
+            kind: ValueKind::List(items),
+            span: self.span(open.start, close.end),
+        })
     }
 
     fn unclosed(&mut self, open: &Token, close: char) {
