@@ -51,6 +51,8 @@ impl<'a> Checker<'a> {
         })
     }
 
+    /// The predictor `kind`: `cv`, `kalman`, `kalman(measurement_noise: ...)`, `oracle` or
+    /// `ensemble(model: "DIR")`.
     pub(super) fn predictor_kind(&mut self, v: &Value) -> Option<PredictorKind> {
         const KINDS: [&str; 4] = ["cv", "kalman", "oracle", "ensemble"];
         let (name, span) = match &v.kind {
@@ -71,44 +73,9 @@ impl<'a> Checker<'a> {
             ("kalman", ValueKind::Path(_)) => Some(PredictorKind::Kalman {
                 measurement_noise_m: None,
             }),
-            ("kalman", ValueKind::Call { args, .. }) => {
-                let b = self.bind(v, "kalman", args, &["measurement_noise"], 1)?;
-                let sv = b[0]?;
-                let sigma = self.quantity(sv, units::LENGTH, "`measurement_noise`")?;
-                if sigma < 0.0 {
-                    self.err_hint(
-                        Code::OutOfRange,
-                        sv.span,
-                        format!("`measurement_noise` must be at least 0 m, found {sigma} m"),
-                        "the standard deviation of the sensing noise per axis, like `0.05 m`",
-                    );
-                    return None;
-                }
-                Some(PredictorKind::Kalman {
-                    measurement_noise_m: Some(sigma),
-                })
-            }
+            ("kalman", ValueKind::Call { args, .. }) => self.kalman_call(v, args),
             ("oracle", ValueKind::Path(_)) => Some(PredictorKind::Oracle),
-            ("ensemble", ValueKind::Call { args, .. }) => {
-                let b = self.bind(v, "ensemble", args, &["model"], 1)?;
-                let mv = b[0]?;
-                let model = self.string(mv, "`model`")?;
-                let found = self.find_upwards(mv.span, &model);
-                match found {
-                    Some(p) => Some(PredictorKind::Ensemble {
-                        model: display_path(&p),
-                    }),
-                    None => {
-                        self.err_hint(
-                            Code::Model,
-                            mv.span,
-                            format!("model directory `{model}` not found"),
-                            format!("looked in `{}` and its parent directories; train it with `crowdspec predict train` or use `cv` / `kalman`", display_path(&self.dir_of(mv.span))),
-                        );
-                        None
-                    }
-                }
-            }
+            ("ensemble", ValueKind::Call { args, .. }) => self.ensemble_call(v, args),
             ("ensemble", _) => {
                 self.err_hint(
                     Code::Missing,
@@ -136,6 +103,49 @@ impl<'a> Checker<'a> {
                     span,
                     format!("unknown predictor `{n}`"),
                     hint,
+                );
+                None
+            }
+        }
+    }
+
+    /// `kalman(measurement_noise: SIGMA)` (the call `v` with arguments `args`): the Kalman
+    /// filter with a given measurement noise, at least 0 m.
+    fn kalman_call(&mut self, v: &Value, args: &[Arg]) -> Option<PredictorKind> {
+        let b = self.bind(v, "kalman", args, &["measurement_noise"], 1)?;
+        let sv = b[0]?;
+        let sigma = self.quantity(sv, units::LENGTH, "`measurement_noise`")?;
+        if sigma < 0.0 {
+            self.err_hint(
+                Code::OutOfRange,
+                sv.span,
+                format!("`measurement_noise` must be at least 0 m, found {sigma} m"),
+                "the standard deviation of the sensing noise per axis, like `0.05 m`",
+            );
+            return None;
+        }
+        Some(PredictorKind::Kalman {
+            measurement_noise_m: Some(sigma),
+        })
+    }
+
+    /// `ensemble(model: "DIR")` (the call `v` with arguments `args`): the model directory,
+    /// looked up from the scenario's folder upwards.
+    fn ensemble_call(&mut self, v: &Value, args: &[Arg]) -> Option<PredictorKind> {
+        let b = self.bind(v, "ensemble", args, &["model"], 1)?;
+        let mv = b[0]?;
+        let model = self.string(mv, "`model`")?;
+        let found = self.find_upwards(mv.span, &model);
+        match found {
+            Some(p) => Some(PredictorKind::Ensemble {
+                model: display_path(&p),
+            }),
+            None => {
+                self.err_hint(
+                    Code::Model,
+                    mv.span,
+                    format!("model directory `{model}` not found"),
+                    format!("looked in `{}` and its parent directories; train it with `crowdspec predict train` or use `cv` / `kalman`", display_path(&self.dir_of(mv.span))),
                 );
                 None
             }
