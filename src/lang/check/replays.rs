@@ -121,6 +121,7 @@ impl<'a> Checker<'a> {
         Some(())
     }
 
+    /// A data source: `ethucy(scene: S)`, `hermes("FILE")` or `file("PATH", dt: T)`.
     pub(super) fn source(&mut self, v: &Value) -> Option<DatasetSource> {
         let ValueKind::Call {
             name: Some(n),
@@ -131,73 +132,9 @@ impl<'a> Checker<'a> {
             return None;
         };
         match n.name.as_str() {
-            "ethucy" => {
-                let b = self.bind(v, "ethucy", args, &["scene", "file"], 1)?;
-                let sv = b[0]?;
-                let Some(scene) = sv.as_ident().or(match &sv.kind {
-                    ValueKind::Str(s) => Some(s.as_str()),
-                    _ => None,
-                }) else {
-                    self.err(
-                        Code::WrongType,
-                        sv.span,
-                        "`scene` must be a name such as `zara1`",
-                    );
-                    return None;
-                };
-                let Some((_, deffile)) = ETHUCY_SCENES.iter().find(|(s, _)| *s == scene) else {
-                    let hint = did_you_mean(scene, ETHUCY_SCENES.iter().map(|(s, _)| *s))
-                        .unwrap_or_else(|| "scenes: eth, hotel, univ, zara1, zara2".into());
-                    self.err_hint(
-                        Code::UnknownName,
-                        sv.span,
-                        format!("unknown ETH/UCY scene `{scene}`"),
-                        hint,
-                    );
-                    return None;
-                };
-                let file = match b[1] {
-                    Some(fv) => self.string(fv, "`file`")?,
-                    None => deffile.to_string(),
-                };
-                let rel = format!("ethucy/raw/all_data/{file}.txt");
-                self.data_file(v, &rel)?;
-                Some(DatasetSource::EthUcy {
-                    scene: scene.to_string(),
-                    file,
-                })
-            }
-            "hermes" => {
-                let b = self.bind(v, "hermes", args, &["file"], 1)?;
-                let file = self.string(b[0]?, "`file`")?;
-                let rel = format!("hermes/{file}.txt");
-                self.data_file(v, &rel)?;
-                Some(DatasetSource::Hermes { file })
-            }
-            "file" => {
-                let b = self.bind(v, "file", args, &["path", "dt", "unit"], 2)?;
-                let path = self.string(b[0]?, "`path`")?;
-                let dt = self.scalar(b[1]?, units::TIME, Range::Positive, "`dt`")?;
-                let unit = match b[2] {
-                    Some(u) => self.scalar(u, units::LENGTH, Range::Positive, "`unit`")?,
-                    None => 1.0,
-                };
-                let resolved = self.dir_of(v.span).join(&path);
-                if !resolved.is_file() {
-                    self.err_hint(
-                        Code::Data,
-                        b[0]?.span,
-                        format!("data file `{}` not found", display_path(&resolved)),
-                        "the path is relative to the scenario file that names it",
-                    );
-                    return None;
-                }
-                Some(DatasetSource::Generic {
-                    path: display_path(&resolved),
-                    dt_s: dt,
-                    unit_m: unit,
-                })
-            }
+            "ethucy" => self.ethucy_source(v, args),
+            "hermes" => self.hermes_source(v, args),
+            "file" => self.file_source(v, args),
             other => {
                 let hint = did_you_mean(other, ["ethucy", "hermes", "file"])
                     .unwrap_or_else(|| "sources: ethucy, hermes, file".into());
@@ -210,5 +147,82 @@ impl<'a> Checker<'a> {
                 None
             }
         }
+    }
+
+    /// `ethucy(scene: S, file: F)` (the call `v` with arguments `args`): a known ETH/UCY
+    /// scene and its recording (by default the scene's own), which must be in the data
+    /// directory.
+    fn ethucy_source(&mut self, v: &Value, args: &[Arg]) -> Option<DatasetSource> {
+        let b = self.bind(v, "ethucy", args, &["scene", "file"], 1)?;
+        let sv = b[0]?;
+        let Some(scene) = sv.as_ident().or(match &sv.kind {
+            ValueKind::Str(s) => Some(s.as_str()),
+            _ => None,
+        }) else {
+            self.err(
+                Code::WrongType,
+                sv.span,
+                "`scene` must be a name such as `zara1`",
+            );
+            return None;
+        };
+        let Some((_, deffile)) = ETHUCY_SCENES.iter().find(|(s, _)| *s == scene) else {
+            let hint = did_you_mean(scene, ETHUCY_SCENES.iter().map(|(s, _)| *s))
+                .unwrap_or_else(|| "scenes: eth, hotel, univ, zara1, zara2".into());
+            self.err_hint(
+                Code::UnknownName,
+                sv.span,
+                format!("unknown ETH/UCY scene `{scene}`"),
+                hint,
+            );
+            return None;
+        };
+        let file = match b[1] {
+            Some(fv) => self.string(fv, "`file`")?,
+            None => deffile.to_string(),
+        };
+        let rel = format!("ethucy/raw/all_data/{file}.txt");
+        self.data_file(v, &rel)?;
+        Some(DatasetSource::EthUcy {
+            scene: scene.to_string(),
+            file,
+        })
+    }
+
+    /// `hermes("FILE")` (the call `v` with arguments `args`): a HERMES recording in the data
+    /// directory.
+    fn hermes_source(&mut self, v: &Value, args: &[Arg]) -> Option<DatasetSource> {
+        let b = self.bind(v, "hermes", args, &["file"], 1)?;
+        let file = self.string(b[0]?, "`file`")?;
+        let rel = format!("hermes/{file}.txt");
+        self.data_file(v, &rel)?;
+        Some(DatasetSource::Hermes { file })
+    }
+
+    /// `file("PATH", dt: T, unit: U)` (the call `v` with arguments `args`): a generic
+    /// `frame id x y` file, relative to the scenario file.
+    fn file_source(&mut self, v: &Value, args: &[Arg]) -> Option<DatasetSource> {
+        let b = self.bind(v, "file", args, &["path", "dt", "unit"], 2)?;
+        let path = self.string(b[0]?, "`path`")?;
+        let dt = self.scalar(b[1]?, units::TIME, Range::Positive, "`dt`")?;
+        let unit = match b[2] {
+            Some(u) => self.scalar(u, units::LENGTH, Range::Positive, "`unit`")?,
+            None => 1.0,
+        };
+        let resolved = self.dir_of(v.span).join(&path);
+        if !resolved.is_file() {
+            self.err_hint(
+                Code::Data,
+                b[0]?.span,
+                format!("data file `{}` not found", display_path(&resolved)),
+                "the path is relative to the scenario file that names it",
+            );
+            return None;
+        }
+        Some(DatasetSource::Generic {
+            path: display_path(&resolved),
+            dt_s: dt,
+            unit_m: unit,
+        })
     }
 }
