@@ -32,46 +32,9 @@ impl<'a> Checker<'a> {
                 return None;
             }
         };
-        let (factor, got) = match unit {
-            None => (1.0, units::NONE),
-            Some(u) => match units::resolve(u) {
-                Ok(r) => r,
-                Err(name) => {
-                    self.err(Code::Unit, u.span, format!("unknown unit `{name}`"));
-                    return None;
-                }
-            },
-        };
+        let (factor, got) = self.unit_factor(unit.as_ref())?;
         if got != dim {
-            if unit.is_none() {
-                self.err_hint(
-                    Code::Unit,
-                    v.span,
-                    format!("{what} needs a unit: it is {}", dim.describe()),
-                    format!("write `{text} {}`", dim.example_unit()),
-                );
-            } else {
-                let u = unit.as_ref().map(format::unit_text).unwrap_or_default();
-                let hint = if dim == units::NONE {
-                    "write a plain number or a percentage (`5 percent`)".to_string()
-                } else {
-                    format!(
-                        "use a unit of {}, like `{}`",
-                        dim.describe(),
-                        dim.example_unit()
-                    )
-                };
-                self.err_hint(
-                    Code::Unit,
-                    v.span,
-                    format!(
-                        "wrong unit for {what}: `{u}` is {}, expected {}",
-                        got.describe(),
-                        dim.describe()
-                    ),
-                    hint,
-                );
-            }
+            self.wrong_dimension(v, text, unit.as_ref(), got, dim, what);
             return None;
         }
         let si = x * factor;
@@ -88,6 +51,63 @@ impl<'a> Checker<'a> {
             return None;
         }
         Some(si)
+    }
+
+    /// The SI factor and dimension of a number's unit (none: a plain number); None, reported
+    /// here: an unknown unit.
+    fn unit_factor(&mut self, unit: Option<&Unit>) -> Option<(f64, Dim)> {
+        match unit {
+            None => Some((1.0, units::NONE)),
+            Some(u) => match units::resolve(u) {
+                Ok(r) => Some(r),
+                Err(name) => {
+                    self.err(Code::Unit, u.span, format!("unknown unit `{name}`"));
+                    None
+                }
+            },
+        }
+    }
+
+    /// Report that the number `v` (written `text`, with `unit`), standing for `what`, has a unit of
+    /// dimension `got` where `dim` is expected: a missing unit, or a wrong one.
+    fn wrong_dimension(
+        &mut self,
+        v: &Value,
+        text: &str,
+        unit: Option<&Unit>,
+        got: Dim,
+        dim: Dim,
+        what: &str,
+    ) {
+        if unit.is_none() {
+            self.err_hint(
+                Code::Unit,
+                v.span,
+                format!("{what} needs a unit: it is {}", dim.describe()),
+                format!("write `{text} {}`", dim.example_unit()),
+            );
+            return;
+        }
+        let u = unit.map(format::unit_text).unwrap_or_default();
+        let hint = if dim == units::NONE {
+            "write a plain number or a percentage (`5 percent`)".to_string()
+        } else {
+            format!(
+                "use a unit of {}, like `{}`",
+                dim.describe(),
+                dim.example_unit()
+            )
+        };
+        self.err_hint(
+            Code::Unit,
+            v.span,
+            format!(
+                "wrong unit for {what}: `{u}` is {}, expected {}",
+                got.describe(),
+                dim.describe()
+            ),
+            hint,
+        );
     }
 
     pub(super) fn check_range(&mut self, v: &Value, x: f64, range: Range, what: &str) -> bool {
