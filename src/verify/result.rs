@@ -404,7 +404,6 @@ pub(crate) fn evaluate(
     let errored = ok.len() < records.len();
     let n = ok.len() as u64;
     let (event, claim_text) = event_of(&exp.kind);
-    let mut quantile = None;
     // The runs that count against the claim: one definition with sequential mode.
     let (_, is_bad) = super::bad_event(&exp.kind);
     let failing: Vec<&RunRecord> = ok
@@ -412,44 +411,7 @@ pub(crate) fn evaluate(
         .filter(|(_, m)| is_bad(m))
         .map(|(r, _)| *r)
         .collect();
-    let bad = failing.len() as u64;
-    let decide = |claim, k| stats::decide(claim, k, n, exp.confidence);
-    let outcome = match &exp.kind {
-        ExpectationKind::CollisionProbability { below, .. } => {
-            decide(Claim::RateBelow { delta: *below }, bad)?
-        }
-        ExpectationKind::GoalReached { at_least } => {
-            decide(Claim::RateAtLeast { p0: *at_least }, n - bad)?
-        }
-        ExpectationKind::MinDistance { fraction, .. } => {
-            decide(Claim::RateAtLeast { p0: *fraction }, n - bad)?
-        }
-        ExpectationKind::TimeToGoalQuantile {
-            quantile: q,
-            at_most_s,
-        } => {
-            let sample: Vec<f64> = ok
-                .iter()
-                .map(|(_, m)| m.time_to_goal_s.unwrap_or(f64::INFINITY))
-                .collect();
-            let qo = stats::decide_quantile(
-                &sample,
-                QuantileSide::AtMost,
-                *q,
-                *at_most_s,
-                exp.confidence,
-            )?;
-            let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
-            quantile = Some(QuantileMargin {
-                q: *q,
-                rank: qo.bound.rank,
-                bound_s: finite(qo.bound.value),
-                margin_s: finite(qo.margin),
-                empirical_s: finite(qo.empirical),
-            });
-            qo.outcome
-        }
-    };
+    let (outcome, quantile) = decide_expectation(exp, &ok, failing.len() as u64)?;
     let min_runs = outcome.claim.min_runs(exp.confidence)?;
     let alone = Verdict::from(outcome.decision);
     Ok(Pending {
@@ -485,6 +447,54 @@ pub(crate) fn evaluate(
     })
 }
 
+/// The claim of `exp` decided alone on the runs with metrics `ok` (`bad` of them count
+/// against it), and for a time-to-goal quantile its margin.
+fn decide_expectation(
+    exp: &Expectation,
+    ok: &[(&RunRecord, &crate::sim::EpisodeMetrics)],
+    bad: u64,
+) -> Result<(stats::ClaimOutcome, Option<QuantileMargin>), stats::StatsError> {
+    let n = ok.len() as u64;
+    let decide = |claim, k| stats::decide(claim, k, n, exp.confidence);
+    let outcome = match &exp.kind {
+        ExpectationKind::CollisionProbability { below, .. } => {
+            decide(Claim::RateBelow { delta: *below }, bad)?
+        }
+        ExpectationKind::GoalReached { at_least } => {
+            decide(Claim::RateAtLeast { p0: *at_least }, n - bad)?
+        }
+        ExpectationKind::MinDistance { fraction, .. } => {
+            decide(Claim::RateAtLeast { p0: *fraction }, n - bad)?
+        }
+        ExpectationKind::TimeToGoalQuantile {
+            quantile: q,
+            at_most_s,
+        } => {
+            let sample: Vec<f64> = ok
+                .iter()
+                .map(|(_, m)| m.time_to_goal_s.unwrap_or(f64::INFINITY))
+                .collect();
+            let qo = stats::decide_quantile(
+                &sample,
+                QuantileSide::AtMost,
+                *q,
+                *at_most_s,
+                exp.confidence,
+            )?;
+            let finite = |v: Option<f64>| v.filter(|x| x.is_finite());
+            let quantile = QuantileMargin {
+                q: *q,
+                rank: qo.bound.rank,
+                bound_s: finite(qo.bound.value),
+                margin_s: finite(qo.margin),
+                empirical_s: finite(qo.empirical),
+            };
+            return Ok((qo.outcome, Some(quantile)));
+        }
+    };
+    Ok((outcome, None))
+}
+
 /// Sample standard deviation (`n - 1`), summed in order; `None` below two values.
 fn sample_sd(v: &[f64]) -> Option<f64> {
     if v.len() < 2 {
@@ -498,9 +508,41 @@ fn sample_sd(v: &[f64]) -> Option<f64> {
 /// Means of the per-run metrics, in run order.
 pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary) {
     let ok: Vec<&crate::sim::EpisodeMetrics> = records.iter().filter_map(|r| r.metrics()).collect();
-    let n = ok.len() as f64;
     let mut s = MetricSummary::default();
-    let mut t = TimingSummary::default();
+    summarize_draws(&mut s, records, &ok);
+    if ok.is_empty() {
+        return (s, TimingSummary::default());
+    }
+    summarize_outcomes(&mut s, &ok);
+    summarize_distances(&mut s, &ok);
+    summarize_steps(&mut s, &ok);
+    (s, summarize_timing(&ok))
+}
+
+/// The mean of `f` over the runs `ok` (not empty), summed in run order.
+fn mean_of(
+    ok: &[&crate::sim::EpisodeMetrics],
+    f: impl Fn(&crate::sim::EpisodeMetrics) -> f64,
+) -> f64 {
+    ok.iter().map(|m| f(m)).sum::<f64>() / ok.len() as f64
+}
+
+/// The mean of `v`, summed in order; `None` when empty.
+fn opt_mean(v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        None
+    } else {
+        Some(v.iter().sum::<f64>() / v.len() as f64)
+    }
+}
+
+/// The scenes accepted (one per run with metrics, `ok`), drawn (including the draws rejected
+/// in the runs of `records` that found no scene) and the acceptance rate.
+fn summarize_draws(
+    s: &mut MetricSummary,
+    records: &[RunRecord],
+    ok: &[&crate::sim::EpisodeMetrics],
+) {
     let rejected: u64 = records
         .iter()
         .map(|r| match &r.outcome {
@@ -518,20 +560,13 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     } else {
         s.scenes_accepted as f64 / s.scene_draws as f64
     };
-    if ok.is_empty() {
-        return (s, t);
-    }
-    let mean =
-        |f: &dyn Fn(&crate::sim::EpisodeMetrics) -> f64| ok.iter().map(|m| f(m)).sum::<f64>() / n;
-    let opt_mean = |v: Vec<f64>| {
-        if v.is_empty() {
-            None
-        } else {
-            Some(v.iter().sum::<f64>() / v.len() as f64)
-        }
-    };
-    s.goal_rate = mean(&|m| f64::from(u8::from(m.goal_reached)));
-    s.collision_rate = mean(&|m| f64::from(u8::from(m.collision)));
+}
+
+/// Goal, collision and success rates, the collisions by cause, the wall clearance and the
+/// time spent in each proximity zone, over the runs `ok` (not empty).
+fn summarize_outcomes(s: &mut MetricSummary, ok: &[&crate::sim::EpisodeMetrics]) {
+    s.goal_rate = mean_of(ok, |m| f64::from(u8::from(m.goal_reached)));
+    s.collision_rate = mean_of(ok, |m| f64::from(u8::from(m.collision)));
     let count = |with: CollisionWith, by: Option<CollisionBy>| {
         ok.iter()
             .filter(|m| {
@@ -547,8 +582,16 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
         .iter()
         .filter_map(|m| m.min_wall_clearance_m)
         .reduce(f64::min);
-    s.success_rate = mean(&|m| f64::from(u8::from(m.success)));
-    s.path_length_m_mean = mean(&|m| m.path_length_m);
+    s.success_rate = mean_of(ok, |m| f64::from(u8::from(m.success)));
+    s.time_below_safety_s_mean = mean_of(ok, |m| m.time_below_safety_s);
+    s.time_intimate_s_mean = mean_of(ok, |m| m.time_intimate_s);
+    s.time_personal_s_mean = mean_of(ok, |m| m.time_personal_s);
+}
+
+/// Time to goal, minimum distance and path length: means, spreads and extremes over the
+/// runs `ok` (not empty) that have them.
+fn summarize_distances(s: &mut MetricSummary, ok: &[&crate::sim::EpisodeMetrics]) {
+    s.path_length_m_mean = mean_of(ok, |m| m.path_length_m);
     let times: Vec<f64> = ok.iter().filter_map(|m| m.time_to_goal_s).collect();
     s.goal_runs = times.len() as u64;
     s.time_to_goal_s_sd = sample_sd(&times);
@@ -560,9 +603,11 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     s.min_distance_m_mean = opt_mean(dists);
     let lengths: Vec<f64> = ok.iter().map(|m| m.path_length_m).collect();
     s.path_length_m_sd = sample_sd(&lengths).unwrap_or(0.0);
-    s.time_below_safety_s_mean = mean(&|m| m.time_below_safety_s);
-    s.time_intimate_s_mean = mean(&|m| m.time_intimate_s);
-    s.time_personal_s_mean = mean(&|m| m.time_personal_s);
+}
+
+/// The planner's step counts (fallbacks, control steps, and the unsolved ones by class),
+/// summed over the runs `ok`.
+fn summarize_steps(s: &mut MetricSummary, ok: &[&crate::sim::EpisodeMetrics]) {
     s.fallbacks = ok.iter().map(|m| u64::from(m.fallbacks)).sum();
     s.control_steps = ok.iter().map(|m| u64::from(m.steps)).sum();
     s.unsolved_steps = ok.iter().map(|m| u64::from(m.unsolved_steps)).sum();
@@ -572,6 +617,13 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
         .map(|m| u64::from(m.locally_infeasible_steps))
         .sum();
     s.not_converged_steps = ok.iter().map(|m| u64::from(m.not_converged_steps)).sum();
+}
+
+/// Solver and step timings over the runs `ok` (not empty): the mean of the means, the
+/// median of the medians, the largest 95th percentile.
+fn summarize_timing(ok: &[&crate::sim::EpisodeMetrics]) -> TimingSummary {
+    let n = ok.len() as f64;
+    let mut t = TimingSummary::default();
     let timing: Vec<&Timing> = ok.iter().map(|m| &m.timing).collect();
     t.solve_ms_mean = timing.iter().map(|x| x.solve_ms_mean).sum::<f64>() / n;
     let mut med: Vec<f64> = timing.iter().map(|x| x.solve_ms_median).collect();
@@ -581,7 +633,7 @@ pub(crate) fn summarize(records: &[RunRecord]) -> (MetricSummary, TimingSummary)
     let mut st: Vec<f64> = timing.iter().map(|x| x.step_ms_median).collect();
     st.sort_by(f64::total_cmp);
     t.step_ms_median = st[st.len() / 2];
-    (s, t)
+    t
 }
 
 /// Everything of a scenario except the family-corrected verdicts.
