@@ -277,9 +277,7 @@ fn parse_id(text: &str) -> Result<u64, LineErrorKind> {
 /// each id for [`Layout::IdFrameXYZ`]). Blank lines and lines starting with `#` are skipped.
 pub fn parse_rows(path: &Path, text: &str, layout: Layout) -> Result<Vec<Row>, DataError> {
     let mut rows = Vec::new();
-    let mut seen: BTreeMap<(i64, u64), usize> = BTreeMap::new();
-    let mut prev_frame: Option<i64> = None;
-    let mut prev_frame_of: BTreeMap<u64, i64> = BTreeMap::new();
+    let mut order = RowOrder::default();
     let err = |line: usize, kind: LineErrorKind| DataError::Line {
         path: path.to_path_buf(),
         line,
@@ -291,73 +289,9 @@ pub fn parse_rows(path: &Path, text: &str, layout: Layout) -> Result<Vec<Row>, D
         if trimmed.is_empty() || trimmed.starts_with('#') {
             continue;
         }
-        let fields: Vec<&str> = trimmed.split_whitespace().collect();
-        let expected = match layout {
-            Layout::FrameIdXY => 4,
-            Layout::IdFrameXYZ => 5,
-        };
-        if fields.len() != expected {
-            return Err(err(
-                line,
-                LineErrorKind::FieldCount {
-                    expected,
-                    found: fields.len(),
-                },
-            ));
-        }
-        let (frame_t, id_t) = match layout {
-            Layout::FrameIdXY => (fields[0], fields[1]),
-            Layout::IdFrameXYZ => (fields[1], fields[0]),
-        };
-        let frame = parse_frame(frame_t).map_err(|k| err(line, k))?;
-        let id = parse_id(id_t).map_err(|k| err(line, k))?;
-        let x = parse_f64(fields[2], "x").map_err(|k| err(line, k))?;
-        let y = parse_f64(fields[3], "y").map_err(|k| err(line, k))?;
-        if layout == Layout::IdFrameXYZ {
-            parse_f64(fields[4], "z").map_err(|k| err(line, k))?;
-        }
-        match layout {
-            Layout::FrameIdXY => {
-                if let Some(p) = prev_frame
-                    && frame < p
-                {
-                    return Err(err(
-                        line,
-                        LineErrorKind::NonMonotoneFrame { frame, previous: p },
-                    ));
-                }
-                prev_frame = Some(frame);
-            }
-            Layout::IdFrameXYZ => {
-                if let Some(&p) = prev_frame_of.get(&id)
-                    && frame < p
-                {
-                    return Err(err(
-                        line,
-                        LineErrorKind::NonMonotoneFrame { frame, previous: p },
-                    ));
-                }
-                prev_frame_of.insert(id, frame);
-            }
-        }
-        if let Some(&first_line) = seen.get(&(frame, id)) {
-            return Err(err(
-                line,
-                LineErrorKind::Duplicate {
-                    frame,
-                    id,
-                    first_line,
-                },
-            ));
-        }
-        seen.insert((frame, id), line);
-        rows.push(Row {
-            frame,
-            id,
-            x,
-            y,
-            line,
-        });
+        let row = parse_row(trimmed, line, layout).map_err(|k| err(line, k))?;
+        order.admit(&row, layout).map_err(|k| err(line, k))?;
+        rows.push(row);
     }
     if rows.is_empty() {
         return Err(DataError::Empty {
@@ -365,6 +299,86 @@ pub fn parse_rows(path: &Path, text: &str, layout: Layout) -> Result<Vec<Row>, D
         });
     }
     Ok(rows)
+}
+
+/// The row of the non-blank line `trimmed` (numbered `line`) in `layout`: field count,
+/// numbers, finite coordinates, whole frame and id (a HERMES `z` is checked and dropped).
+fn parse_row(trimmed: &str, line: usize, layout: Layout) -> Result<Row, LineErrorKind> {
+    let fields: Vec<&str> = trimmed.split_whitespace().collect();
+    let expected = match layout {
+        Layout::FrameIdXY => 4,
+        Layout::IdFrameXYZ => 5,
+    };
+    if fields.len() != expected {
+        return Err(LineErrorKind::FieldCount {
+            expected,
+            found: fields.len(),
+        });
+    }
+    let (frame_t, id_t) = match layout {
+        Layout::FrameIdXY => (fields[0], fields[1]),
+        Layout::IdFrameXYZ => (fields[1], fields[0]),
+    };
+    let frame = parse_frame(frame_t)?;
+    let id = parse_id(id_t)?;
+    let x = parse_f64(fields[2], "x")?;
+    let y = parse_f64(fields[3], "y")?;
+    if layout == Layout::IdFrameXYZ {
+        parse_f64(fields[4], "z")?;
+    }
+    Ok(Row {
+        frame,
+        id,
+        x,
+        y,
+        line,
+    })
+}
+
+/// What [`parse_rows`] remembers of the rows before the current one, to check their order.
+#[derive(Default)]
+struct RowOrder {
+    /// Line of the first row of each `(frame, id)`.
+    seen: BTreeMap<(i64, u64), usize>,
+    /// Frame of the previous row ([`Layout::FrameIdXY`]).
+    prev_frame: Option<i64>,
+    /// Frame of each id's previous row ([`Layout::IdFrameXYZ`]).
+    prev_frame_of: BTreeMap<u64, i64>,
+}
+
+impl RowOrder {
+    /// Check that `row` keeps the frame order of `layout` and repeats no `(frame, id)`, and
+    /// remember it.
+    fn admit(&mut self, row: &Row, layout: Layout) -> Result<(), LineErrorKind> {
+        let (frame, id) = (row.frame, row.id);
+        match layout {
+            Layout::FrameIdXY => {
+                if let Some(p) = self.prev_frame
+                    && frame < p
+                {
+                    return Err(LineErrorKind::NonMonotoneFrame { frame, previous: p });
+                }
+                self.prev_frame = Some(frame);
+            }
+            Layout::IdFrameXYZ => {
+                if let Some(&p) = self.prev_frame_of.get(&id)
+                    && frame < p
+                {
+                    return Err(LineErrorKind::NonMonotoneFrame { frame, previous: p });
+                }
+                self.prev_frame_of.insert(id, frame);
+            }
+        }
+        if let Some(&first_line) = self.seen.get(&(frame, id)) {
+            return Err(LineErrorKind::Duplicate {
+                frame,
+                id,
+                first_line,
+            });
+        }
+        self.seen.insert((frame, id), row.line);
+        Ok(())
+    }
 }
 
 /// Read a file to a string, mapping the I/O error to one naming the file.
