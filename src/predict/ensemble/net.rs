@@ -719,8 +719,6 @@ fn gru_block<const FMA: bool>(
 /// Working memory of [`forward_generic`], allocated once per call and reused by every block
 /// of `BLOCK` pedestrians (row `p` of each buffer is pedestrian `p` of the block).
 struct Scratch {
-    /// Hidden width `hd`.
-    hd: usize,
     /// Input-side GRU gates `(BLOCK, 3 hd)`; also `W_cc E_t` on its way to `ce`.
     gi: Vec<f32>,
     /// Hidden-side GRU gates `(BLOCK, 3 hd)`.
@@ -741,17 +739,15 @@ struct Scratch {
     /// `(BLOCK, hd)`: `W_a E_t` of one encoder step, then the combination layer of a decoder
     /// step.
     a: Vec<f32>,
-    /// The `OUT_DIM` outputs of each pedestrian at one decoder step.
-    o: [f32; BLOCK * OUT_DIM],
     /// The decoder input: the previous step's mean over the position scale.
     prev: [f32; BLOCK * DEC_IN],
 }
 
 impl Scratch {
     /// Zeroed buffers for hidden width `hd`.
+    #[inline(always)]
     fn new(hd: usize) -> Self {
         Scratch {
-            hd,
             gi: vec![0f32; BLOCK * 3 * hd],
             gh: vec![0f32; BLOCK * 3 * hd],
             e: vec![0f32; BLOCK * OBS_LEN * hd],
@@ -761,7 +757,6 @@ impl Scratch {
             cat: vec![0f32; BLOCK * hd],
             ce: vec![0f32; BLOCK * OBS_LEN * hd],
             a: vec![0f32; BLOCK * hd],
-            o: [0f32; BLOCK * OUT_DIM],
             prev: [0f32; BLOCK * DEC_IN],
         }
     }
@@ -795,14 +790,14 @@ fn forward_generic<const FMA: bool>(
         let np = BLOCK.min(features.len() - start);
         // pad a short block by repeating its last pedestrian
         let idx: [usize; BLOCK] = std::array::from_fn(|p| start + p.min(np - 1));
-        encode_block::<FMA>(&enc, features, &idx, &mut s);
+        encode_block::<FMA>(&enc, w.hidden, features, &idx, &mut s);
         attention_keys::<FMA>(f, &mut s);
         s.prev.iter_mut().for_each(|v| *v = 0.0);
         let cv_m: [f32; BLOCK] = std::array::from_fn(|p| cv_step_m[idx[p]]);
         let mut steps = [[StepOut::default(); PRED_LEN]; BLOCK];
         for k in 0..PRED_LEN {
             decode_step::<FMA>(f, &dec, &mut s);
-            emit_step(f, &mut s, k, &cv_m, pos_scale_m, &mut steps);
+            emit_step(f, &s.a, &mut s.prev, k, &cv_m, pos_scale_m, &mut steps);
         }
         out.extend_from_slice(&steps[..np]);
     }
@@ -814,11 +809,11 @@ fn forward_generic<const FMA: bool>(
 #[inline(always)]
 fn encode_block<const FMA: bool>(
     enc: &Gru<'_>,
+    hd: usize,
     features: &[[f32; OBS_LEN * IN_DIM]],
     idx: &[usize; BLOCK],
     s: &mut Scratch,
 ) {
-    let hd = s.hd;
     s.h.iter_mut().for_each(|v| *v = 0.0);
     for t in 0..OBS_LEN {
         for (p, &i) in idx.iter().enumerate() {
@@ -846,7 +841,7 @@ fn encode_block<const FMA: bool>(
 /// transposed) and `W_cc E_t` (into `s.ce`), for all (p, t), `BLOCK` rows at a time.
 #[inline(always)]
 fn attention_keys<const FMA: bool>(f: &FastWeights, s: &mut Scratch) {
-    let hd = s.hd;
+    let hd = f.w.hidden;
     for t in 0..OBS_LEN {
         for p in 0..BLOCK {
             let src = (p * OBS_LEN + t) * hd;
@@ -868,12 +863,18 @@ fn attention_keys<const FMA: bool>(f: &FastWeights, s: &mut Scratch) {
             let dst = (p * OBS_LEN + t) * hd;
             s.ce[dst..dst + hd].copy_from_slice(&s.gi[p * hd..(p + 1) * hd]);
         }
-        // stored transposed, `ew[(p * hd + j) * OBS_LEN + t]`, so that the 8 scores of a
-        // decoder step are one vector accumulated over j
-        for p in 0..BLOCK {
-            for j in 0..hd {
-                s.ew[(p * hd + j) * OBS_LEN + t] = s.a[p * hd + j];
-            }
+        store_transposed(&mut s.ew, &s.a, t, hd);
+    }
+}
+
+/// `W_a E_t` of step `t` (`a`, `(BLOCK, hd)`) into `ew`, stored transposed,
+/// `ew[(p * hd + j) * OBS_LEN + t]`, so that the 8 scores of a decoder step are one vector
+/// accumulated over j.
+#[inline(always)]
+fn store_transposed(ew: &mut [f32], a: &[f32], t: usize, hd: usize) {
+    for p in 0..BLOCK {
+        for j in 0..hd {
+            ew[(p * hd + j) * OBS_LEN + t] = a[p * hd + j];
         }
     }
 }
@@ -882,7 +883,7 @@ fn attention_keys<const FMA: bool>(f: &FastWeights, s: &mut Scratch) {
 /// `tanh(W_cd d_k + b_c + W_cc c_k)` with the attention context `c_k`, into `s.a`.
 #[inline(always)]
 fn decode_step<const FMA: bool>(f: &FastWeights, dec: &Gru<'_>, s: &mut Scratch) {
-    let hd = s.hd;
+    let hd = f.w.hidden;
     gru_block::<FMA>(
         dec, &s.prev, DEC_IN, &mut s.h, false, hd, &mut s.gi, &mut s.gh,
     );
@@ -966,28 +967,30 @@ fn attention_scores<const FMA: bool>(hp: &[f32], ewp: &[f32], hd: usize) -> [f32
     std::array::from_fn(|t| (part[0][t] + part[1][t]) + (part[2][t] + part[3][t]))
 }
 
-/// The outputs of decoder step `k` from the combination layer `s.a`: per pedestrian the mean
+/// The outputs of decoder step `k` from the combination layer `a`: per pedestrian the mean
 /// (`cv_m[p]`, its constant-velocity displacement per step, times `k + 1`, plus the scaled
-/// offset) and the Cholesky factor into `steps[p][k]`, and the mean fed back into `s.prev`.
+/// offset) and the Cholesky factor into `steps[p][k]`, and the mean fed back into `prev`.
 #[inline(always)]
 fn emit_step(
     f: &FastWeights,
-    s: &mut Scratch,
+    a: &[f32],
+    prev: &mut [f32; BLOCK * DEC_IN],
     k: usize,
     cv_m: &[f32; BLOCK],
     pos_scale_m: f32,
     steps: &mut [[StepOut; PRED_LEN]; BLOCK],
 ) {
-    let (w, hd) = (&f.w, s.hd);
+    let (w, hd) = (&f.w, f.w.hidden);
+    let mut o = [0f32; BLOCK * OUT_DIM];
     // 5 outputs: row-major dot products vectorise better than the transposed form
     for p in 0..BLOCK {
-        let ap = &s.a[p * hd..(p + 1) * hd];
+        let ap = &a[p * hd..(p + 1) * hd];
         for j in 0..OUT_DIM {
-            s.o[p * OUT_DIM + j] = w.out_b[j] + dot(&w.out_w[j * hd..(j + 1) * hd], ap);
+            o[p * OUT_DIM + j] = w.out_b[j] + dot(&w.out_w[j * hd..(j + 1) * hd], ap);
         }
     }
     for p in 0..BLOCK {
-        let o = &s.o[p * OUT_DIM..(p + 1) * OUT_DIM];
+        let o = &o[p * OUT_DIM..(p + 1) * OUT_DIM];
         let mean = [
             cv_m[p] * (k + 1) as f32 + pos_scale_m * o[0],
             pos_scale_m * o[1],
@@ -1000,7 +1003,7 @@ fn emit_step(
                 pos_scale_m * (softplus(o[4]) + f.min_diag),
             ],
         };
-        s.prev[p * DEC_IN] = mean[0] / pos_scale_m;
-        s.prev[p * DEC_IN + 1] = mean[1] / pos_scale_m;
+        prev[p * DEC_IN] = mean[0] / pos_scale_m;
+        prev[p * DEC_IN + 1] = mean[1] / pos_scale_m;
     }
 }
