@@ -212,9 +212,6 @@ fn nearest(
     if !a.avoids_pedestrians {
         return;
     }
-    let before = |x: &(f64, usize), y: &(f64, usize)| {
-        x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)) == std::cmp::Ordering::Less
-    };
     let first = candidates.len();
     let touch = s.others.touch_bound(a, s.dt_s);
     // Squared distance and index of the farthest kept neighbour once the list is full, and
@@ -224,6 +221,7 @@ fn nearest(
     let mut worst = (f64::INFINITY, usize::MAX, f64::INFINITY);
     let mut radius = search_radius(touch, p.neighbour_distance_m);
     let (ra, va) = (a.radius_m, a.max_speed_m_s);
+    let mut kept = Kept::default();
     s.grid.search(a.position, radius, |b| {
         let j = b.index;
         if j == i {
@@ -240,30 +238,76 @@ fn nearest(
             return radius;
         }
         let d = (b.position - a.position).norm();
-        if d > p.neighbour_distance_m {
+        if d > p.neighbour_distance_m || !kept.insert(NearKey::of(d, j)) {
             return radius;
         }
-        let c = (d, j);
-        if near.len() == MAX_NEIGHBOURS && !near.last().is_some_and(|l| before(&c, l)) {
-            return radius;
-        }
-        // Insertion into the sorted list (at most one longer than it may be).
-        near.push(c);
-        let mut k = near.len() - 1;
-        while k > 0 && before(&near[k], &near[k - 1]) {
-            near.swap(k, k - 1);
-            k -= 1;
-        }
-        near.truncate(MAX_NEIGHBOURS);
-        if near.len() == MAX_NEIGHBOURS {
-            let (dw, w) = near[MAX_NEIGHBOURS - 1];
+        if let Some(last) = kept.full_last() {
+            let (dw, w) = last.decode();
             let w2 = (agents[w].position - a.position).norm_squared();
             worst = (w2, w, w2 * (1.0 + PRUNE_MARGIN));
             radius = touch.max(dw);
         }
         radius
     });
+    near.extend(kept.keys[..kept.len].iter().map(|k| k.decode()));
     candidates[first..].sort_unstable();
+}
+
+/// A neighbour `(d, j)` as one integer whose order is that of `(d.total_cmp(..), j)`:
+/// the key of `f64::total_cmp` (its bits, the lower 63 flipped when the sign is set, then
+/// the sign flipped to order as unsigned) above the index.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
+struct NearKey(u128);
+
+impl NearKey {
+    /// The total-order transform of `f64::total_cmp`; it is its own inverse.
+    fn flip(bits: u64) -> u64 {
+        bits ^ (((bits as i64 >> 63) as u64) >> 1)
+    }
+
+    fn of(d: f64, j: usize) -> Self {
+        let key = Self::flip(d.to_bits()) ^ (1 << 63);
+        NearKey((u128::from(key) << 64) | j as u128)
+    }
+
+    fn decode(self) -> (f64, usize) {
+        let key = ((self.0 >> 64) as u64) ^ (1 << 63);
+        (f64::from_bits(Self::flip(key)), self.0 as u64 as usize)
+    }
+}
+
+/// The nearest neighbours kept so far, sorted, at most [`MAX_NEIGHBOURS`].
+#[derive(Debug, Default)]
+struct Kept {
+    keys: [NearKey; MAX_NEIGHBOURS],
+    len: usize,
+}
+
+impl Kept {
+    /// Insert `c` in order, dropping the farthest when full; `false` (nothing changed)
+    /// when the list is full and `c` comes after all of it. Keys are distinct (the indices
+    /// are), so this keeps the first [`MAX_NEIGHBOURS`] of a full sort.
+    fn insert(&mut self, c: NearKey) -> bool {
+        let mut k = if self.len < MAX_NEIGHBOURS {
+            self.len += 1;
+            self.len - 1
+        } else if c < self.keys[MAX_NEIGHBOURS - 1] {
+            MAX_NEIGHBOURS - 1
+        } else {
+            return false;
+        };
+        while k > 0 && c < self.keys[k - 1] {
+            self.keys[k] = self.keys[k - 1];
+            k -= 1;
+        }
+        self.keys[k] = c;
+        true
+    }
+
+    /// The farthest kept neighbour once the list is full.
+    fn full_last(&self) -> Option<NearKey> {
+        (self.len == MAX_NEIGHBOURS).then(|| self.keys[MAX_NEIGHBOURS - 1])
+    }
 }
 
 /// The velocity of agent `i` among the neighbours in `bufs.near`, the robot and the walls
@@ -405,6 +449,36 @@ mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn a_near_key_orders_as_total_cmp_then_index_and_decodes_to_its_bits() {
+        let ds = [
+            0.0,
+            -0.0,
+            1e-300,
+            0.5,
+            0.5 + f64::EPSILON,
+            3.0,
+            f64::INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            -2.0,
+            f64::NEG_INFINITY,
+        ];
+        let pairs: Vec<(f64, usize)> = ds
+            .iter()
+            .flat_map(|&d| [(d, 0), (d, 7), (d, usize::MAX)])
+            .collect();
+        for &x in &pairs {
+            let (d, j) = NearKey::of(x.0, x.1).decode();
+            assert_eq!((d.to_bits(), j), (x.0.to_bits(), x.1));
+            for &y in &pairs {
+                let want = x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
+                let got = NearKey::of(x.0, x.1).cmp(&NearKey::of(y.0, y.1));
+                assert_eq!(got, want, "{x:?} {y:?}");
+            }
+        }
+    }
 
     #[test]
     fn the_nearest_neighbours_are_those_of_a_full_sort() {
