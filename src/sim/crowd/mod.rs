@@ -25,6 +25,7 @@ pub mod orca;
 pub mod orca_lp;
 pub mod params;
 pub mod social_force;
+pub mod strips;
 pub mod tracking;
 
 pub use params::{CrowdParamError, ParamsFile, load_params, save_params};

@@ -44,6 +44,7 @@
 
 use nalgebra::Vector2;
 
+use super::strips::Strips;
 use super::{Agent, Behavior, RobotDisc, SocialForceParams, guard};
 use crate::sim::geometry::Segment;
 
@@ -119,15 +120,25 @@ pub struct SfStep {
     bodies: Bodies,
     /// `exp(-h / tau_s)` of each mover for the substep length `h`.
     decay: Vec<f64>,
+    /// The agents by strips across `x`, for the scan of all pairs.
+    strips: Strips,
 }
 
-/// Every agent's position, radius (m) and [`super::move_speed`] (m/s; 0
-/// for a non-reactive one), as arrays.
+/// Every agent as the scan of all pairs reads it, in slice order, and the `x` of each
+/// position (for the strips).
 #[derive(Debug, Default)]
 struct Bodies {
-    positions: Vec<Vector2<f64>>,
-    radii: Vec<f64>,
-    speeds: Vec<f64>,
+    all: Vec<Disc>,
+    xs: Vec<f64>,
+}
+
+/// An agent's position, radius (m) and [`super::move_speed`] (m/s; 0 for a non-reactive
+/// one).
+#[derive(Debug, Clone, Copy)]
+struct Disc {
+    position: Vector2<f64>,
+    radius_m: f64,
+    speed_m_s: f64,
 }
 
 /// Move every social force agent by `dt_s` (see the module documentation), in the step
@@ -187,43 +198,26 @@ impl SfStep {
         self.starts.push(0);
         self.guard_starts.push(0);
         let Self { bodies: b, .. } = self;
-        b.positions.clear();
-        b.radii.clear();
-        b.speeds.clear();
-        for a in agents {
-            b.positions.push(a.position);
-            b.radii.push(a.radius_m);
+        b.all.clear();
+        b.all.extend(agents.iter().map(|a| Disc {
+            position: a.position,
+            radius_m: a.radius_m,
             // The other's move in `reach_in_step`: a non-reactive one does not move.
-            b.speeds.push(if a.behavior.is_some() {
+            speed_m_s: if a.behavior.is_some() {
                 a.max_speed_m_s
             } else {
                 0.0
-            });
-        }
-        for ((&i, p), &range) in self.movers.iter().zip(&self.params).zip(&self.ranges) {
+            },
+        }));
+        b.xs.clear();
+        b.xs.extend(agents.iter().map(|a| a.position.x));
+        self.strips
+            .build(&self.bodies.xs, self.scan_reach(agents, dt_s));
+        for k in 0..self.movers.len() {
+            let (i, p) = (self.movers[k], &self.params[k]);
             let a = &agents[i];
             if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
-                let b = &self.bodies;
-                let (ra, va) = (a.radius_m, a.max_speed_m_s);
-                // Without branches on the tests (half of them go either way in a crowd,
-                // which the branch predictor cannot guess): every index is written at the
-                // end of each list, which grows only when the test holds.
-                let (mut n, mut g) = (self.neighbours.len(), self.guard_near.len());
-                self.neighbours.resize(n + agents.len(), 0);
-                self.guard_near.resize(g + agents.len(), 0);
-                let others = b.positions.iter().zip(&b.radii).zip(&b.speeds);
-                for (j, ((&pb, &rb), &vb)) in others.enumerate() {
-                    let d2 = (a.position - pb).norm_squared();
-                    let moves = super::closing_in_step(va, vb, dt_s);
-                    let reach = range + ra + rb + moves;
-                    let touch = ra + rb + moves;
-                    self.neighbours[n] = j;
-                    n += usize::from(j != i && d2 < reach * reach);
-                    self.guard_near[g] = j;
-                    g += usize::from(j != i && d2 <= touch * touch);
-                }
-                self.neighbours.truncate(n);
-                self.guard_near.truncate(g);
+                self.scan(i, a, self.ranges[k], dt_s);
             }
             self.starts.push(self.neighbours.len());
             self.guard_starts.push(self.guard_near.len());
@@ -234,6 +228,65 @@ impl SfStep {
         self.start
             .extend(self.movers.iter().map(|&i| agents[i].position));
         true
+    }
+
+    /// At least every `reach` and `touch` of [`Self::scan`] (the same sums of the largest
+    /// terms: rounding is monotone, so each computed sum is at most this one).
+    fn scan_reach(&self, agents: &[Agent], dt_s: f64) -> f64 {
+        let b = &self.bodies;
+        let (mut range, mut ra, mut va) = (0.0, 0.0, 0.0);
+        for (k, (&i, p)) in self.movers.iter().zip(&self.params).enumerate() {
+            let a = &agents[i];
+            if a.avoids_pedestrians && p.a_m_s2 > NEGLIGIBLE_ACCEL_M_S2 {
+                range = max_or_nan(range, self.ranges[k]);
+                ra = max_or_nan(ra, a.radius_m);
+                va = max_or_nan(va, a.max_speed_m_s);
+            }
+        }
+        let rb = b.all.iter().fold(0.0, |m, d| max_or_nan(m, d.radius_m));
+        let vb = b.all.iter().fold(0.0, |m, d| max_or_nan(m, d.speed_m_s));
+        let moves = super::closing_in_step(va, vb, dt_s);
+        // A NaN term makes the bound NaN: one strip, the scan of all pairs.
+        max_or_nan(range + ra + rb + moves, ra + rb + moves)
+    }
+
+    /// Append to the lists of mover `i` (`a`, repulsion range `range`) every other agent in
+    /// reach of its repulsion, and every one its guarded move could touch (see
+    /// [`Self::fill`]), in slice order, testing only those of its strip window.
+    ///
+    /// Without branches on the tests (half of them go either way in a crowd, which the
+    /// branch predictor cannot guess): every index is written at the end of each list,
+    /// which grows only when the test holds.
+    fn scan(&mut self, i: usize, a: &Agent, range: f64, dt_s: f64) {
+        let b = &self.bodies;
+        let (ra, va) = (a.radius_m, a.max_speed_m_s);
+        let window = self.strips.window(a.position.x);
+        let count: usize = window.iter().map(|w| w.count_ones() as usize).sum();
+        let (mut n, mut g) = (self.neighbours.len(), self.guard_near.len());
+        self.neighbours.resize(n + count, 0);
+        self.guard_near.resize(g + count, 0);
+        for (w, &word) in window.iter().enumerate() {
+            let mut m = word;
+            while m != 0 {
+                let j = w * 64 + m.trailing_zeros() as usize;
+                m &= m - 1;
+                let Disc {
+                    position: pb,
+                    radius_m: rb,
+                    speed_m_s: vb,
+                } = b.all[j];
+                let d2 = (a.position - pb).norm_squared();
+                let moves = super::closing_in_step(va, vb, dt_s);
+                let reach = range + ra + rb + moves;
+                let touch = ra + rb + moves;
+                self.neighbours[n] = j;
+                n += usize::from(j != i && d2 < reach * reach);
+                self.guard_near[g] = j;
+                g += usize::from(j != i && d2 <= touch * touch);
+            }
+        }
+        self.neighbours.truncate(n);
+        self.guard_near.truncate(g);
     }
 
     /// Interaction and wall forces on every mover, from the positions at this instant,
@@ -307,6 +360,11 @@ impl SfStep {
             }
         }
     }
+}
+
+/// The larger of `m` and `x`, NaN when either is (where `f64::max` would drop a NaN).
+fn max_or_nan(m: f64, x: f64) -> f64 {
+    if x > m || x.is_nan() { x } else { m }
 }
 
 /// Surface distance at which the repulsion falls to [`NEGLIGIBLE_ACCEL_M_S2`] (m).
