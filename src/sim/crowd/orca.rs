@@ -404,6 +404,7 @@ fn neighbours(
 /// boundary of the velocity obstacle of a neighbour at `rel_pos` (neighbour minus agent),
 /// sum of radii `r`, horizon `tau`; when the two already overlap, the obstacle is the one
 /// of the next step `dt`.
+#[inline]
 pub fn vo_correction(
     rel_pos: Vector2<f64>,
     rel_vel: Vector2<f64>,
