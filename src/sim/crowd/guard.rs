@@ -35,6 +35,9 @@ use crate::sim::geometry::Segment;
 
 /// Bisection steps for the contact time against a segment (2^-40 of the move).
 const BISECTION_STEPS: usize = 40;
+/// Margin of [`surely_clear`] relative to the scale of the coordinates (1 nm at 1 m):
+/// far above the rounding of the guard's distances (a few `f64` ulps of that scale).
+const CLEAR_SLACK: f64 = 1e-9;
 
 /// How far (m) a guarded pedestrian stays from the robot's swept path beyond touching: the
 /// 1 mm the wall contact test tolerates ([`crate::sim::geometry::WALL_CONTACT_TOLERANCE_M`]),
@@ -90,25 +93,25 @@ pub fn limit_step(
         if let Some(r) = robot {
             let reach = radius_m + r.radius_m + ROBOT_CLEARANCE_M;
             let start = r.path.distance(&from);
-            if start <= reach + d.norm() {
+            if start <= reach + d.norm() && !surely_clear(from, d, reach, &r.path) {
                 d = limit_against(from, d, reach, &r.path, start);
             }
         }
         for b in bodies {
             let reach = radius_m + b.radius_m;
             let start = (from - b.centre).norm();
-            if start <= reach + d.norm() {
-                let point = Segment {
-                    a: b.centre,
-                    b: b.centre,
-                };
+            let point = Segment {
+                a: b.centre,
+                b: b.centre,
+            };
+            if start <= reach + d.norm() && !surely_clear(from, d, reach, &point) {
                 d = limit_against(from, d, reach, &point, start);
             }
         }
         let travel = d.norm();
         for w in walls {
             let start = w.distance(&from);
-            if start <= radius_m + travel {
+            if start <= radius_m + travel && !surely_clear(from, d, radius_m, w) {
                 d = limit_against(from, d, radius_m, w, start);
             }
         }
@@ -182,6 +185,32 @@ pub fn bodies_near(
         Some(c) => c.iter().for_each(|&j| consider(j)),
         None => (0..agents.len()).for_each(consider),
     }
+}
+
+/// Whether the move `d` from `from` surely stays farther than `reach` from `seg`, by more
+/// than [`CLEAR_SLACK`] times the scale of the coordinates (plus 1): far more than the
+/// rounding of [`limit_against`]'s own distances, which then finds the move clear and
+/// returns it unchanged. A cheaper test, so a clear move skips that one. For a point, the
+/// distance from it to the move; for a segment, both ends of the move on one side of its
+/// line and beyond that reach from it. `false` when unsure (NaN included).
+fn surely_clear(from: Vector2<f64>, d: Vector2<f64>, reach: f64, seg: &Segment) -> bool {
+    let scale = [from, d, seg.a, seg.b]
+        .iter()
+        .fold(1.0, |m: f64, v| m + v.x.abs().max(v.y.abs()));
+    let need = reach + CLEAR_SLACK * scale;
+    let axis = seg.b - seg.a;
+    let len = axis.norm();
+    if len == 0.0 {
+        let path = Segment {
+            a: from,
+            b: from + d,
+        };
+        return path.distance(&seg.a) > need;
+    }
+    // `len` times the signed distance of `p` from the segment's line.
+    let side = |p: Vector2<f64>| axis.perp(&(p - seg.a));
+    let (s0, s1, bound) = (side(from), side(from + d), need * len);
+    (s0 > bound && s1 > bound) || (s0 < -bound && s1 < -bound)
 }
 
 /// Shorten `d` so that the distance from `from + t d` to `seg` stays at least `reach` for
@@ -279,6 +308,33 @@ mod tests {
             },
             0.4,
         )
+    }
+
+    #[test]
+    fn a_move_found_surely_clear_is_one_the_exact_test_leaves_alone() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(23);
+        let mut v = |s: f64| Vector2::new(rng.random_range(-s..s), rng.random_range(-s..s));
+        let (mut clear, mut cases) = (0, 0);
+        while cases < 20_000 {
+            let (from, d) = (v(3.0), v(1.0));
+            let a = v(3.0);
+            // Half of the cases a point (a pedestrian), half a wall.
+            let seg = if cases % 2 == 0 {
+                Segment { a, b: a }
+            } else {
+                Segment { a, b: a + v(4.0) }
+            };
+            let reach = 0.4;
+            let start = seg.distance(&from);
+            cases += 1;
+            if surely_clear(from, d, reach, &seg) {
+                clear += 1;
+                assert_eq!(limit_against(from, d, reach, &seg, start), d, "{from} {d}");
+            }
+        }
+        // The cheap test does find most clear moves.
+        assert!(clear > 5_000, "{clear}");
     }
 
     #[test]
