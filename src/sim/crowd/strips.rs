@@ -56,7 +56,8 @@ impl Strips {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
                 (lo.min(x), hi.max(x))
             });
-        let finite = xs.iter().all(|x| x.is_finite());
+        // Also a spread that does not overflow, so that every strip count is finite.
+        let finite = xs.iter().all(|x| x.is_finite()) && (hi - lo).is_finite();
         self.origin_x = lo;
         self.count = 1;
         self.width_m = f64::INFINITY;
@@ -65,7 +66,7 @@ impl Strips {
             // Never 0 (a reach of a few subnormals), which doubling would not widen.
             let mut width = (reach_m / STRIPS_PER_REACH as f64).max(f64::MIN_POSITIVE);
             let count = |w: f64| ((hi - lo) / w).floor() + 1.0;
-            while !(count(width) <= cap) {
+            while count(width) > cap {
                 width *= 2.0;
             }
             (self.width_m, self.count) = (width, count(width) as usize);
@@ -163,6 +164,10 @@ mod tests {
         strips.build(&xs, 0.0);
         assert_eq!(members(strips.window(0.0)).count(), 5);
         xs[2] = f64::INFINITY;
+        strips.build(&xs, 1.0);
+        assert_eq!(members(strips.window(0.0)).count(), 5);
+        // Finite, but a spread that overflows.
+        (xs[0], xs[2]) = (-f64::MAX, f64::MAX);
         strips.build(&xs, 1.0);
         assert_eq!(members(strips.window(0.0)).count(), 5);
     }
