@@ -16,8 +16,11 @@
 //! that is not finite, or a reach that is not positive, gets one strip (every agent).
 
 /// Strips to one reach: narrower strips fit the window closer to the reach (the window
-/// spans `2 + 7 / STRIPS_PER_REACH` reaches) but take more words to combine.
-pub const STRIPS_PER_REACH: usize = 16;
+/// spans `2 + 7 / STRIPS_PER_REACH` reaches) but make more strips to build each step.
+/// Measured on `crowdspec bench crowd` (social force, instructions per step): 16 344 k,
+/// 32 340 k (64 would give the bench's 50 agents in 20 m more strips than the cap,
+/// hence strips as wide as 32's).
+pub const STRIPS_PER_REACH: usize = 32;
 /// Strips on each side of the searched point's strip in a window (see the module
 /// documentation for why 3 more than [`STRIPS_PER_REACH`]).
 pub const WINDOW_STRIPS: usize = STRIPS_PER_REACH + 3;
