@@ -286,6 +286,47 @@ fn cbf_infeasible_later_in_the_horizon_is_proved() {
     assert!(sequence_meets(&s, &prob, &vec![Input::zeros(); prob.n]));
 }
 
+/// Where [`random_scene`] draws a pedestrian's start `p` and velocity `v` (x and y ranges) and
+/// the robot's speed.
+struct SceneRanges {
+    p: [(f64, f64); 2],
+    v: [(f64, f64); 2],
+    robot_vx: (f64, f64),
+}
+
+/// Scene `scene` of a random family: the constraint cycles hard / chance / CBF; one pedestrian
+/// walking straight with an isotropic covariance growing linearly (up to 0.02 m^2 per step);
+/// the robot at the origin heading along +x.
+fn random_scene(rng: &mut Rng, scene: usize, r: &SceneRanges) -> (MpcSettings, Forecast, State) {
+    let constraint = match scene % 3 {
+        0 => ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        1 => ConstraintSpec::Chance { delta: 0.05 },
+        _ => ConstraintSpec::Cbf { gamma: 0.3 },
+    };
+    let s = MpcSettings {
+        constraint,
+        ..MpcSettings::default()
+    };
+    let n = s.horizon_steps;
+    let mut draw = |(lo, hi): (f64, f64)| rng.range(lo, hi);
+    let (p, v) = ([draw(r.p[0]), draw(r.p[1])], [draw(r.v[0]), draw(r.v[1])]);
+    let var = draw((0.0, 0.02));
+    let mean = (1..=n)
+        .map(|k| {
+            let t = k as f64 * s.dt_s;
+            Vector2::new(p[0] + v[0] * t, p[1] + v[1] * t)
+        })
+        .collect();
+    let covs = (1..=n)
+        .map(|k| Matrix2::identity() * var * k as f64)
+        .collect();
+    let f = Forecast::new(s.dt_s, n, vec![0], mean, covs);
+    let x0 = robot(draw(r.robot_vx));
+    (s, f, x0)
+}
+
 /// Soundness on random scenes of every constraint family: wherever the horizon proof claims
 /// infeasibility, none of 400 random input sequences meets every row; and it claims it in
 /// some scenes (the check is not vacuous).
@@ -294,40 +335,19 @@ fn horizon_proof_is_sound_on_random_scenes() {
     let mut rng = Rng(0x5eed);
     let mut proved = 0;
     for scene in 0..240 {
-        let constraint = match scene % 3 {
-            0 => ConstraintSpec::Hard {
-                sigma_multiple: 1.0,
-            },
-            1 => ConstraintSpec::Chance { delta: 0.05 },
-            _ => ConstraintSpec::Cbf { gamma: 0.3 },
+        let ranges = SceneRanges {
+            p: [(0.8, 6.0), (-2.0, 2.0)],
+            v: [(-3.0, 1.0), (-1.0, 1.0)],
+            robot_vx: (0.0, 2.0),
         };
-        let s = MpcSettings {
-            constraint,
-            ..MpcSettings::default()
-        };
-        let n = s.horizon_steps;
-        let (p, v) = (
-            [rng.range(0.8, 6.0), rng.range(-2.0, 2.0)],
-            [rng.range(-3.0, 1.0), rng.range(-1.0, 1.0)],
-        );
-        let var = rng.range(0.0, 0.02);
-        let mean = (1..=n)
-            .map(|k| {
-                let t = k as f64 * s.dt_s;
-                Vector2::new(p[0] + v[0] * t, p[1] + v[1] * t)
-            })
-            .collect();
-        let covs = (1..=n)
-            .map(|k| Matrix2::identity() * var * k as f64)
-            .collect();
-        let f = Forecast::new(s.dt_s, n, vec![0], mean, covs);
-        let prob = problem(&s, robot(rng.range(0.0, 2.0)), &f, &[]);
+        let (s, f, x0) = random_scene(&mut rng, scene, &ranges);
+        let prob = problem(&s, x0, &f, &[]);
         if horizon_infeasible(&s, &prob) {
             proved += 1;
             assert_eq!(
                 feasible_sequences(&s, &prob, &mut rng, 400),
                 0,
-                "scene {scene}: {:?} p {p:?} v {v:?} var {var}",
+                "scene {scene}: {:?} {f:?}",
                 s.constraint
             );
         }
@@ -452,34 +472,12 @@ fn the_phase_one_solve_converges_on_proved_infeasible_scenes() {
     let mut rng = Rng(0xfea5);
     let (mut proved, mut certified) = (0, 0);
     for scene in 0..300 {
-        let constraint = match scene % 3 {
-            0 => ConstraintSpec::Hard {
-                sigma_multiple: 1.0,
-            },
-            1 => ConstraintSpec::Chance { delta: 0.05 },
-            _ => ConstraintSpec::Cbf { gamma: 0.3 },
+        let ranges = SceneRanges {
+            p: [(0.8, 3.5), (-1.0, 1.0)],
+            v: [(-3.0, 0.0), (-0.5, 0.5)],
+            robot_vx: (0.5, 2.0),
         };
-        let s = MpcSettings {
-            constraint,
-            ..MpcSettings::default()
-        };
-        let n = s.horizon_steps;
-        let (p, v) = (
-            [rng.range(0.8, 3.5), rng.range(-1.0, 1.0)],
-            [rng.range(-3.0, 0.0), rng.range(-0.5, 0.5)],
-        );
-        let var = rng.range(0.0, 0.02);
-        let mean = (1..=n)
-            .map(|k| {
-                let t = k as f64 * s.dt_s;
-                Vector2::new(p[0] + v[0] * t, p[1] + v[1] * t)
-            })
-            .collect();
-        let covs = (1..=n)
-            .map(|k| Matrix2::identity() * var * k as f64)
-            .collect();
-        let f = Forecast::new(s.dt_s, n, vec![0], mean, covs);
-        let x0 = robot(rng.range(0.5, 2.0));
+        let (s, f, x0) = random_scene(&mut rng, scene, &ranges);
         if !horizon_infeasible(&s, &problem(&s, x0, &f, &[])) {
             continue;
         }
