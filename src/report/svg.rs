@@ -37,6 +37,12 @@ impl Default for PictureSettings {
 
 /// Space at the top of a picture for its legend, pixels.
 const LEGEND_H: f64 = 58.0;
+
+/// Width of one of the legend's three columns, pixels: the sample (34 px) and the longest
+/// label, "pedestrian path (faded: far from the robot)", 43 characters at the legend's 11 px,
+/// about 6.2 px a character in DejaVu Sans. A picture is at least three columns wide, so the
+/// labels of a narrow scene (a 3 m corridor drawn upright) no longer run into each other.
+pub const LEGEND_COL_W: f64 = 310.0;
 /// Pedestrian paths fade out with their smallest distance to the robot's path: full
 /// opacity next to it, the floor from this distance on (m).
 const FADE_DISTANCE_M: f64 = 5.0;
@@ -75,7 +81,7 @@ impl View {
             ymax,
             scale,
             margin,
-            width: ((xmax - xmin) * scale + 2.0 * margin).max(560.0),
+            width: ((xmax - xmin) * scale + 2.0 * margin).max(3.0 * LEGEND_COL_W + 2.0 * margin),
             height: (ymax - ymin) * scale + 2.0 * margin + 20.0 + LEGEND_H,
         }
     }
@@ -660,4 +666,24 @@ fn draw_clock(o: &mut String, v: &View, frames: usize, dur: f64) {
         x0 + w + 4.0,
         y + 8.0
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 3 m corridor drawn upright is about 200 px wide at its scale; its picture was 560 px
+    /// wide and the legend's labels ran into each other (the longest needs about 300 px).
+    #[test]
+    fn a_narrow_scene_is_drawn_wide_enough_for_the_legend() {
+        let v = View::new(&[Vector2::new(0.0, 0.0), Vector2::new(3.0, 10.0)]);
+        let longest = still_legend(8)
+            .iter()
+            .map(|(label, _)| label.len())
+            .max()
+            .expect("a legend");
+        let needed = 34.0 + 6.2 * longest as f64;
+        assert!(LEGEND_COL_W >= needed, "{needed}");
+        assert!((v.width - 2.0 * v.margin) / 3.0 >= needed, "{}", v.width);
+    }
 }
