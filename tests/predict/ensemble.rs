@@ -446,3 +446,29 @@ fn rotated_input_gives_the_rotated_forecast() {
         }
     }
 }
+
+/// Training is repeatable: two trainings of a member with the same seed give the same weights
+/// bit for bit (and the record says how it stopped); another seed gives other weights.
+#[cfg(feature = "train")]
+#[test]
+fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
+    use crowdspec::predict::ensemble::TrainConfig;
+    use crowdspec::predict::ensemble::train::{prepare, train_member};
+    let norm = meta(1).normalisation;
+    let train = prepare(&straight_samples(24), &norm, true);
+    let val = prepare(&straight_samples(6), &norm, true);
+    let cfg = TrainConfig {
+        hidden: 8,
+        batch: 8,
+        max_epochs: 3,
+        patience: 10,
+        ..TrainConfig::default()
+    };
+    let (a, meta_a) = train_member(&cfg, &norm, &train, &val, 7, "a").expect("trains");
+    let (b, _) = train_member(&cfg, &norm, &train, &val, 7, "b").expect("trains");
+    let (c, _) = train_member(&cfg, &norm, &train, &val, 8, "c").expect("trains");
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    assert_eq!(meta_a.epochs_run, 3);
+    assert_eq!(meta_a.stopped, "max_epochs");
+}

@@ -389,6 +389,102 @@ fn batch_tensors(
     ))
 }
 
+/// Scale `grads` so that their global norm is at most `clip` (when that norm is finite);
+/// returns the norm before scaling.
+fn clip_gradients(
+    member: &CandleMember,
+    grads: &mut candle_core::backprop::GradStore,
+    clip: f64,
+) -> Result<f64, PredictError> {
+    let mut sq = 0.0f64;
+    for v in &member.vars {
+        if let Some(g) = grads.get(v.as_tensor()) {
+            sq += g
+                .sqr()
+                .and_then(|s| s.sum_all())
+                .and_then(|s| s.to_scalar::<f32>())
+                .map_err(ce)? as f64;
+        }
+    }
+    let norm_g = sq.sqrt();
+    if norm_g.is_finite() && norm_g > clip {
+        let s = clip / norm_g;
+        for v in &member.vars {
+            if let Some(g) = grads.remove(v.as_tensor()) {
+                grads.insert(v.as_tensor(), (g * s).map_err(ce)?);
+            }
+        }
+    }
+    Ok(norm_g)
+}
+
+/// What one member's training loop carries from epoch to epoch.
+struct MemberRun<'a> {
+    cfg: &'a TrainConfig,
+    norm: &'a Normalisation,
+    member: CandleMember,
+    opt: AdamW,
+    dev: Device,
+    label: &'a str,
+}
+
+impl MemberRun<'_> {
+    /// The line printed after each epoch.
+    fn report(&self, epoch: usize, train_loss: f64, vm: &ValMetrics, start: Instant) {
+        eprintln!(
+            "{} epoch {epoch}: train loss {:.4}, val NLL {:.4}, val ADE/FDE {:.3}/{:.3}, lr {:.2e}, {:.0} s",
+            self.label,
+            train_loss,
+            vm.nll,
+            vm.ade,
+            vm.fde,
+            self.opt.learning_rate(),
+            start.elapsed().as_secs_f64()
+        );
+    }
+
+    /// One pass over `order` in batches of `cfg.batch`, with a progress bar: the sum of the
+    /// batch losses.
+    fn epoch(
+        &mut self,
+        train: &Prepared,
+        order: &[usize],
+        epoch: usize,
+    ) -> Result<f64, PredictError> {
+        let batches = train.len().div_ceil(self.cfg.batch);
+        let pb = ProgressBar::new(batches as u64);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} batches {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb.set_prefix(format!("{} epoch {epoch}", self.label));
+        let mut sum_loss = 0.0;
+        for (bi, idx) in order.chunks(self.cfg.batch).enumerate() {
+            let (f, c, t) = batch_tensors(train, idx, &self.dev).map_err(ce)?;
+            let out = self
+                .member
+                .forward(&f, &c, self.norm.pos_scale_m)
+                .map_err(ce)?;
+            let loss = nll_loss(&out, &t, self.cfg.beta_nll).map_err(ce)?;
+            let mut grads = loss.backward().map_err(ce)?;
+            let norm_g = clip_gradients(&self.member, &mut grads, self.cfg.grad_clip)?;
+            if norm_g.is_finite() {
+                self.opt.step(&grads).map_err(ce)?;
+            }
+            let l = loss.to_scalar::<f32>().map_err(ce)? as f64;
+            sum_loss += l;
+            pb.inc(1);
+            if bi % 20 == 0 {
+                pb.set_message(format!("loss {:.3}", sum_loss / (bi + 1) as f64));
+            }
+        }
+        pb.finish_and_clear();
+        Ok(sum_loss)
+    }
+}
+
 /// Train one member; returns the best weights and the training record.
 pub fn train_member(
     cfg: &TrainConfig,
@@ -407,7 +503,15 @@ pub fn train_member(
         weight_decay: 0.0,
         ..Default::default()
     };
-    let mut opt = AdamW::new(member.vars.clone(), params).map_err(ce)?;
+    let opt = AdamW::new(member.vars.clone(), params).map_err(ce)?;
+    let mut run = MemberRun {
+        cfg,
+        norm,
+        member,
+        opt,
+        dev,
+        label,
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05ee_d0fb_a7c4);
     let mut order: Vec<usize> = (0..train.len()).collect();
     let mut best = (f64::INFINITY, init.clone(), 0usize);
@@ -419,64 +523,12 @@ pub fn train_member(
     eprintln!("{label}: constant velocity on the validation part: ADE/FDE {cv_ade:.3}/{cv_fde:.3}");
     for epoch in 1..=cfg.max_epochs {
         order.shuffle(&mut rng);
-        let pb = ProgressBar::new(batches as u64);
-        pb.set_style(
-            ProgressStyle::with_template(
-                "{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} batches {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        pb.set_prefix(format!("{label} epoch {epoch}"));
-        let mut sum_loss = 0.0;
-        for (bi, idx) in order.chunks(cfg.batch).enumerate() {
-            let (f, c, t) = batch_tensors(train, idx, &dev).map_err(ce)?;
-            let out = member.forward(&f, &c, norm.pos_scale_m).map_err(ce)?;
-            let loss = nll_loss(&out, &t, cfg.beta_nll).map_err(ce)?;
-            let mut grads = loss.backward().map_err(ce)?;
-            // global norm clipping
-            let mut sq = 0.0f64;
-            for v in &member.vars {
-                if let Some(g) = grads.get(v.as_tensor()) {
-                    sq += g
-                        .sqr()
-                        .and_then(|s| s.sum_all())
-                        .and_then(|s| s.to_scalar::<f32>())
-                        .map_err(ce)? as f64;
-                }
-            }
-            let norm_g = sq.sqrt();
-            if norm_g.is_finite() && norm_g > cfg.grad_clip {
-                let s = cfg.grad_clip / norm_g;
-                for v in &member.vars {
-                    if let Some(g) = grads.remove(v.as_tensor()) {
-                        grads.insert(v.as_tensor(), (g * s).map_err(ce)?);
-                    }
-                }
-            }
-            if norm_g.is_finite() {
-                opt.step(&grads).map_err(ce)?;
-            }
-            let l = loss.to_scalar::<f32>().map_err(ce)? as f64;
-            sum_loss += l;
-            pb.inc(1);
-            if bi % 20 == 0 {
-                pb.set_message(format!("loss {:.3}", sum_loss / (bi + 1) as f64));
-            }
-        }
-        pb.finish_and_clear();
+        let sum_loss = run.epoch(train, &order, epoch)?;
         epochs_run = epoch;
-        let w = member.to_weights()?;
+        let w = run.member.to_weights()?;
         let vm = eval_member(&w, cfg.min_diag, val, norm.pos_scale_m);
         let v = vm.nll;
-        eprintln!(
-            "{label} epoch {epoch}: train loss {:.4}, val NLL {:.4}, val ADE/FDE {:.3}/{:.3}, lr {:.2e}, {:.0} s",
-            sum_loss / batches.max(1) as f64,
-            v,
-            vm.ade,
-            vm.fde,
-            opt.learning_rate(),
-            start.elapsed().as_secs_f64()
-        );
+        run.report(epoch, sum_loss / batches.max(1) as f64, &vm, start);
         if v < best.0 {
             best = (v, w, epoch);
             since_best = 0;
@@ -487,7 +539,8 @@ pub fn train_member(
                 break;
             }
         }
-        opt.set_learning_rate(opt.learning_rate() * cfg.lr_decay_per_epoch);
+        run.opt
+            .set_learning_rate(run.opt.learning_rate() * cfg.lr_decay_per_epoch);
         if cfg.max_seconds_per_member > 0.0
             && start.elapsed().as_secs_f64() >= cfg.max_seconds_per_member
         {
