@@ -101,7 +101,8 @@ pub struct EpisodeMetrics {
     pub locally_infeasible_steps: u32,
     #[serde(default)]
     pub not_converged_steps: u32,
-    /// Minimum clearance to walls / obstacles (surface; negative = through a wall).
+    /// Minimum clearance to walls / obstacles (surface; negative = through a wall), over the
+    /// executed path: at every step and along the straight move between steps.
     pub min_wall_clearance_m: Option<f64>,
     /// Scene draws until the assumptions held.
     pub scene_attempts: u32,
@@ -492,6 +493,10 @@ impl<'a> Episode<'a> {
         };
         if let Some(tau) = self.walls.first_contact(&p0, &p1, self.r_robot) {
             keep(tau, wall_contact(p0 + (p1 - p0) * tau));
+        }
+        if let Some(c) = self.walls.swept_clearance(&p0, &p1, self.r_robot) {
+            let m = &mut self.m;
+            m.min_wall_clearance_m = Some(m.min_wall_clearance_m.map_or(c, |v| v.min(c)));
         }
         let v_robot = (p1 - p0) / self.dt;
         let scene = self.crowd.scene();

@@ -32,6 +32,31 @@ impl Segment {
     pub fn distance(&self, p: &Vector2<f64>) -> f64 {
         (p - self.closest_point(p)).norm()
     }
+
+    /// The least distance between this segment and the segment `other`: 0 where they cross,
+    /// else the least of the four end-to-segment distances.
+    pub fn distance_to_segment(&self, other: &Segment) -> f64 {
+        let cross = |o: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>| (a - o).perp(&(b - o));
+        let (d1, d2) = (
+            cross(self.a, self.b, other.a),
+            cross(self.a, self.b, other.b),
+        );
+        let (d3, d4) = (
+            cross(other.a, other.b, self.a),
+            cross(other.a, other.b, self.b),
+        );
+        if d1 * d2 < 0.0 && d3 * d4 < 0.0 {
+            return 0.0;
+        }
+        [
+            self.distance(&other.a),
+            self.distance(&other.b),
+            other.distance(&self.a),
+            other.distance(&self.b),
+        ]
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+    }
 }
 
 /// The static geometry of a world, prepared once per scenario.
@@ -223,6 +248,25 @@ impl Walls {
             }
         }
         Some(c)
+    }
+
+    /// The least clearance of a disc moving straight from `p0` to `p1`: the clearance at
+    /// either end, and the least distance of the move to each wall segment less the radius
+    /// (a half-plane's clearance is linear along the move, so its ends decide it; the room's
+    /// and the obstacles' insides are reached only across their edges, which are segments).
+    pub fn swept_clearance(
+        &self,
+        p0: &Vector2<f64>,
+        p1: &Vector2<f64>,
+        radius_m: f64,
+    ) -> Option<f64> {
+        let ends = [self.clearance(p0, radius_m)?, self.clearance(p1, radius_m)?];
+        let path = Segment { a: *p0, b: *p1 };
+        let segs = self
+            .segments
+            .iter()
+            .map(|s| s.distance_to_segment(&path) - radius_m);
+        ends.into_iter().chain(segs).reduce(f64::min)
     }
 
     /// The first fraction `tau` in `[0, 1]` of a straight move from `p0` to `p1` at which

@@ -135,6 +135,35 @@ fn a_thin_wall_crossed_between_two_steps_is_still_a_collision() {
     }];
     let m = run(&p, &fixed_stack(1.0, 0.0), &ReplayData::new(), 0);
     assert_wall_collision(&m, "tunnelling");
+    // and the recorded clearance is measured along the move, not only at the step positions
+    let c = m.min_wall_clearance_m.expect("a clearance");
+    assert!(
+        c <= -0.3,
+        "the disc's centre crossed the wall: clearance {c}"
+    );
+}
+
+#[test]
+fn segment_distances_are_known_answers() {
+    use crowdspec::sim::geometry::Segment;
+    use nalgebra::Vector2;
+    let s = |a: [f64; 2], b: [f64; 2]| Segment {
+        a: Vector2::new(a[0], a[1]),
+        b: Vector2::new(b[0], b[1]),
+    };
+    let wall = s([0.0, 0.0], [0.0, 4.0]);
+    // crossing: 0; parallel at 0.5 m: 0.5; past the wall's end, diagonally: 0.5 * sqrt(2)
+    assert_eq!(wall.distance_to_segment(&s([-1.0, 1.0], [1.0, 1.0])), 0.0);
+    assert!((wall.distance_to_segment(&s([0.5, 1.0], [0.5, 3.0])) - 0.5).abs() < 1e-12);
+    let beyond = wall.distance_to_segment(&s([0.5, 4.5], [0.5, 6.0]));
+    assert!((beyond - 0.5f64.hypot(0.5)).abs() < 1e-12, "{beyond}");
+    // a move that passes the wall's end: its closest point to the wall is the end (0, 4), 1 / sqrt(5) away
+    let corner = wall.distance_to_segment(&s([-1.0, 5.0], [1.0, 4.0]));
+    let expect = s([-1.0, 5.0], [1.0, 4.0]).distance(&wall.b);
+    assert!(
+        (corner - expect).abs() < 1e-12 && expect < 0.5,
+        "{corner} {expect}"
+    );
 }
 
 fn standing_pedestrian(at: [f64; 2], start_time: f64, to: [f64; 2], speed: f64) -> PedestrianSpec {
