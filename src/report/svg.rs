@@ -42,7 +42,7 @@ const LEGEND_H: f64 = 58.0;
 /// label, "pedestrian path (faded: far from the robot)", 43 characters at the legend's 11 px,
 /// about 6.2 px a character in DejaVu Sans. A picture is at least three columns wide, so the
 /// labels of a narrow scene (a 3 m corridor drawn upright) no longer run into each other.
-pub const LEGEND_COL_W: f64 = 310.0;
+const LEGEND_COL_W: f64 = 310.0;
 /// Pedestrian paths fade out with their smallest distance to the robot's path: full
 /// opacity next to it, the floor from this distance on (m).
 const FADE_DISTANCE_M: f64 = 5.0;

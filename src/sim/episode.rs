@@ -494,7 +494,8 @@ impl<'a> Episode<'a> {
         if let Some(tau) = self.walls.first_contact(&p0, &p1, self.r_robot) {
             keep(tau, wall_contact(p0 + (p1 - p0) * tau));
         }
-        if let Some(c) = self.walls.swept_clearance(&p0, &p1, self.r_robot) {
+        // along the move (its ends are measured by `measure_point`)
+        if let Some(c) = self.walls.segment_clearance_along(&p0, &p1, self.r_robot) {
             let m = &mut self.m;
             m.min_wall_clearance_m = Some(m.min_wall_clearance_m.map_or(c, |v| v.min(c)));
         }

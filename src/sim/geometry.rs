@@ -250,23 +250,22 @@ impl Walls {
         Some(c)
     }
 
-    /// The least clearance of a disc moving straight from `p0` to `p1`: the clearance at
-    /// either end, and the least distance of the move to each wall segment less the radius
-    /// (a half-plane's clearance is linear along the move, so its ends decide it; the room's
-    /// and the obstacles' insides are reached only across their edges, which are segments).
-    pub fn swept_clearance(
+    /// The least clearance to the wall segments (room edges, obstacle faces) of a disc moving
+    /// straight from `p0` to `p1`: the least distance of the move to each segment less the
+    /// radius. With [`Walls::clearance`] at both ends it gives the least clearance over the
+    /// move: a half-plane's clearance is linear along it, so its ends decide it, and the
+    /// room's outside and an obstacle's inside are reached only across their edges.
+    pub fn segment_clearance_along(
         &self,
         p0: &Vector2<f64>,
         p1: &Vector2<f64>,
         radius_m: f64,
     ) -> Option<f64> {
-        let ends = [self.clearance(p0, radius_m)?, self.clearance(p1, radius_m)?];
         let path = Segment { a: *p0, b: *p1 };
-        let segs = self
-            .segments
+        self.segments
             .iter()
-            .map(|s| s.distance_to_segment(&path) - radius_m);
-        ends.into_iter().chain(segs).reduce(f64::min)
+            .map(|s| s.distance_to_segment(&path) - radius_m)
+            .reduce(f64::min)
     }
 
     /// The first fraction `tau` in `[0, 1]` of a straight move from `p0` to `p1` at which

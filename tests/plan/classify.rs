@@ -28,16 +28,20 @@ fn robot(vx: f64) -> State {
     State::from([0.0, 0.0, 0.0, vx, 0.0, 0.0, 0.0])
 }
 
-fn problem(s: &MpcSettings, x0: State, f: &Forecast, walls: &[HalfPlane]) -> Problem {
-    let req = PlanRequest {
+/// The request of these tests: goal (10, 0), one pedestrian of radius 0.15 m, `walls`.
+fn request<'a>(x0: State, f: &'a Forecast, walls: &'a [HalfPlane]) -> PlanRequest<'a> {
+    PlanRequest {
         x0,
         goal: Vector2::new(10.0, 0.0),
         forecast: f,
         pedestrian_radius_m: &[0.15],
         half_planes: walls,
         wall_segments: &[],
-    };
-    Problem::new(&req, Input::zeros(), s)
+    }
+}
+
+fn problem(s: &MpcSettings, x0: State, f: &Forecast, walls: &[HalfPlane]) -> Problem {
+    Problem::new(&request(x0, f, walls), Input::zeros(), s)
 }
 
 /// Whether input `u` meets every first-step row within `violation_tol_m`.
@@ -139,14 +143,7 @@ fn a_wall_ahead_too_close_to_stop_is_proved_infeasible() {
 fn planner_marks_the_infeasible_step_and_leaves_solved_steps_unmarked() {
     let s = MpcSettings::default();
     let f = forecast(&s, [1.0, 0.0], [-1.5, 0.0]);
-    let req = PlanRequest {
-        x0: robot(1.5),
-        goal: Vector2::new(10.0, 0.0),
-        forecast: &f,
-        pedestrian_radius_m: &[0.15],
-        half_planes: &[],
-        wall_segments: &[],
-    };
+    let req = request(robot(1.5), &f, &[]);
     let mut mpc = Mpc::new(s.clone()).expect("valid settings");
     let out = mpc.step(&req);
     assert_ne!(out.status, SolveStatus::Solved);
@@ -372,14 +369,7 @@ fn a_feasible_step_with_an_inexact_slack_penalty_is_not_called_infeasible() {
         ..MpcSettings::default()
     };
     let (f, x0) = cheap_slack_scene(&s);
-    let req = PlanRequest {
-        x0,
-        goal: Vector2::new(10.0, 0.0),
-        forecast: &f,
-        pedestrian_radius_m: &[0.15],
-        half_planes: &[],
-        wall_segments: &[],
-    };
+    let req = request(x0, &f, &[]);
     let prob = problem(&s, x0, &f, &[]);
     let mut rng = Rng(11);
     assert!(
@@ -416,14 +406,7 @@ fn a_proved_infeasible_step_also_gets_the_phase_one_certificate() {
             ..MpcSettings::default()
         };
         let f = forecast(&s, [0.9, 0.0], [0.0, 0.0]);
-        let req = PlanRequest {
-            x0: robot(1.5),
-            goal: Vector2::new(10.0, 0.0),
-            forecast: &f,
-            pedestrian_radius_m: &[0.15],
-            half_planes: &[],
-            wall_segments: &[],
-        };
+        let req = request(robot(1.5), &f, &[]);
         let mut mpc = Mpc::new(s).expect("valid settings");
         let out = mpc.step(&req);
         assert_eq!(
@@ -482,14 +465,7 @@ fn the_phase_one_solve_converges_on_proved_infeasible_scenes() {
             continue;
         }
         proved += 1;
-        let req = PlanRequest {
-            x0,
-            goal: Vector2::new(10.0, 0.0),
-            forecast: &f,
-            pedestrian_radius_m: &[0.15],
-            half_planes: &[],
-            wall_segments: &[],
-        };
+        let req = request(x0, &f, &[]);
         let mut mpc = Mpc::new(s).expect("valid settings");
         let out = mpc.step(&req);
         assert_eq!(out.unsolved, Some(Unsolved::Infeasible), "scene {scene}");
