@@ -138,8 +138,8 @@ fn meets_step_one(s: &MpcSettings, prob: &Problem, u: &Input) -> bool {
         .iter()
         .all(|t| prob.collision_row(s, t, 1, &p1, &p0).value >= -tol)
         && (0..prob.num_walls()).all(|h| {
-            let w = prob.wall_plane(s, h, &p1, &p0);
-            w.normal.dot(&p1) - w.offset - s.wall_margin_m <= tol
+            let w = prob.wall_row(s, h, &p1, &p0);
+            w.value(&p1, &p0) - s.wall_margin_m <= tol
         })
 }
 

@@ -49,9 +49,9 @@ pub struct Problem {
     pub u_prev: Input,
     pub tracks: Vec<Track>,
     /// Fixed walls with unit normals (`normal . p <= offset`, robot radius included; the rows
-    /// use them through [`Self::wall_plane`], which adds `MpcSettings::wall_margin_m`).
+    /// use them through [`Self::wall_row`], which adds `MpcSettings::wall_margin_m`).
     pub walls: Vec<HalfPlane>,
-    /// Wall segments (robot radius not included), linearised per step by [`Self::wall_plane`].
+    /// Wall segments (robot radius not included), linearised per step by [`Self::wall_row`].
     pub segments: Vec<Segment>,
     /// `vx` and `delta` bounds per step `k = 1..=N` (index `k - 1`), widened where the
     /// current state lies outside the nominal box so that the QP stays feasible.
@@ -198,6 +198,41 @@ fn crosses(g: &Segment, p: &Vector2<f64>, q: &Vector2<f64>) -> bool {
         && orientation(p, q, &g.a) * orientation(p, q, &g.b) < 0.0
 }
 
+/// One wall row of a horizon step on the move from `p_{k-1}` to `p_k`:
+/// `normal . ((1 - t) p_{k-1} + t p_k) <= offset`, with `t` in `[0, 1]` the point of the
+/// move the row was linearised at (`t = 1`: the step's own position).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallRow {
+    pub normal: Vector2<f64>,
+    pub offset: f64,
+    pub t: f64,
+}
+
+impl WallRow {
+    /// A row on the step's own position `p_k` (`t = 1`).
+    fn at_end(plane: HalfPlane) -> WallRow {
+        WallRow {
+            normal: plane.normal,
+            offset: plane.offset,
+            t: 1.0,
+        }
+    }
+
+    /// The point of the move the row constrains.
+    pub fn point(&self, pk: &Vector2<f64>, pkm1: &Vector2<f64>) -> Vector2<f64> {
+        if self.t == 1.0 {
+            *pk
+        } else {
+            pkm1 * (1.0 - self.t) + pk * self.t
+        }
+    }
+
+    /// The row's value `normal . point - offset` (positive: violated).
+    pub fn value(&self, pk: &Vector2<f64>, pkm1: &Vector2<f64>) -> f64 {
+        self.normal.dot(&self.point(pk, pkm1)) - self.offset
+    }
+}
+
 /// The wall row of segment `g` at the robot position `p` (the previous horizon step's
 /// position being `p_prev`), as the half-plane `normal . p <= offset` on the robot centre:
 /// `kappa . (p - c) >= r` with `c` the point of `g` closest to `p`. Where the path from
@@ -298,24 +333,24 @@ impl Problem {
     /// half-plane on the robot centre, a segment linearised at the step's robot position `p`
     /// with `p_prev` that of the step before ([`segment_plane`]). Its nonlinear value at `p`
     /// is `normal . p - offset` (positive: the disc is in the wall).
-    pub fn wall_plane(
+    pub fn wall_row(
         &self,
         s: &MpcSettings,
         h: usize,
         p: &Vector2<f64>,
         p_prev: &Vector2<f64>,
-    ) -> HalfPlane {
+    ) -> WallRow {
         match self.walls.get(h) {
-            Some(w) => HalfPlane {
+            Some(w) => WallRow::at_end(HalfPlane {
                 normal: w.normal,
                 offset: w.offset - s.wall_margin_m,
-            },
-            None => segment_plane(
+            }),
+            None => WallRow::at_end(segment_plane(
                 &self.segments[h - self.walls.len()],
                 p,
                 p_prev,
                 s.robot_radius_m + s.wall_margin_m,
-            ),
+            )),
         }
     }
 

@@ -99,7 +99,7 @@ fn wall_rows(
     for k in 1..=l.n {
         let (pk, pkm1) = (pos(&it.xs[k]), pos(&it.xs[k - 1]));
         for h in 0..l.h {
-            let w = prob.wall_plane(s, h, &pk, &pkm1);
+            let w = prob.wall_row(s, h, &pk, &pkm1);
             let row = l.wall_row(k, h);
             trip.push((row, l.x(k, 0), w.normal[0]));
             trip.push((row, l.x(k, 1), w.normal[1]));
@@ -257,8 +257,8 @@ pub(super) fn nonlinear_rows(
             out.push((l.coll_row(k, j), -(r.value + it.slack[k - 1])));
         }
         for h in prob.walls.len()..l.h {
-            let w = prob.wall_plane(s, h, &pk, &pkm1);
-            let v = w.normal.dot(&pk) - w.offset - it.wall_slack[k - 1];
+            let w = prob.wall_row(s, h, &pk, &pkm1);
+            let v = w.value(&pk, &pkm1) - it.wall_slack[k - 1];
             out.push((l.wall_row(k, h), v));
         }
     }

@@ -276,7 +276,7 @@ fn oncoming(s: &MpcSettings) -> super::super::problem::Problem {
 }
 
 /// The largest violation of `prob`'s rows by `it`'s states, with the problem's own rows
-/// ([`super::super::problem::Problem::collision_row`], `wall_plane`) and bounds.
+/// ([`super::super::problem::Problem::collision_row`], `wall_row`) and bounds.
 fn worst_row(s: &MpcSettings, prob: &super::super::problem::Problem, it: &Iterate) -> f64 {
     let mut worst = f64::NEG_INFINITY;
     for k in 1..=prob.n {
@@ -286,8 +286,8 @@ fn worst_row(s: &MpcSettings, prob: &super::super::problem::Problem, it: &Iterat
             worst = worst.max(-prob.collision_row(s, t, k, &p, &pm).value);
         }
         for h in 0..prob.num_walls() {
-            let w = prob.wall_plane(s, h, &p, &pm);
-            worst = worst.max(w.normal.dot(&p) - w.offset);
+            let w = prob.wall_row(s, h, &p, &pm);
+            worst = worst.max(w.value(&p, &pm));
         }
         worst = worst
             .max(x[3] - prob.vx_hi[k - 1])
