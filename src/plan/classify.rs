@@ -138,7 +138,7 @@ fn meets_step_one(s: &MpcSettings, prob: &Problem, u: &Input) -> bool {
         .iter()
         .all(|t| prob.collision_row(s, t, 1, &p1, &p0).value >= -tol)
         && (0..prob.num_walls()).all(|h| {
-            let w = prob.wall_row(s, h, &p1, &p0);
+            let w = prob.wall_row(s, h, 1, &p1, &p0);
             w.value(&p1, &p0) - s.wall_margin_m <= tol
         })
 }

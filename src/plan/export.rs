@@ -10,8 +10,9 @@ use super::settings::MpcSettings;
 use super::sqp::{Iterate, KktResidual, SolveReport, ocp_cost};
 use super::{SolveStatus, StepOutcome};
 
-/// Version of the export schema (3: solve times, multipliers and the initial guess).
-pub const EXPORT_SCHEMA_VERSION: u32 = 3;
+/// Version of the export schema (3: solve times, multipliers and the initial guess; 4: a wall
+/// segment's row holds along each move, not only at the instants).
+pub const EXPORT_SCHEMA_VERSION: u32 = 4;
 
 /// Our solve times of one instance (s): those of the step that recorded it, or in
 /// `bench planner --export` the per-step minimum over the repeats (as the benchmark rows).
@@ -38,7 +39,8 @@ pub struct ExportMultipliers {
     pub collision: Vec<Vec<f64>>,
     /// `[N][H]`: row `(k, h)` is the wall row `h` at step `k + 1` (`half_planes` first, then
     /// `wall_segments`), `c <= 0` with `c` the distance the disc is inside the wall minus
-    /// `w_{k+1}` (`y >= 0`, at most `wall_slack_penalty`). Empty without walls.
+    /// `w_{k+1}` (`y >= 0`, at most `wall_slack_penalty`); from schema 4 a segment's
+    /// distance is that of the move from `p_k` to `p_{k+1}`. Empty without walls.
     pub walls: Vec<Vec<f64>>,
 }
 
@@ -152,7 +154,9 @@ pub struct OcpInstance {
     /// included).
     pub half_planes: Vec<[f64; 3]>,
     /// Wall segments `[ax, ay, bx, by]` (robot radius not included): at every step `k`,
-    /// `dist(p_k, segment) >= robot_radius_m` on the side the robot comes from. Schema 2.
+    /// `dist(p_k, segment) >= robot_radius_m` on the side the robot comes from (schema 2),
+    /// and from schema 4 along the whole move from `p_{k-1}` to `p_k` (see
+    /// `book/src/ocp-export.md`).
     #[serde(default)]
     pub wall_segments: Vec<[f64; 4]>,
     /// The iterate our solve started from. Schema 3.

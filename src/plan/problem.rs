@@ -255,6 +255,48 @@ pub fn segment_plane(g: &Segment, p: &Vector2<f64>, p_prev: &Vector2<f64>, r: f6
     }
 }
 
+/// The wall row of segment `g` on the move from `p_prev` to `p` (a straight chord: the
+/// robot's path between two samples, to first order): `dist(move, g) >= r`, linearised at
+/// the closest pair of the move and `g` (the continuous-time collision rows of TrajOpt,
+/// Schulman et al., IJRR 2014). Where that pair is `p` and its closest point of `g`, this is
+/// [`segment_plane`]'s row (`t = 1`); where the move passes an end point `e` of `g` closer
+/// than `p` is, the row is `kappa . (q(t) - e) >= r` with `q(t)` the point of the move
+/// closest to `e` and `kappa = (q - e) / |q - e|`. The move's start is left to the step
+/// before's row (it is `x0`, not a variable, at `k = 1`), so a pair at `t = 0` is not used.
+/// At the first step (`first`) the passing row's `r` is lowered to `dist(p_prev, g)` when the
+/// robot already stands closer, so that a row nearly constant in `p` (small `t`) is never
+/// violated whatever the plan.
+pub fn segment_row(
+    g: &Segment,
+    p: &Vector2<f64>,
+    p_prev: &Vector2<f64>,
+    r: f64,
+    first: bool,
+) -> WallRow {
+    let end = WallRow::at_end(segment_plane(g, p, p_prev, r));
+    if crosses(g, p_prev, p) {
+        return end;
+    }
+    let r_pass = if first { r.min(g.distance(p_prev)) } else { r };
+    let chord = Segment { a: *p_prev, b: *p };
+    let mut best = (g.distance(p), end);
+    for e in [g.a, g.b] {
+        let (q, t) = chord.closest_point_and_parameter(&e);
+        let d = q - e;
+        let dist = d.norm();
+        if t > 0.0 && t < 1.0 && dist < best.0 && dist > 1e-9 {
+            let kappa = d / dist;
+            let row = WallRow {
+                normal: -kappa,
+                offset: -kappa.dot(&e) - r_pass,
+                t,
+            };
+            best = (dist, row);
+        }
+    }
+    best.1
+}
+
 impl Problem {
     /// Resample a request. `x0` must be finite (the caller checks).
     pub fn new(req: &PlanRequest<'_>, u_prev: Input, s: &MpcSettings) -> Problem {
@@ -329,14 +371,16 @@ impl Problem {
         self.walls.len() + self.segments.len()
     }
 
-    /// Wall row `h` (fixed half-planes first, then segments) of a horizon step as a
-    /// half-plane on the robot centre, a segment linearised at the step's robot position `p`
-    /// with `p_prev` that of the step before ([`segment_plane`]). Its nonlinear value at `p`
-    /// is `normal . p - offset` (positive: the disc is in the wall).
+    /// Wall row `h` (fixed half-planes first, then segments) of horizon step `k` (1..=N) on
+    /// the move from `p_prev` (step `k - 1`) to `p`: a half-plane holds along the move when
+    /// it holds at both ends, so its row is on `p` (`t = 1`); a segment's row is on the
+    /// move's point closest to it ([`segment_row`]). Its nonlinear value at `(p, p_prev)` is
+    /// [`WallRow::value`] (positive: the disc is in the wall).
     pub fn wall_row(
         &self,
         s: &MpcSettings,
         h: usize,
+        k: usize,
         p: &Vector2<f64>,
         p_prev: &Vector2<f64>,
     ) -> WallRow {
@@ -345,12 +389,13 @@ impl Problem {
                 normal: w.normal,
                 offset: w.offset - s.wall_margin_m,
             }),
-            None => WallRow::at_end(segment_plane(
+            None => segment_row(
                 &self.segments[h - self.walls.len()],
                 p,
                 p_prev,
                 s.robot_radius_m + s.wall_margin_m,
-            )),
+                k == 1,
+            ),
         }
     }
 

@@ -102,9 +102,10 @@ pub struct MpcSettings {
     pub rti_qp_tol: f64,
     /// QPs an RTI step may take: after its QP, another full QP step is taken (relinearised at
     /// the new iterate) only while the plan it gives puts the robot's disc into a wall by more
-    /// than `violation_tol_m` (a safeguard; 1 = plain RTI). Default 3 (measured in
-    /// `book/src/planner.md`: in the L-shaped room one step of 14 takes a second QP, none a
-    /// third; scenes without walls never take one).
+    /// than `violation_tol_m` (a safeguard; 1 = plain RTI). Default 5 (measured in
+    /// `book/src/planner.md`: with the wall rows along each move, one step of the L-shaped
+    /// room takes 4 QPs, and 3 left it 4 mm into the wall; scenes without walls never take a
+    /// second one).
     pub rti_max_qps: u32,
     /// Initial guesses a converged-SQP step tries, in order, after its warm-started solve ends
     /// with slack above `slack_tol_m` (no constraint-respecting plan found):
@@ -171,7 +172,7 @@ impl Default for MpcSettings {
             qp_tol_strict: 1e-8,
             qp_gap_rel_strict: 1e-12,
             rti_qp_tol: 1e-5,
-            rti_max_qps: 3,
+            rti_max_qps: 5,
             multi_start_max: 0,
             multi_start_pedestrians: 2,
             rescue_samples: 0,

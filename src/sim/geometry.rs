@@ -21,13 +21,19 @@ pub struct Segment {
 
 impl Segment {
     pub fn closest_point(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        self.closest_point_and_parameter(p).0
+    }
+
+    /// The point of the segment closest to `p` and its parameter `t` in `[0, 1]` along
+    /// `a -> b` (`t = 0` for a segment of length zero).
+    pub fn closest_point_and_parameter(&self, p: &Vector2<f64>) -> (Vector2<f64>, f64) {
         let d = self.b - self.a;
         let l2 = d.norm_squared();
         if l2 <= 0.0 {
-            return self.a;
+            return (self.a, 0.0);
         }
         let t = ((p - self.a).dot(&d) / l2).clamp(0.0, 1.0);
-        self.a + d * t
+        (self.a + d * t, t)
     }
     pub fn distance(&self, p: &Vector2<f64>) -> f64 {
         (p - self.closest_point(p)).norm()

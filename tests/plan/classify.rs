@@ -56,8 +56,8 @@ fn meets(s: &MpcSettings, prob: &Problem, u: &Input) -> bool {
         .iter()
         .all(|t| prob.collision_row(s, t, 1, &p1, &p0).value >= -s.violation_tol_m);
     let wall = (0..prob.num_walls()).all(|h| {
-        let w = prob.wall_plane(s, h, &p1, &p0);
-        w.normal.dot(&p1) - w.offset - s.wall_margin_m <= s.violation_tol_m
+        let w = prob.wall_row(s, h, 1, &p1, &p0);
+        w.value(&p1, &p0) - s.wall_margin_m <= s.violation_tol_m
     });
     ped && wall
 }
@@ -227,8 +227,8 @@ fn sequence_meets(s: &MpcSettings, prob: &Problem, us: &[Input]) -> bool {
             return false;
         }
         if !(0..prob.num_walls()).all(|h| {
-            let w = prob.wall_plane(s, h, &p, &prev);
-            w.normal.dot(&p) - w.offset - s.wall_margin_m <= tol
+            let w = prob.wall_row(s, h, k, &p, &prev);
+            w.value(&p, &prev) - s.wall_margin_m <= tol
         }) {
             return false;
         }

@@ -188,3 +188,155 @@ fn corridor_head_on_plans_stay_between_the_walls() {
         x[0]
     );
 }
+
+/// The smallest clearance of the robot disc (radius `r`) from `segs` along the straight moves
+/// between consecutive positions (negative: the disc overlaps a segment somewhere on a move).
+fn swept_clearance(segs: &[Segment], from: &State, xs: &[State], r: f64) -> f64 {
+    let mut prev = v(from[0], from[1]);
+    let mut worst = f64::INFINITY;
+    for x in xs {
+        let p = v(x[0], x[1]);
+        let mv = Segment { a: prev, b: p };
+        for g in segs {
+            worst = worst.min(mv.distance_to_segment(g) - r);
+        }
+        prev = p;
+    }
+    worst
+}
+
+/// The end of a wall, `(-6, 0.5)` to `(2, 0.5)`, with the goal up and round it at `(4, 3)`:
+/// the shortest path hugs the wall's end point `(2, 0.5)`. Plans whose rows hold only at the
+/// 0.4 s instants put two states on either side of that corner with the move between them
+/// cutting it. Returns the smallest clearance along every planned and executed move and
+/// whether the goal was reached.
+fn wall_end_run(mode: SolverMode) -> (f64, bool) {
+    let s = MpcSettings {
+        mode,
+        ..MpcSettings::default()
+    };
+    let segs = [Segment {
+        a: v(-6.0, 0.5),
+        b: v(2.0, 0.5),
+    }];
+    let goal = v(4.0, 3.0);
+    let f = empty_forecast(&s);
+    let mut mpc = Mpc::new(s.clone()).expect("settings");
+    let mut x = State::zeros();
+    x[1] = -0.2;
+    let mut clearance = f64::INFINITY;
+    for _ in 0..60 {
+        let req = PlanRequest {
+            x0: x,
+            goal,
+            forecast: &f,
+            pedestrian_radius_m: &[],
+            half_planes: &[],
+            wall_segments: &segs,
+        };
+        let out = mpc.step(&req);
+        clearance = clearance.min(swept_clearance(&segs, &x, &out.plan, s.robot_radius_m));
+        let next = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        clearance = clearance.min(swept_clearance(&segs, &x, &[next], s.robot_radius_m));
+        x = next;
+        if (v(x[0], x[1]) - goal).norm() <= 0.3 {
+            return (clearance, true);
+        }
+    }
+    (clearance, false)
+}
+
+#[test]
+fn sqp_moves_past_a_wall_end_keep_the_disc_clear_between_the_instants() {
+    let (clearance, reached) = wall_end_run(SolverMode::Sqp);
+    eprintln!("sqp swept clearance {clearance}");
+    assert!(
+        clearance >= -TOL_M,
+        "a move cuts the wall's end by {}",
+        -clearance
+    );
+    assert!(reached, "goal not reached");
+}
+
+#[test]
+fn rti_moves_past_a_wall_end_keep_the_disc_clear_between_the_instants() {
+    let (clearance, reached) = wall_end_run(SolverMode::Rti);
+    eprintln!("rti swept clearance {clearance}");
+    assert!(
+        clearance >= -TOL_M,
+        "a move cuts the wall's end by {}",
+        -clearance
+    );
+    assert!(reached, "goal not reached");
+}
+
+/// The least distance from the move `p_prev -> p` to `g`, by a fine sampling of the move.
+fn sampled_move_distance(g: &Segment, p: &Vector2<f64>, p_prev: &Vector2<f64>) -> f64 {
+    (0..=20_000)
+        .map(|i| {
+            let t = i as f64 / 20_000.0;
+            g.distance(&(p_prev * (1.0 - t) + p * t))
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// A segment row is the linearisation of `dist(move, g) >= r` at the move's closest pair:
+/// its value is `r - dist(move, g)` (to the sampling's resolution), and its gradient in
+/// `(p_prev, p)` is the distance's (central differences), both for a move passing the
+/// segment's end (a row inside the move, `0 < t < 1`) and for one whose end is nearest.
+#[test]
+fn a_segment_row_is_the_distance_of_the_move_and_its_gradient() {
+    use crowdspec::plan::problem::segment_row;
+    let g = Segment {
+        a: v(-6.0, 0.5),
+        b: v(2.0, 0.5),
+    };
+    let r = 0.3;
+    let cases = [
+        (v(1.8, 0.1), v(2.4, 0.6), true),  // passes the end (2, 0.5)
+        (v(0.0, 0.0), v(0.5, 0.1), false), // nearest at p, under the segment
+    ];
+    for (p_prev, p, inside) in cases {
+        let row = segment_row(&g, &p, &p_prev, r, false);
+        assert_eq!(row.t < 1.0, inside, "t = {}", row.t);
+        let dist = sampled_move_distance(&g, &p, &p_prev);
+        assert!((row.value(&p, &p_prev) - (r - dist)).abs() < 1e-6);
+        let h = 1e-6;
+        for (i, e) in [v(1.0, 0.0), v(0.0, 1.0)].iter().enumerate() {
+            let fd_p = (segment_row(&g, &(p + e * h), &p_prev, r, false)
+                .value(&(p + e * h), &p_prev)
+                - segment_row(&g, &(p - e * h), &p_prev, r, false).value(&(p - e * h), &p_prev))
+                / (2.0 * h);
+            let fd_prev = (segment_row(&g, &p, &(p_prev + e * h), r, false)
+                .value(&p, &(p_prev + e * h))
+                - segment_row(&g, &p, &(p_prev - e * h), r, false).value(&p, &(p_prev - e * h)))
+                / (2.0 * h);
+            assert!((row.normal[i] * row.t - fd_p).abs() < 1e-6, "d/dp{i}");
+            assert!(
+                (row.normal[i] * (1.0 - row.t) - fd_prev).abs() < 1e-6,
+                "d/dp_prev{i}"
+            );
+        }
+    }
+}
+
+/// At the first step the move starts at the measured state, which is data: for a robot
+/// already closer to a wall's end than the radius, the row of a move passing the end asks
+/// for no more than the distance it stands at (a row with `r` would be violated by every
+/// plan, the move's start being fixed); later steps keep `r`.
+#[test]
+fn a_first_step_row_past_a_wall_end_asks_no_more_than_the_start_distance() {
+    use crowdspec::plan::problem::segment_row;
+    let g = Segment {
+        a: v(-6.0, 0.5),
+        b: v(2.0, 0.5),
+    };
+    let (p0, p1) = (v(1.9, 0.3), v(2.5, 0.3)); // p0 0.2 m under the wall, inside r = 0.3
+    let d0 = g.distance(&p0);
+    let swept = sampled_move_distance(&g, &p1, &p0);
+    let first = segment_row(&g, &p1, &p0, 0.3, true);
+    assert!(first.t > 0.0 && first.t < 1.0, "t = {}", first.t);
+    assert!((first.value(&p1, &p0) - (d0 - swept)).abs() < 1e-6);
+    let later = segment_row(&g, &p1, &p0, 0.3, false);
+    assert!((later.value(&p1, &p0) - (0.3 - swept)).abs() < 1e-6);
+}

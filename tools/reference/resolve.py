@@ -50,6 +50,9 @@ LOWER_ABS = 1e-9
 # The model check: recomputed cost vs the exported one (relative), and our states' defects
 # under this RK4 vs the exported defects of our RK4 (absolute, in the states' units).
 COST_CHECK_REL = 1e-9
+# The first schema whose segment rows hold along each move (the segments' end points keep
+# clear of the move from p_{k-1} to p_k).
+SCHEMA_SWEPT = 4
 DEFECT_CHECK_ABS = 1e-12
 # A plan "has zero slack" when every collision and wall slack is at most this (m); the
 # planner's own `slack_tol_m` is 1e-5.
@@ -213,7 +216,7 @@ class Template:
     there), then `x_0` (stage 0) or the `vx`/`delta` bounds of `x_k`, the input bounds, the
     slack signs, the collision rows, the half-planes, the segments."""
 
-    def __init__(self, s, k, planes, segments, slack, composed):
+    def __init__(self, s, k, planes, segments, slack, composed, swept):
         self.n = n = s["horizon_steps"]
         self.walls = planes + segments
         self.k = k
@@ -267,6 +270,13 @@ class Template:
             for seg in d.segments:
                 g.append(segment_distance(p_next, seg) - (r + m) + wk)
                 kinds.append(("nonneg",))
+                if swept:
+                    # schema 4: the segment's end points keep clear of the move too
+                    move = [p_now[0], p_now[1], p_next[0], p_next[1]]
+                    r_pass = ca.fmin(r + m, segment_distance(p_now, seg)) if i == 0 else r + m
+                    for e in (ca.vertcat(seg[0], seg[1]), ca.vertcat(seg[2], seg[3])):
+                        g.append(segment_distance(e, move) - r_pass + wk)
+                        kinds.append(("nonneg",))
         self.g = ca.vertcat(*g)
         self.kinds = kinds
         self.equality = [kd[0] in ("gap", "x0") for kd in kinds]
@@ -348,11 +358,12 @@ class Ocp:
         planes = len(inst["half_planes"])
         segments = len(inst.get("wall_segments", []))
         model = {f: s.get(f) for f in MODEL_SETTINGS}
+        swept = inst.get("schema_version", SCHEMA_SWEPT) >= SCHEMA_SWEPT
         key = (json.dumps(model, sort_keys=True), len(inst["selected"]), planes, segments,
-               slack, composed)
+               slack, composed, swept)
         if key not in TEMPLATES:
             TEMPLATES[key] = Template(s, len(inst["selected"]), planes, segments, slack,
-                                      composed)
+                                      composed, swept)
         self.t = t = TEMPLATES[key]
         self.n, self.nv, self.walls, self.slack = t.n, t.nv, t.walls, t.slack
         self.rk4 = t.rk4
@@ -647,6 +658,8 @@ def main(argv):
     for ep in data["episodes"]:
         if args.episodes and args.episodes not in ep["name"]:
             continue
+        for inst in ep["instances"]:
+            inst.setdefault("schema_version", data["schema_version"])
         ep_rows = [resolve_instance(ep["name"], inst, args) for inst in ep["instances"]]
         for line in summarize(ep_rows, ep["name"]):
             print(line)

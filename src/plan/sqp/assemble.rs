@@ -83,8 +83,10 @@ pub(super) fn assemble(
     bound_rows(s, l, prob, trip, b);
 }
 
-/// Walls: `n.p_k - w_k <= offset`, segments linearised at the iterate's `p_k` (and `p_{k-1}`
-/// for the side), then the wall slacks' signs.
+/// Walls: `n.((1 - t) p_{k-1} + t p_k) - w_k <= offset` ([`Problem::wall_row`]: half-planes
+/// on `p_k`, segments linearised at the iterate's move from `p_{k-1}` to `p_k`), then the wall
+/// slacks' signs. A segment row of a step `k >= 2` always has its two `p_{k-1}` entries (zero
+/// when `t = 1`) so that the pattern stays fixed; at `k = 1`, `p_0` is data and goes to `b`.
 fn wall_rows(
     s: &MpcSettings,
     l: &Layout,
@@ -99,12 +101,22 @@ fn wall_rows(
     for k in 1..=l.n {
         let (pk, pkm1) = (pos(&it.xs[k]), pos(&it.xs[k - 1]));
         for h in 0..l.h {
-            let w = prob.wall_row(s, h, &pk, &pkm1);
+            let w = prob.wall_row(s, h, k, &pk, &pkm1);
             let row = l.wall_row(k, h);
-            trip.push((row, l.x(k, 0), w.normal[0]));
-            trip.push((row, l.x(k, 1), w.normal[1]));
+            trip.push((row, l.x(k, 0), w.normal[0] * w.t));
+            trip.push((row, l.x(k, 1), w.normal[1] * w.t));
             trip.push((row, l.w(k), -1.0));
             b[row] = w.offset;
+            let back = w.normal * (1.0 - w.t);
+            if h < prob.walls.len() {
+                continue;
+            }
+            if k >= 2 {
+                trip.push((row, l.x(k - 1, 0), back[0]));
+                trip.push((row, l.x(k - 1, 1), back[1]));
+            } else if w.t < 1.0 {
+                b[row] -= back.dot(&pkm1);
+            }
         }
     }
     for k in 1..=l.n {
@@ -257,7 +269,7 @@ pub(super) fn nonlinear_rows(
             out.push((l.coll_row(k, j), -(r.value + it.slack[k - 1])));
         }
         for h in prob.walls.len()..l.h {
-            let w = prob.wall_row(s, h, &pk, &pkm1);
+            let w = prob.wall_row(s, h, k, &pk, &pkm1);
             let v = w.value(&pk, &pkm1) - it.wall_slack[k - 1];
             out.push((l.wall_row(k, h), v));
         }

@@ -68,7 +68,7 @@ pub(super) fn violations(s: &MpcSettings, prob: &Problem, xs: &[State]) -> (Vec<
             }
         }
         for h in 0..prob.num_walls() {
-            let w = prob.wall_row(s, h, &pk, &pkm1);
+            let w = prob.wall_row(s, h, k, &pk, &pkm1);
             // the rows keep `wall_margin_m` more: the disc's penetration is the rest
             wall_violation = wall_violation.max(w.value(&pk, &pkm1) - s.wall_margin_m);
         }

@@ -170,9 +170,13 @@ fn add_collision_curvature(
 
 /// Adds the curvature of the segment wall rows on `p_k` weighted by `yw`: where the closest
 /// point of a segment is an end point `e`, the row is `|p - e| - r >= 0` with curvature
-/// `(I - kappa kappa^T) / |p - e|`; along a segment's interior it is linear. Returns whether it
-/// added any.
+/// `(I - kappa kappa^T) / |p - e|`; along a segment's interior it is linear. A row on a point
+/// inside the move (`t < 1`, [`Problem::wall_row`]) curves in `p_{k-1}` and `p_k` jointly,
+/// which the per-step blocks cannot hold: its curvature is left out (it is concave, so the
+/// PSD projection would remove it from the QP anyway; the Newton phase is not exact there).
+/// Returns whether it added any.
 fn add_wall_curvature(
+    s: &MpcSettings,
     blk: &mut Block,
     l: &Layout,
     prob: &Problem,
@@ -181,11 +185,11 @@ fn add_wall_curvature(
     yw: &[f64],
 ) -> bool {
     let mut curved = false;
-    let p = pos(&it.xs[k]);
+    let (p, pm) = (pos(&it.xs[k]), pos(&it.xs[k - 1]));
     for (g, seg) in prob.segments.iter().enumerate() {
         let h = prob.walls.len() + g;
         let yv = yw[(k - 1) * l.h + h];
-        if yv <= 0.0 {
+        if yv <= 0.0 || prob.wall_row(s, h, k, &p, &pm).t < 1.0 {
             continue;
         }
         let c = seg.closest_point(&p);
@@ -225,7 +229,7 @@ pub(super) fn hessian_blocks(
             curved |= add_collision_curvature(&mut blk, s, l, prob, it, slots, k, yc);
         }
         if let (Some(yw), true) = (y.walls.as_deref(), k >= 1) {
-            curved |= add_wall_curvature(&mut blk, l, prob, it, k, yw);
+            curved |= add_wall_curvature(s, &mut blk, l, prob, it, k, yw);
         }
         if k == 0 {
             for a in 0..9 {

@@ -93,7 +93,7 @@ impl Merit<'_> {
                 v += w[l.coll_row(k, j)] * (-(r.value + it.slack[k - 1])).max(0.0);
             }
             for h in 0..l.h {
-                let wall = prob.wall_row(s, h, &pk, &pkm1);
+                let wall = prob.wall_row(s, h, k, &pk, &pkm1);
                 v += w[l.wall_row(k, h)] * (wall.value(&pk, &pkm1) - it.wall_slack[k - 1]).max(0.0);
             }
         }

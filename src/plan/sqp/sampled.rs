@@ -117,7 +117,7 @@ fn violation(s: &MpcSettings, prob: &Problem, rows: &Rows, xs: &[State]) -> f64 
             .max(prob.delta_lo[k - 1] - x[6])
             .max(rows.collision(k, &p, &pm));
         for h in 0..prob.num_walls() {
-            let w = prob.wall_row(s, h, &p, &pm);
+            let w = prob.wall_row(s, h, k, &p, &pm);
             worst = worst.max(w.value(&p, &pm));
         }
     }

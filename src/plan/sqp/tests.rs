@@ -286,7 +286,7 @@ fn worst_row(s: &MpcSettings, prob: &super::super::problem::Problem, it: &Iterat
             worst = worst.max(-prob.collision_row(s, t, k, &p, &pm).value);
         }
         for h in 0..prob.num_walls() {
-            let w = prob.wall_row(s, h, &p, &pm);
+            let w = prob.wall_row(s, h, k, &p, &pm);
             worst = worst.max(w.value(&p, &pm));
         }
         worst = worst
