@@ -40,12 +40,16 @@ pub fn classify(
 ) -> Option<Unsolved> {
     match status {
         SolveStatus::Solved => None,
-        _ if first_step_infeasible(s, prob) || horizon_infeasible(s, prob) => {
-            Some(Unsolved::Infeasible)
-        }
+        _ if proved_infeasible(s, prob) => Some(Unsolved::Infeasible),
         _ if locally_infeasible => Some(Unsolved::LocallyInfeasible),
         _ => Some(Unsolved::NotConverged),
     }
+}
+
+/// Whether it is proved that no plan meets every row: at the first step
+/// ([`first_step_infeasible`]) or at a later one ([`horizon_infeasible`]).
+pub fn proved_infeasible(s: &MpcSettings, prob: &Problem) -> bool {
+    first_step_infeasible(s, prob) || horizon_infeasible(s, prob)
 }
 
 /// Whether it is proved that every plan violates some row of some horizon step `k` by more

@@ -120,5 +120,5 @@ pub mod settings;
 pub mod sqp;
 
 pub use dynamics::BicycleParams;
-pub use settings::{MpcSettings, PlanError};
+pub use settings::{MpcSettings, Phase1Check, PlanError};
 pub use sqp::{Iterate, KktResidual, Mpc, SolveReport};

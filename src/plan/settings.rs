@@ -133,16 +133,31 @@ pub struct MpcSettings {
     /// Rounds of the cross-entropy update of the sampled search (it stops early once the
     /// whole elite set meets every row).
     pub rescue_rounds: u32,
-    /// Whether a converged-SQP step that still ends with slack runs the phase-1 solve of
-    /// [`super::sqp`]'s `phase1` module, which classifies it
+    /// Which converged-SQP steps that still end with slack run the phase-1 solve of
+    /// [`super::sqp`]'s `phase1` module, which classifies a step
     /// [`super::Unsolved::LocallyInfeasible`] when it converges with slack. Not used in RTI.
-    pub phase1_check: bool,
+    /// Default [`Phase1Check::Unproved`].
+    pub phase1_check: Phase1Check,
     /// Clarabel iteration cap. Default 50.
     pub qp_max_iterations: u32,
     /// Weight (m/s) of the time of closest approach in the relevance score. Default 0.25.
     pub relevance_time_weight_m_s: f64,
     /// Distance to the goal below which the reference heading is the current heading (m). Default 0.5.
     pub heading_reference_radius_m: f64,
+}
+
+/// Which unsolved SQP steps get the phase-1 certificate ([`MpcSettings::phase1_check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase1Check {
+    /// None.
+    Off,
+    /// Those the interval proof of `plan::classify` does not show infeasible (a proved step is
+    /// `Infeasible` whatever phase 1 finds, so its up to `2 max_sqp_iterations` QPs would buy
+    /// nothing).
+    Unproved,
+    /// Every one, proved or not (to measure the certificate on known infeasible steps).
+    Always,
 }
 
 impl Default for MpcSettings {
@@ -177,7 +192,7 @@ impl Default for MpcSettings {
             multi_start_pedestrians: 2,
             rescue_samples: 0,
             rescue_rounds: 20,
-            phase1_check: true,
+            phase1_check: Phase1Check::Unproved,
             qp_max_iterations: 50,
             relevance_time_weight_m_s: 0.25,
             heading_reference_radius_m: 0.5,

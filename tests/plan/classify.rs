@@ -5,7 +5,8 @@ use crowdspec::plan::classify::{first_step_infeasible, horizon_infeasible};
 use crowdspec::plan::dynamics::rk4_step;
 use crowdspec::plan::problem::Problem;
 use crowdspec::plan::{
-    HalfPlane, Input, Mpc, MpcSettings, PlanRequest, Planner, SolveStatus, State, Unsolved,
+    HalfPlane, Input, Mpc, MpcSettings, Phase1Check, PlanRequest, Planner, SolveStatus, State,
+    Unsolved,
 };
 use crowdspec::predict::Forecast;
 use crowdspec::scenario::ConstraintSpec;
@@ -388,7 +389,7 @@ fn a_feasible_step_with_an_inexact_slack_penalty_is_not_called_infeasible() {
 }
 
 #[test]
-fn a_proved_infeasible_step_also_gets_the_phase_one_certificate() {
+fn a_proved_infeasible_step_gets_the_phase_one_certificate_when_asked() {
     // a robot at full speed 0.9 m behind a standing pedestrian's hard disc (0.45 m): no plan
     // exists, so a phase-1 solve that converges must end with slack
     for (name, constraint) in [
@@ -403,6 +404,7 @@ fn a_proved_infeasible_step_also_gets_the_phase_one_certificate() {
     ] {
         let s = MpcSettings {
             constraint,
+            phase1_check: Phase1Check::Always,
             ..MpcSettings::default()
         };
         let f = forecast(&s, [0.9, 0.0], [0.0, 0.0]);
@@ -453,7 +455,7 @@ fn the_phase_one_certificate_is_classified_only_when_no_proof_holds() {
 #[test]
 fn the_phase_one_solve_converges_on_proved_infeasible_scenes() {
     let mut rng = Rng(0xfea5);
-    let (mut proved, mut certified) = (0, 0);
+    let (mut proved, mut certified, mut skipped_qps) = (0, 0, 0);
     for scene in 0..300 {
         let ranges = SceneRanges {
             p: [(0.8, 3.5), (-1.0, 1.0)],
@@ -466,14 +468,28 @@ fn the_phase_one_solve_converges_on_proved_infeasible_scenes() {
         }
         proved += 1;
         let req = request(x0, &f, &[]);
-        let mut mpc = Mpc::new(s).expect("valid settings");
+        let always = MpcSettings {
+            phase1_check: Phase1Check::Always,
+            ..s.clone()
+        };
+        let mut mpc = Mpc::new(always).expect("valid settings");
         let out = mpc.step(&req);
         assert_eq!(out.unsolved, Some(Unsolved::Infeasible), "scene {scene}");
         certified += usize::from(mpc.last_report().expect("a report").locally_infeasible);
+        // by default a proved step skips the certificate, and keeps its plan and class
+        let mut skip = Mpc::new(s).expect("valid settings");
+        let lean = skip.step(&req);
+        assert_eq!(lean.unsolved, Some(Unsolved::Infeasible), "scene {scene}");
+        assert_eq!(lean.input, out.input, "scene {scene}");
+        let report = skip.last_report().expect("a report");
+        assert!(!report.locally_infeasible, "scene {scene}");
+        skipped_qps += out.sqp_iterations - lean.sqp_iterations;
     }
     assert!(proved >= 50, "only {proved} scenes proved");
     assert!(
         certified * 20 >= proved * 19,
         "{certified} of {proved} certified"
     );
+    eprintln!("{certified} of {proved} certified; the default skipped {skipped_qps} QPs");
+    assert!(skipped_qps as usize >= proved, "{skipped_qps} QPs skipped");
 }

@@ -36,7 +36,7 @@ use std::time::Instant;
 
 use super::problem::Problem;
 use super::qp::{Layout, Pattern, QpSolver};
-use super::settings::{MpcSettings, PlanError};
+use super::settings::{MpcSettings, Phase1Check, PlanError};
 use super::{Input, PlanRequest, Planner, SolveStatus, State, StepOutcome};
 use crate::scenario::SolverMode;
 use fallback::Applied;
@@ -273,10 +273,20 @@ impl Mpc {
         if self.s.rescue_samples > 0 && multistart::needs_rescue(&self.s, &st) {
             st = self.sampled_rescue(req, st);
         }
-        if self.s.phase1_check && multistart::needs_rescue(&self.s, &st) {
+        if multistart::needs_rescue(&self.s, &st) && self.wants_phase1(&st) {
             self.phase1(req, &mut st);
         }
         st
+    }
+
+    /// Whether the unsolved step `st` gets the phase-1 certificate ([`Phase1Check`]).
+    fn wants_phase1(&self, st: &StepState) -> bool {
+        match self.s.phase1_check {
+            Phase1Check::Off => false,
+            // a step proved infeasible needs no certificate: its class is `Infeasible`
+            Phase1Check::Unproved => !super::classify::proved_infeasible(&self.s, &st.prob),
+            Phase1Check::Always => true,
+        }
     }
 
     /// The phase-1 solve from `st`'s plan ([`phase1`]): sets `st.locally_infeasible` when it

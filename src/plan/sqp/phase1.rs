@@ -29,7 +29,7 @@ pub(super) fn settings(s: &MpcSettings) -> MpcSettings {
     w.s.iter_mut().for_each(|v| *v *= COST_SCALE);
     p.multi_start_max = 0;
     p.rescue_samples = 0;
-    p.phase1_check = false;
+    p.phase1_check = super::super::settings::Phase1Check::Off;
     p.max_sqp_iterations = s.max_sqp_iterations.saturating_mul(QP_BUDGET_FACTOR);
     p
 }
