@@ -74,43 +74,70 @@ fn empty_forecast(s: &MpcSettings) -> Forecast {
     Forecast::new(s.dt_s, s.horizon_steps, vec![], vec![], vec![])
 }
 
-/// Closed loop in the pedestrian-free L-shaped room from (0, 0) to (4, 4). Returns the
-/// smallest clearance over every planned and executed state and whether the goal was reached.
-fn l_room_run(mode: SolverMode) -> (f64, bool) {
+/// A pedestrian-free closed loop among `segs` from `x0` to within `reach_m` of `goal`, at most
+/// `steps` control steps. `clearance(from, states)` measures each plan and each executed step
+/// (`from` the state the move starts at); every step must report no wall violation. Returns
+/// the smallest clearance measured and whether the goal was reached.
+fn drive(
+    mode: SolverMode,
+    segs: &[Segment],
+    x0: State,
+    (goal, reach_m): (Vector2<f64>, f64),
+    steps: usize,
+    clearance: impl Fn(&State, &[State]) -> f64,
+) -> (f64, bool) {
     let s = MpcSettings {
         mode,
         ..MpcSettings::default()
     };
-    let room = l_room();
-    let segs = edges(&room);
-    let goal = v(4.0, 4.0);
     let f = empty_forecast(&s);
     let mut mpc = Mpc::new(s.clone()).expect("settings");
-    let mut x = State::zeros();
-    let mut clearance = f64::INFINITY;
-    for _ in 0..80 {
+    let mut x = x0;
+    let mut worst = f64::INFINITY;
+    for _ in 0..steps {
         let req = PlanRequest {
             x0: x,
             goal,
             forecast: &f,
             pedestrian_radius_m: &[],
             half_planes: &[],
-            wall_segments: &segs,
+            wall_segments: segs,
         };
         let out = mpc.step(&req);
-        clearance = clearance.min(room_clearance(&room, &out.plan, s.robot_radius_m));
+        worst = worst.min(clearance(&x, &out.plan));
         assert!(
             out.wall_violation_m <= TOL_M,
             "reported {}",
             out.wall_violation_m
         );
-        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
-        clearance = clearance.min(room_clearance(&room, &[x], s.robot_radius_m));
-        if (v(x[0], x[1]) - goal).norm() <= 0.6 {
-            return (clearance, true);
+        let next = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        worst = worst.min(clearance(&x, &[next]));
+        x = next;
+        if (v(x[0], x[1]) - goal).norm() <= reach_m {
+            return (worst, true);
         }
     }
-    (clearance, false)
+    (worst, false)
+}
+
+/// Closed loop in the pedestrian-free L-shaped room from (0, 0) to (4, 4). Returns the
+/// smallest clearance over every planned and executed state and move (the inner corner is
+/// a convex corner a move can cut) and whether the goal was reached.
+fn l_room_run(mode: SolverMode) -> (f64, bool) {
+    let room = l_room();
+    let segs = edges(&room);
+    let r = MpcSettings::default().robot_radius_m;
+    let clearance = |from: &State, xs: &[State]| {
+        room_clearance(&room, xs, r).min(swept_clearance(&segs, from, xs, r))
+    };
+    drive(
+        mode,
+        &segs,
+        State::zeros(),
+        (v(4.0, 4.0), 0.6),
+        80,
+        clearance,
+    )
 }
 
 #[test]
@@ -211,45 +238,20 @@ fn swept_clearance(segs: &[Segment], from: &State, xs: &[State], r: f64) -> f64 
 /// cutting it. Returns the smallest clearance along every planned and executed move and
 /// whether the goal was reached.
 fn wall_end_run(mode: SolverMode) -> (f64, bool) {
-    let s = MpcSettings {
-        mode,
-        ..MpcSettings::default()
-    };
     let segs = [Segment {
         a: v(-6.0, 0.5),
         b: v(2.0, 0.5),
     }];
-    let goal = v(4.0, 3.0);
-    let f = empty_forecast(&s);
-    let mut mpc = Mpc::new(s.clone()).expect("settings");
-    let mut x = State::zeros();
-    x[1] = -0.2;
-    let mut clearance = f64::INFINITY;
-    for _ in 0..60 {
-        let req = PlanRequest {
-            x0: x,
-            goal,
-            forecast: &f,
-            pedestrian_radius_m: &[],
-            half_planes: &[],
-            wall_segments: &segs,
-        };
-        let out = mpc.step(&req);
-        clearance = clearance.min(swept_clearance(&segs, &x, &out.plan, s.robot_radius_m));
-        let next = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
-        clearance = clearance.min(swept_clearance(&segs, &x, &[next], s.robot_radius_m));
-        x = next;
-        if (v(x[0], x[1]) - goal).norm() <= 0.3 {
-            return (clearance, true);
-        }
-    }
-    (clearance, false)
+    let r = MpcSettings::default().robot_radius_m;
+    let mut x0 = State::zeros();
+    x0[1] = -0.2;
+    let clearance = |from: &State, xs: &[State]| swept_clearance(&segs, from, xs, r);
+    drive(mode, &segs, x0, (v(4.0, 3.0), 0.3), 60, clearance)
 }
 
 #[test]
 fn sqp_moves_past_a_wall_end_keep_the_disc_clear_between_the_instants() {
     let (clearance, reached) = wall_end_run(SolverMode::Sqp);
-    eprintln!("sqp swept clearance {clearance}");
     assert!(
         clearance >= -TOL_M,
         "a move cuts the wall's end by {}",
@@ -261,7 +263,6 @@ fn sqp_moves_past_a_wall_end_keep_the_disc_clear_between_the_instants() {
 #[test]
 fn rti_moves_past_a_wall_end_keep_the_disc_clear_between_the_instants() {
     let (clearance, reached) = wall_end_run(SolverMode::Rti);
-    eprintln!("rti swept clearance {clearance}");
     assert!(
         clearance >= -TOL_M,
         "a move cuts the wall's end by {}",
