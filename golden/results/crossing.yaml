@@ -53,7 +53,7 @@ metrics:
   time_intimate_s_mean: 0.0
   time_personal_s_mean: 0.851
   fallbacks: 0
-  unsolved_steps: 24
+  unsolved_steps: 21
   control_steps: 3040
   acceptance_rate: 1.0
   scene_draws: 150
@@ -678,7 +678,7 @@ per_run:
   - 0
   - 0
   - 0
-  - 4
+  - 1
   - 0
   - 0
   - 0
@@ -814,5 +814,5 @@ per_run:
   - 0
   - 0
 timing:
-  solve_ms_median: 1.811
-  step_ms_median: 1.821
+  solve_ms_median: 1.396
+  step_ms_median: 1.402

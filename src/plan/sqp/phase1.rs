@@ -13,10 +13,12 @@ use super::super::settings::MpcSettings;
 /// kept only as a tiny regulariser of the QPs.
 pub const COST_SCALE: f64 = 1e-6;
 
-/// Factor on `max_sqp_iterations` for the phase-1 solve. With the NLP's 40 QPs it converged on
-/// 78 of the 93 proved-infeasible random scenes of the test
+/// Factor on `max_sqp_iterations` for the phase-1 solve. With 40 QPs it converged on 78 of the
+/// 93 proved-infeasible random scenes of the test
 /// `the_phase_one_solve_converges_on_proved_infeasible_scenes`, with 80 QPs on 91 (the rest end
-/// with dynamics defects of 1e-5 to 1e-2 m). It runs only on steps that end with slack.
+/// with dynamics defects of 1e-5 to 1e-2 m). It runs only on steps that end with slack. With the
+/// NLP's 80 QPs, a phase 1 of 80 instead of 160 leaves 3.52 / 1.83 / 2.13 % of the corridor
+/// scenarios' steps not converged instead of 2.64 / 1.40 / 1.63 % (`book/src/planner.md`).
 pub const QP_BUDGET_FACTOR: u32 = 2;
 
 /// The phase-1 problem's settings: `s` with the cost weights scaled by [`COST_SCALE`] (the
