@@ -72,70 +72,85 @@ fn word(i: In) -> IResult<In, (u8, In)> {
 
 /// Split `text` into tokens (always ending with `Eof`) and lexical errors.
 pub fn lex(file: FileId, text: &str) -> (Vec<Token>, Vec<Report>) {
+    let mut lexer = Lexer::new(file, text);
     let mut toks = Vec::new();
-    let mut errs = Vec::new();
-    let bytes = text.as_bytes();
-    // a UTF-8 byte-order mark at the start is not part of the text
-    let mut pos = if text.starts_with('\u{feff}') { 3 } else { 0 };
-    while pos < text.len() {
-        let c = bytes[pos];
-        match c {
-            b' ' | b'\t' | b'\r' => {
-                pos += 1;
-            }
-            b'\n' => {
-                toks.push(Token {
-                    tok: Tok::Newline,
-                    start: pos,
-                    end: pos + 1,
-                });
-                pos += 1;
-            }
-            b'{' | b'}' | b'(' | b')' | b'[' | b']' | b',' | b':' | b';' | b'/' | b'^' | b'*' => {
-                toks.push(Token {
-                    tok: Tok::Punct(c as char),
-                    start: pos,
-                    end: pos + 1,
-                });
-                pos += 1;
-            }
-            b'"' => {
-                let (tok, end, err) = string(file, text, pos);
-                if let Some(e) = err {
-                    errs.push(e);
+    loop {
+        let t = lexer.next_token();
+        let eof = t.tok == Tok::Eof;
+        toks.push(t);
+        if eof {
+            return (toks, lexer.errs);
+        }
+    }
+}
+
+/// A lexer the parser pulls tokens from one at a time, so that no token vector is held
+/// (the tokens of a 10 MB file took more memory than its syntax tree). After the end it
+/// answers `Eof` again.
+pub struct Lexer<'a> {
+    file: FileId,
+    text: &'a str,
+    pos: usize,
+    /// Lexical errors so far, in the order found.
+    pub errs: Vec<Report>,
+}
+
+impl<'a> Lexer<'a> {
+    pub fn new(file: FileId, text: &'a str) -> Self {
+        // a UTF-8 byte-order mark at the start is not part of the text
+        let pos = if text.starts_with('\u{feff}') { 3 } else { 0 };
+        Lexer {
+            file,
+            text,
+            pos,
+            errs: Vec::new(),
+        }
+    }
+
+    /// The next token (`Eof` at the end, and after it).
+    pub fn next_token(&mut self) -> Token {
+        let (file, text) = (self.file, self.text);
+        let bytes = text.as_bytes();
+        while self.pos < text.len() {
+            let pos = self.pos;
+            let c = bytes[pos];
+            let (tok, end) = match c {
+                b' ' | b'\t' | b'\r' => {
+                    self.pos += 1;
+                    continue;
                 }
-                toks.push(Token {
-                    tok,
-                    start: pos,
-                    end,
-                });
-                pos = end;
-            }
-            _ => {
-                let (tok, end) = match word_at(file, text, pos, &mut errs) {
+                b'\n' => (Tok::Newline, pos + 1),
+                b'{' | b'}' | b'(' | b')' | b'[' | b']' | b',' | b':' | b';' | b'/' | b'^' | b'*' => {
+                    (Tok::Punct(c as char), pos + 1)
+                }
+                b'"' => {
+                    let (tok, end, err) = string(file, text, pos);
+                    self.errs.extend(err);
+                    (tok, end)
+                }
+                _ => match word_at(file, text, pos, &mut self.errs) {
                     Some(found) => found,
                     None => {
                         let (report, end) = bad_characters(file, text, pos);
-                        errs.push(report);
-                        pos = end;
+                        self.errs.push(report);
+                        self.pos = end;
                         continue;
                     }
-                };
-                toks.push(Token {
-                    tok,
-                    start: pos,
-                    end,
-                });
-                pos = end;
-            }
+                },
+            };
+            self.pos = end;
+            return Token {
+                tok,
+                start: pos,
+                end,
+            };
+        }
+        Token {
+            tok: Tok::Eof,
+            start: text.len(),
+            end: text.len(),
         }
     }
-    toks.push(Token {
-        tok: Tok::Eof,
-        start: text.len(),
-        end: text.len(),
-    });
-    (toks, errs)
 }
 
 /// A number, a (dotted) name or a comment starting at `pos` (nom over a located span

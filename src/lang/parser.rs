@@ -5,24 +5,24 @@
 
 use super::ast::*;
 use super::diagnostic::{Code, FileId, Report};
-use super::lexer::{Tok, Token, lex};
+use super::lexer::{Lexer, Tok, Token};
 
 /// Deepest nesting of blocks and brackets accepted.
 pub const MAX_DEPTH: usize = 64;
 
 /// Parse a whole file. Returns the tree (possibly partial) and every error found.
 pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
-    let (toks, mut errs) = lex(file, text);
     let mut p = Parser {
         file,
-        toks,
-        pos: 0,
+        toks: Tokens::new(Lexer::new(file, text)),
         errs: Vec::new(),
         depth: 0,
         fatal: false,
-        closes: Vec::new(),
+        early_close: None,
     };
     let (entries, closing, closing_blank) = p.entries(None);
+    // lexical errors come first, and all of them (also after a fatal error)
+    let mut errs = p.toks.finish();
     errs.append(&mut p.errs);
     let f = File {
         entries,
@@ -51,16 +51,85 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
     (f, errs)
 }
 
-struct Parser {
+struct Parser<'a> {
     file: FileId,
-    toks: Vec<Token>,
-    pos: usize,
+    toks: Tokens<'a>,
     errs: Vec<Report>,
     depth: usize,
     fatal: bool,
-    /// Token indices of each block's `{` and `}`, in closing order (to find the `}` that
-    /// closed a block early when another one is left over).
-    closes: Vec<(usize, usize)>,
+    /// The `{` and `}` of the first block (in closing order) whose `}` is alone on its
+    /// line but indented unlike the line of its `{`: the brace to blame when another `}` is
+    /// left over.
+    early_close: Option<(Placed, Placed)>,
+}
+
+/// A token and where it stands on its line.
+#[derive(Debug, Clone)]
+struct Placed {
+    t: Token,
+    /// Indentation (bytes) of the token's line.
+    indent: usize,
+    /// The token is the first on its line.
+    alone: bool,
+}
+
+/// The tokens the parser has pulled from the lexer but not consumed (at most three), and
+/// the one consumed last.
+struct Tokens<'a> {
+    lexer: Lexer<'a>,
+    ahead: std::collections::VecDeque<Placed>,
+    /// The last token consumed (never `Eof`).
+    prev: Option<Token>,
+    /// Where the current line starts, and the start of its first token.
+    line_start: usize,
+    line_first: Option<usize>,
+}
+
+impl<'a> Tokens<'a> {
+    fn new(lexer: Lexer<'a>) -> Self {
+        Tokens {
+            lexer,
+            ahead: std::collections::VecDeque::new(),
+            prev: None,
+            line_start: 0,
+            line_first: None,
+        }
+    }
+
+    /// The token `k` places ahead (the `Eof` when the file ends before).
+    fn at(&mut self, k: usize) -> &Placed {
+        while self.ahead.len() <= k
+            && self.ahead.back().is_none_or(|p| p.t.tok != Tok::Eof)
+        {
+            let t = self.lexer.next_token();
+            let alone = self.line_first.is_none();
+            let first = *self.line_first.get_or_insert(t.start);
+            let indent = first.saturating_sub(self.line_start);
+            if t.tok == Tok::Newline {
+                self.line_start = t.end;
+                self.line_first = None;
+            }
+            self.ahead.push_back(Placed { t, indent, alone });
+        }
+        let i = k.min(self.ahead.len() - 1);
+        &self.ahead[i]
+    }
+
+    /// Consume the next token (the `Eof` stays).
+    fn bump(&mut self) -> Placed {
+        let next = self.at(0).clone();
+        if next.t.tok != Tok::Eof {
+            self.ahead.pop_front();
+            self.prev = Some(next.t.clone());
+        }
+        next
+    }
+
+    /// Lex the rest of the file: every lexical error.
+    fn finish(&mut self) -> Vec<Report> {
+        while self.bump().t.tok != Tok::Eof {}
+        std::mem::take(&mut self.lexer.errs)
+    }
 }
 
 type PResult<T> = Result<T, ()>;
@@ -77,24 +146,20 @@ fn describe(t: &Tok) -> String {
     }
 }
 
-impl Parser {
-    fn peek(&self) -> &Token {
-        &self.toks[self.pos.min(self.toks.len() - 1)]
+impl Parser<'_> {
+    fn peek(&mut self) -> &Token {
+        &self.toks.at(0).t
     }
-    fn peek_at(&self, k: usize) -> &Token {
-        &self.toks[(self.pos + k).min(self.toks.len() - 1)]
+    fn peek_at(&mut self, k: usize) -> &Token {
+        &self.toks.at(k).t
     }
     fn bump(&mut self) -> Token {
-        let t = self.peek().clone();
-        if self.pos < self.toks.len() - 1 {
-            self.pos += 1;
-        }
-        t
+        self.toks.bump().t
     }
     fn span(&self, start: usize, end: usize) -> Span {
         Span::new(self.file, start, end)
     }
-    fn is_punct(&self, c: char) -> bool {
+    fn is_punct(&mut self, c: char) -> bool {
         self.peek().tok == Tok::Punct(c)
     }
     fn error(&mut self, r: Report) {
@@ -245,7 +310,7 @@ impl Parser {
         if self.is_punct('{') {
             block = Some(self.block()?);
         }
-        let end = self.toks[self.pos.saturating_sub(1)].end;
+        let end = self.toks.prev.as_ref().map_or(first.end, |t| t.end);
         let trivia = self.entry_terminator(&key, block.is_some())?;
         Ok(Entry {
             is_override,
@@ -340,25 +405,12 @@ impl Parser {
         Ok(trivia)
     }
 
-    /// Indentation (bytes) of token `i`'s line, and whether `i` is the first token on it.
-    fn indent(&self, i: usize) -> (usize, bool) {
-        let mut j = i;
-        while j > 0 && self.toks[j - 1].tok != Tok::Newline {
-            j -= 1;
-        }
-        let line_start = if j == 0 { 0 } else { self.toks[j - 1].end };
-        (self.toks[j].start.saturating_sub(line_start), j == i)
-    }
-
     /// When a `}` is left over at the top level, the brace to blame is usually an earlier
     /// one that closed its block too early: the first `}` on its own line whose indentation
     /// is not that of the line that opened its block. None: no such brace.
     fn stray_brace(&self, left_over: &Token) -> Option<Report> {
-        let &(open, close) = self.closes.iter().find(|(open, close)| {
-            let (at, alone) = self.indent(*close);
-            alone && at != self.indent(*open).0
-        })?;
-        let (o, c) = (&self.toks[open], &self.toks[close]);
+        let (o, c) = self.early_close.as_ref()?;
+        let (o, c) = (&o.t, &c.t);
         Some(
             Report::new(
                 Code::UnbalancedBrace,
@@ -378,8 +430,8 @@ impl Parser {
     }
 
     fn block(&mut self) -> PResult<Block> {
-        let open_at = self.pos;
-        let open = self.bump();
+        let open_placed = self.toks.bump();
+        let open = open_placed.t.clone();
         self.enter(&open)?;
         let mut open_comment = None;
         if let Tok::Comment(c) = &self.peek().tok {
@@ -391,11 +443,17 @@ impl Parser {
         if self.fatal {
             return Err(());
         }
-        let close = self.peek().clone();
+        let close_placed = self.toks.at(0).clone();
+        let close = close_placed.t.clone();
         if close.tok != Tok::Punct('}') {
             return Err(());
         }
-        self.closes.push((open_at, self.pos));
+        if self.early_close.is_none()
+            && close_placed.alone
+            && close_placed.indent != open_placed.indent
+        {
+            self.early_close = Some((open_placed, close_placed));
+        }
         self.bump();
         Ok(Block {
             open_comment,
@@ -406,7 +464,7 @@ impl Parser {
         })
     }
 
-    fn starts_value(&self) -> bool {
+    fn starts_value(&mut self) -> bool {
         matches!(
             self.peek().tok,
             Tok::Number(_) | Tok::Str(_) | Tok::Ident(_) | Tok::Punct('(') | Tok::Punct('[')
@@ -533,7 +591,8 @@ impl Parser {
 
     fn unclosed(&mut self, open: &Token, close: char) {
         let t = self.peek().clone();
-        let prev_number = self.pos > 0 && matches!(self.toks[self.pos - 1].tok, Tok::Number(_));
+        let prev = self.toks.prev.clone();
+        let prev_number = matches!(prev.as_ref().map(|p| &p.tok), Some(Tok::Number(_)));
         if let (Tok::Ident(w), true) = (&t.tok, prev_number) {
             let hint = super::units::conversion_hint(w)
                 .map(str::to_string)
@@ -552,16 +611,15 @@ impl Parser {
             );
             return;
         }
-        let prev_ident = match self.pos.checked_sub(1).map(|i| &self.toks[i]) {
+        let prev_ident = match &prev {
             Some(Token {
                 tok: Tok::Ident(w),
                 end,
                 ..
-            }) if *end < t.start => Some(w.clone()),
+            }) if *end < t.start => Some((w.clone(), *end)),
             _ => None,
         };
-        if let (Tok::Punct('('), Some(w)) = (&t.tok, prev_ident) {
-            let start = self.toks[self.pos - 1].end;
+        if let (Tok::Punct('('), Some((w, start))) = (&t.tok, prev_ident) {
             self.error(
                 Report::new(
                     Code::Syntax,
