@@ -112,11 +112,13 @@ pub struct Arg {
 /// A unit expression such as `m/s^2`: atoms with an exponent (negative after `/`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unit {
-    pub atoms: Vec<UnitAtom>,
+    /// Shared by every unit written the same way in a file (the parser keeps one copy of
+    /// each: a large file writes few distinct units many times).
+    pub atoms: std::sync::Arc<[UnitAtom]>,
     pub span: Span,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct UnitAtom {
     /// Written after `/` (divides).
     pub divide: bool,

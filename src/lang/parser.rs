@@ -3,6 +3,9 @@
 //! continues, so independent errors are reported together. Nesting is bounded by
 //! [`MAX_DEPTH`], so no input can overflow the stack.
 
+use std::collections::HashMap;
+use std::sync::Arc;
+
 use super::ast::*;
 use super::diagnostic::{Code, FileId, Report};
 use super::lexer::{Lexer, Tok, Token};
@@ -19,6 +22,7 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
         depth: 0,
         fatal: false,
         early_close: None,
+        units: HashMap::new(),
     };
     let (entries, closing, closing_blank) = p.entries(None);
     // lexical errors come first, and all of them (also after a fatal error)
@@ -61,6 +65,8 @@ struct Parser<'a> {
     /// line but indented unlike the line of its `{`: the brace to blame when another `}` is
     /// left over.
     early_close: Option<(Placed, Placed)>,
+    /// One copy of each distinct unit read so far.
+    units: HashMap<Vec<UnitAtom>, Arc<[UnitAtom]>>,
 }
 
 /// A token and where it stands on its line.
@@ -306,6 +312,7 @@ impl Parser<'_> {
         while self.starts_value() {
             values.push(self.value()?);
         }
+        values.shrink_to_fit();
         let mut block = None;
         if self.is_punct('{') {
             block = Some(self.block()?);
@@ -552,7 +559,7 @@ impl Parser<'_> {
             });
         }
         Ok(Value {
-            kind: ValueKind::Path(name.split('.').map(str::to_string).collect()),
+            kind: ValueKind::Path(exact(name.split('.').map(str::to_string).collect())),
             span: self.span(t.start, t.end),
         })
     }
@@ -584,7 +591,7 @@ impl Parser<'_> {
         let close = self.bump();
         self.depth -= 1;
         Ok(Value {
-            kind: ValueKind::List(items),
+            kind: ValueKind::List(exact(items)),
             span: self.span(open.start, close.end),
         })
     }
@@ -687,7 +694,7 @@ impl Parser<'_> {
         }
         let close = self.bump();
         self.depth -= 1;
-        Ok((args, close.end))
+        Ok((exact(args), close.end))
     }
 
     /// A compound unit the language does not have, such as `km/h`: named whole, with the
@@ -720,6 +727,16 @@ impl Parser<'_> {
             )
             .hint(hint),
         );
+    }
+
+    /// The one copy of the unit `atoms`.
+    fn shared_unit(&mut self, atoms: Vec<UnitAtom>) -> Arc<[UnitAtom]> {
+        if let Some(shared) = self.units.get(&atoms) {
+            return shared.clone();
+        }
+        let shared: Arc<[UnitAtom]> = atoms.clone().into();
+        self.units.insert(atoms, shared.clone());
+        shared
     }
 
     fn unit(&mut self) -> PResult<Option<Unit>> {
@@ -786,10 +803,17 @@ impl Parser<'_> {
             break;
         }
         Ok(Some(Unit {
-            atoms,
+            atoms: self.shared_unit(atoms),
             span: self.span(t.start, end),
         }))
     }
+}
+
+/// `v` without spare capacity: the tree of a large file is held whole, and a vector grown
+/// by pushes holds up to four times what it needs (a one-value entry, four values).
+fn exact<T>(mut v: Vec<T>) -> Vec<T> {
+    v.shrink_to_fit();
+    v
 }
 
 fn open_char(close: char) -> char {
@@ -858,6 +882,6 @@ impl PendingTrivia {
     /// The block ends: its entries, the comments left before the closer and whether a blank
     /// line precedes them.
     fn finish(self, entries: Vec<Entry>) -> (Vec<Entry>, Vec<String>, bool) {
-        (entries, self.pending, self.pending_blank)
+        (exact(entries), self.pending, self.pending_blank)
     }
 }

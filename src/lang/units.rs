@@ -71,7 +71,7 @@ impl Dim {
 pub fn resolve(unit: &Unit) -> Result<(f64, Dim), String> {
     let mut factor = 1.0;
     let mut dim = [0i32; 4];
-    for a in &unit.atoms {
+    for a in unit.atoms.iter() {
         let (f, d): (f64, [i32; 4]) = match a.name.as_str() {
             "m" => (1.0, LENGTH.0),
             "s" => (1.0, TIME.0),

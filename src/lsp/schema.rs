@@ -827,7 +827,8 @@ pub fn unit_atom_doc(name: &str) -> Option<String> {
             divide: false,
             name: name.to_string(),
             power: 1,
-        }],
+        }]
+        .into(),
         span: Default::default(),
     })
 }
