@@ -4,14 +4,21 @@
 //! `Span`'s `PartialEq` always answers `true`, so comparing two trees compares their
 //! content only (the round-trip property `parse(format(ast)) == ast` ignores where
 //! things were). Tests that pin spans compare `start` / `end` explicitly.
+//!
+//! Offsets are `u32`s (a span is 12 bytes, not 24: the tree of a large file holds tens of
+//! spans per line); the parser refuses files of [`MAX_FILE_BYTES`] or more, so no offset
+//! wraps.
 
 use super::diagnostic::FileId;
+
+/// Files the parser reads are shorter than this (the offsets of a [`Span`] are `u32`s).
+pub const MAX_FILE_BYTES: u64 = u32::MAX as u64;
 
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Span {
     pub file: FileId,
-    pub start: usize,
-    pub end: usize,
+    pub start: u32,
+    pub end: u32,
 }
 
 impl PartialEq for Span {
@@ -21,14 +28,23 @@ impl PartialEq for Span {
 }
 
 impl Span {
+    /// The span of bytes `start..end` of `file` (offsets below [`MAX_FILE_BYTES`], which
+    /// the parser checks).
     pub fn new(file: FileId, start: usize, end: usize) -> Self {
-        Span { file, start, end }
+        Span {
+            file,
+            start: start as u32,
+            end: end as u32,
+        }
     }
     pub fn range(&self) -> std::ops::Range<usize> {
-        self.start..self.end
+        self.start as usize..self.end as usize
     }
     pub fn to(&self, other: Span) -> Span {
-        Span::new(self.file, self.start, other.end.max(self.start))
+        Span {
+            end: other.end.max(self.start),
+            ..*self
+        }
     }
 }
 
@@ -71,7 +87,7 @@ pub struct Block {
     pub span: Span,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct File {
     pub entries: Vec<Entry>,
     /// Comments after the last entry.

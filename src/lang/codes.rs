@@ -120,7 +120,7 @@ Fix: write the intended value:
     length 12 m";
 
     TooDeep = "E0006", "nesting too deep",
-    ["nesting deeper than {max} levels"],
+    ["nesting deeper than {max} levels", "the file is too large: {len} bytes, the limit is {limit}"],
 "Blocks and brackets nest at most a fixed number of levels deep (a guard against
 runaway input). No real scenario comes near it: the file is probably generated or
 broken.

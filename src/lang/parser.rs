@@ -15,6 +15,9 @@ pub const MAX_DEPTH: usize = 64;
 
 /// Parse a whole file. Returns the tree (possibly partial) and every error found.
 pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
+    if text.len() as u64 >= MAX_FILE_BYTES {
+        return (File::default(), vec![too_large(file, text.len())]);
+    }
     let mut p = Parser {
         file,
         toks: Tokens::new(Lexer::new(file, text)),
@@ -530,7 +533,7 @@ impl Parser<'_> {
     fn number_value(&mut self, t: &Token, text: &str) -> PResult<Value> {
         self.bump();
         let unit = self.unit()?;
-        let end = unit.as_ref().map(|u| u.span.end).unwrap_or(t.end);
+        let end = unit.as_ref().map_or(t.end, |u| u.span.end as usize);
         Ok(Value {
             kind: ValueKind::Number {
                 text: text.to_string(),
@@ -807,6 +810,17 @@ impl Parser<'_> {
             span: self.span(t.start, end),
         }))
     }
+}
+
+/// The error for a file of `len` bytes, too large for the spans' `u32` offsets.
+fn too_large(file: FileId, len: usize) -> Report {
+    Report::new(
+        Code::TooDeep,
+        file,
+        0..0,
+        format!("the file is too large: {len} bytes, the limit is {MAX_FILE_BYTES}"),
+    )
+    .hint("split the scenarios over several files and `import` them")
 }
 
 /// `v` without spare capacity: the tree of a large file is held whole, and a vector grown

@@ -140,7 +140,7 @@ fn unit_hover(text: &str, offset: usize, c: &Cursor, word: &str) -> Option<Strin
     let (file, _) = parser::parse(FileId(0), text);
     let mut found: Option<Unit> = None;
     visit_units(&file.entries, &mut |u| {
-        if u.span.start <= offset && offset <= u.span.end {
+        if (u.span.start as usize..=u.span.end as usize).contains(&offset) {
             found = Some(u.clone());
         }
     });
@@ -272,7 +272,8 @@ pub fn definition(text: &str, offset: usize) -> Option<Target> {
             "scenario" | "base" => e.values.get(2),
             _ => None,
         };
-        let Some(v) = v.filter(|v| v.span.start <= offset && offset <= v.span.end) else {
+        let Some(v) = v.filter(|v| (v.span.start as usize..=v.span.end as usize).contains(&offset))
+        else {
             continue;
         };
         return match &v.kind {
@@ -303,6 +304,6 @@ pub fn decl_span(file: &ast::File, name: &str) -> Option<(usize, usize)> {
         .filter(|e| e.key.name == "scenario" || e.key.name == "base")
         .find_map(|e| {
             let v = e.values.first()?;
-            (v.as_ident() == Some(name)).then_some((v.span.start, v.span.end))
+            (v.as_ident() == Some(name)).then_some((v.span.start as usize, v.span.end as usize))
         })
 }

@@ -11,7 +11,7 @@ fn parse(text: &str) -> File {
 #[test]
 fn spans_cover_exactly_their_text() {
     // `select` picks a span from the first scenario's nth entry.
-    type Pick = fn(&File) -> (usize, usize);
+    type Pick = fn(&File) -> (u32, u32);
     let cases: &[(&str, &str, Pick)] = &[
         ("crowdspec 1\n", "crowdspec 1", |f| {
             (f.entries[0].span.start, f.entries[0].span.end)
@@ -137,7 +137,7 @@ fn spans_cover_exactly_their_text() {
     for (src, want, pick) in cases {
         let f = parse(src);
         let (s, e) = pick(&f);
-        assert_eq!(&src[s..e], *want, "span in {src:?}");
+        assert_eq!(&src[s as usize..e as usize], *want, "span in {src:?}");
     }
 }
 

@@ -170,7 +170,7 @@ fn expected(entries: &[Entry], out: &mut Vec<(usize, &'static str, String)>) {
                 text,
             } => {
                 out.push((
-                    u.span.start,
+                    u.span.start as usize,
                     "keyword.other.unit",
                     format!("unit after {text}"),
                 ));
@@ -184,18 +184,18 @@ fn expected(entries: &[Entry], out: &mut Vec<(usize, &'static str, String)>) {
                     } else {
                         "support.constant"
                     };
-                    out.push((n.span.start, scope, n.name.clone()));
+                    out.push((n.span.start as usize, scope, n.name.clone()));
                 }
                 for a in args {
                     if let Some(n) = &a.name {
-                        out.push((n.span.start, "variable.parameter", n.name.clone()));
+                        out.push((n.span.start as usize, "variable.parameter", n.name.clone()));
                     }
                     value(&a.value, out);
                 }
             }
             ValueKind::List(items) => items.iter().for_each(|i| value(i, out)),
             ValueKind::Path(p) if p.len() == 1 && schema::name(&p[0], None).is_some() => {
-                out.push((v.span.start, "support.constant", p[0].clone()));
+                out.push((v.span.start as usize, "support.constant", p[0].clone()));
             }
             _ => {}
         }
@@ -206,7 +206,7 @@ fn expected(entries: &[Entry], out: &mut Vec<(usize, &'static str, String)>) {
             "scenario" | "base" => "keyword.control.declaration",
             _ => "variable.other.key",
         };
-        out.push((e.key.span.start, scope, e.key.name.clone()));
+        out.push((e.key.span.start as usize, scope, e.key.name.clone()));
         if !matches!(e.key.name.as_str(), "scenario" | "base") {
             e.values.iter().for_each(|v| value(v, out));
         }

@@ -345,11 +345,11 @@ impl<'a> Checker<'a> {
                     && matches!(e.values[1].kind, ValueKind::Call { name: None, .. })
                 {
                     // `truncated_normal (...)`: the space makes a name and a tuple
-                    let gap = Span::new(
-                        e.span.file,
-                        e.values[0].span.end,
-                        e.values[1].span.start + 1,
-                    );
+                    let gap = Span {
+                        start: e.values[0].span.end,
+                        end: e.values[1].span.start + 1,
+                        ..e.span
+                    };
                     self.err_hint(
                         Code::Syntax,
                         gap,
