@@ -111,9 +111,10 @@ pub enum ValueKind {
     Str(String),
     /// An identifier or dotted path (`hard`, `base.corridor`).
     Path(Vec<String>),
-    /// `name(args)`, or a tuple `(args)` when `name` is None.
+    /// `name(args)`, or a tuple `(args)` when `name` is None (boxed: a value is as large
+    /// as its largest kind, and most values are no calls).
     Call {
-        name: Option<Ident>,
+        name: Option<Box<Ident>>,
         args: Vec<Arg>,
     },
     List(Vec<Value>),
@@ -121,7 +122,8 @@ pub enum ValueKind {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arg {
-    pub name: Option<Ident>,
+    /// Boxed: most arguments have no name, and the tree of a large file holds many.
+    pub name: Option<Box<Ident>>,
     pub value: Value,
 }
 

@@ -552,10 +552,10 @@ impl Parser<'_> {
             let (args, end) = self.args()?;
             return Ok(Value {
                 kind: ValueKind::Call {
-                    name: Some(Ident {
+                    name: Some(Box::new(Ident {
                         name: name.to_string(),
                         span: self.span(t.start, t.end),
-                    }),
+                    })),
                     args,
                 },
                 span: self.span(t.start, end),
@@ -680,10 +680,10 @@ impl Parser<'_> {
                 let t = self.bump();
                 self.bump();
                 self.skip_nl();
-                name = Some(Ident {
+                name = Some(Box::new(Ident {
                     name: n.to_string(),
                     span: self.span(t.start, t.end),
-                });
+                }));
             }
             let value = self.value()?;
             args.push(Arg { name, value });

@@ -63,11 +63,11 @@ pub fn value() -> impl Strategy<Value = Value> {
                 prop::collection::vec((prop::option::of(ident()), inner), 0..4)
             )
                 .prop_map(|(name, args)| ValueKind::Call {
-                    name: name.map(|name| Ident { name, span: sp() }),
+                    name: name.map(|name| Box::new(Ident { name, span: sp() })),
                     args: args
                         .into_iter()
                         .map(|(n, value)| Arg {
-                            name: n.map(|name| Ident { name, span: sp() }),
+                            name: n.map(|name| Box::new(Ident { name, span: sp() })),
                             value
                         })
                         .collect(),
