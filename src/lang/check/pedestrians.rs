@@ -200,7 +200,7 @@ impl<'a> Checker<'a> {
         };
         let v = self.single(e)?;
         let list = self.name_list(v, "`noise`")?;
-        let mut out = Vec::new();
+        let mut out = Vec::with_capacity(list.len());
         let mut ok = true;
         for (n, span) in list {
             match names.iter().position(|m| *m == n) {
@@ -481,7 +481,8 @@ impl<'a> Checker<'a> {
 
     pub(super) fn waypoints(&mut self, v: &Value) -> Option<Vec<Waypoint>> {
         let items = self.list(v, "`waypoints`", "[(10 m, 0 m), (0 m, 0 m)]")?;
-        let mut out = Vec::new();
+        // exactly as many as written: every plan of a large crowd is held to the end
+        let mut out = Vec::with_capacity(items.len());
         let mut ok = true;
         for it in items {
             let Some(args) = self.tuple(it, "a waypoint") else {
