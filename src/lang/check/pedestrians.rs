@@ -61,8 +61,9 @@ impl<'a> Checker<'a> {
             needs_data: false,
             ethucy_scenes: Vec::new(),
         };
-        // name -> where it was first used (a hash index: files hold tens of thousands)
-        let mut names: HashMap<String, Span> = HashMap::new();
+        // name -> where it was first used (a hash index: files hold tens of thousands;
+        // the names are borrowed from the tree, not copied)
+        let mut names: HashMap<&str, Span> = HashMap::new();
         for e in f.all("pedestrian").into_iter().chain(f.all("replay")) {
             self.crowd_entry(e, &mut names, &mut uses, world, &mut crowd);
         }
@@ -77,10 +78,10 @@ impl<'a> Checker<'a> {
     }
 
     /// One `pedestrian NAME { ... }` or `replay NAME { ... }` entry, added to `crowd`.
-    fn crowd_entry(
+    fn crowd_entry<'e>(
         &mut self,
-        e: &Entry,
-        names: &mut HashMap<String, Span>,
+        e: &'e Entry,
+        names: &mut HashMap<&'e str, Span>,
         uses: &mut NoiseUse,
         world: Option<&World>,
         crowd: &mut Crowd,
@@ -103,7 +104,7 @@ impl<'a> Checker<'a> {
             );
             return;
         }
-        names.insert(label.to_string(), e.values[0].span);
+        names.insert(label, e.values[0].span);
         let spec = if kind == "pedestrian" {
             self.pedestrian(label, b, &uses.names, &mut uses.used)
         } else {
