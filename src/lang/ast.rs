@@ -71,7 +71,8 @@ pub struct Entry {
     pub is_override: bool,
     pub key: Ident,
     pub values: Vec<Value>,
-    pub block: Option<Block>,
+    /// Boxed: most entries have none, and an inline block made every entry 80 bytes larger.
+    pub block: Option<Box<Block>>,
     pub trivia: Trivia,
     pub span: Span,
 }

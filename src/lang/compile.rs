@@ -857,13 +857,13 @@ fn set_path(
                 block: if rest.is_empty() {
                     None
                 } else {
-                    Some(Block {
+                    Some(Box::new(Block {
                         open_comment: None,
                         entries: Vec::new(),
                         closing: Vec::new(),
                         closing_blank: false,
                         span,
-                    })
+                    }))
                 },
                 trivia: Trivia::default(),
                 span,

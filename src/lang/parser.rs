@@ -318,7 +318,7 @@ impl Parser<'_> {
         values.shrink_to_fit();
         let mut block = None;
         if self.is_punct('{') {
-            block = Some(self.block()?);
+            block = Some(Box::new(self.block()?));
         }
         let end = self.toks.prev.as_ref().map_or(first.end, |t| t.end);
         let trivia = self.entry_terminator(&key, block.is_some())?;

@@ -136,13 +136,13 @@ fn entry() -> impl Strategy<Value = Entry> {
                             span: sp(),
                         },
                         values,
-                        block: Some(Block {
+                        block: Some(Box::new(Block {
                             open_comment,
                             entries: fix_first(entries),
                             closing,
                             closing_blank,
                             span: sp(),
-                        }),
+                        })),
                         trivia,
                         span: sp(),
                     }
