@@ -26,6 +26,7 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
         fatal: false,
         early_close: None,
         units: HashMap::new(),
+        names: std::collections::HashSet::new(),
     };
     let (entries, closing, closing_blank) = p.entries(None);
     // lexical errors come first, and all of them (also after a fatal error)
@@ -70,6 +71,8 @@ struct Parser<'a> {
     early_close: Option<(Placed, Placed)>,
     /// One copy of each distinct unit read so far.
     units: HashMap<Vec<UnitAtom>, Arc<[UnitAtom]>>,
+    /// One copy of each distinct number text read so far.
+    names: std::collections::HashSet<Name>,
 }
 
 /// A token and where it stands on its line.
@@ -536,7 +539,7 @@ impl Parser<'_> {
         let end = unit.as_ref().map_or(t.end, |u| u.span.end as usize);
         Ok(Value {
             kind: ValueKind::Number {
-                text: text.to_string(),
+                text: self.shared_name(text),
                 unit,
             },
             span: self.span(t.start, end),
@@ -730,6 +733,16 @@ impl Parser<'_> {
             )
             .hint(hint),
         );
+    }
+
+    /// The one copy of the text `s`.
+    fn shared_name(&mut self, s: &str) -> Name {
+        if let Some(shared) = self.names.get(s) {
+            return shared.clone();
+        }
+        let shared = Name::from(s);
+        self.names.insert(shared.clone());
+        shared
     }
 
     /// The one copy of the unit `atoms`.

@@ -50,7 +50,10 @@ fn comment() -> impl Strategy<Value = String> {
 pub fn value() -> impl Strategy<Value = Value> {
     let leaf = prop_oneof![
         (number(), prop::option::of(unit()))
-            .prop_map(|(text, unit)| ValueKind::Number { text, unit }),
+            .prop_map(|(text, unit)| ValueKind::Number {
+                text: text.into(),
+                unit
+            }),
         "[ -~\\n\\t\u{e9}\u{2603}]{0,10}".prop_map(ValueKind::Str),
         prop::collection::vec(ident(), 1..3).prop_map(ValueKind::Path),
     ]
