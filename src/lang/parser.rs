@@ -27,6 +27,7 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
         early_close: None,
         units: HashMap::new(),
         names: std::collections::HashSet::new(),
+        stack: Stack::default(),
     };
     let (entries, closing, closing_blank) = p.entries(None);
     // lexical errors come first, and all of them (also after a fatal error)
@@ -73,6 +74,7 @@ struct Parser<'a> {
     units: HashMap<Vec<UnitAtom>, Arc<[UnitAtom]>>,
     /// One copy of each distinct number text read so far.
     names: std::collections::HashSet<Name>,
+    stack: Stack,
 }
 
 /// A token and where it stands on its line.
@@ -212,11 +214,11 @@ impl Parser<'_> {
     /// Entries until `}` (when `closer` is given) or end of file. Returns the entries,
     /// the comments before the closer and whether a blank line precedes those comments.
     fn entries(&mut self, closer: Option<&Token>) -> (Vec<Entry>, Vec<String>, bool) {
-        let mut entries = Vec::new();
+        let mark = self.stack.entries.len();
         let mut trivia = PendingTrivia::default();
         loop {
             if self.fatal {
-                return trivia.finish(entries);
+                break;
             }
             let t = self.peek().clone();
             match &t.tok {
@@ -230,7 +232,7 @@ impl Parser<'_> {
                     self.bump();
                     trivia.comment(c);
                 }
-                Tok::Punct('}') if closer.is_some() => return trivia.finish(entries),
+                Tok::Punct('}') if closer.is_some() => break,
                 Tok::Punct('}') => {
                     self.unmatched_brace(&t);
                     self.bump();
@@ -239,17 +241,23 @@ impl Parser<'_> {
                     if let Some(open) = closer {
                         self.unclosed_brace(&t, open);
                     }
-                    return trivia.finish(entries);
+                    break;
                 }
                 Tok::Ident(_) => {
                     let (blank_before, leading) = trivia.take_for_entry();
+                    let marks = (self.stack.values.len(), self.stack.args.len());
                     match self.entry() {
                         Ok(mut e) => {
                             e.trivia.blank_before = blank_before;
                             e.trivia.leading = leading;
-                            entries.push(e);
+                            self.stack.entries.push(e);
                         }
-                        Err(()) => self.recover(),
+                        Err(()) => {
+                            // the values and arguments the failed entry left half read
+                            self.stack.values.truncate(marks.0);
+                            self.stack.args.truncate(marks.1);
+                            self.recover()
+                        }
                     }
                 }
                 _ => {
@@ -259,6 +267,7 @@ impl Parser<'_> {
                 }
             }
         }
+        trivia.finish(self.stack.entries.drain(mark..).collect())
     }
 
     /// A `}` that closes nothing.
@@ -314,11 +323,12 @@ impl Parser<'_> {
     fn entry(&mut self) -> PResult<Entry> {
         let first = self.bump();
         let (is_override, key) = self.entry_key(&first)?;
-        let mut values = Vec::new();
+        let mark = self.stack.values.len();
         while self.starts_value() {
-            values.push(self.value()?);
+            let v = self.value()?;
+            self.stack.values.push(v);
         }
-        values.shrink_to_fit();
+        let values = self.stack.values.drain(mark..).collect();
         let mut block = None;
         if self.is_punct('{') {
             block = Some(Box::new(self.block()?));
@@ -565,7 +575,7 @@ impl Parser<'_> {
             });
         }
         Ok(Value {
-            kind: ValueKind::Path(exact(name.split('.').map(str::to_string).collect())),
+            kind: ValueKind::Path(path_segments(name)),
             span: self.span(t.start, t.end),
         })
     }
@@ -575,7 +585,7 @@ impl Parser<'_> {
     fn list_value(&mut self) -> PResult<Value> {
         let open = self.bump();
         self.enter(&open)?;
-        let mut items = Vec::new();
+        let mark = self.stack.values.len();
         loop {
             self.skip_nl();
             if self.is_punct(']') {
@@ -585,7 +595,8 @@ impl Parser<'_> {
                 self.unclosed(&open, ']');
                 return Err(());
             }
-            items.push(self.value()?);
+            let v = self.value()?;
+            self.stack.values.push(v);
             self.skip_nl();
             if self.is_punct(',') {
                 self.bump();
@@ -597,7 +608,7 @@ impl Parser<'_> {
         let close = self.bump();
         self.depth -= 1;
         Ok(Value {
-            kind: ValueKind::List(exact(items)),
+            kind: ValueKind::List(self.stack.values.drain(mark..).collect()),
             span: self.span(open.start, close.end),
         })
     }
@@ -665,7 +676,7 @@ impl Parser<'_> {
     fn args(&mut self) -> PResult<(Vec<Arg>, usize)> {
         let open = self.bump();
         self.enter(&open)?;
-        let mut args = Vec::new();
+        let mark = self.stack.args.len();
         loop {
             self.skip_nl();
             if self.is_punct(')') {
@@ -689,7 +700,7 @@ impl Parser<'_> {
                 }));
             }
             let value = self.value()?;
-            args.push(Arg { name, value });
+            self.stack.args.push(Arg { name, value });
             self.skip_nl();
             if self.is_punct(',') {
                 self.bump();
@@ -700,7 +711,7 @@ impl Parser<'_> {
         }
         let close = self.bump();
         self.depth -= 1;
-        Ok((exact(args), close.end))
+        Ok((self.stack.args.drain(mark..).collect(), close.end))
     }
 
     /// A compound unit the language does not have, such as `km/h`: named whole, with the
@@ -836,11 +847,22 @@ fn too_large(file: FileId, len: usize) -> Report {
     .hint("split the scenarios over several files and `import` them")
 }
 
-/// `v` without spare capacity: the tree of a large file is held whole, and a vector grown
-/// by pushes holds up to four times what it needs (a one-value entry, four values).
-fn exact<T>(mut v: Vec<T>) -> Vec<T> {
-    v.shrink_to_fit();
+/// The segments of the dotted path `name`, in a vector of exactly their number.
+fn path_segments(name: &str) -> Vec<String> {
+    let mut v = Vec::with_capacity(name.matches('.').count() + 1);
+    v.extend(name.split('.').map(str::to_string));
     v
+}
+
+/// The items being read of every entry, list and call open at once, one stack each: each
+/// pushes its items above the mark it took and moves them out in one allocation of exactly
+/// their number when it ends (the tree of a large file is held whole; a vector grown by
+/// pushes holds up to four times what it needs, and shrinking it afterwards leaves holes).
+#[derive(Default)]
+struct Stack {
+    values: Vec<Value>,
+    args: Vec<Arg>,
+    entries: Vec<Entry>,
 }
 
 fn open_char(close: char) -> char {
@@ -909,6 +931,6 @@ impl PendingTrivia {
     /// The block ends: its entries, the comments left before the closer and whether a blank
     /// line precedes them.
     fn finish(self, entries: Vec<Entry>) -> (Vec<Entry>, Vec<String>, bool) {
-        (exact(entries), self.pending, self.pending_blank)
+        (entries, self.pending, self.pending_blank)
     }
 }
