@@ -125,6 +125,61 @@ pub struct Trivia {
     pub trailing: Option<String>,
 }
 
+/// An entry's [`Trivia`], boxed and absent when there is none (most entries have none: an
+/// inline `Trivia` made every entry 48 bytes larger). Reads and writes as a `Trivia`;
+/// compares and prints as one.
+#[derive(Clone, Default)]
+pub struct EntryTrivia(Option<Box<Trivia>>);
+
+/// What an entry without trivia reads as.
+static NO_TRIVIA: Trivia = Trivia {
+    blank_before: false,
+    leading: Vec::new(),
+    trailing: None,
+};
+
+impl EntryTrivia {
+    /// The trivia, leaving none.
+    pub fn take(&mut self) -> Trivia {
+        self.0.take().map(|t| *t).unwrap_or_default()
+    }
+}
+
+impl From<Trivia> for EntryTrivia {
+    fn from(t: Trivia) -> EntryTrivia {
+        if t == NO_TRIVIA {
+            EntryTrivia(None)
+        } else {
+            EntryTrivia(Some(Box::new(t)))
+        }
+    }
+}
+
+impl std::ops::Deref for EntryTrivia {
+    type Target = Trivia;
+    fn deref(&self) -> &Trivia {
+        self.0.as_deref().unwrap_or(&NO_TRIVIA)
+    }
+}
+
+impl std::ops::DerefMut for EntryTrivia {
+    fn deref_mut(&mut self) -> &mut Trivia {
+        self.0.get_or_insert_with(Default::default)
+    }
+}
+
+impl PartialEq for EntryTrivia {
+    fn eq(&self, other: &EntryTrivia) -> bool {
+        **self == **other
+    }
+}
+
+impl std::fmt::Debug for EntryTrivia {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Debug::fmt(&**self, f)
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Entry {
     /// Written `override KEY ...`.
@@ -133,7 +188,7 @@ pub struct Entry {
     pub values: Vec<Value>,
     /// Boxed: most entries have none, and an inline block made every entry 80 bytes larger.
     pub block: Option<Box<Block>>,
-    pub trivia: Trivia,
+    pub trivia: EntryTrivia,
     pub span: Span,
 }
 

@@ -865,7 +865,7 @@ fn set_path(
                         span,
                     }))
                 },
-                trivia: Trivia::default(),
+                trivia: Default::default(),
                 span,
             });
             entries.len() - 1

@@ -248,8 +248,10 @@ impl Parser<'_> {
                     let marks = (self.stack.values.len(), self.stack.args.len());
                     match self.entry() {
                         Ok(mut e) => {
-                            e.trivia.blank_before = blank_before;
-                            e.trivia.leading = leading;
+                            let mut trivia = e.trivia.take();
+                            trivia.blank_before = blank_before;
+                            trivia.leading = leading;
+                            e.trivia = trivia.into();
                             self.stack.entries.push(e);
                         }
                         Err(()) => {
@@ -340,7 +342,7 @@ impl Parser<'_> {
             key,
             values,
             block,
-            trivia,
+            trivia: trivia.into(),
             span: self.span(first.start, end),
         })
     }

@@ -115,7 +115,7 @@ fn entry() -> impl Strategy<Value = Entry> {
             },
             values,
             block: None,
-            trivia,
+            trivia: trivia.into(),
             span: sp(),
         });
     leaf.prop_recursive(3, 32, 4, |inner| {
@@ -146,7 +146,7 @@ fn entry() -> impl Strategy<Value = Entry> {
                             closing_blank,
                             span: sp(),
                         })),
-                        trivia,
+                        trivia: trivia.into(),
                         span: sp(),
                     }
                 },
@@ -177,7 +177,7 @@ fn file() -> impl Strategy<Value = File> {
                     span: sp(),
                 }],
                 block: None,
-                trivia: t,
+                trivia: t.into(),
                 span: sp(),
             };
             entries.insert(0, version);
