@@ -49,9 +49,10 @@ impl Span {
 }
 
 /// Text that many nodes share: the parser keeps one copy of each distinct number as
-/// written (a large file writes the same few numbers many times). Reads as a `str`.
+/// written (a large file writes the same few numbers many times). Reads as a `str`. A
+/// thin pointer (8 bytes, an `Arc<str>` is 16): numbers are the most common value.
 #[derive(Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct Name(std::sync::Arc<str>);
+pub struct Name(std::sync::Arc<Box<str>>);
 
 impl Name {
     pub fn as_str(&self) -> &str {
@@ -74,7 +75,7 @@ impl std::borrow::Borrow<str> for Name {
 
 impl std::fmt::Debug for Name {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        std::fmt::Debug::fmt(&*self.0, f)
+        std::fmt::Debug::fmt(self.as_str(), f)
     }
 }
 
@@ -86,25 +87,25 @@ impl std::fmt::Display for Name {
 
 impl From<&str> for Name {
     fn from(s: &str) -> Name {
-        Name(s.into())
+        Name(std::sync::Arc::new(s.into()))
     }
 }
 
 impl From<String> for Name {
     fn from(s: String) -> Name {
-        Name(s.into())
+        Name(std::sync::Arc::new(s.into_boxed_str()))
     }
 }
 
 impl PartialEq<str> for Name {
     fn eq(&self, other: &str) -> bool {
-        &*self.0 == other
+        self.as_str() == other
     }
 }
 
 impl PartialEq<&str> for Name {
     fn eq(&self, other: &&str) -> bool {
-        &*self.0 == *other
+        self.as_str() == *other
     }
 }
 
@@ -247,8 +248,8 @@ pub struct Arg {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unit {
     /// Shared by every unit written the same way in a file (the parser keeps one copy of
-    /// each: a large file writes few distinct units many times).
-    pub atoms: std::sync::Arc<[UnitAtom]>,
+    /// each: a large file writes few distinct units many times); a thin pointer.
+    pub atoms: std::sync::Arc<Vec<UnitAtom>>,
     pub span: Span,
 }
 

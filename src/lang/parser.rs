@@ -71,7 +71,7 @@ struct Parser<'a> {
     /// left over.
     early_close: Option<(Placed, Placed)>,
     /// One copy of each distinct unit read so far.
-    units: HashMap<Vec<UnitAtom>, Arc<[UnitAtom]>>,
+    units: HashMap<Vec<UnitAtom>, Arc<Vec<UnitAtom>>>,
     /// One copy of each distinct number text read so far.
     names: std::collections::HashSet<Name>,
     stack: Stack,
@@ -759,11 +759,11 @@ impl Parser<'_> {
     }
 
     /// The one copy of the unit `atoms`.
-    fn shared_unit(&mut self, atoms: Vec<UnitAtom>) -> Arc<[UnitAtom]> {
+    fn shared_unit(&mut self, atoms: Vec<UnitAtom>) -> Arc<Vec<UnitAtom>> {
         if let Some(shared) = self.units.get(&atoms) {
             return shared.clone();
         }
-        let shared: Arc<[UnitAtom]> = atoms.clone().into();
+        let shared = Arc::new(atoms.clone());
         self.units.insert(atoms, shared.clone());
         shared
     }

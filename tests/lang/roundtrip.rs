@@ -30,15 +30,17 @@ fn unit() -> impl Strategy<Value = Unit> {
         1..4,
     )
     .prop_map(|atoms| Unit {
-        atoms: atoms
-            .into_iter()
-            .enumerate()
-            .map(|(i, (d, n, p))| UnitAtom {
-                divide: d && i > 0,
-                name: n.to_string(),
-                power: p,
-            })
-            .collect(),
+        atoms: std::sync::Arc::new(
+            atoms
+                .into_iter()
+                .enumerate()
+                .map(|(i, (d, n, p))| UnitAtom {
+                    divide: d && i > 0,
+                    name: n.to_string(),
+                    power: p,
+                })
+                .collect(),
+        ),
         span: sp(),
     })
 }
