@@ -49,7 +49,7 @@ impl Span {
 }
 
 /// Text that many nodes share: the parser keeps one copy of each distinct number as
-/// written (a large file writes the same few numbers many times). Reads as a `str`. A
+/// written and of each key and call name (a large file writes the same few many times). Reads as a `str`. A
 /// thin pointer (8 bytes, an `Arc<str>` is 16): numbers are the most common value.
 #[derive(Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Name(std::sync::Arc<Box<str>>);
@@ -103,6 +103,24 @@ impl PartialEq<str> for Name {
     }
 }
 
+impl PartialEq<String> for Name {
+    fn eq(&self, other: &String) -> bool {
+        self.as_str() == other
+    }
+}
+
+impl PartialEq<Name> for str {
+    fn eq(&self, other: &Name) -> bool {
+        self == other.as_str()
+    }
+}
+
+impl PartialEq<Name> for &str {
+    fn eq(&self, other: &Name) -> bool {
+        *self == other.as_str()
+    }
+}
+
 impl PartialEq<&str> for Name {
     fn eq(&self, other: &&str) -> bool {
         self.as_str() == *other
@@ -111,7 +129,8 @@ impl PartialEq<&str> for Name {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ident {
-    pub name: String,
+    /// Shared: the parser keeps one copy of each distinct key and call name.
+    pub name: Name,
     pub span: Span,
 }
 

@@ -143,7 +143,7 @@ fn identity(e: &Entry) -> Identity {
     } else {
         None
     };
-    (e.key.name.clone(), label)
+    (e.key.name.to_string(), label)
 }
 
 impl Loader {
@@ -850,7 +850,7 @@ fn set_path(
             entries.push(Entry {
                 is_override: false,
                 key: Ident {
-                    name: comp.clone(),
+                    name: comp.as_str().into(),
                     span,
                 },
                 values: Vec::new(),

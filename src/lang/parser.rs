@@ -72,7 +72,7 @@ struct Parser<'a> {
     early_close: Option<(Placed, Placed)>,
     /// One copy of each distinct unit read so far.
     units: HashMap<Vec<UnitAtom>, Arc<Vec<UnitAtom>>>,
-    /// One copy of each distinct number text read so far.
+    /// One copy of each distinct number text, key and call or argument name read so far.
     names: std::collections::HashSet<Name>,
     stack: Stack,
 }
@@ -381,7 +381,7 @@ impl Parser<'_> {
             return Err(());
         }
         let key = Ident {
-            name: name.to_string(),
+            name: self.shared_name(&name),
             span: self.span(key_tok.start, key_tok.end),
         };
         Ok((is_override, key))
@@ -568,7 +568,7 @@ impl Parser<'_> {
             return Ok(Value {
                 kind: ValueKind::Call {
                     name: Some(Box::new(Ident {
-                        name: name.to_string(),
+                        name: self.shared_name(name),
                         span: self.span(t.start, t.end),
                     })),
                     args,
@@ -697,7 +697,7 @@ impl Parser<'_> {
                 self.bump();
                 self.skip_nl();
                 name = Some(Box::new(Ident {
-                    name: n.to_string(),
+                    name: self.shared_name(&n),
                     span: self.span(t.start, t.end),
                 }));
             }

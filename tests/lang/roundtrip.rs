@@ -68,11 +68,11 @@ pub fn value() -> impl Strategy<Value = Value> {
                 prop::collection::vec((prop::option::of(ident()), inner), 0..4)
             )
                 .prop_map(|(name, args)| ValueKind::Call {
-                    name: name.map(|name| Box::new(Ident { name, span: sp() })),
+                    name: name.map(|name| Box::new(Ident { name: name.into(), span: sp() })),
                     args: args
                         .into_iter()
                         .map(|(n, value)| Arg {
-                            name: n.map(|name| Box::new(Ident { name, span: sp() })),
+                            name: n.map(|name| Box::new(Ident { name: name.into(), span: sp() })),
                             value
                         })
                         .collect(),
@@ -112,7 +112,7 @@ fn entry() -> impl Strategy<Value = Entry> {
         .prop_map(|(o, key, values, trivia)| Entry {
             is_override: o,
             key: Ident {
-                name: key,
+                name: key.into(),
                 span: sp(),
             },
             values,
@@ -137,7 +137,7 @@ fn entry() -> impl Strategy<Value = Entry> {
                     Entry {
                         is_override: o,
                         key: Ident {
-                            name: key,
+                            name: key.into(),
                             span: sp(),
                         },
                         values,

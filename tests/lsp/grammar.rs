@@ -184,11 +184,11 @@ fn expected(entries: &[Entry], out: &mut Vec<(usize, &'static str, String)>) {
                     } else {
                         "support.constant"
                     };
-                    out.push((n.span.start as usize, scope, n.name.clone()));
+                    out.push((n.span.start as usize, scope, n.name.to_string()));
                 }
                 for a in args {
                     if let Some(n) = &a.name {
-                        out.push((n.span.start as usize, "variable.parameter", n.name.clone()));
+                        out.push((n.span.start as usize, "variable.parameter", n.name.to_string()));
                     }
                     value(&a.value, out);
                 }
@@ -206,7 +206,7 @@ fn expected(entries: &[Entry], out: &mut Vec<(usize, &'static str, String)>) {
             "scenario" | "base" => "keyword.control.declaration",
             _ => "variable.other.key",
         };
-        out.push((e.key.span.start as usize, scope, e.key.name.clone()));
+        out.push((e.key.span.start as usize, scope, e.key.name.to_string()));
         if !matches!(e.key.name.as_str(), "scenario" | "base") {
             e.values.iter().for_each(|v| value(v, out));
         }
