@@ -120,9 +120,8 @@ impl<'a> Lexer<'a> {
                     continue;
                 }
                 b'\n' => (Tok::Newline, pos + 1),
-                b'{' | b'}' | b'(' | b')' | b'[' | b']' | b',' | b':' | b';' | b'/' | b'^' | b'*' => {
-                    (Tok::Punct(c as char), pos + 1)
-                }
+                b'{' | b'}' | b'(' | b')' | b'[' | b']' | b',' | b':' | b';' | b'/' | b'^'
+                | b'*' => (Tok::Punct(c as char), pos + 1),
                 b'"' => {
                     let (tok, end, err) = string(file, text, pos);
                     self.errs.extend(err);

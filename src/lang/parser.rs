@@ -112,9 +112,7 @@ impl<'a> Tokens<'a> {
 
     /// The token `k` places ahead (the `Eof` when the file ends before).
     fn at(&mut self, k: usize) -> &Placed {
-        while self.ahead.len() <= k
-            && self.ahead.back().is_none_or(|p| p.t.tok != Tok::Eof)
-        {
+        while self.ahead.len() <= k && self.ahead.back().is_none_or(|p| p.t.tok != Tok::Eof) {
             let t = self.lexer.next_token();
             let alone = self.line_first.is_none();
             let first = *self.line_first.get_or_insert(t.start);

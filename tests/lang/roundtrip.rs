@@ -51,11 +51,10 @@ fn comment() -> impl Strategy<Value = String> {
 
 pub fn value() -> impl Strategy<Value = Value> {
     let leaf = prop_oneof![
-        (number(), prop::option::of(unit()))
-            .prop_map(|(text, unit)| ValueKind::Number {
-                text: text.into(),
-                unit
-            }),
+        (number(), prop::option::of(unit())).prop_map(|(text, unit)| ValueKind::Number {
+            text: text.into(),
+            unit
+        }),
         "[ -~\\n\\t\u{e9}\u{2603}]{0,10}".prop_map(ValueKind::Str),
         prop::collection::vec(ident(), 1..3).prop_map(ValueKind::Path),
     ]
@@ -68,11 +67,17 @@ pub fn value() -> impl Strategy<Value = Value> {
                 prop::collection::vec((prop::option::of(ident()), inner), 0..4)
             )
                 .prop_map(|(name, args)| ValueKind::Call {
-                    name: name.map(|name| Box::new(Ident { name: name.into(), span: sp() })),
+                    name: name.map(|name| Box::new(Ident {
+                        name: name.into(),
+                        span: sp()
+                    })),
                     args: args
                         .into_iter()
                         .map(|(n, value)| Arg {
-                            name: n.map(|name| Box::new(Ident { name: name.into(), span: sp() })),
+                            name: n.map(|name| Box::new(Ident {
+                                name: name.into(),
+                                span: sp()
+                            })),
                             value
                         })
                         .collect(),

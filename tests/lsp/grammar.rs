@@ -188,7 +188,11 @@ fn expected(entries: &[Entry], out: &mut Vec<(usize, &'static str, String)>) {
                 }
                 for a in args {
                     if let Some(n) = &a.name {
-                        out.push((n.span.start as usize, "variable.parameter", n.name.to_string()));
+                        out.push((
+                            n.span.start as usize,
+                            "variable.parameter",
+                            n.name.to_string(),
+                        ));
                     }
                     value(&a.value, out);
                 }
