@@ -143,7 +143,7 @@ fn identity(e: &Entry) -> Identity {
     } else {
         None
     };
-    (e.key.name.clone(), label)
+    (e.key.name.to_string(), label)
 }
 
 impl Loader {
@@ -850,22 +850,22 @@ fn set_path(
             entries.push(Entry {
                 is_override: false,
                 key: Ident {
-                    name: comp.clone(),
+                    name: comp.as_str().into(),
                     span,
                 },
                 values: Vec::new(),
                 block: if rest.is_empty() {
                     None
                 } else {
-                    Some(Block {
+                    Some(Box::new(Block {
                         open_comment: None,
                         entries: Vec::new(),
                         closing: Vec::new(),
                         closing_blank: false,
                         span,
-                    })
+                    }))
                 },
-                trivia: Trivia::default(),
+                trivia: Default::default(),
                 span,
             });
             entries.len() - 1

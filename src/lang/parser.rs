@@ -3,26 +3,35 @@
 //! continues, so independent errors are reported together. Nesting is bounded by
 //! [`MAX_DEPTH`], so no input can overflow the stack.
 
+use std::collections::HashMap;
+use std::sync::Arc;
+
 use super::ast::*;
 use super::diagnostic::{Code, FileId, Report};
-use super::lexer::{Tok, Token, lex};
+use super::lexer::{Lexer, Tok, Token};
 
 /// Deepest nesting of blocks and brackets accepted.
 pub const MAX_DEPTH: usize = 64;
 
 /// Parse a whole file. Returns the tree (possibly partial) and every error found.
 pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
-    let (toks, mut errs) = lex(file, text);
+    if text.len() as u64 >= MAX_FILE_BYTES {
+        return (File::default(), vec![too_large(file, text.len())]);
+    }
     let mut p = Parser {
         file,
-        toks,
-        pos: 0,
+        toks: Tokens::new(Lexer::new(file, text)),
         errs: Vec::new(),
         depth: 0,
         fatal: false,
-        closes: Vec::new(),
+        early_close: None,
+        units: HashMap::new(),
+        names: std::collections::HashSet::new(),
+        stack: Stack::default(),
     };
     let (entries, closing, closing_blank) = p.entries(None);
+    // lexical errors come first, and all of them (also after a fatal error)
+    let mut errs = p.toks.finish();
     errs.append(&mut p.errs);
     let f = File {
         entries,
@@ -51,16 +60,88 @@ pub fn parse(file: FileId, text: &str) -> (File, Vec<Report>) {
     (f, errs)
 }
 
-struct Parser {
+struct Parser<'a> {
     file: FileId,
-    toks: Vec<Token>,
-    pos: usize,
+    toks: Tokens<'a>,
     errs: Vec<Report>,
     depth: usize,
     fatal: bool,
-    /// Token indices of each block's `{` and `}`, in closing order (to find the `}` that
-    /// closed a block early when another one is left over).
-    closes: Vec<(usize, usize)>,
+    /// The `{` and `}` of the first block (in closing order) whose `}` is alone on its
+    /// line but indented unlike the line of its `{`: the brace to blame when another `}` is
+    /// left over.
+    early_close: Option<(Placed, Placed)>,
+    /// One copy of each distinct unit read so far.
+    units: HashMap<Vec<UnitAtom>, Arc<Vec<UnitAtom>>>,
+    /// One copy of each distinct number text, key and call or argument name read so far.
+    names: std::collections::HashSet<Name>,
+    stack: Stack,
+}
+
+/// A token and where it stands on its line.
+#[derive(Debug, Clone)]
+struct Placed {
+    t: Token,
+    /// Indentation (bytes) of the token's line.
+    indent: usize,
+    /// The token is the first on its line.
+    alone: bool,
+}
+
+/// The tokens the parser has pulled from the lexer but not consumed (at most three), and
+/// the one consumed last.
+struct Tokens<'a> {
+    lexer: Lexer<'a>,
+    ahead: std::collections::VecDeque<Placed>,
+    /// The last token consumed (never `Eof`).
+    prev: Option<Token>,
+    /// Where the current line starts, and the start of its first token.
+    line_start: usize,
+    line_first: Option<usize>,
+}
+
+impl<'a> Tokens<'a> {
+    fn new(lexer: Lexer<'a>) -> Self {
+        Tokens {
+            lexer,
+            ahead: std::collections::VecDeque::new(),
+            prev: None,
+            line_start: 0,
+            line_first: None,
+        }
+    }
+
+    /// The token `k` places ahead (the `Eof` when the file ends before).
+    fn at(&mut self, k: usize) -> &Placed {
+        while self.ahead.len() <= k && self.ahead.back().is_none_or(|p| p.t.tok != Tok::Eof) {
+            let t = self.lexer.next_token();
+            let alone = self.line_first.is_none();
+            let first = *self.line_first.get_or_insert(t.start);
+            let indent = first.saturating_sub(self.line_start);
+            if t.tok == Tok::Newline {
+                self.line_start = t.end;
+                self.line_first = None;
+            }
+            self.ahead.push_back(Placed { t, indent, alone });
+        }
+        let i = k.min(self.ahead.len() - 1);
+        &self.ahead[i]
+    }
+
+    /// Consume the next token (the `Eof` stays).
+    fn bump(&mut self) -> Placed {
+        let next = self.at(0).clone();
+        if next.t.tok != Tok::Eof {
+            self.ahead.pop_front();
+            self.prev = Some(next.t.clone());
+        }
+        next
+    }
+
+    /// Lex the rest of the file: every lexical error.
+    fn finish(&mut self) -> Vec<Report> {
+        while self.bump().t.tok != Tok::Eof {}
+        std::mem::take(&mut self.lexer.errs)
+    }
 }
 
 type PResult<T> = Result<T, ()>;
@@ -77,24 +158,20 @@ fn describe(t: &Tok) -> String {
     }
 }
 
-impl Parser {
-    fn peek(&self) -> &Token {
-        &self.toks[self.pos.min(self.toks.len() - 1)]
+impl Parser<'_> {
+    fn peek(&mut self) -> &Token {
+        &self.toks.at(0).t
     }
-    fn peek_at(&self, k: usize) -> &Token {
-        &self.toks[(self.pos + k).min(self.toks.len() - 1)]
+    fn peek_at(&mut self, k: usize) -> &Token {
+        &self.toks.at(k).t
     }
     fn bump(&mut self) -> Token {
-        let t = self.peek().clone();
-        if self.pos < self.toks.len() - 1 {
-            self.pos += 1;
-        }
-        t
+        self.toks.bump().t
     }
     fn span(&self, start: usize, end: usize) -> Span {
         Span::new(self.file, start, end)
     }
-    fn is_punct(&self, c: char) -> bool {
+    fn is_punct(&mut self, c: char) -> bool {
         self.peek().tok == Tok::Punct(c)
     }
     fn error(&mut self, r: Report) {
@@ -135,11 +212,11 @@ impl Parser {
     /// Entries until `}` (when `closer` is given) or end of file. Returns the entries,
     /// the comments before the closer and whether a blank line precedes those comments.
     fn entries(&mut self, closer: Option<&Token>) -> (Vec<Entry>, Vec<String>, bool) {
-        let mut entries = Vec::new();
+        let mark = self.stack.entries.len();
         let mut trivia = PendingTrivia::default();
         loop {
             if self.fatal {
-                return trivia.finish(entries);
+                break;
             }
             let t = self.peek().clone();
             match &t.tok {
@@ -153,7 +230,7 @@ impl Parser {
                     self.bump();
                     trivia.comment(c);
                 }
-                Tok::Punct('}') if closer.is_some() => return trivia.finish(entries),
+                Tok::Punct('}') if closer.is_some() => break,
                 Tok::Punct('}') => {
                     self.unmatched_brace(&t);
                     self.bump();
@@ -162,17 +239,25 @@ impl Parser {
                     if let Some(open) = closer {
                         self.unclosed_brace(&t, open);
                     }
-                    return trivia.finish(entries);
+                    break;
                 }
                 Tok::Ident(_) => {
                     let (blank_before, leading) = trivia.take_for_entry();
+                    let marks = (self.stack.values.len(), self.stack.args.len());
                     match self.entry() {
                         Ok(mut e) => {
-                            e.trivia.blank_before = blank_before;
-                            e.trivia.leading = leading;
-                            entries.push(e);
+                            let mut trivia = e.trivia.take();
+                            trivia.blank_before = blank_before;
+                            trivia.leading = leading;
+                            e.trivia = trivia.into();
+                            self.stack.entries.push(e);
                         }
-                        Err(()) => self.recover(),
+                        Err(()) => {
+                            // the values and arguments the failed entry left half read
+                            self.stack.values.truncate(marks.0);
+                            self.stack.args.truncate(marks.1);
+                            self.recover()
+                        }
                     }
                 }
                 _ => {
@@ -182,6 +267,7 @@ impl Parser {
                 }
             }
         }
+        trivia.finish(self.stack.entries.drain(mark..).collect())
     }
 
     /// A `}` that closes nothing.
@@ -237,22 +323,24 @@ impl Parser {
     fn entry(&mut self) -> PResult<Entry> {
         let first = self.bump();
         let (is_override, key) = self.entry_key(&first)?;
-        let mut values = Vec::new();
+        let mark = self.stack.values.len();
         while self.starts_value() {
-            values.push(self.value()?);
+            let v = self.value()?;
+            self.stack.values.push(v);
         }
+        let values = self.stack.values.drain(mark..).collect();
         let mut block = None;
         if self.is_punct('{') {
-            block = Some(self.block()?);
+            block = Some(Box::new(self.block()?));
         }
-        let end = self.toks[self.pos.saturating_sub(1)].end;
+        let end = self.toks.prev.as_ref().map_or(first.end, |t| t.end);
         let trivia = self.entry_terminator(&key, block.is_some())?;
         Ok(Entry {
             is_override,
             key,
             values,
             block,
-            trivia,
+            trivia: trivia.into(),
             span: self.span(first.start, end),
         })
     }
@@ -291,7 +379,7 @@ impl Parser {
             return Err(());
         }
         let key = Ident {
-            name: name.to_string(),
+            name: self.shared_name(&name),
             span: self.span(key_tok.start, key_tok.end),
         };
         Ok((is_override, key))
@@ -340,25 +428,12 @@ impl Parser {
         Ok(trivia)
     }
 
-    /// Indentation (bytes) of token `i`'s line, and whether `i` is the first token on it.
-    fn indent(&self, i: usize) -> (usize, bool) {
-        let mut j = i;
-        while j > 0 && self.toks[j - 1].tok != Tok::Newline {
-            j -= 1;
-        }
-        let line_start = if j == 0 { 0 } else { self.toks[j - 1].end };
-        (self.toks[j].start.saturating_sub(line_start), j == i)
-    }
-
     /// When a `}` is left over at the top level, the brace to blame is usually an earlier
     /// one that closed its block too early: the first `}` on its own line whose indentation
     /// is not that of the line that opened its block. None: no such brace.
     fn stray_brace(&self, left_over: &Token) -> Option<Report> {
-        let &(open, close) = self.closes.iter().find(|(open, close)| {
-            let (at, alone) = self.indent(*close);
-            alone && at != self.indent(*open).0
-        })?;
-        let (o, c) = (&self.toks[open], &self.toks[close]);
+        let (o, c) = self.early_close.as_ref()?;
+        let (o, c) = (&o.t, &c.t);
         Some(
             Report::new(
                 Code::UnbalancedBrace,
@@ -378,8 +453,8 @@ impl Parser {
     }
 
     fn block(&mut self) -> PResult<Block> {
-        let open_at = self.pos;
-        let open = self.bump();
+        let open_placed = self.toks.bump();
+        let open = open_placed.t.clone();
         self.enter(&open)?;
         let mut open_comment = None;
         if let Tok::Comment(c) = &self.peek().tok {
@@ -391,11 +466,17 @@ impl Parser {
         if self.fatal {
             return Err(());
         }
-        let close = self.peek().clone();
+        let close_placed = self.toks.at(0).clone();
+        let close = close_placed.t.clone();
         if close.tok != Tok::Punct('}') {
             return Err(());
         }
-        self.closes.push((open_at, self.pos));
+        if self.early_close.is_none()
+            && close_placed.alone
+            && close_placed.indent != open_placed.indent
+        {
+            self.early_close = Some((open_placed, close_placed));
+        }
         self.bump();
         Ok(Block {
             open_comment,
@@ -406,7 +487,7 @@ impl Parser {
         })
     }
 
-    fn starts_value(&self) -> bool {
+    fn starts_value(&mut self) -> bool {
         matches!(
             self.peek().tok,
             Tok::Number(_) | Tok::Str(_) | Tok::Ident(_) | Tok::Punct('(') | Tok::Punct('[')
@@ -465,10 +546,10 @@ impl Parser {
     fn number_value(&mut self, t: &Token, text: &str) -> PResult<Value> {
         self.bump();
         let unit = self.unit()?;
-        let end = unit.as_ref().map(|u| u.span.end).unwrap_or(t.end);
+        let end = unit.as_ref().map_or(t.end, |u| u.span.end as usize);
         Ok(Value {
             kind: ValueKind::Number {
-                text: text.to_string(),
+                text: self.shared_name(text),
                 unit,
             },
             span: self.span(t.start, end),
@@ -484,17 +565,17 @@ impl Parser {
             let (args, end) = self.args()?;
             return Ok(Value {
                 kind: ValueKind::Call {
-                    name: Some(Ident {
-                        name: name.to_string(),
+                    name: Some(Box::new(Ident {
+                        name: self.shared_name(name),
                         span: self.span(t.start, t.end),
-                    }),
+                    })),
                     args,
                 },
                 span: self.span(t.start, end),
             });
         }
         Ok(Value {
-            kind: ValueKind::Path(name.split('.').map(str::to_string).collect()),
+            kind: ValueKind::Path(path_segments(name)),
             span: self.span(t.start, t.end),
         })
     }
@@ -504,7 +585,7 @@ impl Parser {
     fn list_value(&mut self) -> PResult<Value> {
         let open = self.bump();
         self.enter(&open)?;
-        let mut items = Vec::new();
+        let mark = self.stack.values.len();
         loop {
             self.skip_nl();
             if self.is_punct(']') {
@@ -514,7 +595,8 @@ impl Parser {
                 self.unclosed(&open, ']');
                 return Err(());
             }
-            items.push(self.value()?);
+            let v = self.value()?;
+            self.stack.values.push(v);
             self.skip_nl();
             if self.is_punct(',') {
                 self.bump();
@@ -526,14 +608,15 @@ impl Parser {
         let close = self.bump();
         self.depth -= 1;
         Ok(Value {
-            kind: ValueKind::List(items),
+            kind: ValueKind::List(self.stack.values.drain(mark..).collect()),
             span: self.span(open.start, close.end),
         })
     }
 
     fn unclosed(&mut self, open: &Token, close: char) {
         let t = self.peek().clone();
-        let prev_number = self.pos > 0 && matches!(self.toks[self.pos - 1].tok, Tok::Number(_));
+        let prev = self.toks.prev.clone();
+        let prev_number = matches!(prev.as_ref().map(|p| &p.tok), Some(Tok::Number(_)));
         if let (Tok::Ident(w), true) = (&t.tok, prev_number) {
             let hint = super::units::conversion_hint(w)
                 .map(str::to_string)
@@ -552,16 +635,15 @@ impl Parser {
             );
             return;
         }
-        let prev_ident = match self.pos.checked_sub(1).map(|i| &self.toks[i]) {
+        let prev_ident = match &prev {
             Some(Token {
                 tok: Tok::Ident(w),
                 end,
                 ..
-            }) if *end < t.start => Some(w.clone()),
+            }) if *end < t.start => Some((w.clone(), *end)),
             _ => None,
         };
-        if let (Tok::Punct('('), Some(w)) = (&t.tok, prev_ident) {
-            let start = self.toks[self.pos - 1].end;
+        if let (Tok::Punct('('), Some((w, start))) = (&t.tok, prev_ident) {
             self.error(
                 Report::new(
                     Code::Syntax,
@@ -594,7 +676,7 @@ impl Parser {
     fn args(&mut self) -> PResult<(Vec<Arg>, usize)> {
         let open = self.bump();
         self.enter(&open)?;
-        let mut args = Vec::new();
+        let mark = self.stack.args.len();
         loop {
             self.skip_nl();
             if self.is_punct(')') {
@@ -612,13 +694,13 @@ impl Parser {
                 let t = self.bump();
                 self.bump();
                 self.skip_nl();
-                name = Some(Ident {
-                    name: n.to_string(),
+                name = Some(Box::new(Ident {
+                    name: self.shared_name(&n),
                     span: self.span(t.start, t.end),
-                });
+                }));
             }
             let value = self.value()?;
-            args.push(Arg { name, value });
+            self.stack.args.push(Arg { name, value });
             self.skip_nl();
             if self.is_punct(',') {
                 self.bump();
@@ -629,7 +711,7 @@ impl Parser {
         }
         let close = self.bump();
         self.depth -= 1;
-        Ok((args, close.end))
+        Ok((self.stack.args.drain(mark..).collect(), close.end))
     }
 
     /// A compound unit the language does not have, such as `km/h`: named whole, with the
@@ -662,6 +744,26 @@ impl Parser {
             )
             .hint(hint),
         );
+    }
+
+    /// The one copy of the text `s`.
+    fn shared_name(&mut self, s: &str) -> Name {
+        if let Some(shared) = self.names.get(s) {
+            return shared.clone();
+        }
+        let shared = Name::from(s);
+        self.names.insert(shared.clone());
+        shared
+    }
+
+    /// The one copy of the unit `atoms`.
+    fn shared_unit(&mut self, atoms: Vec<UnitAtom>) -> Arc<Vec<UnitAtom>> {
+        if let Some(shared) = self.units.get(&atoms) {
+            return shared.clone();
+        }
+        let shared = Arc::new(atoms.clone());
+        self.units.insert(atoms, shared.clone());
+        shared
     }
 
     fn unit(&mut self) -> PResult<Option<Unit>> {
@@ -728,10 +830,39 @@ impl Parser {
             break;
         }
         Ok(Some(Unit {
-            atoms,
+            atoms: self.shared_unit(atoms),
             span: self.span(t.start, end),
         }))
     }
+}
+
+/// The error for a file of `len` bytes, too large for the spans' `u32` offsets.
+fn too_large(file: FileId, len: usize) -> Report {
+    Report::new(
+        Code::TooDeep,
+        file,
+        0..0,
+        format!("the file is too large: {len} bytes, the limit is {MAX_FILE_BYTES}"),
+    )
+    .hint("split the scenarios over several files and `import` them")
+}
+
+/// The segments of the dotted path `name`, in a vector of exactly their number.
+fn path_segments(name: &str) -> Vec<String> {
+    let mut v = Vec::with_capacity(name.matches('.').count() + 1);
+    v.extend(name.split('.').map(str::to_string));
+    v
+}
+
+/// The items being read of every entry, list and call open at once, one stack each: each
+/// pushes its items above the mark it took and moves them out in one allocation of exactly
+/// their number when it ends (the tree of a large file is held whole; a vector grown by
+/// pushes holds up to four times what it needs, and shrinking it afterwards leaves holes).
+#[derive(Default)]
+struct Stack {
+    values: Vec<Value>,
+    args: Vec<Arg>,
+    entries: Vec<Entry>,
 }
 
 fn open_char(close: char) -> char {

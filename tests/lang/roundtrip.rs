@@ -30,15 +30,17 @@ fn unit() -> impl Strategy<Value = Unit> {
         1..4,
     )
     .prop_map(|atoms| Unit {
-        atoms: atoms
-            .into_iter()
-            .enumerate()
-            .map(|(i, (d, n, p))| UnitAtom {
-                divide: d && i > 0,
-                name: n.to_string(),
-                power: p,
-            })
-            .collect(),
+        atoms: std::sync::Arc::new(
+            atoms
+                .into_iter()
+                .enumerate()
+                .map(|(i, (d, n, p))| UnitAtom {
+                    divide: d && i > 0,
+                    name: n.to_string(),
+                    power: p,
+                })
+                .collect(),
+        ),
         span: sp(),
     })
 }
@@ -49,8 +51,10 @@ fn comment() -> impl Strategy<Value = String> {
 
 pub fn value() -> impl Strategy<Value = Value> {
     let leaf = prop_oneof![
-        (number(), prop::option::of(unit()))
-            .prop_map(|(text, unit)| ValueKind::Number { text, unit }),
+        (number(), prop::option::of(unit())).prop_map(|(text, unit)| ValueKind::Number {
+            text: text.into(),
+            unit
+        }),
         "[ -~\\n\\t\u{e9}\u{2603}]{0,10}".prop_map(ValueKind::Str),
         prop::collection::vec(ident(), 1..3).prop_map(ValueKind::Path),
     ]
@@ -63,11 +67,17 @@ pub fn value() -> impl Strategy<Value = Value> {
                 prop::collection::vec((prop::option::of(ident()), inner), 0..4)
             )
                 .prop_map(|(name, args)| ValueKind::Call {
-                    name: name.map(|name| Ident { name, span: sp() }),
+                    name: name.map(|name| Box::new(Ident {
+                        name: name.into(),
+                        span: sp()
+                    })),
                     args: args
                         .into_iter()
                         .map(|(n, value)| Arg {
-                            name: n.map(|name| Ident { name, span: sp() }),
+                            name: n.map(|name| Box::new(Ident {
+                                name: name.into(),
+                                span: sp()
+                            })),
                             value
                         })
                         .collect(),
@@ -107,12 +117,12 @@ fn entry() -> impl Strategy<Value = Entry> {
         .prop_map(|(o, key, values, trivia)| Entry {
             is_override: o,
             key: Ident {
-                name: key,
+                name: key.into(),
                 span: sp(),
             },
             values,
             block: None,
-            trivia,
+            trivia: trivia.into(),
             span: sp(),
         });
     leaf.prop_recursive(3, 32, 4, |inner| {
@@ -132,18 +142,18 @@ fn entry() -> impl Strategy<Value = Entry> {
                     Entry {
                         is_override: o,
                         key: Ident {
-                            name: key,
+                            name: key.into(),
                             span: sp(),
                         },
                         values,
-                        block: Some(Block {
+                        block: Some(Box::new(Block {
                             open_comment,
                             entries: fix_first(entries),
                             closing,
                             closing_blank,
                             span: sp(),
-                        }),
-                        trivia,
+                        })),
+                        trivia: trivia.into(),
                         span: sp(),
                     }
                 },
@@ -174,7 +184,7 @@ fn file() -> impl Strategy<Value = File> {
                     span: sp(),
                 }],
                 block: None,
-                trivia: t,
+                trivia: t.into(),
                 span: sp(),
             };
             entries.insert(0, version);
