@@ -119,16 +119,17 @@ Example:
 Fix: write the intended value:
     length 12 m";
 
-    TooDeep = "E0006", "nesting too deep",
+    TooDeep = "E0006", "input beyond the parser's limits",
     ["nesting deeper than {max} levels", "the file is too large: {len} bytes, the limit is {limit}"],
-"Blocks and brackets nest at most a fixed number of levels deep (a guard against
-runaway input). No real scenario comes near it: the file is probably generated or
-broken.
+"The parser has two guards against runaway input: blocks and brackets nest at most a
+fixed number of levels deep, and a file is less than 4 GiB (byte offsets are held in
+32 bits). No real scenario comes near either: the file is probably generated or broken.
 
 Example:
     [[[[[[[[[[ ... ]]]]]]]]]]  (hundreds deep)
 
-Fix: flatten the structure; a scenario needs at most a handful of levels.";
+Fix: flatten the structure (a scenario needs at most a handful of levels), or split a
+generated file of several GiB into files that import each other.";
 
     CommentInBrackets = "E0007", "comment inside brackets",
     ["comment inside brackets"],
