@@ -6,3 +6,4 @@ mod conventions;
 mod export;
 mod long_names;
 mod progress;
+mod shards;
