@@ -38,9 +38,19 @@ pub fn classify(
     status: SolveStatus,
     locally_infeasible: bool,
 ) -> Option<Unsolved> {
+    classify_with(status, locally_infeasible, || proved_infeasible(s, prob))
+}
+
+/// [`classify`] with the proof given as `proved` (called only for an unsolved step), for a
+/// caller that may already have run [`proved_infeasible`] on the step's problem.
+pub fn classify_with(
+    status: SolveStatus,
+    locally_infeasible: bool,
+    proved: impl FnOnce() -> bool,
+) -> Option<Unsolved> {
     match status {
         SolveStatus::Solved => None,
-        _ if proved_infeasible(s, prob) => Some(Unsolved::Infeasible),
+        _ if proved() => Some(Unsolved::Infeasible),
         _ if locally_infeasible => Some(Unsolved::LocallyInfeasible),
         _ => Some(Unsolved::NotConverged),
     }

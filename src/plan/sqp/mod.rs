@@ -273,18 +273,23 @@ impl Mpc {
         if self.s.rescue_samples > 0 && multistart::needs_rescue(&self.s, &st) {
             st = self.sampled_rescue(req, st);
         }
-        if multistart::needs_rescue(&self.s, &st) && self.wants_phase1(&st) {
+        if multistart::needs_rescue(&self.s, &st) && self.wants_phase1(&mut st) {
             self.phase1(req, &mut st);
         }
         st
     }
 
-    /// Whether the unsolved step `st` gets the phase-1 certificate ([`Phase1Check`]).
-    fn wants_phase1(&self, st: &StepState) -> bool {
+    /// Whether the unsolved step `st` gets the phase-1 certificate ([`Phase1Check`]); the
+    /// proof it may run is kept in `st` for the classification.
+    fn wants_phase1(&self, st: &mut StepState) -> bool {
         match self.s.phase1_check {
             Phase1Check::Off => false,
             // a step proved infeasible needs no certificate: its class is `Infeasible`
-            Phase1Check::Unproved => !super::classify::proved_infeasible(&self.s, &st.prob),
+            Phase1Check::Unproved => {
+                let proved = super::classify::proved_infeasible(&self.s, &st.prob);
+                st.proved_infeasible = Some(proved);
+                !proved
+            }
             Phase1Check::Always => true,
         }
     }
@@ -395,7 +400,10 @@ impl Mpc {
         let feedback_time_s = t_feedback.elapsed().as_secs_f64();
         let (violations, wall_violation) = fallback::violations(s, &st.prob, &applied.xs);
         let unsolved =
-            super::classify::classify(s, &st.prob, applied.status, st.locally_infeasible);
+            super::classify::classify_with(applied.status, st.locally_infeasible, || {
+                st.proved_infeasible
+                    .unwrap_or_else(|| super::classify::proved_infeasible(s, &st.prob))
+            });
         let cost = merit::cost(s, &st.prob, &applied.xs, &applied.us);
         let (l, prob, slots) = (st.layout, &st.prob, &st.slots);
         let selected: Vec<usize> = slots.iter().map(|&t| prob.tracks[t].index).collect();

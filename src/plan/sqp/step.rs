@@ -87,6 +87,9 @@ pub(super) struct StepState {
     pub first: FirstStage,
     /// The phase-1 solve from the final plan converged with slack ([`super::phase1`]).
     pub locally_infeasible: bool,
+    /// [`crate::plan::classify::proved_infeasible`] of `prob`, once it has been run (by the
+    /// phase-1 decision), so that the step's classification does not run it again.
+    pub proved_infeasible: Option<bool>,
 }
 
 /// The `x_0` Jacobians of the rows that see the current state: the first dynamics rows
@@ -185,6 +188,7 @@ impl StepState {
             trace: Vec::new(),
             first,
             locally_infeasible: false,
+            proved_infeasible: None,
         }
     }
 
