@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+use crowdspec::verify::CheckResult;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -104,23 +106,11 @@ fn scenario(dir: &Path) -> String {
     path.to_str().unwrap().to_string()
 }
 
-/// A check result as JSON with every `timing` field removed (wall clock differs run to run).
-fn without_timing(v: &mut serde_json::Value) {
-    match v {
-        serde_json::Value::Object(m) => {
-            m.retain(|k, _| !k.starts_with("timing"));
-            m.values_mut().for_each(without_timing);
-        }
-        serde_json::Value::Array(a) => a.iter_mut().for_each(without_timing),
-        _ => {}
-    }
-}
-
-fn json_of(out: std::process::Output) -> serde_json::Value {
-    let mut v: serde_json::Value = serde_json::from_slice(&out.stdout)
+/// The check result a `--format json` run printed, without its wall-clock fields.
+fn result_of(out: std::process::Output) -> CheckResult {
+    let r: CheckResult = serde_json::from_slice(&out.stdout)
         .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
-    without_timing(&mut v);
-    v
+    r.without_timing()
 }
 
 /// Three shards as three processes started together (as a CI matrix or a Slurm array runs
@@ -164,7 +154,7 @@ fn shards_run_as_concurrent_processes_merge_into_the_unsharded_result() {
         .output()
         .expect("check");
     assert_eq!(merged.status.code(), whole.status.code());
-    let (merged, whole) = (json_of(merged), json_of(whole));
+    let (merged, whole) = (result_of(merged), result_of(whole));
     assert_eq!(merged, whole);
-    assert!(whole.to_string().contains("\"runs_done\":12"), "{whole}");
+    assert_eq!(whole.scenarios[0].runs_done, 12);
 }
