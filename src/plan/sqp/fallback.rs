@@ -8,6 +8,7 @@ use super::super::settings::MpcSettings;
 use super::super::{Input, SolveStatus, State, Violation};
 use super::iterate::{Iterate, pos};
 use super::warm::PreviousPlan;
+use nalgebra::Vector2;
 
 /// The input that brakes towards standstill within one step (bounded), steering held.
 pub(super) fn brake_input(s: &MpcSettings, x: &State) -> Input {
@@ -67,13 +68,69 @@ pub(super) fn violations(s: &MpcSettings, prob: &Problem, xs: &[State]) -> (Vec<
                 });
             }
         }
-        for h in 0..prob.num_walls() {
-            let w = prob.wall_row(s, h, k, &pk, &pkm1);
-            // the rows keep `wall_margin_m` more: the disc's penetration is the rest
-            wall_violation = wall_violation.max(w.value(&pk, &pkm1) - s.wall_margin_m);
-        }
+        wall_violation = wall_violation.max(step_wall_violation(s, prob, k, &pk, &pkm1));
     }
     (out, wall_violation)
+}
+
+/// The largest penetration (m) of the robot's disc into a wall along the move
+/// `p_{k-1} -> p_k` of horizon step `k` (negative: the clearance left).
+fn step_wall_violation(
+    s: &MpcSettings,
+    prob: &Problem,
+    k: usize,
+    pk: &Vector2<f64>,
+    pkm1: &Vector2<f64>,
+) -> f64 {
+    let mut v = f64::NEG_INFINITY;
+    for h in 0..prob.num_walls() {
+        let w = prob.wall_row(s, h, k, pk, pkm1);
+        // the rows keep `wall_margin_m` more: the disc's penetration is the rest
+        v = v.max(w.value(pk, pkm1) - s.wall_margin_m);
+    }
+    v
+}
+
+/// The largest penetration (m) of the robot's disc into a wall along a rolled-out plan
+/// (0 when it keeps clear).
+pub(super) fn wall_violation(s: &MpcSettings, prob: &Problem, xs: &[State]) -> f64 {
+    (1..xs.len().min(prob.n + 1)).fold(0.0, |acc: f64, k| {
+        acc.max(step_wall_violation(
+            s,
+            prob,
+            k,
+            &pos(&xs[k]),
+            &pos(&xs[k - 1]),
+        ))
+    })
+}
+
+/// The plan's first input, then braking ([`brake_input`]) for the rest of the horizon,
+/// rolled out from `x0`: where the robot ends up if it applies this step and the next steps
+/// find nothing better than stopping.
+fn first_then_brake(s: &MpcSettings, x0: &State, u0: &Input) -> Vec<State> {
+    let mut x = dynamics::rk4_step(x0, &s.bicycle.clamp_input(u0), s.dt_s, &s.bicycle);
+    let mut xs = vec![*x0, x];
+    for _ in 1..s.horizon_steps {
+        x = dynamics::rk4_step(&x, &brake_input(s, &x), s.dt_s, &s.bicycle);
+        xs.push(x);
+    }
+    xs
+}
+
+/// How far (m) a plan's disc goes into a wall on the robot's safest continuation after
+/// applying the plan's first input: the plan itself, or braking from the next state,
+/// whichever keeps clearer. At most `violation_tol_m`: applying the plan leaves the robot a
+/// way to stay clear of every wall (passive safety, Fraichard and Asama 2004).
+pub(super) fn wall_risk(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
+    let own = wall_violation(s, prob, xs);
+    if own <= s.violation_tol_m {
+        return own;
+    }
+    match us.first() {
+        Some(u0) => own.min(wall_violation(s, prob, &first_then_brake(s, &prob.x0, u0))),
+        None => own,
+    }
 }
 
 /// The largest wall violation (m) of the plan the iterate's inputs give (clamped, rolled out
@@ -146,8 +203,49 @@ pub(super) fn decide(
     let fallback = needs_fallback
         .then(|| shifted_previous(s, warm, &x0).filter(|(pxs, _)| feasible(s, prob, pxs)))
         .flatten();
-    match fallback {
+    let applied = match fallback {
         Some(p) => Applied::of_plan(SolveStatus::Fallback, p),
         None => Applied { status, it, xs, us },
+    };
+    wall_safe(s, prob, warm, applied)
+}
+
+/// `applied`, unless applying it leaves the robot no way to stay clear of a wall
+/// ([`wall_risk`]) while the shifted previous plan or braking does: then the first of those
+/// that does (status [`SolveStatus::Fallback`]). When none does, the one of the three that
+/// goes least far into a wall. A plan that keeps clear of every wall is never replaced; a
+/// scene without walls is never touched.
+fn wall_safe(
+    s: &MpcSettings,
+    prob: &Problem,
+    warm: Option<&PreviousPlan>,
+    applied: Applied,
+) -> Applied {
+    if prob.num_walls() == 0 {
+        return applied;
+    }
+    let risk = wall_risk(s, prob, &applied.xs, &applied.us);
+    if risk <= s.violation_tol_m {
+        return applied;
+    }
+    let x0 = prob.x0;
+    let finite = |p: &PreviousPlan| p.0.iter().all(|x| x.iter().all(|v| v.is_finite()));
+    let others = [
+        shifted_previous(s, warm, &x0).filter(finite),
+        Some(brake_plan(s, &x0)),
+    ];
+    let mut best: Option<(f64, PreviousPlan)> = None;
+    for p in others.into_iter().flatten() {
+        let r = wall_risk(s, prob, &p.0, &p.1);
+        if r <= s.violation_tol_m {
+            return Applied::of_plan(SolveStatus::Fallback, p);
+        }
+        if r < best.as_ref().map_or(risk, |b| b.0) {
+            best = Some((r, p));
+        }
+    }
+    match best {
+        Some((_, p)) => Applied::of_plan(SolveStatus::Fallback, p),
+        None => applied,
     }
 }

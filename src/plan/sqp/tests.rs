@@ -367,3 +367,57 @@ fn the_sampled_search_reports_what_it_could_not_meet() {
         "the same measure for hard rows"
     );
 }
+
+/// A robot at `(x, 0)` driving at 1 m/s straight at a wall segment on `x = 3`, no
+/// pedestrian: the problem of one control step.
+fn towards_a_wall(s: &MpcSettings, x: f64) -> super::super::problem::Problem {
+    let f = Forecast::new(s.dt_s, s.horizon_steps, vec![], vec![], vec![]);
+    let wall = [crate::sim::geometry::Segment {
+        a: Vector2::new(3.0, -6.0),
+        b: Vector2::new(3.0, 6.0),
+    }];
+    let req = PlanRequest {
+        x0: State::from([x, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]),
+        goal: Vector2::new(10.0, 0.0),
+        forecast: &f,
+        pedestrian_radius_m: &[],
+        half_planes: &[],
+        wall_segments: &wall,
+    };
+    super::super::problem::Problem::new(&req, super::super::Input::zeros(), s)
+}
+
+/// Full throttle, steering straight, over the horizon from the problem's state.
+fn full_throttle(s: &MpcSettings, prob: &super::super::problem::Problem) -> Iterate {
+    let us = vec![super::super::Input::new(s.bicycle.max_force_n, 0.0); s.horizon_steps];
+    let xs = super::super::dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
+    Iterate::without_slack(xs, us)
+}
+
+#[test]
+fn an_unsolved_plan_that_leaves_no_way_to_stop_clear_of_a_wall_is_replaced_by_braking() {
+    let s = MpcSettings::default();
+    // from 1.7 m: one step at full throttle (1.32 m/s) and braking at 0.8 m/s^2 ends 0.25 m
+    // into the wall; braking now stops the disc 0.075 m short of it
+    let prob = towards_a_wall(&s, 1.7);
+    let it = full_throttle(&s, &prob);
+    assert!(super::fallback::wall_violation(&s, &prob, &it.xs) > 0.3);
+    let a = super::fallback::decide(&s, &prob, None, it, false, false);
+    assert_eq!(a.status, super::super::SolveStatus::Fallback);
+    assert!(a.us[0][0] < 0.0, "it brakes: {:?}", a.us[0]);
+    let v = super::fallback::wall_violation(&s, &prob, &a.xs);
+    assert!(v <= s.violation_tol_m, "the applied plan keeps clear: {v}");
+}
+
+#[test]
+fn an_unsolved_plan_the_robot_can_still_stop_clear_after_is_kept() {
+    let s = MpcSettings::default();
+    // from 0.5 m: the plan itself hits the wall, but after its first step braking stops the
+    // disc 0.65 m short of it, and the next step plans again
+    let prob = towards_a_wall(&s, 0.5);
+    let it = full_throttle(&s, &prob);
+    assert!(super::fallback::wall_violation(&s, &prob, &it.xs) > 0.3);
+    let a = super::fallback::decide(&s, &prob, None, it, false, false);
+    assert_eq!(a.status, super::super::SolveStatus::IterationLimit);
+    assert_eq!(a.us[0][0], s.bicycle.max_force_n);
+}
