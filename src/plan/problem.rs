@@ -367,6 +367,14 @@ impl Problem {
     }
 
     /// Wall rows per step: the fixed half-planes, then the segments.
+    /// Whether the path through `points` (the robot's positions over the horizon, `p_0`
+    /// first) crosses a wall segment, i.e. passes through a thin wall.
+    pub fn path_crosses_a_segment(&self, points: &[Vector2<f64>]) -> bool {
+        points
+            .windows(2)
+            .any(|w| self.segments.iter().any(|g| crosses(g, &w[0], &w[1])))
+    }
+
     pub fn num_walls(&self) -> usize {
         self.walls.len() + self.segments.len()
     }

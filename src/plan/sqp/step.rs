@@ -586,7 +586,11 @@ fn initial_iterate(
     let warm_started = guess.is_none();
     let mut it = match guess {
         Some(g) => g,
-        None => warm::warm_start(s, memory.warm.as_ref(), x0),
+        None => {
+            let mut it = warm::warm_start(s, memory.warm.as_ref(), x0);
+            warm::uncross(s, prob, &mut it);
+            it
+        }
     };
     warm::clamp_to_bounds(prob, &mut it);
     let kslots = s.max_pedestrians.min(prob.tracks.len());

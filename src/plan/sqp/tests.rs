@@ -421,3 +421,36 @@ fn an_unsolved_plan_the_robot_can_still_stop_clear_after_is_kept() {
     assert_eq!(a.status, super::super::SolveStatus::IterationLimit);
     assert_eq!(a.us[0][0], s.bicycle.max_force_n);
 }
+
+/// The positions of a plan's states.
+fn positions(xs: &[State]) -> Vec<Vector2<f64>> {
+    xs.iter().map(|x| Vector2::new(x[0], x[1])).collect()
+}
+
+#[test]
+fn a_warm_start_through_a_thin_wall_is_replaced_by_one_that_stays_on_its_side() {
+    let s = MpcSettings::default();
+    let prob = towards_a_wall(&s, 1.7);
+    // its own inputs cross the wall too: braking
+    let mut it = full_throttle(&s, &prob);
+    assert!(prob.path_crosses_a_segment(&positions(&it.xs)));
+    super::warm::uncross(&s, &prob, &mut it);
+    assert!(!prob.path_crosses_a_segment(&positions(&it.xs)));
+    assert!(it.us[0][0] < 0.0, "braking: {:?}", it.us[0]);
+    // states past the wall (a defect) whose inputs brake: the roll-out of its inputs
+    let brake = -s.bicycle.max_force_n;
+    let us = vec![super::super::Input::new(brake, 0.0); s.horizon_steps];
+    let mut xs = super::super::dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
+    xs[3][0] = 3.5;
+    let mut it = Iterate::without_slack(xs, us.clone());
+    assert!(prob.path_crosses_a_segment(&positions(&it.xs)));
+    super::warm::uncross(&s, &prob, &mut it);
+    let rolled = super::super::dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
+    assert_eq!(it.xs, rolled);
+    // a warm start on its side is kept as it is
+    let before = Iterate::without_slack(rolled.clone(), us);
+    let mut it = before.clone();
+    super::warm::uncross(&s, &prob, &mut it);
+    assert_eq!(it.xs, before.xs);
+    assert_eq!(it.us, before.us);
+}

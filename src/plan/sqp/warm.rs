@@ -38,6 +38,31 @@ pub(super) fn warm_start(s: &MpcSettings, warm: Option<&PreviousPlan>, x0: &Stat
     }
 }
 
+/// A warm start whose path passes through a thin wall (a segment) starts the SQP on the
+/// wrong side of it: past the wall the segment's rows see a clear plan, only the crossing
+/// move is pushed back, and the merit jumps wherever a trial step moves a crossing (the
+/// failed line searches of the reactive HERMES corridor, `book/src/planner.md`). Such a
+/// warm start is replaced by its own inputs rolled out from `x0`, else by braking, whichever
+/// first crosses no segment; it is kept when both do.
+pub(super) fn uncross(s: &MpcSettings, prob: &Problem, it: &mut Iterate) {
+    let crosses = |xs: &[State]| {
+        let points: Vec<Vector2<f64>> = xs.iter().map(pos).collect();
+        prob.path_crosses_a_segment(&points)
+    };
+    if prob.segments.is_empty() || !crosses(&it.xs) {
+        return;
+    }
+    let us: Vec<Input> = it.us.iter().map(|u| s.bicycle.clamp_input(u)).collect();
+    let rolled = dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
+    let (bxs, bus) = super::fallback::brake_plan(s, &prob.x0);
+    for (xs, us) in [(rolled, us), (bxs, bus)] {
+        if xs.iter().all(|x| x.iter().all(|v| v.is_finite())) && !crosses(&xs) {
+            *it = Iterate::without_slack(xs, us);
+            return;
+        }
+    }
+}
+
 /// Zero inputs rolled out from `x0`.
 pub(super) fn cold_start(s: &MpcSettings, x0: &State) -> Iterate {
     let n = s.horizon_steps;
