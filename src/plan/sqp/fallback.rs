@@ -118,18 +118,35 @@ fn first_then_brake(s: &MpcSettings, x0: &State, u0: &Input) -> Vec<State> {
     xs
 }
 
-/// How far (m) a plan's disc goes into a wall on the robot's safest continuation after
-/// applying the plan's first input: the plan itself, or braking from the next state,
-/// whichever keeps clearer. At most `violation_tol_m`: applying the plan leaves the robot a
-/// way to stay clear of every wall (passive safety, Fraichard and Asama 2004).
-pub(super) fn wall_risk(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> f64 {
-    let own = wall_violation(s, prob, xs);
-    if own <= s.violation_tol_m {
-        return own;
+/// How far (m) a plan's disc goes into a wall: along its own roll-out, and along its first
+/// input followed by braking ([`first_then_brake`]).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct WallCheck {
+    pub own: f64,
+    pub brake: f64,
+}
+
+impl WallCheck {
+    pub fn of(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> WallCheck {
+        let own = wall_violation(s, prob, xs);
+        let brake = us.first().map_or(own, |u0| {
+            wall_violation(s, prob, &first_then_brake(s, &prob.x0, u0))
+        });
+        WallCheck { own, brake }
     }
-    match us.first() {
-        Some(u0) => own.min(wall_violation(s, prob, &first_then_brake(s, &prob.x0, u0))),
-        None => own,
+
+    /// Whether applying the plan leaves the robot a way to stay clear of every wall (passive
+    /// safety, Fraichard and Asama 2004): braking after its first input keeps clear, or, for a
+    /// converged plan (`solved`), the plan itself does. An unsolved plan that keeps clear over
+    /// its horizon may still end heading into a wall too fast to turn or stop, so only the
+    /// braking certificate counts for it.
+    pub fn passes(&self, s: &MpcSettings, solved: bool) -> bool {
+        self.brake <= s.violation_tol_m || solved && self.own <= s.violation_tol_m
+    }
+
+    /// The least of the two violations.
+    fn least(&self) -> f64 {
+        self.own.min(self.brake)
     }
 }
 
@@ -211,10 +228,11 @@ pub(super) fn decide(
 }
 
 /// `applied`, unless applying it leaves the robot no way to stay clear of a wall
-/// ([`wall_risk`]) while the shifted previous plan or braking does: then the first of those
-/// that does (status [`SolveStatus::Fallback`]). When none does, the one of the three that
-/// goes least far into a wall. A plan that keeps clear of every wall is never replaced; a
-/// scene without walls is never touched.
+/// ([`WallCheck::passes`]) while the shifted previous plan or braking does: then the first of
+/// those that does (status [`SolveStatus::Fallback`]). When none does, `applied` if it keeps
+/// clear over its horizon, else the one of the three that goes least far into a wall. A
+/// converged plan that keeps clear of every wall is never replaced; a scene without walls is
+/// never touched.
 fn wall_safe(
     s: &MpcSettings,
     prob: &Problem,
@@ -224,8 +242,8 @@ fn wall_safe(
     if prob.num_walls() == 0 {
         return applied;
     }
-    let risk = wall_risk(s, prob, &applied.xs, &applied.us);
-    if risk <= s.violation_tol_m {
+    let check = WallCheck::of(s, prob, &applied.xs, &applied.us);
+    if check.passes(s, applied.status == SolveStatus::Solved) {
         return applied;
     }
     let x0 = prob.x0;
@@ -236,16 +254,16 @@ fn wall_safe(
     ];
     let mut best: Option<(f64, PreviousPlan)> = None;
     for p in others.into_iter().flatten() {
-        let r = wall_risk(s, prob, &p.0, &p.1);
-        if r <= s.violation_tol_m {
+        let c = WallCheck::of(s, prob, &p.0, &p.1);
+        if c.passes(s, false) {
             return Applied::of_plan(SolveStatus::Fallback, p);
         }
-        if r < best.as_ref().map_or(risk, |b| b.0) {
-            best = Some((r, p));
+        if c.least() < best.as_ref().map_or(check.least(), |b| b.0) {
+            best = Some((c.least(), p));
         }
     }
     match best {
-        Some((_, p)) => Applied::of_plan(SolveStatus::Fallback, p),
-        None => applied,
+        Some((_, p)) if check.own > s.violation_tol_m => Applied::of_plan(SolveStatus::Fallback, p),
+        _ => applied,
     }
 }

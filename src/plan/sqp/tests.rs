@@ -454,3 +454,25 @@ fn a_warm_start_through_a_thin_wall_is_replaced_by_one_that_stays_on_its_side() 
     assert_eq!(it.xs, before.xs);
     assert_eq!(it.us, before.us);
 }
+
+#[test]
+fn an_unsolved_plan_clear_over_its_horizon_that_braking_cannot_keep_clear_is_replaced() {
+    let s = MpcSettings::default();
+    // 0.9 m from the wall on x = 3, along it at full speed, steered towards it; the plan steers
+    // away at the full rate: its own roll-out keeps clear, braking with the steering held
+    // after its first input does not (only the state matters to the wall rows)
+    let mut prob = towards_a_wall(&s, 1.8);
+    prob.x0 = State::from([1.8, 0.0, std::f64::consts::FRAC_PI_2, 1.5, 0.0, 0.0, 0.5]);
+    let u = super::super::Input::new(0.0, -s.bicycle.max_steer_rate_rad_s);
+    let us = vec![u; s.horizon_steps];
+    let xs = super::super::dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
+    let check = super::fallback::WallCheck::of(&s, &prob, &xs, &us);
+    assert!(check.own <= s.violation_tol_m && check.brake > s.violation_tol_m);
+    let it = Iterate::without_slack(xs.clone(), us.clone());
+    let a = super::fallback::decide(&s, &prob, None, it, false, false);
+    assert_eq!(a.status, super::super::SolveStatus::Fallback);
+    // the same plan, converged, is kept: it is clear over its horizon
+    let it = Iterate::without_slack(xs, us);
+    let a = super::fallback::decide(&s, &prob, None, it, true, false);
+    assert_eq!(a.status, super::super::SolveStatus::Solved);
+}
