@@ -105,43 +105,105 @@ pub(super) fn wall_violation(s: &MpcSettings, prob: &Problem, xs: &[State]) -> f
     })
 }
 
-/// The plan's first input, then braking ([`brake_input`]) for the rest of the horizon,
-/// rolled out from `x0`: where the robot ends up if it applies this step and the next steps
-/// find nothing better than stopping.
-fn first_then_brake(s: &MpcSettings, x0: &State, u0: &Input) -> Vec<State> {
-    let mut x = dynamics::rk4_step(x0, &s.bicycle.clamp_input(u0), s.dt_s, &s.bicycle);
-    let mut xs = vec![*x0, x];
-    for _ in 1..s.horizon_steps {
-        x = dynamics::rk4_step(&x, &brake_input(s, &x), s.dt_s, &s.bicycle);
-        xs.push(x);
-    }
-    xs
+/// Where braking steers: the steering angle held ([`brake_input`]), or driven at the rate
+/// bound towards straight, full left or full right. The wall certificate tries each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum BrakeSteer {
+    Held,
+    Towards(f64),
 }
 
-/// How far (m) a plan's disc goes into a wall: along its own roll-out, and along its first
-/// input followed by braking ([`first_then_brake`]).
+/// The steering laws of braking the wall certificate tries, the held one first.
+fn brake_steers(s: &MpcSettings) -> [BrakeSteer; 4] {
+    let d = s.bicycle.max_steer_rad;
+    [
+        BrakeSteer::Held,
+        BrakeSteer::Towards(0.0),
+        BrakeSteer::Towards(d),
+        BrakeSteer::Towards(-d),
+    ]
+}
+
+/// [`brake_input`] with the steering rate of `steer`.
+fn brake_input_steering(s: &MpcSettings, x: &State, steer: BrakeSteer) -> Input {
+    let u = brake_input(s, x);
+    match steer {
+        BrakeSteer::Held => u,
+        BrakeSteer::Towards(target) => {
+            let delta = if x[6].is_finite() { x[6] } else { target };
+            s.bicycle
+                .clamp_input(&Input::new(u[0], (target - delta) / s.dt_s))
+        }
+    }
+}
+
+/// `first` (when given) then braking with `steer` until the horizon is full, rolled out from
+/// `x0`: where the robot ends up if it applies `first` and the next steps find nothing better
+/// than stopping.
+fn brake_rollout(
+    s: &MpcSettings,
+    x0: &State,
+    first: Option<&Input>,
+    steer: BrakeSteer,
+) -> PreviousPlan {
+    let mut xs = vec![*x0];
+    let mut us = Vec::with_capacity(s.horizon_steps);
+    let mut x = *x0;
+    for k in 0..s.horizon_steps {
+        let u = match first {
+            Some(u0) if k == 0 => s.bicycle.clamp_input(u0),
+            _ => brake_input_steering(s, &x, steer),
+        };
+        x = dynamics::rk4_step(&x, &u, s.dt_s, &s.bicycle);
+        us.push(u);
+        xs.push(x);
+    }
+    (xs, us)
+}
+
+/// How far (m) a plan's disc goes into a wall: along its own roll-out, along its first input
+/// followed by braking, and along braking from its last state (each braking the least over
+/// the [`brake_steers`]).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct WallCheck {
     pub own: f64,
     pub brake: f64,
+    pub tail: f64,
 }
 
 impl WallCheck {
     pub fn of(s: &MpcSettings, prob: &Problem, xs: &[State], us: &[Input]) -> WallCheck {
         let own = wall_violation(s, prob, xs);
-        let brake = us.first().map_or(own, |u0| {
-            wall_violation(s, prob, &first_then_brake(s, &prob.x0, u0))
+        let least = |x: &State, first: Option<&Input>| {
+            brake_steers(s)
+                .into_iter()
+                .map(|st| wall_violation(s, prob, &brake_rollout(s, x, first, st).0))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let brake = us.first().map_or(own, |u0| least(&prob.x0, Some(u0)));
+        // past the horizon the first-step relaxation of the rows does not apply
+        let tail = xs.last().map_or(own, |xn| {
+            brake_steers(s)
+                .into_iter()
+                .map(|st| {
+                    let (txs, _) = brake_rollout(s, xn, None, st);
+                    txs.windows(2).fold(0.0, |acc: f64, w| {
+                        acc.max(step_wall_violation(s, prob, 2, &pos(&w[1]), &pos(&w[0])))
+                    })
+                })
+                .fold(f64::INFINITY, f64::min)
         });
-        WallCheck { own, brake }
+        WallCheck { own, brake, tail }
     }
 
     /// Whether applying the plan leaves the robot a way to stay clear of every wall (passive
-    /// safety, Fraichard and Asama 2004): braking after its first input keeps clear, or, for a
-    /// converged plan (`solved`), the plan itself does. An unsolved plan that keeps clear over
-    /// its horizon may still end heading into a wall too fast to turn or stop, so only the
-    /// braking certificate counts for it.
+    /// safety, Fraichard and Asama 2004): braking after its first input keeps clear, or the
+    /// plan itself does and, unless it is converged (`solved`), so does braking from its last
+    /// state. An unsolved plan that is clear over its horizon may end heading into a wall too
+    /// fast to turn or stop; the next step's shifted plan then goes into it.
     pub fn passes(&self, s: &MpcSettings, solved: bool) -> bool {
-        self.brake <= s.violation_tol_m || solved && self.own <= s.violation_tol_m
+        let tol = s.violation_tol_m;
+        self.brake <= tol || self.own <= tol && (solved || self.tail <= tol)
     }
 
     /// The least of the two violations.
@@ -248,12 +310,10 @@ fn wall_safe(
     }
     let x0 = prob.x0;
     let finite = |p: &PreviousPlan| p.0.iter().all(|x| x.iter().all(|v| v.is_finite()));
-    let others = [
-        shifted_previous(s, warm, &x0).filter(finite),
-        Some(brake_plan(s, &x0)),
-    ];
+    let brakes = brake_steers(s).map(|st| Some(brake_rollout(s, &x0, None, st)));
+    let shifted = [shifted_previous(s, warm, &x0).filter(finite)];
     let mut best: Option<(f64, PreviousPlan)> = None;
-    for p in others.into_iter().flatten() {
+    for p in shifted.into_iter().chain(brakes).flatten() {
         let c = WallCheck::of(s, prob, &p.0, &p.1);
         if c.passes(s, false) {
             return Applied::of_plan(SolveStatus::Fallback, p);

@@ -456,23 +456,31 @@ fn a_warm_start_through_a_thin_wall_is_replaced_by_one_that_stays_on_its_side() 
 }
 
 #[test]
-fn an_unsolved_plan_clear_over_its_horizon_that_braking_cannot_keep_clear_is_replaced() {
+fn the_wall_check_measures_the_plan_braking_after_its_first_input_and_braking_at_its_end() {
     let s = MpcSettings::default();
-    // 0.9 m from the wall on x = 3, along it at full speed, steered towards it; the plan steers
-    // away at the full rate: its own roll-out keeps clear, braking with the steering held
-    // after its first input does not (only the state matters to the wall rows)
-    let mut prob = towards_a_wall(&s, 1.8);
-    prob.x0 = State::from([1.8, 0.0, std::f64::consts::FRAC_PI_2, 1.5, 0.0, 0.0, 0.5]);
-    let u = super::super::Input::new(0.0, -s.bicycle.max_steer_rate_rad_s);
-    let us = vec![u; s.horizon_steps];
+    // coasting at full speed at the wall on x = 3, from 7.5 m (contact) away: the plan ends
+    // 0.3 m short of contact at 1.5 m/s, 1.4 m from a standstill
+    let mut prob = towards_a_wall(&s, 0.0);
+    prob.x0 = State::from([3.0 - 0.3 - 7.5, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0]);
+    let us = vec![super::super::Input::zeros(); s.horizon_steps];
     let xs = super::super::dynamics::rollout(&prob.x0, &us, s.dt_s, &s.bicycle);
-    let check = super::fallback::WallCheck::of(&s, &prob, &xs, &us);
-    assert!(check.own <= s.violation_tol_m && check.brake > s.violation_tol_m);
-    let it = Iterate::without_slack(xs.clone(), us.clone());
-    let a = super::fallback::decide(&s, &prob, None, it, false, false);
-    assert_eq!(a.status, super::super::SolveStatus::Fallback);
-    // the same plan, converged, is kept: it is clear over its horizon
-    let it = Iterate::without_slack(xs, us);
-    let a = super::fallback::decide(&s, &prob, None, it, true, false);
-    assert_eq!(a.status, super::super::SolveStatus::Solved);
+    let c = super::fallback::WallCheck::of(&s, &prob, &xs, &us);
+    assert!(c.own <= s.violation_tol_m, "{c:?}");
+    assert!(
+        c.brake <= s.violation_tol_m,
+        "braking now stops far short: {c:?}"
+    );
+    assert!(
+        c.tail > 0.3,
+        "braking from the plan's end cannot stop nor turn: {c:?}"
+    );
+    // which certificate a plan needs: a converged plan its own roll-out, an unsolved one
+    // also braking from its end, unless braking after its first input keeps clear
+    let w = |own: f64, brake: f64, tail: f64| super::fallback::WallCheck { own, brake, tail };
+    assert!(w(0.0, 0.0, 1.0).passes(&s, false));
+    assert!(w(1.0, 0.0, 1.0).passes(&s, false));
+    assert!(w(0.0, 1.0, 0.0).passes(&s, false));
+    assert!(!w(0.0, 1.0, 1.0).passes(&s, false));
+    assert!(w(0.0, 1.0, 1.0).passes(&s, true));
+    assert!(!w(1.0, 1.0, 0.0).passes(&s, true));
 }
