@@ -66,21 +66,21 @@ expectations:
   - e511db3f875506a2
   - d6ba790015a8498b
   - 72adb01128eaa290
-  quantile_bound_s: 13.6001
+  quantile_bound_s: 16.4001
 metrics:
   goal_rate: 0.967
   collision_rate: 0.007
   success_rate: 0.953
-  path_length_m_mean: 10.265
-  time_to_goal_s_mean: 9.156
-  min_distance_m_mean: 0.97
+  path_length_m_mean: 10.263
+  time_to_goal_s_mean: 9.272
+  min_distance_m_mean: 0.969
   min_distance_m_min: -0.208
   time_below_safety_s_mean: 0.013
-  time_intimate_s_mean: 0.125
-  time_personal_s_mean: 1.203
-  fallbacks: 0
-  unsolved_steps: 1102
-  control_steps: 3637
+  time_intimate_s_mean: 0.136
+  time_personal_s_mean: 1.213
+  fallbacks: 1
+  unsolved_steps: 1104
+  control_steps: 3679
   acceptance_rate: 1.0
   scene_draws: 150
 per_run:
@@ -293,7 +293,7 @@ per_run:
   - 1.102
   - 1.083
   - 0.983
-  - 0.452
+  - 0.245
   - 1.087
   - 0.711
   - 1.104
@@ -444,7 +444,7 @@ per_run:
   - 10.137
   - 9.964
   - 9.941
-  - 13.73
+  - 13.378
   - 10.576
   - 11.714
   - 10.128
@@ -595,7 +595,7 @@ per_run:
   - 9.6
   - 8.4
   - 8.4
-  - 11.2
+  - 28.0
   - 9.2
   - 11.2
   - 8.4
@@ -746,7 +746,7 @@ per_run:
   - 8
   - 8
   - 7
-  - 8
+  - 10
   - 6
   - 10
   - 5
@@ -840,5 +840,5 @@ per_run:
   - 14
   - 8
 timing:
-  solve_ms_median: 3.879
-  step_ms_median: 3.888
+  solve_ms_median: 3.152
+  step_ms_median: 3.161
