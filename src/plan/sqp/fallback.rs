@@ -18,18 +18,9 @@ pub(super) fn brake_input(s: &MpcSettings, x: &State) -> Input {
     b.clamp_input(&Input::new(f, 0.0))
 }
 
-/// Braking over the horizon from `x0`.
+/// Braking over the horizon from `x0`, steering held.
 pub(super) fn brake_plan(s: &MpcSettings, x0: &State) -> PreviousPlan {
-    let mut xs = vec![*x0];
-    let mut us = Vec::new();
-    let mut x = *x0;
-    for _ in 0..s.horizon_steps {
-        let u = brake_input(s, &x);
-        x = dynamics::rk4_step(&x, &u, s.dt_s, &s.bicycle);
-        us.push(u);
-        xs.push(x);
-    }
-    (xs, us)
+    brake_rollout(s, x0, None, BrakeSteer::Held)
 }
 
 /// The previous solution shifted by one step (inputs), rolled out from `x0`.
