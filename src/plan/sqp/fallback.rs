@@ -10,6 +10,12 @@ use super::iterate::{Iterate, pos};
 use super::warm::PreviousPlan;
 use nalgebra::Vector2;
 
+/// The penetration (m) of the robot's disc into a wall the wall check ([`WallCheck::passes`])
+/// allows: none. The rows keep `wall_margin_m` (1e-4 m) more, so a plan that meets them to the
+/// stopping test's primal tolerance passes with room; `violation_tol_m` (1e-4 m) would let an
+/// applied plan end 0.04 mm inside a wall (`hermes_react`, `chance` with cv, run 56).
+const WALL_CHECK_PENETRATION_M: f64 = 0.0;
+
 /// The input that brakes towards standstill within one step (bounded), steering held.
 pub(super) fn brake_input(s: &MpcSettings, x: &State) -> Input {
     let b = &s.bicycle;
@@ -192,8 +198,8 @@ impl WallCheck {
     /// plan itself does and, unless it is converged (`solved`), so does braking from its last
     /// state. An unsolved plan that is clear over its horizon may end heading into a wall too
     /// fast to turn or stop; the next step's shifted plan then goes into it.
-    pub fn passes(&self, s: &MpcSettings, solved: bool) -> bool {
-        let tol = s.violation_tol_m;
+    pub fn passes(&self, solved: bool) -> bool {
+        let tol = WALL_CHECK_PENETRATION_M;
         self.brake <= tol || self.own <= tol && (solved || self.tail <= tol)
     }
 
@@ -296,7 +302,7 @@ fn wall_safe(
         return applied;
     }
     let check = WallCheck::of(s, prob, &applied.xs, &applied.us);
-    if check.passes(s, applied.status == SolveStatus::Solved) {
+    if check.passes(applied.status == SolveStatus::Solved) {
         return applied;
     }
     let x0 = prob.x0;
@@ -306,7 +312,7 @@ fn wall_safe(
     let mut best: Option<(f64, PreviousPlan)> = None;
     for p in shifted.into_iter().chain(brakes).flatten() {
         let c = WallCheck::of(s, prob, &p.0, &p.1);
-        if c.passes(s, false) {
+        if c.passes(false) {
             return Applied::of_plan(SolveStatus::Fallback, p);
         }
         if c.least() < best.as_ref().map_or(check.least(), |b| b.0) {
@@ -314,7 +320,9 @@ fn wall_safe(
         }
     }
     match best {
-        Some((_, p)) if check.own > s.violation_tol_m => Applied::of_plan(SolveStatus::Fallback, p),
+        Some((_, p)) if check.own > WALL_CHECK_PENETRATION_M => {
+            Applied::of_plan(SolveStatus::Fallback, p)
+        }
         _ => applied,
     }
 }

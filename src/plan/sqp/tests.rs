@@ -477,10 +477,10 @@ fn the_wall_check_measures_the_plan_braking_after_its_first_input_and_braking_at
     // which certificate a plan needs: a converged plan its own roll-out, an unsolved one
     // also braking from its end, unless braking after its first input keeps clear
     let w = |own: f64, brake: f64, tail: f64| super::fallback::WallCheck { own, brake, tail };
-    assert!(w(0.0, 0.0, 1.0).passes(&s, false));
-    assert!(w(1.0, 0.0, 1.0).passes(&s, false));
-    assert!(w(0.0, 1.0, 0.0).passes(&s, false));
-    assert!(!w(0.0, 1.0, 1.0).passes(&s, false));
-    assert!(w(0.0, 1.0, 1.0).passes(&s, true));
-    assert!(!w(1.0, 1.0, 0.0).passes(&s, true));
+    assert!(w(0.0, 0.0, 1.0).passes(false));
+    assert!(w(1.0, 0.0, 1.0).passes(false));
+    assert!(w(0.0, 1.0, 0.0).passes(false));
+    assert!(!w(0.0, 1.0, 1.0).passes(false));
+    assert!(w(0.0, 1.0, 1.0).passes(true));
+    assert!(!w(1.0, 1.0, 0.0).passes(true));
 }
