@@ -287,9 +287,10 @@ pub(super) fn decide(
 }
 
 /// `applied`, unless applying it leaves the robot no way to stay clear of a wall
-/// ([`WallCheck::passes`]) while the shifted previous plan or braking does: then the first of
-/// those that does (status [`SolveStatus::Fallback`]). When none does, `applied` if it keeps
-/// clear over its horizon, else the one of the three that goes least far into a wall. A
+/// ([`WallCheck::passes`]) while the shifted previous plan or braking (one of the
+/// [`brake_steers`]) does: then the first of those that does (status
+/// [`SolveStatus::Fallback`]). When none does, `applied` if it keeps clear over its horizon,
+/// else whichever of `applied` and those candidates goes least far into a wall. A
 /// converged plan that keeps clear of every wall is never replaced; a scene without walls is
 /// never touched.
 fn wall_safe(
