@@ -366,7 +366,6 @@ impl Problem {
         }
     }
 
-    /// Wall rows per step: the fixed half-planes, then the segments.
     /// Whether the path through `points` (the robot's positions over the horizon, `p_0`
     /// first) crosses a wall segment, i.e. passes through a thin wall.
     pub fn path_crosses_a_segment(&self, points: &[Vector2<f64>]) -> bool {
@@ -375,6 +374,7 @@ impl Problem {
             .any(|w| self.segments.iter().any(|g| crosses(g, &w[0], &w[1])))
     }
 
+    /// Wall rows per step: the fixed half-planes, then the segments.
     pub fn num_walls(&self) -> usize {
         self.walls.len() + self.segments.len()
     }
