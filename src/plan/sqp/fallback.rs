@@ -299,11 +299,16 @@ fn wall_safe(
     warm: Option<&PreviousPlan>,
     applied: Applied,
 ) -> Applied {
-    if prob.num_walls() == 0 {
+    let solved = applied.status == SolveStatus::Solved;
+    // the common case first: no walls, or a converged plan clear of them (then the check's
+    // braking roll-outs are not needed: such a plan passes)
+    if prob.num_walls() == 0
+        || solved && wall_violation(s, prob, &applied.xs) <= WALL_CHECK_PENETRATION_M
+    {
         return applied;
     }
     let check = WallCheck::of(s, prob, &applied.xs, &applied.us);
-    if check.passes(applied.status == SolveStatus::Solved) {
+    if check.passes(solved) {
         return applied;
     }
     let x0 = prob.x0;
