@@ -183,7 +183,10 @@ impl OcpInstance {
         };
         OcpInstance {
             step,
-            settings: s.clone(),
+            settings: MpcSettings {
+                slack_penalty: report.slack_penalty,
+                ..s.clone()
+            },
             x0: st(&prob.x0),
             goal: [prob.goal[0], prob.goal[1]],
             reference: st(&prob.xref),

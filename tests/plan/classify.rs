@@ -493,3 +493,41 @@ fn the_phase_one_solve_converges_on_proved_infeasible_scenes() {
     eprintln!("{certified} of {proved} certified; the default skipped {skipped_qps} QPs");
     assert!(skipped_qps as usize >= proved, "{skipped_qps} QPs skipped");
 }
+
+/// The same scene with a penalty of 10: too low to be exact (the solve ends with 0.25 m of
+/// slack), but phase 1 finds a plan meeting every row, and the NLP solved again from it with
+/// the penalty raised 100-fold (feasibility restoration) converges without slack. Before the
+/// restoration the step ended `SolvedWithSlack`, as it still does without phase 1.
+#[test]
+fn a_feasible_step_with_an_inexact_slack_penalty_is_restored_to_a_plan_without_slack() {
+    let s = MpcSettings {
+        constraint: ConstraintSpec::Hard {
+            sigma_multiple: 1.0,
+        },
+        slack_penalty: 10.0,
+        ..MpcSettings::default()
+    };
+    let f = forecast(&s, [2.0, 0.0], [0.0, 0.0]);
+    let req = request(robot(1.5), &f, &[]);
+    let without = MpcSettings {
+        phase1_check: Phase1Check::Off,
+        ..s.clone()
+    };
+    let mut plain = Mpc::new(without).expect("valid settings");
+    let first = plain.step(&req);
+    assert_eq!(first.status, SolveStatus::SolvedWithSlack);
+    assert!(plain.last_report().expect("a report").max_slack_m > 0.1);
+
+    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+    let out = mpc.step(&req);
+    assert_eq!(out.status, SolveStatus::Solved);
+    assert_eq!(out.unsolved, None);
+    assert!(out.violations.is_empty(), "{:?}", out.violations);
+    let report = mpc.last_report().expect("a report");
+    assert!(report.max_slack_m <= s_tol());
+    let raised = s.slack_penalty * crowdspec::plan::sqp::RESTORATION_PENALTY_FACTOR;
+    assert_eq!(report.slack_penalty, raised);
+    // the export states the problem the plan and its multipliers solve
+    let inst = crowdspec::plan::export::OcpInstance::from_step(0, &s, &out, report);
+    assert_eq!(inst.settings.slack_penalty, raised);
+}

@@ -31,6 +31,7 @@ mod step;
 #[cfg(test)]
 mod tests;
 mod warm;
+pub use phase1::RESTORATION_PENALTY_FACTOR;
 
 use std::time::Instant;
 
@@ -82,6 +83,10 @@ pub struct SolveReport {
     /// The iterate the solve started from (the shifted warm start, the cold roll-out or, after
     /// a multi-start, the guess of the kept solve).
     pub start: Iterate,
+    /// The collision rows' slack penalty of the kept solve: `MpcSettings::slack_penalty`, or
+    /// after a feasibility restoration the raised one (the problem the plan and multipliers
+    /// are a solution of).
+    pub slack_penalty: f64,
 }
 
 /// What one control step leaves for the next: the plan for the warm start, the applied input
@@ -274,7 +279,9 @@ impl Mpc {
             st = self.sampled_rescue(req, st);
         }
         if multistart::needs_rescue(&self.s, &st) && self.wants_phase1(&mut st) {
-            self.phase1(req, &mut st);
+            if let Some(feasible) = self.phase1(req, &mut st) {
+                st = self.restore(req, st, feasible);
+            }
         }
         st
     }
@@ -295,8 +302,10 @@ impl Mpc {
     }
 
     /// The phase-1 solve from `st`'s plan ([`phase1`]): sets `st.locally_infeasible` when it
-    /// converges with slack; its QPs and QP time are counted in `st`.
-    fn phase1(&mut self, req: &PlanRequest<'_>, st: &mut StepState) {
+    /// converges with slack; its QPs and QP time are counted in `st`. Returns its plan when
+    /// that meets every row (converged or not): the step is feasible, and its slack was the
+    /// price of a penalty too low to be exact.
+    fn phase1(&mut self, req: &PlanRequest<'_>, st: &mut StepState) -> Option<Iterate> {
         let s1 = phase1::settings(&self.s);
         let mut p = start_from(&s1, req, &self.memory, &mut self.qp, st, st.it.clone());
         p.kkt_floor = phase1::kkt_floor(&self.s);
@@ -304,6 +313,32 @@ impl Mpc {
         st.qps += p.qps;
         st.qp_time_s += p.qp_time_s;
         st.locally_infeasible = p.converged && multistart::needs_rescue(&s1, &p);
+        (p.it.all_finite() && multistart::respects_rows(&s1, &p)).then_some(p.it)
+    }
+
+    /// Feasibility restoration with an exact penalty: the NLP solved again from `feasible`
+    /// (a plan meeting every row, found by phase 1) with the collision slack penalty raised by
+    /// [`phase1::RESTORATION_PENALTY_FACTOR`] ([`phase1::restoration_settings`]). Kept when it
+    /// is clean, or when it meets every row without converging while `first` does not
+    /// (the rule of the sampled rescue); the QPs and QP time of both solves are counted.
+    fn restore(&mut self, req: &PlanRequest<'_>, first: StepState, feasible: Iterate) -> StepState {
+        let sr = phase1::restoration_settings(&self.s);
+        let cand = solve_from(&sr, req, &self.memory, &mut self.qp, &first, feasible);
+        let (qps, qp_time_s) = (first.qps + cand.qps, first.qp_time_s + cand.qp_time_s);
+        let better = multistart::clean(&sr, &cand)
+            || (multistart::respects_rows(&sr, &cand)
+                && !multistart::respects_rows(&self.s, &first));
+        let mut kept = if better {
+            StepState {
+                proved_infeasible: first.proved_infeasible,
+                ..cand
+            }
+        } else {
+            first
+        };
+        kept.qps = qps;
+        kept.qp_time_s = qp_time_s;
+        kept
     }
 
     /// The sampled search ([`sampled::search`]) around the plan `first` ended with, then
@@ -447,6 +482,7 @@ impl Mpc {
             layout: l,
             multipliers,
             start: st.start,
+            slack_penalty: st.slack_penalty,
         });
         StepOutcome {
             input,

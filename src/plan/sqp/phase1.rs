@@ -45,3 +45,21 @@ pub(super) fn settings(s: &MpcSettings) -> MpcSettings {
 pub(super) fn kkt_floor(s: &MpcSettings) -> f64 {
     s.slack_penalty
 }
+
+/// Factor on the collision rows' slack penalty for the restoration solve that follows a phase 1 ending
+/// with a plan that meets every row: that plan shows the step feasible, so a solve that
+/// ended with slack had a penalty below its rows' multipliers (not exact). Measured in
+/// `book/src/planner.md`.
+pub const RESTORATION_PENALTY_FACTOR: f64 = 100.0;
+
+/// The restoration solve's settings: `s` with the collision rows' slack penalty raised by
+/// [`RESTORATION_PENALTY_FACTOR`] and no further rescue inside it. The wall rows' penalty
+/// (`wall_slack_penalty`, 1e6 by default) stays: it is already that high.
+pub(super) fn restoration_settings(s: &MpcSettings) -> MpcSettings {
+    let mut r = s.clone();
+    r.slack_penalty *= RESTORATION_PENALTY_FACTOR;
+    r.multi_start_max = 0;
+    r.rescue_samples = 0;
+    r.phase1_check = super::super::settings::Phase1Check::Off;
+    r
+}

@@ -90,6 +90,9 @@ pub(super) struct StepState {
     /// [`crate::plan::classify::proved_infeasible`] of `prob`, once it has been run (by the
     /// phase-1 decision), so that the step's classification does not run it again.
     pub proved_infeasible: Option<bool>,
+    /// The collision rows' slack penalty of the solve this state holds: the settings', or
+    /// the raised one of a feasibility restoration (`phase1::restoration_settings`).
+    pub slack_penalty: f64,
 }
 
 /// The `x_0` Jacobians of the rows that see the current state: the first dynamics rows
@@ -189,6 +192,7 @@ impl StepState {
             first,
             locally_infeasible: false,
             proved_infeasible: None,
+            slack_penalty: s.slack_penalty,
         }
     }
 
