@@ -181,6 +181,22 @@ impl WorkingSet {
         (self.nd..self.in_w.len()).all(|r| !self.misplaced(r, nv, sol, az_new, b))
     }
 
+    /// Put every slack whose sign row is in W exactly on its bound, 0. The factorisation's
+    /// regularisation leaves it about 1e-10 off, and at the sign row's multiplier (the slack
+    /// penalty, 1e4 or 1e6) that alone is a complementarity product of 1e-6 to 1e-4, above
+    /// `kkt_complementarity_tol`, which no later QP step could lower enough for the line
+    /// search to see it.
+    fn snap_slacks(&self, l: &Layout, z: &mut [f64]) {
+        for k in 1..=l.n {
+            if self.in_w[l.slack_row(k)] {
+                z[l.s(k)] = 0.0;
+            }
+            if l.has_walls() && self.in_w[l.wall_slack_row(k)] {
+                z[l.w(k)] = 0.0;
+            }
+        }
+    }
+
     /// The multipliers of all rows from a KKT solution (inequality ones clipped at 0).
     fn multipliers(&self, nv: usize, sol: &[f64]) -> Vec<f64> {
         let mut yn = vec![0.0; self.in_w.len()];
@@ -278,6 +294,8 @@ fn settled(
 ) -> Vec<(Vec<f64>, Vec<f64>)> {
     let (l, z, b) = (inp.l, inp.z, &inp.rows.b);
     let (nv, nr) = (l.num_vars(), l.num_rows());
+    let mut zn = zn;
+    ws.snap_slacks(l, &mut zn);
     let trial = Iterate::from_z(l, &zn, &inp.it.xs[0]);
     let mut rhs2 = rhs;
     for (r, v) in nonlinear_rows(inp.s, l, inp.prob, inp.slots, &trial) {
@@ -287,7 +305,8 @@ fn settled(
     }
     let mut out = vec![(zn, ws.multipliers(nv, sol))];
     if let Some(s2) = kkt.solve(&rhs2) {
-        let zs: Vec<f64> = (0..nv).map(|j| z[j] + s2[j]).collect();
+        let mut zs: Vec<f64> = (0..nv).map(|j| z[j] + s2[j]).collect();
+        ws.snap_slacks(l, &mut zs);
         let azs = a_mul(&inp.rows.trip, nr, &zs);
         if ws.all_placed(nv, &s2, &azs, b) {
             out.push((zs, ws.multipliers(nv, &s2)));

@@ -484,3 +484,49 @@ fn the_wall_check_measures_the_plan_braking_after_its_first_input_and_braking_at
     assert!(w(0.0, 1.0, 1.0).passes(true));
     assert!(!w(1.0, 1.0, 0.0).passes(true));
 }
+
+/// After one QP of a free-space step every slack sign is active (multiplier about the
+/// penalty, 1e4), so the active-set Newton step's working set holds them. Its candidates put
+/// each of those slacks exactly on 0. Without that the factorisation's regularisation (1e-8)
+/// leaves it off: here by -5e-20, in corridor steps by up to +7e-10 m, a complementarity
+/// product of 7e-6 at 1e4 (7e-4 at the wall penalty 1e6), above `kkt_complementarity_tol`,
+/// which left Newton points with stationarity 1e-9 unconverged after two failed line
+/// searches.
+#[test]
+fn a_newton_step_puts_its_working_slacks_exactly_on_their_bound() {
+    let s = MpcSettings {
+        max_sqp_iterations: 1,
+        active_set_newton: false,
+        ..MpcSettings::default()
+    };
+    let mut st = free_step(&s);
+    st.solve(&s, &mut None);
+    let y = st.y.clone().expect("the QP's multipliers");
+    let l = st.layout;
+    assert!(
+        (1..=l.n).all(|k| y[l.slack_row(k)] > 1e3),
+        "slack signs active"
+    );
+    let raw = super::hessian::hessian_blocks(&s, &l, &st.prob, &st.it, &st.slots, &st.curvature);
+    let cands = super::newton::candidates(&super::newton::NewtonInput {
+        s: &s,
+        l: &l,
+        prob: &st.prob,
+        it: &st.it,
+        slots: &st.slots,
+        cost_p: &st.cost_p,
+        q: &st.q,
+        rows: &st.rows,
+        z: &st.z,
+        y: &y,
+        raw: &raw,
+    });
+    assert!(!cands.is_empty(), "the working set settles");
+    for (zn, yn) in &cands {
+        for k in 1..=l.n {
+            assert_eq!(zn[l.s(k)], 0.0, "slack {k}");
+        }
+        let r = kkt::residual(&l, &st.cost_p, &st.q, &st.rows, zn, yn, 1.0);
+        assert!(r.complementarity <= 1e-12, "{r:?}");
+    }
+}
