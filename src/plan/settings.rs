@@ -57,11 +57,13 @@ pub struct MpcSettings {
     /// `kkt_primal_tol`, a plan that touches a wall exactly would leave executed states up to
     /// ~1e-8 m inside it by round-off (measured in the head-on corridor).
     pub wall_margin_m: f64,
-    /// SQP iteration cap (QPs per control step). Default 80: the steps that reach it converge
-    /// only linearly (`book/src/planner.md`), and on the shipped corridor scenarios (150 runs
-    /// each) 80 instead of 40 QPs lower the not-converged steps from 4.83 / 1.93 / 4.73 / 0.13 %
-    /// to 2.64 / 1.40 / 1.63 / 0.03 % (following / head-on / overtaking / crossing), with the
-    /// canonical benchmark's counts unchanged (no step of it reaches 40).
+    /// SQP iteration cap (QPs per control step). Default 120: the steps that reach it converge
+    /// only linearly (`book/src/planner.md`). On the shipped corridor scenarios (150 runs each;
+    /// following / head-on / overtaking / crossing) 80 instead of 40 QPs lowered the
+    /// not-converged steps from 4.83 / 1.93 / 4.73 / 0.13 % to 2.64 / 1.40 / 1.63 / 0.03 %, and
+    /// with the feasibility restoration and exact Newton slacks 120 instead of 80 lower them
+    /// from 1.47 / 0.77 / 1.43 / 0.03 % to 0.72 / 0.49 / 0.71 / 0.03 %, the canonical
+    /// benchmark's hard and chance rows unchanged (no step of them reaches 40).
     pub max_sqp_iterations: u32,
     /// Stationarity tolerance of the KKT stopping test, relative to `1 + |grad f|_inf`. Default 1e-3
     /// (the residual left by a QP solved to 1e-6 times the Lagrangian curvature sits near 1e-4).
@@ -179,7 +181,7 @@ impl Default for MpcSettings {
             slack_penalty: 1e4,
             wall_slack_penalty: 1e6,
             wall_margin_m: 1e-4,
-            max_sqp_iterations: 80,
+            max_sqp_iterations: 120,
             kkt_stationarity_tol: 1e-3,
             kkt_primal_tol: 1e-5,
             kkt_complementarity_tol: 1e-5,

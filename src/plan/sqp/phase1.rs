@@ -19,6 +19,7 @@ pub const COST_SCALE: f64 = 1e-6;
 /// with dynamics defects of 1e-5 to 1e-2 m). It runs only on steps that end with slack. With the
 /// NLP's 80 QPs, a phase 1 of 80 instead of 160 leaves 3.52 / 1.83 / 2.13 % of the corridor
 /// scenarios' steps not converged instead of 2.64 / 1.40 / 1.63 % (`book/src/planner.md`).
+/// With the NLP's cap at 120 (`MpcSettings::max_sqp_iterations`) phase 1 gets 240.
 pub const QP_BUDGET_FACTOR: u32 = 2;
 
 /// The phase-1 problem's settings: `s` with the cost weights scaled by [`COST_SCALE`] (the
