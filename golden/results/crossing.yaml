@@ -814,5 +814,5 @@ per_run:
   - 0
   - 0
 timing:
-  solve_ms_median: 1.396
-  step_ms_median: 1.402
+  solve_ms_median: 1.041
+  step_ms_median: 1.046
