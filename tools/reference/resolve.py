@@ -42,6 +42,12 @@ NX, NU = 7, 2
 IPOPT_TOL = 1e-8
 # FATROP's tolerance for the timing comparison (our QPs are solved to 1e-6).
 FATROP_TOL_DEFAULT = 1e-6
+# The same-basin IPOPT solve: started from our solution with the barrier parameter this small
+# and our point pushed this little into the interior, so that it stays in our solution's basin
+# (IPOPT's defaults, mu_init 0.1 and bound_push 1e-2, move the start far enough to reach
+# another local optimum: measured in book/src/planner-bench.md).
+WARM_MU_INIT = 1e-8
+WARM_BOUND_PUSH = 1e-10
 # IPOPT "finds a lower cost" when our objective exceeds IPOPT's by more than this, relative...
 LOWER_REL = 1e-6
 # ...and by more than this absolutely (near the goal the objective is ~1e-8 and its relative
@@ -324,12 +330,16 @@ class Template:
                 # runs in a temporary folder when --jit is given
                 opts.update({"jit": True, "compiler": "shell",
                              "jit_options": {"flags": ["-O2"], "verbose": False}})
-            if name == "ipopt":
+            if name in ("ipopt", "ipopt_warm"):
                 opts["ipopt"] = {"tol": tol, "print_level": 0, "max_iter": 3000, "sb": "yes"}
+                if name == "ipopt_warm":
+                    opts["ipopt"].update({"mu_init": WARM_MU_INIT, "bound_push": WARM_BOUND_PUSH,
+                                          "bound_frac": WARM_BOUND_PUSH})
             else:
                 opts.update({"structure_detection": "auto", "equality": self.equality,
                              "fatrop": {"tol": tol, "print_level": 0, "max_iter": 3000}})
-            self.solvers[key] = ca.nlpsol(name, name, nlp, opts)
+            plugin = "ipopt" if name == "ipopt_warm" else name
+            self.solvers[key] = ca.nlpsol(name, plugin, nlp, opts)
         return self.solvers[key]
 
 
@@ -446,8 +456,10 @@ def run_solver(ocp, solver, start):
     }
 
 
-def ipopt_solve(ocp, start):
-    return run_solver(ocp, ocp.t.solver("ipopt", IPOPT_TOL, False), start)
+def ipopt_solve(ocp, start, warm=False):
+    """IPOPT from `start`: with its default start-up, or (`warm`) kept in `start`'s basin."""
+    name = "ipopt_warm" if warm else "ipopt"
+    return run_solver(ocp, ocp.t.solver(name, IPOPT_TOL, False), start)
 
 
 def fatrop_solve(ocp, start, tol, jit=False):
@@ -498,6 +510,13 @@ def resolve_instance(name, inst, args):
     diff = row["our_objective"] - ip["objective"]
     row["rel_diff"] = diff / max(abs(row["our_objective"]), 1e-300)
     row["ipopt_lower"] = bool(ip["ok"] and row["rel_diff"] > LOWER_REL and diff > LOWER_ABS)
+    # the same question in our solution's basin: is our point a local optimum?
+    iw = ipopt_solve(ocp, ours, warm=True)
+    diff_w = row["our_objective"] - iw["objective"]
+    row["ipopt_warm_ok"], row["ipopt_warm_objective"] = iw["ok"], iw["objective"]
+    row["rel_diff_warm"] = diff_w / max(abs(row["our_objective"]), 1e-300)
+    row["ipopt_warm_lower"] = bool(iw["ok"] and row["rel_diff_warm"] > LOWER_REL
+                                   and diff_w > LOWER_ABS)
     if not args.no_fatrop:
         start = inst.get("initial_guess") or ours
         fa = fatrop_solve(Ocp(inst, composed=True), start, args.fatrop_tol, args.jit)
@@ -575,8 +594,20 @@ def summarize(rows, label):
     for r in (r for r in lower_a if r["mode"] == "sqp"):
         lines.append(
             f"  lower: {r['episode']} step {r['step']} ({r['status']}): ours {r['our_objective']:.9g},"
-            f" IPOPT {r['ipopt_objective']:.9g}, rel {r['rel_diff']:.2e}"
+            f" IPOPT {r['ipopt_objective']:.9g}, rel {r['rel_diff']:.2e}; in our basin "
+            f"(mu_init {WARM_MU_INIT:g}) {r['ipopt_warm_objective']:.9g}, rel "
+            f"{r['rel_diff_warm']:.2e}"
         )
+    lw_c = [r for r in conv if r["ipopt_warm_lower"]]
+    bad_w = [r for r in rows if not r["ipopt_warm_ok"]]
+    rdw = sorted(r["rel_diff_warm"] for r in conv if r["ipopt_warm_ok"])
+    lines.append(
+        f"IPOPT kept in our solution's basin (mu_init {WARM_MU_INIT:g}, bound_push "
+        f"{WARM_BOUND_PUSH:g}) finds a lower objective by more than {LOWER_REL:g} relative: "
+        f"{len(lw_c)} of {len(conv)} converged ({len(bad_w)} of {len(rows)} such solves did not "
+        f"converge)" + (f"; relative difference on converged: min {rdw[0]:.2e}, median "
+                         f"{median(rdw):.2e}, max {rdw[-1]:.2e}" if rdw else "")
+    )
     for what, sub in (("converged instances", conv), ("RTI steps (one QP)", qp_solved)):
         lines += timing_lines(what, sub)
     fat_bad = [r for r in rows if "fatrop_ok" in r and not r["fatrop_ok"]]
@@ -600,7 +631,8 @@ def summarize(rows, label):
 
 
 COLUMNS = ["episode", "step", "status", "our_cost", "ipopt_cost", "our_objective",
-           "ipopt_objective", "rel_diff", "ipopt_status", "ipopt_lower", "our_time_s", "fatrop_time_s",
+           "ipopt_objective", "rel_diff", "ipopt_status", "ipopt_lower", "ipopt_warm_objective",
+           "rel_diff_warm", "ipopt_warm_lower", "our_time_s", "fatrop_time_s",
            "fatrop_status", "ipopt_time_s", "cost_rel_err", "defect_diff", "defect_max",
            "zero_slack_ipopt_warm", "zero_slack_ipopt_cold", "feasible_hard_warm",
            "feasible_hard_cold"]
