@@ -349,3 +349,54 @@ fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
         );
     }
 }
+
+/// The KKT test accepts stationarity up to 1e-3 (relative), but a converged step gets one
+/// polishing Newton step, so that converged plans sit at their basin's optimum: in the
+/// canonical 20-pedestrian closed loop, every converged hard and chance step ends with
+/// stationarity at most 1e-6, and the CBF's (whose reduced Hessian is often indefinite, so the
+/// Newton step is refused) at most 1e-5 in all but a few. Without the polish: 6, 7 and 18
+/// converged steps above 1e-6, the worst 9e-5, 6e-5 and 6e-4.
+#[test]
+fn converged_steps_are_polished_to_a_small_stationarity() {
+    let scene = crowdspec::plan::bench::canonical_scene(20, 1);
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    for (name, constraint) in crowdspec::plan::bench::bench_constraints() {
+        let s = MpcSettings {
+            constraint: constraint.clone(),
+            ..MpcSettings::default()
+        };
+        let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+        let mut x = State::zeros();
+        let (mut converged, mut above, mut worst) = (0, 0, 0.0f64);
+        for step in 0..40 {
+            let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
+            let req = PlanRequest {
+                x0: x,
+                goal,
+                forecast: &f,
+                pedestrian_radius_m: &radii,
+                half_planes: &[],
+                wall_segments: &[],
+            };
+            let out = mpc.step(&req);
+            let stationarity = mpc.last_report().expect("report").kkt.stationarity;
+            if out.status == SolveStatus::Solved {
+                converged += 1;
+                above += usize::from(stationarity > 1e-6);
+                worst = worst.max(stationarity);
+            }
+            x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        }
+        assert!(converged >= 30, "{name}: {converged} converged steps");
+        if name == "cbf" {
+            assert!(
+                above * 5 <= converged,
+                "{name}: {above} of {converged} above 1e-6"
+            );
+            assert!(worst <= 1e-4, "{name}: worst stationarity {worst:e}");
+        } else {
+            assert_eq!(above, 0, "{name}: worst stationarity {worst:e}");
+        }
+    }
+}

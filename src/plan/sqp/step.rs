@@ -25,6 +25,12 @@ use crate::scenario::{ConstraintSpec, SolverMode};
 /// Line searches that may fail in a row (each from the same iterate, the second with the
 /// strict QP tolerance and the new multipliers' Hessian) before a control step stops its QPs.
 const MAX_FAILED_SEARCHES: u32 = 2;
+/// Stationarity above which a converged point gets one polishing Newton step
+/// ([`StepState::polish`]). Measured on the OCP exports of `corridor_following` run 4
+/// (`tools/reference/resolve.py`): without it IPOPT kept in our solution's basin found a lower
+/// objective by more than 1e-6 relative in 3 of 28 converged steps (at most 3.2e-6), with it in
+/// none; `bench planner`'s QP counts are unchanged.
+const POLISH_STATIONARITY: f64 = 1e-6;
 
 /// Everything one control step works on. Built by [`StepState::new`], advanced by
 /// [`StepState::solve`], consumed by the step's report.
@@ -205,6 +211,7 @@ impl StepState {
         );
         loop {
             if self.stop_test(s) {
+                self.polish(s);
                 self.converged = true;
                 return;
             }
@@ -224,6 +231,39 @@ impl StepState {
             }
             self.relinearise(s);
         }
+    }
+
+    /// At a point the KKT test accepts with stationarity above [`POLISH_STATIONARITY`], one
+    /// more active-set Newton step (when the Newton phase is on): kept only when the KKT test
+    /// still passes there with lower stationarity, else the accepted point stands. The
+    /// stationarity tolerance (1e-3) lets converged plans stop up to 3e-6 above the optimum of
+    /// their basin; the Newton step, quadratically convergent there, closes that gap.
+    fn polish(&mut self, s: &MpcSettings) {
+        if !self.newton
+            || self.rti
+            || self.kkt.stationarity <= POLISH_STATIONARITY
+            || self.y.is_none()
+            || self.newton_tries >= MAX_NEWTON_TRIES
+        {
+            return;
+        }
+        let saved = (
+            self.it.clone(),
+            self.y.clone(),
+            self.curvature.clone(),
+            self.kkt,
+        );
+        let raw = self.exact_blocks(s);
+        if !self.newton_step(s, &raw) {
+            return;
+        }
+        self.relinearise(s);
+        if self.stop_test(s) && self.kkt.stationarity < saved.3.stationarity {
+            return;
+        }
+        self.newton_steps -= 1;
+        (self.it, self.y, self.curvature, self.kkt) = saved;
+        self.relinearise(s);
     }
 
     /// The Lagrangian's exact stage blocks at the iterate, with the current curvature
