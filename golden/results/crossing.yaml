@@ -814,5 +814,5 @@ per_run:
   - 0
   - 0
 timing:
-  solve_ms_median: 1.041
-  step_ms_median: 1.046
+  solve_ms_median: 1.213
+  step_ms_median: 1.217
