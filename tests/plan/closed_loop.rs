@@ -400,3 +400,52 @@ fn converged_steps_are_polished_to_a_small_stationarity() {
         }
     }
 }
+
+/// RTI's feedback is one solve with the KKT factorisation prepared at the predicted state
+/// (`plan::sqp`'s `rti` module), falling back to a full QP solve when the active set changed.
+/// In the canonical 20-pedestrian closed loop with the measured state off the prediction by up
+/// to 1 cm and 1 cm/s at every step, most feedbacks need no QP (an RTI step then counts one
+/// QP, the preparation's): measured 38, 37 and 36 of 40 (hard, chance, CBF); with 5 cm, 37,
+/// 27 and 22.
+#[test]
+fn rti_feedback_keeps_the_prepared_active_set_under_small_state_errors() {
+    let scene = crowdspec::plan::bench::canonical_scene(20, 1);
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    for (name, constraint) in crowdspec::plan::bench::bench_constraints() {
+        let s = MpcSettings {
+            constraint: constraint.clone(),
+            mode: SolverMode::Rti,
+            ..MpcSettings::default()
+        };
+        let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+        let mut x = State::zeros();
+        let (mut parametric, mut seed) = (0, 12345u64);
+        for step in 0..40 {
+            let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
+            let req = PlanRequest {
+                x0: x,
+                goal,
+                forecast: &f,
+                pedestrian_radius_m: &radii,
+                half_planes: &[],
+                wall_segments: &[],
+            };
+            let out = mpc.step(&req);
+            parametric += usize::from(out.sqp_iterations == 1);
+            x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+            // the plant is off the model: px, py and vx by up to 1 cm (1 cm/s) per step
+            for i in [0usize, 1, 3] {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let u = ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
+                x[i] += 1e-2 * u;
+            }
+        }
+        assert!(
+            parametric >= 32,
+            "{name}: {parametric} of 40 feedbacks without a QP"
+        );
+    }
+}

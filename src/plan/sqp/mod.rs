@@ -26,6 +26,7 @@ mod merit;
 mod multistart;
 mod newton;
 mod phase1;
+mod rti;
 mod sampled;
 mod step;
 #[cfg(test)]
@@ -394,7 +395,7 @@ impl Mpc {
             &mut self.qp,
             None,
         );
-        let prepared = st.prepare_rti(&self.s);
+        let prepared = st.prepare_rti(&self.s, &mut self.qp);
         let t_feedback = Instant::now();
         st.feedback_rti(&self.s, &mut self.qp, prepared, &req.x0);
         (st, t_feedback)

@@ -24,8 +24,8 @@ const NEWTON_WORKING_SET_ROUNDS: usize = 4;
 /// A row the last QP made active enters the first working set when its multiplier exceeds
 /// this times [`kkt::multiplier_scale`] and its residual is below [`ACTIVE_RESIDUAL`] (m).
 /// (Before, the scale was `1 + |y|_inf`, about 1e4 from the slack signs: 1e-2 absolute.)
-const ACTIVE_MULTIPLIER: f64 = 1e-6;
-const ACTIVE_RESIDUAL: f64 = 1e-4;
+pub(super) const ACTIVE_MULTIPLIER: f64 = 1e-6;
+pub(super) const ACTIVE_RESIDUAL: f64 = 1e-4;
 /// A working row leaves when its new multiplier is below minus this times
 /// [`kkt::multiplier_scale`].
 const LEAVING_MULTIPLIER: f64 = 1e-8;
@@ -71,14 +71,14 @@ fn a_mul(trip: &[(usize, usize, f64)], nr: usize, v: &[f64]) -> Vec<f64> {
 }
 
 /// The factorised KKT matrix of one working set, with its unregularised upper triangle.
-struct Factored {
+pub(super) struct Factored {
     exact: Triplets,
     fact: QDLDLFactorisation,
 }
 
 impl Factored {
     /// Build and factorise; none unless the inertia shows the reduced Hessian positive definite.
-    fn new(
+    pub(super) fn new(
         hess: &Triplets,
         trip: &[(usize, usize, f64)],
         widx: &[usize],
@@ -110,7 +110,7 @@ impl Factored {
 
     /// Solve with iterative refinement until the residual stops shrinking (it reaches rounding
     /// level within a few sweeps, the regularisation being tiny); none unless it is small.
-    fn solve(&mut self, rhs0: &[f64]) -> Option<Vec<f64>> {
+    pub(super) fn solve(&mut self, rhs0: &[f64]) -> Option<Vec<f64>> {
         let mut x = rhs0.to_vec();
         self.fact.solve(&mut x);
         let scale = 1.0 + rhs0.iter().fold(0.0f64, |m, v| m.max(v.abs()));

@@ -19,6 +19,7 @@ use super::hessian::{self, RawBlock};
 use super::iterate::{CurvatureMultipliers, Iterate, KktResidual};
 use super::merit::{self, Merit};
 use super::newton::{self, MAX_NEWTON_REJECTS, MAX_NEWTON_TRIES, NewtonInput};
+use super::rti::Parametric;
 use super::{Memory, Patterns, fallback, kkt, warm};
 use crate::scenario::{ConstraintSpec, SolverMode};
 
@@ -89,6 +90,8 @@ pub(super) struct StepState {
     pub newton_steps: u32,
     /// Per QP: the KKT residual before it and the accepted step length.
     pub trace: Vec<(KktResidual, f64)>,
+    /// RTI feedbacks answered by the prepared active set ([`super::rti`]) without a QP solve.
+    pub parametric_feedbacks: u32,
     /// How the rows of the first horizon step depend on `x_0` (for [`StepState::inject_state`]).
     pub first: FirstStage,
     /// The phase-1 solve from the final plan converged with slack ([`super::phase1`]).
@@ -119,10 +122,12 @@ impl FirstStage {
     }
 }
 
-/// The QP of an RTI step once prepared: its Hessian (triplets) and linear cost.
+/// The QP of an RTI step once prepared: its Hessian (triplets) and linear cost, and (the first
+/// preparation of a step) its solution at the predicted state factorised on its active set.
 pub(super) struct PreparedQp {
     p_trip: Vec<(usize, usize, f64)>,
     q_qp: Vec<f64>,
+    parametric: Option<Parametric>,
 }
 
 impl StepState {
@@ -195,6 +200,7 @@ impl StepState {
             newton_rejected: 0,
             newton_steps: 0,
             trace: Vec::new(),
+            parametric_feedbacks: 0,
             first,
             locally_infeasible: false,
             proved_infeasible: None,
@@ -280,17 +286,39 @@ impl StepState {
     }
 
     /// RTI preparation: the QP's Hessian and linear cost at the iterate (everything but the
-    /// current state, which enters in [`StepState::feedback_rti`]).
-    pub fn prepare_rti(&mut self, s: &MpcSettings) -> PreparedQp {
+    /// current state, which enters in [`StepState::feedback_rti`]), and the QP solved at the
+    /// predicted state with its KKT matrix factorised on the active rows ([`rti`]), so that
+    /// the feedback is one solve with that factorisation.
+    pub fn prepare_rti(&mut self, s: &MpcSettings, qp: &mut Option<QpSolver>) -> PreparedQp {
+        let mut prepared = self.prepare_rti_qp(s);
+        if let Some((z, y)) = self.solve_qp(s, qp, &prepared.p_trip, &prepared.q_qp) {
+            prepared.parametric = Parametric::prepare(
+                &self.layout,
+                &prepared.p_trip,
+                &prepared.q_qp,
+                &self.rows,
+                &z,
+                &y,
+            );
+        }
+        prepared
+    }
+
+    /// The QP's Hessian and linear cost at the iterate (no solve).
+    fn prepare_rti_qp(&mut self, s: &MpcSettings) -> PreparedQp {
         let raw = self.exact_blocks(s);
         let p_trip = hessian::qp_hessian(s, &self.layout, &raw);
         let q_qp = self.centred_cost(&p_trip);
-        PreparedQp { p_trip, q_qp }
+        PreparedQp {
+            p_trip,
+            q_qp,
+            parametric: None,
+        }
     }
 
-    /// RTI feedback: the measured state `x0` into the prepared QP, its solve and full step;
-    /// then, while the plan puts the disc into a wall and `rti_max_qps` allows, another
-    /// preparation and QP at the new iterate.
+    /// RTI feedback: the measured state `x0` into the prepared QP, its solution (the prepared
+    /// active set's when still right, else a full QP solve) and full step; then, while the
+    /// plan puts the disc into a wall and `rti_max_qps` allows, another QP at the new iterate.
     pub fn feedback_rti(
         &mut self,
         s: &MpcSettings,
@@ -300,9 +328,23 @@ impl StepState {
     ) {
         self.inject_state(x0);
         let mut prepared = prepared;
-        while self.rti_qp_step(s, qp, &prepared) {
+        let parametric = prepared
+            .parametric
+            .as_mut()
+            .and_then(|p| p.feedback(&self.layout, &prepared.q_qp, &self.rows));
+        let mut more = match parametric {
+            Some((mut z, y)) => {
+                assemble::tighten_slack(&self.layout, &self.rows, &mut z);
+                self.parametric_feedbacks += 1;
+                self.qp_almost_solved = false;
+                self.take_rti(s, &z, &y)
+            }
+            None => self.rti_qp_step(s, qp, &prepared),
+        };
+        while more {
             self.relinearise(s);
-            prepared = self.prepare_rti(s);
+            prepared = self.prepare_rti_qp(s);
+            more = self.rti_qp_step(s, qp, &prepared);
         }
     }
 
@@ -344,8 +386,14 @@ impl StepState {
             self.failed = true;
             return false;
         };
-        self.it = Iterate::from_z(&self.layout, &zq, &self.prob.x0);
-        self.curvature = CurvatureMultipliers::of_qp(&self.layout, &yq);
+        self.take_rti(s, &zq, &yq)
+    }
+
+    /// Take an RTI QP's solution `(zq, yq)` as the iterate (its full step). Returns whether
+    /// another QP is wanted: only while the plan puts the disc into a wall and QPs are left.
+    fn take_rti(&mut self, s: &MpcSettings, zq: &[f64], yq: &[f64]) -> bool {
+        self.it = Iterate::from_z(&self.layout, zq, &self.prob.x0);
+        self.curvature = CurvatureMultipliers::of_qp(&self.layout, yq);
         // a QP solved to reduced accuracy only is not a solved step
         self.converged = !self.qp_almost_solved;
         self.qps < self.max_qps
@@ -640,7 +688,12 @@ fn initial_iterate(
     let kslots = s.max_pedestrians.min(prob.tracks.len());
     let slots = prob.select(s, &it.xs, kslots);
     if warm_started {
-        warm::nudge(s, prob, &slots, &mut it);
+        let margin = if s.mode == SolverMode::Rti {
+            warm::RTI_NUDGE_MARGIN_M
+        } else {
+            0.0
+        };
+        warm::nudge(s, prob, &slots, margin, &mut it);
     }
     let layout = Layout {
         n: prob.n,

@@ -530,3 +530,28 @@ fn a_newton_step_puts_its_working_slacks_exactly_on_their_bound() {
         assert!(r.complementarity <= 1e-12, "{r:?}");
     }
 }
+
+/// RTI's parametric feedback on the toy NLP's QP (with the steering rate given a unit cost so
+/// that the QP is strictly convex): prepared at its solution (`F = 0.5` on the collision row),
+/// a new right-hand side that keeps the row active moves `F` with it exactly (`b = 0.6`: `F =
+/// 0.6`, multiplier 0.4), and one that makes the row inactive (`b = 1.5`: the unconstrained
+/// `F = 1`) is refused (the kept active set would give the row a negative multiplier), so the
+/// QP is solved in full instead.
+#[test]
+fn the_parametric_rti_feedback_is_the_qp_solution_while_its_active_set_holds() {
+    let l = one_step();
+    let (_, q, mut rows) = toy_nlp(&l);
+    let p_trip = vec![(l.u(0, 0), l.u(0, 0), 1.0), (l.u(0, 1), l.u(0, 1), 1.0)];
+    let (z, y) = toy_point(&l, 0.5, 0.0, 0.5, PENALTY - 0.5);
+    let mut p = super::rti::Parametric::prepare(&l, &p_trip, &q, &rows, &z, &y)
+        .expect("the toy's active set factorises");
+    let c = l.coll_row(1, 0);
+    rows.b[c] = 0.6;
+    let (zf, yf) = p.feedback(&l, &q, &rows).expect("the active set holds");
+    assert!((zf[l.u(0, 0)] - 0.6).abs() < 1e-9, "F = {}", zf[l.u(0, 0)]);
+    assert!(zf[l.s(1)].abs() < 1e-9);
+    assert!((yf[c] - 0.4).abs() < 1e-9, "collision multiplier {}", yf[c]);
+    assert!((yf[l.slack_row(1)] - (PENALTY - 0.4)).abs() < 1e-6);
+    rows.b[c] = 1.5;
+    assert!(p.feedback(&l, &q, &rows).is_none());
+}

@@ -81,11 +81,27 @@ pub(super) fn clamp_to_bounds(prob: &Problem, it: &mut Iterate) {
     }
 }
 
+/// How far outside a pedestrian's inflated disc an RTI warm-start position on the line to the
+/// goal is still nudged (m). An RTI step is one QP, and its exact solution (the parametric
+/// feedback of the `rti` module) keeps a plan that stops straight in front of a pedestrian
+/// exactly symmetric, so the positions of such a plan are never inside the disc; with this
+/// margin they are moved to its side as well. Before the parametric feedback the interior-point
+/// QP's inexactness broke that symmetry by chance (test
+/// `static_pedestrian_on_the_line_is_passed_at_the_margin`).
+pub(super) const RTI_NUDGE_MARGIN_M: f64 = 0.3;
+
 /// Initial-guess symmetry breaking: a warm-start position inside a pedestrian's inflated disc
-/// with the pedestrian (almost) straight ahead on the way to the goal is moved to the disc's
-/// boundary on the right-hand side (the initial guess only; the NLP is unchanged). Without it a
-/// pedestrian exactly on the straight line is a symmetric saddle at which SQP stops the robot.
-pub(super) fn nudge(s: &MpcSettings, prob: &Problem, slots: &[usize], it: &mut Iterate) {
+/// (grown by `margin`) with the pedestrian (almost) straight ahead on the way to the goal is
+/// moved to the disc's boundary on the right-hand side (the initial guess only; the NLP is
+/// unchanged). Without it a pedestrian exactly on the straight line is a symmetric saddle at
+/// which SQP stops the robot. SQP passes `margin` 0, RTI [`RTI_NUDGE_MARGIN_M`].
+pub(super) fn nudge(
+    s: &MpcSettings,
+    prob: &Problem,
+    slots: &[usize],
+    margin: f64,
+    it: &mut Iterate,
+) {
     let p0 = pos(&prob.x0);
     let to_goal = prob.goal - p0;
     let dist = to_goal.norm();
@@ -101,7 +117,7 @@ pub(super) fn nudge(s: &MpcSettings, prob: &Problem, slots: &[usize], it: &mut I
             let r = hard_radius(s.robot_radius_m, track.radius_m, &track.cov_at(k), 1.0);
             let p = pos(&it.xs[k]);
             let rel = p - mu;
-            if rel.norm() >= r {
+            if rel.norm() >= r + margin {
                 continue;
             }
             // pedestrian ahead of the robot and (almost) on the line: |lateral offset| small
