@@ -279,10 +279,11 @@ impl Mpc {
         if self.s.rescue_samples > 0 && multistart::needs_rescue(&self.s, &st) {
             st = self.sampled_rescue(req, st);
         }
-        if multistart::needs_rescue(&self.s, &st) && self.wants_phase1(&mut st) {
-            if let Some(feasible) = self.phase1(req, &mut st) {
-                st = self.restore(req, st, feasible);
-            }
+        if multistart::needs_rescue(&self.s, &st)
+            && self.wants_phase1(&mut st)
+            && let Some(feasible) = self.phase1(req, &mut st)
+        {
+            st = self.restore(req, st, feasible);
         }
         st
     }
