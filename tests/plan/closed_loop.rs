@@ -350,44 +350,58 @@ fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
     }
 }
 
+/// The canonical 20-pedestrian closed loop for 40 steps with settings `s`: `seen` gets each
+/// step's outcome and report, `plant` may move the state after the model's step (a plant off
+/// the model).
+fn canonical_loop(
+    s: &MpcSettings,
+    mut seen: impl FnMut(&crowdspec::plan::StepOutcome, &crowdspec::plan::SolveReport),
+    mut plant: impl FnMut(&mut State),
+) {
+    let scene = crowdspec::plan::bench::canonical_scene(20, 1);
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+    let mut x = State::zeros();
+    for step in 0..40 {
+        let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
+        let req = PlanRequest {
+            x0: x,
+            goal,
+            forecast: &f,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+            wall_segments: &[],
+        };
+        let out = mpc.step(&req);
+        seen(&out, mpc.last_report().expect("report"));
+        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        plant(&mut x);
+    }
+}
+
 /// The KKT test accepts stationarity up to 1e-3 (relative), but a converged step gets one
 /// polishing Newton step, so that converged plans sit at their basin's optimum: in the
 /// canonical 20-pedestrian closed loop, every converged hard and chance step ends with
 /// stationarity at most 1e-6, and the CBF's (whose reduced Hessian is often indefinite, so the
-/// Newton step is refused) at most 1e-5 in all but a few. Without the polish: 6, 7 and 18
-/// converged steps above 1e-6, the worst 9e-5, 6e-5 and 6e-4.
+/// Newton step is refused) at most 1e-4, above 1e-6 in at most a fifth. Without the polish:
+/// 6, 7 and 18 converged steps above 1e-6, the worst 9e-5, 6e-5 and 6e-4.
 #[test]
 fn converged_steps_are_polished_to_a_small_stationarity() {
-    let scene = crowdspec::plan::bench::canonical_scene(20, 1);
-    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
-    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
     for (name, constraint) in crowdspec::plan::bench::bench_constraints() {
         let s = MpcSettings {
-            constraint: constraint.clone(),
+            constraint,
             ..MpcSettings::default()
         };
-        let mut mpc = Mpc::new(s.clone()).expect("valid settings");
-        let mut x = State::zeros();
         let (mut converged, mut above, mut worst) = (0, 0, 0.0f64);
-        for step in 0..40 {
-            let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
-            let req = PlanRequest {
-                x0: x,
-                goal,
-                forecast: &f,
-                pedestrian_radius_m: &radii,
-                half_planes: &[],
-                wall_segments: &[],
-            };
-            let out = mpc.step(&req);
-            let stationarity = mpc.last_report().expect("report").kkt.stationarity;
+        let seen = |out: &crowdspec::plan::StepOutcome, r: &crowdspec::plan::SolveReport| {
             if out.status == SolveStatus::Solved {
                 converged += 1;
-                above += usize::from(stationarity > 1e-6);
-                worst = worst.max(stationarity);
+                above += usize::from(r.kkt.stationarity > 1e-6);
+                worst = worst.max(r.kkt.stationarity);
             }
-            x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
-        }
+        };
+        canonical_loop(&s, seen, |_| {});
         assert!(converged >= 30, "{name}: {converged} converged steps");
         if name == "cbf" {
             assert!(
@@ -409,32 +423,18 @@ fn converged_steps_are_polished_to_a_small_stationarity() {
 /// 27 and 22.
 #[test]
 fn rti_feedback_keeps_the_prepared_active_set_under_small_state_errors() {
-    let scene = crowdspec::plan::bench::canonical_scene(20, 1);
-    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
-    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
     for (name, constraint) in crowdspec::plan::bench::bench_constraints() {
         let s = MpcSettings {
-            constraint: constraint.clone(),
+            constraint,
             mode: SolverMode::Rti,
             ..MpcSettings::default()
         };
-        let mut mpc = Mpc::new(s.clone()).expect("valid settings");
-        let mut x = State::zeros();
         let (mut parametric, mut seed) = (0, 12345u64);
-        for step in 0..40 {
-            let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
-            let req = PlanRequest {
-                x0: x,
-                goal,
-                forecast: &f,
-                pedestrian_radius_m: &radii,
-                half_planes: &[],
-                wall_segments: &[],
-            };
-            let out = mpc.step(&req);
+        let seen = |out: &crowdspec::plan::StepOutcome, _: &crowdspec::plan::SolveReport| {
             parametric += usize::from(out.sqp_iterations == 1);
-            x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
-            // the plant is off the model: px, py and vx by up to 1 cm (1 cm/s) per step
+        };
+        // the plant is off the model: px, py and vx by up to 1 cm (1 cm/s) per step
+        let plant = |x: &mut State| {
             for i in [0usize, 1, 3] {
                 seed = seed
                     .wrapping_mul(6364136223846793005)
@@ -442,7 +442,8 @@ fn rti_feedback_keeps_the_prepared_active_set_under_small_state_errors() {
                 let u = ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0;
                 x[i] += 1e-2 * u;
             }
-        }
+        };
+        canonical_loop(&s, seen, plant);
         assert!(
             parametric >= 32,
             "{name}: {parametric} of 40 feedbacks without a QP"
