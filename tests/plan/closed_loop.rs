@@ -2,7 +2,9 @@
 //! a head-on encounter under the CBF, zero slack whenever a feasible plan exists.
 use crowdspec::plan::bench::{BenchPedestrian, BenchScene};
 use crowdspec::plan::dynamics::rk4_step;
-use crowdspec::plan::{Mpc, MpcSettings, PlanRequest, Planner, SolveStatus, State};
+use crowdspec::plan::{
+    Mpc, MpcSettings, PlanRequest, Planner, SolveReport, SolveStatus, State, StepOutcome,
+};
 use crowdspec::scenario::{ConstraintSpec, SolverMode};
 use nalgebra::Vector2;
 
@@ -18,27 +20,53 @@ struct Trace {
 }
 
 fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
-    let mut mpc = Mpc::new(settings.clone()).expect("valid settings");
-    let mut x = State::zeros();
-    x[0] = scene.robot_start[0];
-    x[1] = scene.robot_start[1];
-    x[2] = scene.robot_start[2];
-    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
-    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let start = Vector2::new(scene.robot_start[0], scene.robot_start[1]);
     let mut t = Trace {
-        positions: vec![Vector2::new(x[0], x[1])],
+        positions: vec![start],
         speeds: Vec::new(),
         statuses: Vec::new(),
         iterations: Vec::new(),
         max_slack: 0.0,
         kkt_ok: true,
     };
+    let seen = |out: &StepOutcome, r: &SolveReport| {
+        t.max_slack = t.max_slack.max(r.max_slack_m);
+        if settings.mode == SolverMode::Sqp {
+            t.kkt_ok &= r.kkt.stationarity <= settings.kkt_stationarity_tol
+                && r.kkt.primal <= settings.kkt_primal_tol
+                && r.kkt.complementarity <= settings.kkt_complementarity_tol;
+        }
+        t.statuses.push(out.status);
+        t.iterations.push(out.sqp_iterations);
+    };
+    let mut states = Vec::new();
+    scene_loop(settings, scene, steps, seen, |x| states.push(*x));
+    for x in states {
+        t.positions.push(Vector2::new(x[0], x[1]));
+        t.speeds.push(x[3]);
+    }
+    t
+}
+
+/// The closed loop of `scene` for `steps` steps with settings `s`, the robot moving by the
+/// planner's own model: `seen` gets each step's outcome and report, `plant` the state after the
+/// model's step (and may move it: a plant off the model).
+fn scene_loop(
+    s: &MpcSettings,
+    scene: &BenchScene,
+    steps: usize,
+    mut seen: impl FnMut(&StepOutcome, &SolveReport),
+    mut plant: impl FnMut(&mut State),
+) {
+    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
+    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
+    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
+    let mut x = State::zeros();
+    x[0] = scene.robot_start[0];
+    x[1] = scene.robot_start[1];
+    x[2] = scene.robot_start[2];
     for step in 0..steps {
-        let f = scene.forecast(
-            step as f64 * settings.dt_s,
-            settings.horizon_steps,
-            settings.dt_s,
-        );
+        let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
         let req = PlanRequest {
             x0: x,
             goal,
@@ -48,20 +76,10 @@ fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
             wall_segments: &[],
         };
         let out = mpc.step(&req);
-        let r = mpc.last_report().expect("report");
-        t.max_slack = t.max_slack.max(r.max_slack_m);
-        if settings.mode == SolverMode::Sqp {
-            t.kkt_ok &= r.kkt.stationarity <= settings.kkt_stationarity_tol
-                && r.kkt.primal <= settings.kkt_primal_tol
-                && r.kkt.complementarity <= settings.kkt_complementarity_tol;
-        }
-        t.statuses.push(out.status);
-        t.iterations.push(out.sqp_iterations);
-        x = rk4_step(&x, &out.input, settings.dt_s, &settings.bicycle);
-        t.positions.push(Vector2::new(x[0], x[1]));
-        t.speeds.push(x[3]);
+        seen(&out, mpc.last_report().expect("report"));
+        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
+        plant(&mut x);
     }
-    t
 }
 
 fn scene(goal: [f64; 2], peds: Vec<BenchPedestrian>, sigma: f64) -> BenchScene {
@@ -350,34 +368,14 @@ fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
     }
 }
 
-/// The canonical 20-pedestrian closed loop for 40 steps with settings `s`: `seen` gets each
-/// step's outcome and report, `plant` may move the state after the model's step (a plant off
-/// the model).
+/// The canonical 20-pedestrian closed loop for 40 steps ([`scene_loop`]).
 fn canonical_loop(
     s: &MpcSettings,
-    mut seen: impl FnMut(&crowdspec::plan::StepOutcome, &crowdspec::plan::SolveReport),
-    mut plant: impl FnMut(&mut State),
+    seen: impl FnMut(&StepOutcome, &SolveReport),
+    plant: impl FnMut(&mut State),
 ) {
     let scene = crowdspec::plan::bench::canonical_scene(20, 1);
-    let radii: Vec<f64> = scene.pedestrians.iter().map(|p| p.radius_m).collect();
-    let goal = Vector2::new(scene.goal[0], scene.goal[1]);
-    let mut mpc = Mpc::new(s.clone()).expect("valid settings");
-    let mut x = State::zeros();
-    for step in 0..40 {
-        let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
-        let req = PlanRequest {
-            x0: x,
-            goal,
-            forecast: &f,
-            pedestrian_radius_m: &radii,
-            half_planes: &[],
-            wall_segments: &[],
-        };
-        let out = mpc.step(&req);
-        seen(&out, mpc.last_report().expect("report"));
-        x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
-        plant(&mut x);
-    }
+    scene_loop(s, &scene, 40, seen, plant);
 }
 
 /// The KKT test accepts stationarity up to 1e-3 (relative), but a converged step gets one
@@ -394,7 +392,7 @@ fn converged_steps_are_polished_to_a_small_stationarity() {
             ..MpcSettings::default()
         };
         let (mut converged, mut above, mut worst) = (0, 0, 0.0f64);
-        let seen = |out: &crowdspec::plan::StepOutcome, r: &crowdspec::plan::SolveReport| {
+        let seen = |out: &StepOutcome, r: &SolveReport| {
             if out.status == SolveStatus::Solved {
                 converged += 1;
                 above += usize::from(r.kkt.stationarity > 1e-6);
@@ -430,7 +428,7 @@ fn rti_feedback_keeps_the_prepared_active_set_under_small_state_errors() {
             ..MpcSettings::default()
         };
         let (mut parametric, mut seed) = (0, 12345u64);
-        let seen = |out: &crowdspec::plan::StepOutcome, _: &crowdspec::plan::SolveReport| {
+        let seen = |out: &StepOutcome, _: &SolveReport| {
             parametric += usize::from(out.sqp_iterations == 1);
         };
         // the plant is off the model: px, py and vx by up to 1 cm (1 cm/s) per step
