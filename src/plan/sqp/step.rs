@@ -90,8 +90,6 @@ pub(super) struct StepState {
     pub newton_steps: u32,
     /// Per QP: the KKT residual before it and the accepted step length.
     pub trace: Vec<(KktResidual, f64)>,
-    /// RTI feedbacks answered by the prepared active set ([`super::rti`]) without a QP solve.
-    pub parametric_feedbacks: u32,
     /// How the rows of the first horizon step depend on `x_0` (for [`StepState::inject_state`]).
     pub first: FirstStage,
     /// The phase-1 solve from the final plan converged with slack ([`super::phase1`]).
@@ -200,7 +198,6 @@ impl StepState {
             newton_rejected: 0,
             newton_steps: 0,
             trace: Vec::new(),
-            parametric_feedbacks: 0,
             first,
             locally_infeasible: false,
             proved_infeasible: None,
@@ -335,7 +332,6 @@ impl StepState {
         let mut more = match parametric {
             Some((mut z, y)) => {
                 assemble::tighten_slack(&self.layout, &self.rows, &mut z);
-                self.parametric_feedbacks += 1;
                 self.qp_almost_solved = false;
                 self.take_rti(s, &z, &y)
             }
