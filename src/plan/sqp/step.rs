@@ -808,4 +808,87 @@ mod tests {
             "first order without: {without_1} / {without_2}"
         );
     }
+
+    /// `0.5 z' P z + q' z` of a prepared QP (`P` as upper-triangle triplets).
+    fn qp_objective(prepared: &PreparedQp, z: &[f64]) -> f64 {
+        let quad: f64 = prepared
+            .p_trip
+            .iter()
+            .map(|&(r, c, v)| if r == c { 0.5 } else { 1.0 } * v * z[r] * z[c])
+            .sum();
+        quad + z
+            .iter()
+            .zip(&prepared.q_qp)
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+    }
+
+    /// The parametric feedback against clarabel on the same QP: an RTI step of the canonical
+    /// scene (6 pedestrians, CBF rows) prepared at a predicted state, the measured state
+    /// injected, then the QP solved both ways. Wherever the prepared active set holds, the two
+    /// are the same optimum to clarabel's tolerance (the QP is strictly convex); the set holds
+    /// for the prediction itself and a 1 mm error, and larger ones (1 cm, 30 cm) must not be
+    /// answered wrongly (either refused, as both are here, or again the same optimum).
+    #[test]
+    fn the_parametric_feedback_is_clarabels_solution_of_the_same_qp() {
+        let s = MpcSettings {
+            mode: SolverMode::Rti,
+            ..MpcSettings::default()
+        };
+        let scene = canonical_scene(6, 1);
+        let forecast = scene.forecast(4.0, s.horizon_steps, s.dt_s);
+        let radii = vec![0.3; scene.pedestrians.len()];
+        let mut x0 = State::zeros();
+        (x0[0], x0[1], x0[2], x0[3], x0[6]) = (4.0, 0.1, 0.05, 0.9, 0.02);
+        let req = PlanRequest {
+            x0,
+            goal: Vector2::new(24.0, 0.0),
+            forecast: &forecast,
+            pedestrian_radius_m: &radii,
+            half_planes: &[],
+            wall_segments: &[],
+        };
+        let memory = Memory::new();
+        let mut answered = 0;
+        for eps in [0.0, 1e-3, 1e-2, 0.3] {
+            let mut err = State::zeros();
+            (err[0], err[1], err[3]) = (eps, -0.7 * eps, 2.0 * eps);
+            let mut qp = None;
+            let mut st = StepState::new(&s, &req, &memory, None, &mut qp, None);
+            let mut prepared = st.prepare_rti(&s, &mut qp);
+            st.inject_state(&(x0 + err));
+            let parametric = prepared
+                .parametric
+                .as_mut()
+                .and_then(|p| p.feedback(&st.layout, &prepared.q_qp, &st.rows));
+            let (zc, _) = st
+                .solve_qp(&s, &mut qp, &prepared.p_trip, &prepared.q_qp)
+                .expect("clarabel solves the QP");
+            if let Some((mut zp, _)) = parametric {
+                assemble::tighten_slack(&st.layout, &st.rows, &mut zp);
+                // the same optimum: objectives within clarabel's tolerance (the parametric one
+                // is exact, so not above it), positions within a millimetre (the QP is flat in
+                // some inputs, e.g. a late force, where the interior point stops mm off)
+                let (op, oc) = (qp_objective(&prepared, &zp), qp_objective(&prepared, &zc));
+                assert!(
+                    op <= oc + 1e-9 * oc.abs() && oc - op <= 1e-6 * oc.abs(),
+                    "error {eps}: objectives {op} (parametric) and {oc} (clarabel)"
+                );
+                let l = st.layout;
+                for k in 1..=l.n {
+                    for i in 0..2 {
+                        let d = (zp[l.x(k, i)] - zc[l.x(k, i)]).abs();
+                        assert!(d < 1e-3, "error {eps}: position {k}.{i} differs by {d}");
+                    }
+                }
+                answered += 1;
+            } else {
+                assert!(
+                    eps > 1e-3,
+                    "error {eps}: the prepared active set was refused"
+                );
+            }
+        }
+        assert!(answered >= 2, "{answered} of 4 answered");
+    }
 }
