@@ -342,3 +342,24 @@ fn anytime_p_value_and_min_runs_to_pass() {
     t.update(true);
     assert_eq!(t.p_value(), p, "a lower Λ leaves the running maximum");
 }
+
+/// A rate so small that no run count comes near the boundary (`delta` 1e-20: each clean run
+/// moves the log-likelihood ratio by about 5e-21) says so (`u64::MAX`, never PASS) instead of
+/// counting up until the run count overflowed (a panic found by the scenario-mutation test
+/// `any_value_anywhere_is_checked`); a merely small rate still gets its exact count.
+#[test]
+fn min_runs_to_pass_of_a_vanishing_rate_is_unreachable_not_an_overflow() {
+    let t = Sprt::new(SprtSettings {
+        delta: 1e-20,
+        ..SprtSettings::default()
+    })
+    .unwrap();
+    assert_eq!(t.min_runs_to_pass(), u64::MAX);
+    let t = Sprt::new(SprtSettings {
+        delta: 1e-6,
+        ..SprtSettings::default()
+    })
+    .unwrap();
+    let n = t.min_runs_to_pass();
+    assert!(n > 1_000_000 && n < 10_000_000, "{n}");
+}

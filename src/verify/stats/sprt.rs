@@ -243,13 +243,22 @@ impl Sprt {
     /// The fewest runs after which this test can accept H1 (PASS): that many runs without
     /// the event, the most favourable outcome. It ignores `max_runs`, so a caller can compare
     /// the two (a `max_runs` below it can never PASS).
+    /// `u64::MAX` when no run count a `u64` holds would do (a rate so small, e.g. `delta`
+    /// 1e-20, that each clean run moves the likelihood ratio by about 1e-20).
     pub fn min_runs_to_pass(&self) -> u64 {
         // n · step_clean ≥ a, evaluated with the same arithmetic as `update`.
-        let guess = (self.upper / self.step_clean).ceil().max(1.0) as u64;
+        let guess = (self.upper / self.step_clean).ceil().max(1.0);
+        // beyond 2^53 the count is no longer exact in an f64, and far beyond any run budget
+        if guess.is_nan() || guess >= 2f64.powi(53) {
+            return u64::MAX;
+        }
         let passes = |n: u64| llr(0, n, self.step_event, self.step_clean) >= self.upper;
-        let mut n = guess.saturating_sub(2).max(1);
+        let mut n = (guess as u64).saturating_sub(2).max(1);
         while !passes(n) {
-            n += 1;
+            match n.checked_add(1) {
+                Some(next) => n = next,
+                None => return u64::MAX,
+            }
         }
         n
     }
