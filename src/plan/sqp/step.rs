@@ -755,29 +755,55 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// An RTI step of the canonical scene with 6 pedestrians (CBF rows) at t = 4 s: settings,
+    /// forecast, radii and the robot's state.
+    struct RtiScene {
+        s: MpcSettings,
+        forecast: crate::predict::Forecast,
+        radii: Vec<f64>,
+        x0: State,
+    }
+
+    impl RtiScene {
+        fn new() -> RtiScene {
+            let s = MpcSettings {
+                mode: SolverMode::Rti,
+                ..MpcSettings::default()
+            };
+            let scene = canonical_scene(6, 1);
+            let forecast = scene.forecast(4.0, s.horizon_steps, s.dt_s);
+            let radii = vec![0.3; scene.pedestrians.len()];
+            let mut x0 = State::zeros();
+            (x0[0], x0[1], x0[2], x0[3], x0[6]) = (4.0, 0.1, 0.05, 0.9, 0.02);
+            RtiScene {
+                s,
+                forecast,
+                radii,
+                x0,
+            }
+        }
+
+        fn request(&self) -> PlanRequest<'_> {
+            PlanRequest {
+                x0: self.x0,
+                goal: Vector2::new(24.0, 0.0),
+                forecast: &self.forecast,
+                pedestrian_radius_m: &self.radii,
+                half_planes: &[],
+                wall_segments: &[],
+            }
+        }
+    }
+
     /// RTI's feedback puts the measured state into rows linearised at a predicted one as a
     /// lifted `x_0` would: at the iterate, every row agrees with the rows linearised at the
     /// measured state to second order in the prediction error (halving the error quarters
     /// the difference), while without the correction it is first order.
     #[test]
     fn injected_state_matches_a_linearisation_at_it_to_second_order() {
-        let s = MpcSettings {
-            mode: SolverMode::Rti,
-            ..MpcSettings::default()
-        };
-        let scene = canonical_scene(6, 1);
-        let forecast = scene.forecast(4.0, s.horizon_steps, s.dt_s);
-        let radii = vec![0.3; scene.pedestrians.len()];
-        let mut x0 = State::zeros();
-        (x0[0], x0[1], x0[2], x0[3], x0[6]) = (4.0, 0.1, 0.05, 0.9, 0.02);
-        let req = PlanRequest {
-            x0,
-            goal: Vector2::new(24.0, 0.0),
-            forecast: &forecast,
-            pedestrian_radius_m: &radii,
-            half_planes: &[],
-            wall_segments: &[],
-        };
+        let fx = RtiScene::new();
+        let (s, x0) = (&fx.s, fx.x0);
+        let req = fx.request();
         let memory = Memory::new();
         let gap = |eps: f64| {
             let mut err = State::zeros();
@@ -786,13 +812,13 @@ mod tests {
                 x0: x0 + err,
                 ..req
             };
-            let new = || StepState::new(&s, &at_prediction, &memory, None, &mut None, None);
+            let new = || StepState::new(s, &at_prediction, &memory, None, &mut None, None);
             let (mut injected, plain, mut reference) = (new(), new(), new());
             assert!(injected.layout.k > 0 && injected.layout.cbf);
             injected.inject_state(&x0);
             reference.prob.x0 = x0;
             reference.it.xs[0] = x0;
-            reference.relinearise(&s);
+            reference.relinearise(s);
             let r = residual(&reference);
             (
                 max_diff(&residual(&injected), &r),
@@ -831,38 +857,24 @@ mod tests {
     /// answered wrongly (either refused, as both are here, or again the same optimum).
     #[test]
     fn the_parametric_feedback_is_clarabels_solution_of_the_same_qp() {
-        let s = MpcSettings {
-            mode: SolverMode::Rti,
-            ..MpcSettings::default()
-        };
-        let scene = canonical_scene(6, 1);
-        let forecast = scene.forecast(4.0, s.horizon_steps, s.dt_s);
-        let radii = vec![0.3; scene.pedestrians.len()];
-        let mut x0 = State::zeros();
-        (x0[0], x0[1], x0[2], x0[3], x0[6]) = (4.0, 0.1, 0.05, 0.9, 0.02);
-        let req = PlanRequest {
-            x0,
-            goal: Vector2::new(24.0, 0.0),
-            forecast: &forecast,
-            pedestrian_radius_m: &radii,
-            half_planes: &[],
-            wall_segments: &[],
-        };
+        let fx = RtiScene::new();
+        let (s, x0) = (&fx.s, fx.x0);
+        let req = fx.request();
         let memory = Memory::new();
         let mut answered = 0;
         for eps in [0.0, 1e-3, 1e-2, 0.3] {
             let mut err = State::zeros();
             (err[0], err[1], err[3]) = (eps, -0.7 * eps, 2.0 * eps);
             let mut qp = None;
-            let mut st = StepState::new(&s, &req, &memory, None, &mut qp, None);
-            let mut prepared = st.prepare_rti(&s, &mut qp);
+            let mut st = StepState::new(s, &req, &memory, None, &mut qp, None);
+            let mut prepared = st.prepare_rti(s, &mut qp);
             st.inject_state(&(x0 + err));
             let parametric = prepared
                 .parametric
                 .as_mut()
                 .and_then(|p| p.feedback(&st.layout, &prepared.q_qp, &st.rows));
             let (zc, _) = st
-                .solve_qp(&s, &mut qp, &prepared.p_trip, &prepared.q_qp)
+                .solve_qp(s, &mut qp, &prepared.p_trip, &prepared.q_qp)
                 .expect("clarabel solves the QP");
             if let Some((mut zp, _)) = parametric {
                 assemble::tighten_slack(&st.layout, &st.rows, &mut zp);
