@@ -79,13 +79,13 @@ pub(super) struct Factored {
 impl Factored {
     /// Build and factorise; none unless the inertia shows the reduced Hessian positive definite.
     pub(super) fn new(
-        hess: &Triplets,
+        hess: &[(usize, usize, f64)],
         trip: &[(usize, usize, f64)],
         widx: &[usize],
         nv: usize,
         dim: usize,
     ) -> Option<Self> {
-        let mut exact = hess.clone();
+        let mut exact = hess.to_vec();
         for &(r, c, v) in trip {
             if widx[r] != usize::MAX {
                 exact.push((c, nv + widx[r], v));

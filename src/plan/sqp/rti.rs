@@ -95,7 +95,7 @@ impl Parametric {
             widx[r] = members.len();
             members.push(r);
         }
-        let fact = Factored::new(&hess.to_vec(), &rows.trip, &widx, nv, nv + members.len())?;
+        let fact = Factored::new(hess, &rows.trip, &widx, nv, nv + members.len())?;
         Some(Parametric {
             fact,
             widx,
