@@ -34,6 +34,31 @@ pub enum DataCommand {
     },
 }
 
+/// `--early-stop` (`TrainConfig::early_stop`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StopOn {
+    Nll,
+    Ade,
+}
+
+impl StopOn {
+    fn as_str(self) -> &'static str {
+        match self {
+            StopOn::Nll => "nll",
+            StopOn::Ade => "ade",
+        }
+    }
+}
+
+impl From<StopOn> for crate::predict::ensemble::EarlyStop {
+    fn from(s: StopOn) -> Self {
+        match s {
+            StopOn::Nll => Self::Nll,
+            StopOn::Ade => Self::Ade,
+        }
+    }
+}
+
 #[derive(Debug, Subcommand)]
 pub enum PredictCommand {
     /// Train a deep ensemble on one leave-one-scene-out split.
@@ -72,6 +97,21 @@ pub enum PredictCommand {
         /// correction to the constant-velocity prior.
         #[arg(long)]
         no_cv_prior: bool,
+        /// Give the network the K nearest other pedestrians at the last observed step (0: the
+        /// study's network, each pedestrian alone).
+        #[arg(long, default_value_t = 0)]
+        neighbours: usize,
+        /// What early stopping watches and which epoch is kept: the validation NLL or ADE.
+        #[arg(long, value_enum, default_value_t = StopOn::Nll)]
+        early_stop: StopOn,
+        /// Early stopping and calibration both on the whole val part (as models before this
+        /// option), instead of the first and second half of each val file's windows.
+        #[arg(long)]
+        whole_val: bool,
+        /// Validate and keep the exponential moving average of the weights with this decay per
+        /// optimiser step (0: the weights themselves).
+        #[arg(long, default_value_t = 0.0)]
+        weight_average: f64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -381,9 +421,18 @@ fn train_cli(
 fn calibrate_cli(dir: &Path, model: &Path, level: f64) -> Result<(), CliError> {
     let mut ens = Ensemble::load(model, false).map_err(pred_err)?;
     let split = ens.meta.split.clone();
-    let val = eval::load_samples(dir, &split, Split::Val).map_err(data_err)?;
-    let cal = calibrate::calibrate(&ens, &val, level, &format!("ethucy/{split}/val/*.txt"))
-        .map_err(pred_err)?;
+    let (val, source) = if ens.meta.config.split_val {
+        (
+            eval::load_val_half(dir, &split, eval::ValHalf::Calibrate).map_err(data_err)?,
+            format!("ethucy/{split}/val/*.txt, the second half of each file's windows"),
+        )
+    } else {
+        (
+            eval::load_samples(dir, &split, Split::Val).map_err(data_err)?,
+            format!("ethucy/{split}/val/*.txt"),
+        )
+    };
+    let cal = calibrate::calibrate(&ens, &val, level, &source).map_err(pred_err)?;
     ens.meta.calibration = Some(cal);
     let test = eval::load_samples(dir, &split, Split::Test).map_err(data_err)?;
     let raw = eval::evaluate(&ens, &test).map_err(pred_err)?;
@@ -456,6 +505,10 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             beta_nll,
             mirror,
             no_cv_prior,
+            neighbours,
+            early_stop,
+            whole_val,
+            weight_average,
             seed,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
@@ -473,6 +526,10 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 beta_nll,
                 mirror,
                 cv_prior: !no_cv_prior,
+                neighbours,
+                early_stop: early_stop.into(),
+                split_val: !whole_val,
+                weight_average,
                 ..TrainConfig::default()
             };
             // a bad setting is the user's input (exit 2), found before any data is read
@@ -480,10 +537,13 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             let command = format!(
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
-                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --beta-nll {beta_nll}{}{} --seed {seed}",
+                 --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --beta-nll {beta_nll}{}{} --neighbours {neighbours} \
+                 --early-stop {}{} --weight-average {weight_average} --seed {seed}",
                 out.display(),
                 if mirror { " --mirror" } else { "" },
-                if no_cv_prior { " --no-cv-prior" } else { "" }
+                if no_cv_prior { " --no-cv-prior" } else { "" },
+                early_stop.as_str(),
+                if whole_val { " --whole-val" } else { "" }
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;
             calibrate_cli(&dir, &out, 0.95)?;

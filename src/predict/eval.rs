@@ -19,14 +19,23 @@ use crate::data::{
 pub struct Sample {
     pub obs: [Vector2<f64>; OBS_LEN],
     pub fut: [Vector2<f64>; PRED_LEN],
+    /// The window (scene and time) the sample belongs to: samples of one window are observed
+    /// together, so each is the others' neighbour (see [`scene_groups`]).
+    pub window: usize,
 }
 
 impl Sample {
+    /// The sample of one track of window 0.
     pub fn from_track(t: &[[f64; 2]; SEQ_LEN]) -> Self {
+        Self::from_track_in(t, 0)
+    }
+    /// The sample of one track of window `window`.
+    pub fn from_track_in(t: &[[f64; 2]; SEQ_LEN], window: usize) -> Self {
         let v = |i: usize| Vector2::new(t[i][0], t[i][1]);
         Sample {
             obs: std::array::from_fn(v),
             fut: std::array::from_fn(|k| v(OBS_LEN + k)),
+            window,
         }
     }
     pub fn observation(&self, id: u64, with_future: bool) -> Observation {
@@ -42,8 +51,15 @@ impl Sample {
 pub fn samples(windows: &[Window]) -> Vec<Sample> {
     windows
         .iter()
-        .flat_map(|w| w.tracks.iter().map(Sample::from_track))
+        .enumerate()
+        .flat_map(|(i, w)| w.tracks.iter().map(move |t| Sample::from_track_in(t, i)))
         .collect()
+}
+
+/// Consecutive samples of the same window, in order: what one predictor call sees (a
+/// predictor with neighbours takes the other pedestrians of the call as them).
+pub fn scene_groups(samples: &[Sample]) -> impl Iterator<Item = &[Sample]> {
+    samples.chunk_by(|a, b| a.window == b.window)
 }
 
 /// Samples of one split part with the default window settings.
@@ -56,13 +72,43 @@ pub fn load_samples(data_dir: &Path, split: &str, part: Split) -> Result<Vec<Sam
     )?))
 }
 
-/// Evaluate `predictor` on `samples` (batched by 4096, in order).
+/// The two halves of a validation part: each file's windows in time order, the first half
+/// selects the training epoch (early stopping), the second calibrates; the sets share at most
+/// the 19 frames where the halves meet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ValHalf {
+    Stop,
+    Calibrate,
+}
+
+/// The samples of one half of `split`'s val part (see [`ValHalf`]).
+pub fn load_val_half(
+    data_dir: &Path,
+    split: &str,
+    half: ValHalf,
+) -> Result<Vec<Sample>, DataError> {
+    let windows = load_split_windows(data_dir, split, Split::Val, &WindowSettings::default())?;
+    let mut kept = Vec::with_capacity(windows.len() / 2 + 1);
+    for file in windows.chunk_by(|a, b| a.file == b.file) {
+        let mut idx: Vec<usize> = (0..file.len()).collect();
+        idx.sort_by_key(|&i| file[i].start_frame);
+        let (first, second) = idx.split_at(file.len() / 2);
+        let part = match half {
+            ValHalf::Stop => first,
+            ValHalf::Calibrate => second,
+        };
+        kept.extend(part.iter().map(|&i| file[i].clone()));
+    }
+    Ok(samples(&kept))
+}
+
+/// Evaluate `predictor` on `samples`, one call per window ([`scene_groups`]), in order.
 pub fn evaluate(
     predictor: &dyn Predictor,
     samples: &[Sample],
 ) -> Result<EvalMetrics, PredictError> {
     let mut acc = MetricAccumulator::new(PRED_LEN);
-    for chunk in samples.chunks(4096) {
+    for chunk in scene_groups(samples) {
         let obs: Vec<Observation> = chunk
             .iter()
             .enumerate()

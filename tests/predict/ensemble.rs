@@ -32,6 +32,7 @@ fn meta(members: usize) -> ModelMeta {
                 epochs_run: 0,
                 best_epoch: 0,
                 best_val_nll: 0.0,
+                best_val_ade: None,
                 train_time_s: 0.0,
                 stopped: "test".into(),
             })
@@ -213,8 +214,8 @@ fn forward_equals_candle(hidden: usize) {
             Sample::from_track(&t)
         })
         .collect();
-    let data = prepare(&samples, &norm, true);
-    let plain = forward(&w, &data.features, &data.cv_step_m, norm.pos_scale_m as f32);
+    let data = prepare(&samples, &norm, true, 0);
+    let plain = forward(&w, &data.features, &data.cv_step_m, norm.pos_scale_m as f32, None);
     let cand = candle_forward(&w, &data, norm.pos_scale_m).expect("candle runs");
     let mut max_diff = 0f32;
     for (a, b) in plain.iter().zip(&cand) {
@@ -231,6 +232,84 @@ fn forward_equals_candle(hidden: usize) {
         max_diff < 1e-4,
         "hidden {hidden}: max difference {max_diff}"
     );
+}
+
+/// With the social encoder, the hand-written forward pass (neighbour offsets in plain loops)
+/// equals candle's (masked max-pool) on windows of 1 to 5 pedestrians with 4 neighbour slots
+/// (so some slots are padding), and the neighbours change the forecast (the social path is
+/// not dead).
+#[cfg(feature = "train")]
+#[test]
+fn hand_written_forward_with_neighbours_equals_candle() {
+    use crowdspec::predict::ensemble::net::forward;
+    use crowdspec::predict::ensemble::train::{candle_forward, prepare};
+    use crowdspec::predict::eval::Sample;
+    let w = MemberWeights::random_with(16, true, 5);
+    let norm = meta(1).normalisation;
+    let mut samples = Vec::new();
+    for win in 0..6usize {
+        for j in 0..(win % 5 + 1) {
+            let a = (win * 7 + j) as f64 * 0.61;
+            let v = Vector2::new(a.cos(), a.sin()) * (0.4 + 0.1 * j as f64);
+            let o = Vector2::new(j as f64 * 0.8, (win as f64 * 1.3).sin());
+            let t: [[f64; 2]; 20] = std::array::from_fn(|k| {
+                let p = o + v * (k as f64 * 0.4);
+                [p.x, p.y]
+            });
+            samples.push(Sample::from_track_in(&t, win));
+        }
+    }
+    let data = prepare(&samples, &norm, true, 4);
+    assert_eq!(data.nb_mask.iter().sum::<f32>(), 40.0, "neighbour pairs of windows of 1..5");
+    let n = data.len();
+    let ps = norm.pos_scale_m as f32;
+    let plain = forward(&w, &data.features, &data.cv_step_m, ps, data.neighbours(0..n));
+    let alone = forward(&w, &data.features, &data.cv_step_m, ps, None);
+    let cand = candle_forward(&w, &data, norm.pos_scale_m).expect("candle runs");
+    let (mut max_diff, mut social) = (0f32, 0f32);
+    for ((a, b), c) in plain.iter().zip(&cand).zip(&alone) {
+        for k in 0..12 {
+            for j in 0..2 {
+                max_diff = max_diff.max((a[k].mean[j] - b[k].mean[j]).abs());
+                social = social.max((a[k].mean[j] - c[k].mean[j]).abs());
+            }
+            for j in 0..3 {
+                max_diff = max_diff.max((a[k].chol[j] - b[k].chol[j]).abs());
+            }
+        }
+    }
+    assert!(max_diff < 1e-4, "max difference {max_diff}");
+    assert!(social > 1e-4, "the neighbours moved no mean (by {social})");
+}
+
+/// The neighbour features of a known scene: a pedestrian walking north at 1 m/s, a neighbour
+/// 2 m ahead walking south and one 1 m to its right standing; the nearest comes first, in the
+/// walker's frame (x ahead, y to the left), and the third slot is padding.
+#[test]
+fn neighbour_features_are_in_the_walkers_frame_nearest_first() {
+    use crowdspec::predict::ensemble::features::{canonicalise, neighbour_features};
+    let h: Vec<Vector2<f64>> = (0..8).map(|i| Vector2::new(0.0, 0.4 * i as f64)).collect();
+    let c = canonicalise(&h, 0.4, 1.0, 1.0);
+    let me = h[7];
+    let others = [
+        (me + Vector2::new(0.0, 2.0), Vector2::new(0.0, -1.0)),
+        (me + Vector2::new(1.0, 0.0), Vector2::zeros()),
+    ];
+    let (f, m) = neighbour_features(&c, &others, 3, 1.0, 1.0);
+    assert_eq!(m, vec![1.0, 1.0, 0.0]);
+    let want: [[f64; 8]; 2] = [
+        // to the right (world +x) is canonical -y; standing, so relative velocity -v_self
+        [0.0, -1.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.5 / 1.5],
+        // ahead, coming towards: velocity -1 along x, relative -2
+        [2.0, 0.0, -1.0, 0.0, -2.0, 0.0, 2.0, 0.5 / 2.5],
+    ];
+    for (slot, w) in want.iter().enumerate() {
+        for (d, &x) in w.iter().enumerate() {
+            let got = f64::from(f[slot * 8 + d]);
+            assert!((got - x).abs() < 1e-6, "slot {slot} feature {d}: {got}, want {x}");
+        }
+    }
+    assert!(f[16..].iter().all(|&x| x == 0.0), "padding is zero");
 }
 
 #[cfg(feature = "train")]
@@ -253,7 +332,7 @@ fn straight_samples(n: usize) -> Vec<crowdspec::predict::eval::Sample> {
 #[test]
 fn constant_velocity_reference_of_training_is_exact_on_straight_walks() {
     use crowdspec::predict::ensemble::train::{cv_errors, prepare};
-    let data = prepare(&straight_samples(9), &meta(1).normalisation, true);
+    let data = prepare(&straight_samples(9), &meta(1).normalisation, true, 0);
     let (ade, fde) = cv_errors(&data);
     assert!(ade < 1e-5 && fde < 1e-5, "ADE {ade}, FDE {fde}");
 }
@@ -265,7 +344,7 @@ fn mirrored_windows_flip_the_lateral_axis() {
     let mut samples = straight_samples(3);
     // give the first window a lateral component in the canonical frame
     samples[0].fut[5].y += 0.3;
-    let data = prepare(&samples, &meta(1).normalisation, true);
+    let data = prepare(&samples, &meta(1).normalisation, true, 0);
     let m = mirrored(data.clone());
     assert_eq!(m.len(), 2 * data.len());
     for i in 0..data.len() {
@@ -455,8 +534,8 @@ fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
     use crowdspec::predict::ensemble::TrainConfig;
     use crowdspec::predict::ensemble::train::{prepare, train_member};
     let norm = meta(1).normalisation;
-    let train = prepare(&straight_samples(24), &norm, true);
-    let val = prepare(&straight_samples(6), &norm, true);
+    let train = prepare(&straight_samples(24), &norm, true, 0);
+    let val = prepare(&straight_samples(6), &norm, true, 0);
     let cfg = TrainConfig {
         hidden: 8,
         batch: 8,
@@ -471,4 +550,78 @@ fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
     assert_ne!(a, c);
     assert_eq!(meta_a.epochs_run, 3);
     assert_eq!(meta_a.stopped, "max_epochs");
+}
+
+/// `weight_average`: validation sees (and training keeps) the moving average of the weights,
+/// started from a copy of the initial weights. With `d` = 1 - 1e-7 over 9 optimiser steps the
+/// average is the initial weights to within 1e-5 of the steps' change, while the trained
+/// weights themselves moved.
+#[cfg(feature = "train")]
+#[test]
+fn the_weight_average_starts_at_the_initial_weights_and_is_kept() {
+    use crowdspec::predict::ensemble::TrainConfig;
+    use crowdspec::predict::ensemble::train::{init_weights, prepare, train_member};
+    let norm = meta(1).normalisation;
+    let train = prepare(&straight_samples(24), &norm, true, 0);
+    let val = prepare(&straight_samples(6), &norm, true, 0);
+    let cfg = TrainConfig {
+        hidden: 8,
+        batch: 8,
+        max_epochs: 3,
+        patience: 10,
+        ..TrainConfig::default()
+    };
+    let max_change = |w: &MemberWeights| {
+        let init = init_weights(8, false, 7);
+        w.named()
+            .iter()
+            .zip(init.named())
+            .flat_map(|(a, b)| a.2.iter().zip(b.2).map(|(x, y)| (x - y).abs()))
+            .fold(0f32, f32::max)
+    };
+    let (plain, _) = train_member(&cfg, &norm, &train, &val, 7, "plain").expect("trains");
+    let avg_cfg = TrainConfig {
+        weight_average: 1.0 - 1e-7,
+        ..cfg
+    };
+    let (avg, _) = train_member(&avg_cfg, &norm, &train, &val, 7, "avg").expect("trains");
+    assert!(max_change(&plain) > 1e-3, "training moved the weights");
+    assert!(
+        max_change(&avg) < 1e-5 * max_change(&plain).max(1.0),
+        "average {} away from the initial weights",
+        max_change(&avg)
+    );
+}
+
+/// A member with neighbours trains: the gradient reaches the social encoder through the
+/// masked max-pool (its first layer moves), and a second training with the seed gives the
+/// same weights.
+#[cfg(feature = "train")]
+#[test]
+fn a_member_with_neighbours_trains_its_social_encoder() {
+    use crowdspec::predict::ensemble::TrainConfig;
+    use crowdspec::predict::ensemble::train::{init_weights, prepare, train_member};
+    use crowdspec::predict::eval::Sample;
+    let norm = meta(1).normalisation;
+    let mut samples = straight_samples(24);
+    for (i, s) in samples.iter_mut().enumerate() {
+        *s = Sample { window: i / 3, ..s.clone() };
+    }
+    let train = prepare(&samples, &norm, true, 2);
+    let val = prepare(&samples[..6], &norm, true, 2);
+    let cfg = TrainConfig {
+        hidden: 8,
+        batch: 8,
+        max_epochs: 2,
+        patience: 10,
+        neighbours: 2,
+        ..TrainConfig::default()
+    };
+    let (a, _) = train_member(&cfg, &norm, &train, &val, 3, "a").expect("trains");
+    let (b, _) = train_member(&cfg, &norm, &train, &val, 3, "b").expect("trains");
+    assert_eq!(a, b);
+    let init = init_weights(8, true, 3);
+    let (sa, si) = (a.social.expect("social"), init.social.expect("social"));
+    let moved = sa.w1.iter().zip(&si.w1).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(moved > 1e-4, "soc.w1 moved by {moved}");
 }

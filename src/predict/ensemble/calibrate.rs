@@ -43,7 +43,7 @@ pub fn calibrate(
     let mut scores: Vec<Vec<f64>> = (0..PRED_LEN)
         .map(|_| Vec::with_capacity(samples.len()))
         .collect();
-    for chunk in samples.chunks(4096) {
+    for chunk in crate::predict::eval::scene_groups(samples) {
         let obs: Vec<_> = chunk
             .iter()
             .enumerate()

@@ -95,3 +95,62 @@ pub fn canonicalise(
         features,
     }
 }
+
+/// Feature width per neighbour (see [`neighbour_features`]).
+pub const NB_DIM: usize = 8;
+
+/// The other pedestrians of a scene at the last observed step, as the social input of one
+/// pedestrian: the `k` nearest (by distance, nearest first), each as
+/// `[qx, qy, vx, vy, rx, ry, d, 0.5 / (d + 0.5)]` in the pedestrian's canonical frame
+/// `c`: relative position `q` and distance `d` over `pos_scale_m`, the neighbour's velocity
+/// `v` and the relative velocity `r = v - v_self` over `vel_scale_mps` (the `0.5 m` of the
+/// last entry is in metres). `others` are world-frame `(position, velocity)` pairs. Returns
+/// `k * NB_DIM` features and `k` mask entries (1 for a neighbour, 0 for padding).
+pub fn neighbour_features(
+    c: &Canonical,
+    others: &[(Vector2<f64>, Vector2<f64>)],
+    k: usize,
+    pos_scale_m: f64,
+    vel_scale_mps: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let inv = c.rot.transpose();
+    let v_self = c.rot * Vector2::new(c.speed_mps, 0.0);
+    let mut near: Vec<(f64, usize)> = others
+        .iter()
+        .enumerate()
+        .filter(|(_, (p, v))| p.iter().chain(v.iter()).all(|x| x.is_finite()))
+        .map(|(i, (p, _))| ((p - c.origin).norm(), i))
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut feats = vec![0f32; k * NB_DIM];
+    let mut mask = vec![0f32; k];
+    for (slot, &(d, i)) in near.iter().take(k).enumerate() {
+        let (p, v) = others[i];
+        let q = inv * (p - c.origin);
+        let vn = inv * v;
+        let r = inv * (v - v_self);
+        let f = &mut feats[slot * NB_DIM..(slot + 1) * NB_DIM];
+        f[0] = (q.x / pos_scale_m) as f32;
+        f[1] = (q.y / pos_scale_m) as f32;
+        f[2] = (vn.x / vel_scale_mps) as f32;
+        f[3] = (vn.y / vel_scale_mps) as f32;
+        f[4] = (r.x / vel_scale_mps) as f32;
+        f[5] = (r.y / vel_scale_mps) as f32;
+        f[6] = (d / pos_scale_m) as f32;
+        f[7] = (0.5 / (d + 0.5)) as f32;
+        mask[slot] = 1.0;
+    }
+    (feats, mask)
+}
+
+/// Last position and backward-difference velocity of a (non-empty) history sampled every
+/// `dt_s` (zero velocity for a single position): what [`neighbour_features`] takes.
+pub fn last_state(h: &[Vector2<f64>], dt_s: f64) -> (Vector2<f64>, Vector2<f64>) {
+    let p = h[h.len() - 1];
+    let v = if h.len() >= 2 {
+        (p - h[h.len() - 2]) / dt_s
+    } else {
+        Vector2::zeros()
+    };
+    (p, v)
+}

@@ -84,7 +84,41 @@ pub struct TrainConfig {
     /// Models written before this setting existed have the prior. Default true.
     #[serde(default = "default_true")]
     pub cv_prior: bool,
+    /// The `K` nearest other pedestrians at the last observed step as a social input (a
+    /// max-pooled MLP encoding added to the decoder's initial state, see [`net`]); 0 is the
+    /// study's network, which sees each pedestrian alone. Default 0.
+    #[serde(default)]
+    pub neighbours: usize,
+    /// What early stopping watches and which epoch is kept: the validation NLL (the study) or
+    /// the validation ADE. Default NLL.
+    #[serde(default)]
+    pub early_stop: EarlyStop,
+    /// Early stopping on the first half of each validation file's windows and calibration on
+    /// the second (`eval::ValHalf`), so the calibration set is not the one that chose the
+    /// epoch; false: both on the whole val part (models written before this setting).
+    /// Default true.
+    #[serde(default)]
+    pub split_val: bool,
+    /// Validate and keep an exponential moving average of the weights over the optimiser
+    /// steps, `avg = d avg + (1 - d) w` with this `d` (Polyak averaging; 0: the weights
+    /// themselves, as the study). Default 0.
+    #[serde(default)]
+    pub weight_average: f64,
 }
+
+/// The validation figure early stopping watches (`TrainConfig::early_stop`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EarlyStop {
+    /// Mean Gaussian NLL (the study).
+    #[default]
+    Nll,
+    /// Average displacement error of the mean.
+    Ade,
+}
+
+/// Largest `TrainConfig::neighbours`.
+pub const MAX_NEIGHBOURS: usize = 32;
 
 fn default_true() -> bool {
     true
@@ -111,6 +145,10 @@ impl Default for TrainConfig {
             beta_nll: 0.0,
             mirror: false,
             cv_prior: true,
+            neighbours: 0,
+            early_stop: EarlyStop::Nll,
+            split_val: true,
+            weight_average: 0.0,
         }
     }
 }
@@ -133,6 +171,12 @@ impl TrainConfig {
         if !(self.lr_decay_per_epoch > 0.0 && self.lr_decay_per_epoch <= 1.0) {
             return bad("lr_decay_per_epoch must be in (0, 1]");
         }
+        if !(0.0..1.0).contains(&self.weight_average) {
+            return bad("weight_average must be in [0, 1)");
+        }
+        if self.neighbours > MAX_NEIGHBOURS {
+            return bad(&format!("neighbours must be at most {MAX_NEIGHBOURS}"));
+        }
         Ok(())
     }
 }
@@ -146,6 +190,9 @@ pub struct MemberMeta {
     pub epochs_run: usize,
     pub best_epoch: usize,
     pub best_val_nll: f64,
+    /// Validation ADE (metres) at the kept epoch (records written before it have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_val_ade: Option<f64>,
     pub train_time_s: f64,
     /// Why training stopped: `early_stopping`, `max_epochs` or `time_cap`.
     pub stopped: String,
@@ -202,14 +249,19 @@ fn model_err(dir: &Path, msg: impl std::fmt::Display) -> PredictError {
     PredictError::Other(format!("ensemble model {}: {msg}", dir.display()))
 }
 
-/// Read one member's safetensors bytes, checking names, dtypes and shapes.
-pub fn member_from_safetensors(bytes: &[u8], hidden: usize) -> Result<MemberWeights, String> {
+/// Read one member's safetensors bytes, checking names, dtypes and shapes (with the social
+/// encoder's tensors when `social`).
+pub fn member_from_safetensors(
+    bytes: &[u8],
+    hidden: usize,
+    social: bool,
+) -> Result<MemberWeights, String> {
     let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
-    let expected = net::param_shapes(hidden);
+    let expected = net::all_shapes(hidden, social);
     if st.len() != expected.len() {
         return Err(format!("{} tensors, expected {}", st.len(), expected.len()));
     }
-    MemberWeights::from_named(hidden, |name, shape| {
+    MemberWeights::from_named(hidden, social, |name, shape| {
         let t = st
             .tensor(name)
             .map_err(|_| format!("missing tensor `{name}`"))?;
@@ -315,7 +367,7 @@ impl Ensemble {
                     ),
                 ));
             }
-            let w = member_from_safetensors(&bytes, meta.config.hidden)
+            let w = member_from_safetensors(&bytes, meta.config.hidden, meta.config.neighbours > 0)
                 .map_err(|e| model_err(dir, format!("{}: {e}", m.file)))?;
             members.push(w);
         }
@@ -355,7 +407,9 @@ impl Ensemble {
         )))
     }
 
-    /// Per-member forecasts in the world frame: `out[i][p * PRED_LEN + k]` (mean, cov).
+    /// Per-member forecasts in the world frame: `out[i][p * PRED_LEN + k]` (mean, cov). The
+    /// histories are one scene's, observed up to the same instant: for a model with
+    /// neighbours each pedestrian's neighbours are the others.
     pub fn member_forecasts(
         &self,
         histories: &[&[Vector2<f64>]],
@@ -365,6 +419,17 @@ impl Ensemble {
             .iter()
             .map(|h| features::canonicalise(h, n.dt_s, n.pos_scale_m, n.vel_scale_mps))
             .collect();
+        let k = self.meta.config.neighbours;
+        let (nb_feats, nb_mask) = if k > 0 {
+            scene_neighbours(histories, &canon, k, &n)
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        let nb = (k > 0).then_some(net::NeighbourInput {
+            k,
+            feats: &nb_feats,
+            mask: &nb_mask,
+        });
         let feats: Vec<[f32; OBS_LEN * features::IN_DIM]> =
             canon.iter().map(|c| c.features).collect();
         let cv: Vec<f32> = canon
@@ -380,7 +445,7 @@ impl Ensemble {
         self.fast
             .iter()
             .map(|w| {
-                let out = net::forward_fast(w, &feats, &cv, n.pos_scale_m as f32);
+                let out = net::forward_fast(w, &feats, &cv, n.pos_scale_m as f32, nb);
                 let mut v = Vec::with_capacity(out.len() * PRED_LEN);
                 for (c, steps) in canon.iter().zip(&out) {
                     for s in steps {
@@ -396,6 +461,38 @@ impl Ensemble {
             })
             .collect()
     }
+}
+
+/// The neighbour input of every pedestrian of one scene: the others' last states (see
+/// [`features::neighbour_features`]), flattened.
+fn scene_neighbours(
+    histories: &[&[Vector2<f64>]],
+    canon: &[features::Canonical],
+    k: usize,
+    n: &Normalisation,
+) -> (Vec<f32>, Vec<f32>) {
+    let states: Vec<_> = histories
+        .iter()
+        .map(|h| features::last_state(h, n.dt_s))
+        .collect();
+    let mut feats = Vec::with_capacity(histories.len() * k * features::NB_DIM);
+    let mut mask = Vec::with_capacity(histories.len() * k);
+    let mut others = Vec::with_capacity(states.len());
+    for (p, c) in canon.iter().enumerate() {
+        others.clear();
+        others.extend(
+            states
+                .iter()
+                .enumerate()
+                .filter(|&(q, _)| q != p)
+                .map(|(_, s)| *s),
+        );
+        let (f, m) =
+            features::neighbour_features(c, &others, k, n.pos_scale_m, n.vel_scale_mps);
+        feats.extend(f);
+        mask.extend(m);
+    }
+    (feats, mask)
 }
 
 /// Moments of the equal-weight mixture of member Gaussians `(mu_i, Sigma_i)`:

@@ -15,13 +15,19 @@
 //!   `l11 = softplus(o_2) + 0.01`, `l21 = o_3`, `l22 = softplus(o_4) + 0.01`: a Cholesky factor
 //!   with a positive diagonal, so `Sigma` is positive definite for every finite output.
 //!
+//! - with neighbours (`TrainConfig::neighbours` > 0): each of the `K` nearest other pedestrians
+//!   at the last observed step (see `features::neighbour_features`) goes through a small MLP,
+//!   `phi_j = relu(W_2 relu(W_1 g_j + b_1) + b_2)`; the elementwise maximum over the neighbours
+//!   present (0 without any) times `W_3` is added to the decoder's initial state `E_8`
+//!   ([`SocialWeights`]).
+//!
 //! GRU gates follow PyTorch / candle: `r = s(W_ir x + b_ir + W_hr h + b_hr)`,
 //! `z = s(W_iz x + b_iz + W_hz h + b_hz)`, `n = tanh(W_in x + b_in + r (W_hn h + b_hn))`,
 //! `h' = (1 - z) n + z h`, weights stacked `[r; z; n]`.
 
 use crate::data::{OBS_LEN, PRED_LEN};
 
-use super::features::IN_DIM;
+use super::features::{IN_DIM, NB_DIM};
 
 /// Decoder input width.
 pub const DEC_IN: usize = 2;
@@ -50,6 +56,95 @@ pub fn param_shapes(h: usize) -> Vec<(&'static str, Vec<usize>)> {
     ]
 }
 
+/// Width of the social encoder's layers.
+pub const SOCIAL_HIDDEN: usize = 32;
+
+/// Tensor names and shapes of the social encoder for hidden size `h` (after
+/// [`param_shapes`] in a file of a model with neighbours).
+pub fn social_shapes(h: usize) -> Vec<(&'static str, Vec<usize>)> {
+    vec![
+        ("soc.w1", vec![SOCIAL_HIDDEN, NB_DIM]),
+        ("soc.b1", vec![SOCIAL_HIDDEN]),
+        ("soc.w2", vec![SOCIAL_HIDDEN, SOCIAL_HIDDEN]),
+        ("soc.b2", vec![SOCIAL_HIDDEN]),
+        ("soc.w3", vec![h, SOCIAL_HIDDEN]),
+    ]
+}
+
+/// Every tensor of a member: [`param_shapes`], then [`social_shapes`] when `social`.
+pub fn all_shapes(h: usize, social: bool) -> Vec<(&'static str, Vec<usize>)> {
+    let mut v = param_shapes(h);
+    if social {
+        v.extend(social_shapes(h));
+    }
+    v
+}
+
+/// The social encoder's weights (see the module documentation), row-major `(out, in)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SocialWeights {
+    pub w1: Vec<f32>,
+    pub b1: Vec<f32>,
+    pub w2: Vec<f32>,
+    pub b2: Vec<f32>,
+    pub w3: Vec<f32>,
+}
+
+/// The social encoder with transposed weights (`(in, out)`), so that each layer is a sum of
+/// contiguous rows scaled by its inputs (vectorises in the instruction set of the caller).
+#[derive(Debug, Clone, PartialEq)]
+struct SocialT {
+    w1t: Vec<f32>,
+    w2t: Vec<f32>,
+    w3t: Vec<f32>,
+}
+
+impl SocialT {
+    fn new(sw: &SocialWeights, hd: usize) -> Self {
+        SocialT {
+            w1t: transpose(&sw.w1, SOCIAL_HIDDEN, NB_DIM),
+            w2t: transpose(&sw.w2, SOCIAL_HIDDEN, SOCIAL_HIDDEN),
+            w3t: transpose(&sw.w3, hd, SOCIAL_HIDDEN),
+        }
+    }
+
+    /// `W_3 max_j phi_j` of one pedestrian added to `out` (`hd` values): `feats` holds
+    /// `mask.len()` neighbours of `NB_DIM` features, `mask[j]` is 1 where neighbour `j` is
+    /// present. Inputs are taken in a fixed order.
+    #[inline(always)]
+    fn add_offset(&self, sw: &SocialWeights, feats: &[f32], mask: &[f32], out: &mut [f32]) {
+        let mut pool = [0f32; SOCIAL_HIDDEN];
+        for (g, &m) in feats.chunks_exact(NB_DIM).zip(mask) {
+            if m <= 0.0 {
+                continue;
+            }
+            let mut h1: [f32; SOCIAL_HIDDEN] = std::array::from_fn(|i| sw.b1[i]);
+            for (&x, row) in g.iter().zip(self.w1t.chunks_exact(SOCIAL_HIDDEN)) {
+                axpy(&mut h1, x, row);
+            }
+            let mut h2: [f32; SOCIAL_HIDDEN] = std::array::from_fn(|i| sw.b2[i]);
+            for (&x, row) in h1.iter().zip(self.w2t.chunks_exact(SOCIAL_HIDDEN)) {
+                axpy(&mut h2, x.max(0.0), row);
+            }
+            for (pl, v) in pool.iter_mut().zip(h2) {
+                *pl = pl.max(v);
+            }
+        }
+        let hd = out.len();
+        for (&x, row) in pool.iter().zip(self.w3t.chunks_exact(hd)) {
+            axpy(out, x, row);
+        }
+    }
+}
+
+/// `y += a x` (same length).
+#[inline(always)]
+fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
 /// The weights of one member, row-major `(out, in)` as in the safetensors file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MemberWeights {
@@ -67,15 +162,18 @@ pub struct MemberWeights {
     pub comb_b: Vec<f32>,
     pub out_w: Vec<f32>,
     pub out_b: Vec<f32>,
+    /// The social encoder of a model with neighbours.
+    pub social: Option<SocialWeights>,
 }
 
 impl MemberWeights {
-    /// Build from named tensors (in [`param_shapes`] order), checking every shape.
+    /// Build from named tensors (in [`all_shapes`] order), checking every shape.
     pub fn from_named(
         hidden: usize,
+        social: bool,
         mut get: impl FnMut(&str, &[usize]) -> Result<Vec<f32>, String>,
     ) -> Result<Self, String> {
-        let shapes = param_shapes(hidden);
+        let shapes = all_shapes(hidden, social);
         let mut v: Vec<Vec<f32>> = Vec::with_capacity(shapes.len());
         for (name, shape) in &shapes {
             let data = get(name, shape)?;
@@ -108,6 +206,13 @@ impl MemberWeights {
             comb_b: next(),
             out_w: next(),
             out_b: next(),
+            social: social.then(|| SocialWeights {
+                w1: next(),
+                b1: next(),
+                w2: next(),
+                b2: next(),
+                w3: next(),
+            }),
         })
     }
 
@@ -115,24 +220,36 @@ impl MemberWeights {
     /// the output layer scaled by 0.1 so that a fresh member starts near the
     /// constant-velocity prior.
     pub fn random(hidden: usize, seed: u64) -> Self {
+        Self::random_with(hidden, false, seed)
+    }
+
+    /// [`MemberWeights::random`], with a social encoder when `social` (drawn after the other
+    /// tensors, so those are the same as without it; `soc.w3` scaled by 0.1 like the output
+    /// layer, so the neighbours start with a small effect).
+    pub fn random_with(hidden: usize, social: bool, seed: u64) -> Self {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut get = |name: &str, shape: &[usize]| -> Result<Vec<f32>, String> {
             let n: usize = shape.iter().product();
-            let fan_in = if shape.len() == 2 { shape[1] } else { hidden };
+            let fan_in = match name {
+                _ if shape.len() == 2 => shape[1],
+                "soc.b1" => NB_DIM,
+                "soc.b2" => SOCIAL_HIDDEN,
+                _ => hidden,
+            };
             let mut bound = 1.0 / (fan_in as f32).sqrt();
-            if name.starts_with("out.") {
+            if name.starts_with("out.") || name == "soc.w3" {
                 bound *= 0.1;
             }
             Ok((0..n).map(|_| rng.random_range(-bound..bound)).collect())
         };
         // every shape is generated to match, so this cannot fail
-        Self::from_named(hidden, &mut get).unwrap_or_else(|e| unreachable!("{e}"))
+        Self::from_named(hidden, social, &mut get).unwrap_or_else(|e| unreachable!("{e}"))
     }
 
-    /// The tensors in [`param_shapes`] order.
+    /// The tensors in [`all_shapes`] order.
     pub fn named(&self) -> Vec<(&'static str, Vec<usize>, &[f32])> {
-        let data: [&[f32]; 13] = [
+        let mut data: Vec<&[f32]> = vec![
             &self.enc_w_ih,
             &self.enc_w_hh,
             &self.enc_b_ih,
@@ -147,7 +264,10 @@ impl MemberWeights {
             &self.out_w,
             &self.out_b,
         ];
-        param_shapes(self.hidden)
+        if let Some(sw) = &self.social {
+            data.extend([&sw.w1[..], &sw.b1, &sw.w2, &sw.b2, &sw.w3]);
+        }
+        all_shapes(self.hidden, self.social.is_some())
             .into_iter()
             .zip(data)
             .map(|((n, s), d)| (n, s, d))
@@ -214,6 +334,7 @@ pub struct FastWeights {
     comb_wt: Vec<f32>,
     /// Floor of the Cholesky diagonal, units of `pos_scale_m`.
     pub min_diag: f32,
+    social_t: Option<SocialT>,
     w: MemberWeights,
 }
 
@@ -233,6 +354,7 @@ impl FastWeights {
             att_wt: transpose(&w.att_w, h, h),
             comb_wt: transpose(&w.comb_w, h, 2 * h),
             min_diag,
+            social_t: w.social.as_ref().map(|sw| SocialT::new(sw, h)),
             w: w.clone(),
         }
     }
@@ -430,16 +552,28 @@ struct Gru<'a> {
     b_hh: &'a [f32],
 }
 
+/// The social input of a batch of pedestrians: pedestrian `p` has `k` neighbour slots,
+/// features `feats[p * k * NB_DIM..(p + 1) * k * NB_DIM]` and mask `mask[p * k..(p + 1) * k]`
+/// (see `features::neighbour_features`).
+#[derive(Debug, Clone, Copy)]
+pub struct NeighbourInput<'a> {
+    pub k: usize,
+    pub feats: &'a [f32],
+    pub mask: &'a [f32],
+}
+
 /// Forward pass of one member for a batch of pedestrians: `features[p]` are the network
 /// inputs, `cv_step_m[p]` the constant-velocity displacement per step (`speed * dt`),
-/// `pos_scale_m` the position scale. Returns `PRED_LEN` outputs per pedestrian.
+/// `pos_scale_m` the position scale, `nb` the neighbours (used by a member with a social
+/// encoder; without them such a member sees none). Returns `PRED_LEN` outputs per pedestrian.
 pub fn forward(
     w: &MemberWeights,
     features: &[[f32; OBS_LEN * IN_DIM]],
     cv_step_m: &[f32],
     pos_scale_m: f32,
+    nb: Option<NeighbourInput<'_>>,
 ) -> Vec<[StepOut; PRED_LEN]> {
-    forward_fast(&FastWeights::new(w), features, cv_step_m, pos_scale_m)
+    forward_fast(&FastWeights::new(w), features, cv_step_m, pos_scale_m, nb)
 }
 
 /// [`forward`] with pre-transposed weights (what the ensemble keeps after loading).
@@ -448,13 +582,34 @@ pub fn forward_fast(
     features: &[[f32; OBS_LEN * IN_DIM]],
     cv_step_m: &[f32],
     pos_scale_m: f32,
+    nb: Option<NeighbourInput<'_>>,
 ) -> Vec<[StepOut; PRED_LEN]> {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
         // SAFETY: the CPU supports the features `forward_avx2` is compiled for (checked above).
-        return unsafe { forward_avx2(w, features, cv_step_m, pos_scale_m) };
+        return unsafe { forward_avx2(w, features, cv_step_m, pos_scale_m, nb) };
     }
-    forward_generic::<false>(w, features, cv_step_m, pos_scale_m)
+    forward_generic::<false>(w, features, cv_step_m, pos_scale_m, nb)
+}
+
+/// The social encoder's offsets of the decoder's initial state, `n * hidden` values (`None`
+/// for a member without one). Pedestrians without neighbour input get zero.
+#[inline(always)]
+fn social_offsets(
+    f: &FastWeights,
+    n: usize,
+    nb: Option<NeighbourInput<'_>>,
+) -> Option<Vec<f32>> {
+    let (sw, st) = (f.w.social.as_ref()?, f.social_t.as_ref()?);
+    let hd = f.w.hidden;
+    let mut out = vec![0f32; n * hd];
+    if let Some(nb) = nb {
+        for (p, o) in out.chunks_exact_mut(hd).enumerate() {
+            let g = &nb.feats[p * nb.k * NB_DIM..(p + 1) * nb.k * NB_DIM];
+            st.add_offset(sw, g, &nb.mask[p * nb.k..(p + 1) * nb.k], o);
+        }
+    }
+    Some(out)
 }
 
 /// [`forward_generic`] compiled for AVX2 + FMA: the matrix products use fused multiply-adds,
@@ -466,8 +621,9 @@ unsafe fn forward_avx2(
     features: &[[f32; OBS_LEN * IN_DIM]],
     cv_step_m: &[f32],
     pos_scale_m: f32,
+    nb: Option<NeighbourInput<'_>>,
 ) -> Vec<[StepOut; PRED_LEN]> {
-    forward_generic::<true>(w, features, cv_step_m, pos_scale_m)
+    forward_generic::<true>(w, features, cv_step_m, pos_scale_m, nb)
 }
 
 /// Pedestrians processed in lockstep (register blocking of the matrix products).
@@ -770,8 +926,11 @@ fn forward_generic<const FMA: bool>(
     features: &[[f32; OBS_LEN * IN_DIM]],
     cv_step_m: &[f32],
     pos_scale_m: f32,
+    nb: Option<NeighbourInput<'_>>,
 ) -> Vec<[StepOut; PRED_LEN]> {
     let w = &f.w;
+    let offsets = social_offsets(f, features.len(), nb);
+    let offsets = offsets.as_deref();
     let enc = Gru {
         w_ih: &f.enc_wt_ih,
         w_hh: &f.enc_wt_hh,
@@ -791,6 +950,16 @@ fn forward_generic<const FMA: bool>(
         // pad a short block by repeating its last pedestrian
         let idx: [usize; BLOCK] = std::array::from_fn(|p| start + p.min(np - 1));
         encode_block::<FMA>(&enc, w.hidden, features, &idx, &mut s);
+        if let Some(o) = offsets {
+            // the social encoder's offset of the decoder's initial state (after the attention
+            // keys' states `s.e` were stored, which it does not change)
+            let hd = w.hidden;
+            for (p, &i) in idx.iter().enumerate() {
+                for (h, d) in s.h[p * hd..(p + 1) * hd].iter_mut().zip(&o[i * hd..]) {
+                    *h += d;
+                }
+            }
+        }
         attention_keys::<FMA>(f, &mut s);
         s.prev.iter_mut().for_each(|v| *v = 0.0);
         let cv_m: [f32; BLOCK] = std::array::from_fn(|p| cv_step_m[idx[p]]);

@@ -18,9 +18,9 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use super::features::{IN_DIM, canonicalise};
-use super::net::{self, DEC_IN, MemberWeights, OUT_DIM};
-use super::{MemberMeta, Normalisation, TrainConfig};
+use super::features::{IN_DIM, NB_DIM, canonicalise, last_state, neighbour_features};
+use super::net::{self, DEC_IN, MemberWeights, NeighbourInput, OUT_DIM};
+use super::{EarlyStop, MemberMeta, Normalisation, TrainConfig};
 use crate::data::{OBS_LEN, PRED_LEN};
 use crate::predict::PredictError;
 use crate::predict::eval::Sample;
@@ -40,6 +40,12 @@ pub struct Prepared {
     pub cv_prior: bool,
     /// Canonical-frame targets, `PRED_LEN` per sample.
     pub targets: Vec<[[f32; 2]; PRED_LEN]>,
+    /// Neighbour slots per sample (`TrainConfig::neighbours`; 0: none).
+    pub k: usize,
+    /// `k * NB_DIM` neighbour features per sample (the others of its window).
+    pub nb_feats: Vec<f32>,
+    /// `k` mask entries per sample.
+    pub nb_mask: Vec<f32>,
 }
 
 impl Prepared {
@@ -57,6 +63,14 @@ impl Prepared {
         } else {
             0.0
         }
+    }
+    /// The neighbour input of samples `range` (`None` without neighbours).
+    pub fn neighbours(&self, range: std::ops::Range<usize>) -> Option<NeighbourInput<'_>> {
+        (self.k > 0).then(|| NeighbourInput {
+            k: self.k,
+            feats: &self.nb_feats[range.start * self.k * NB_DIM..range.end * self.k * NB_DIM],
+            mask: &self.nb_mask[range.start * self.k..range.end * self.k],
+        })
     }
 }
 
@@ -81,25 +95,50 @@ pub fn fit_normalisation(samples: &[Sample], dt_s: f64) -> Normalisation {
     }
 }
 
-pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool) -> Prepared {
+/// Samples in the canonical frame, with `k` neighbour slots each (the other samples of its
+/// window, see `eval::scene_groups`).
+pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool, k: usize) -> Prepared {
     let mut p = Prepared {
         features: Vec::with_capacity(samples.len()),
         cv_step_m: Vec::with_capacity(samples.len()),
         cv_prior,
         targets: Vec::with_capacity(samples.len()),
+        k,
+        nb_feats: Vec::with_capacity(samples.len() * k * NB_DIM),
+        nb_mask: Vec::with_capacity(samples.len() * k),
     };
-    for s in samples {
-        let c = canonicalise(&s.obs, norm.dt_s, norm.pos_scale_m, norm.vel_scale_mps);
-        let inv = c.rot.transpose();
-        let t: [[f32; 2]; PRED_LEN] = std::array::from_fn(|k| {
-            let q: Vector2<f64> = inv * (s.fut[k] - c.origin);
-            [q.x as f32, q.y as f32]
-        });
-        p.features.push(c.features);
-        p.cv_step_m.push((c.speed_mps * norm.dt_s) as f32);
-        p.targets.push(t);
+    for group in crate::predict::eval::scene_groups(samples) {
+        let states: Vec<_> = group.iter().map(|s| last_state(&s.obs, norm.dt_s)).collect();
+        for (i, s) in group.iter().enumerate() {
+            let c = canonicalise(&s.obs, norm.dt_s, norm.pos_scale_m, norm.vel_scale_mps);
+            if k > 0 {
+                let others: Vec<_> = states
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, st)| *st)
+                    .collect();
+                let (f, m) =
+                    neighbour_features(&c, &others, k, norm.pos_scale_m, norm.vel_scale_mps);
+                p.nb_feats.extend(f);
+                p.nb_mask.extend(m);
+            }
+            push_sample(&mut p, s, c, norm);
+        }
     }
     p
+}
+
+/// Append one sample's canonical features, prior and targets.
+fn push_sample(p: &mut Prepared, s: &Sample, c: super::features::Canonical, norm: &Normalisation) {
+    let inv = c.rot.transpose();
+    let t: [[f32; 2]; PRED_LEN] = std::array::from_fn(|k| {
+        let q: Vector2<f64> = inv * (s.fut[k] - c.origin);
+        [q.x as f32, q.y as f32]
+    });
+    p.features.push(c.features);
+    p.cv_step_m.push((c.speed_mps * norm.dt_s) as f32);
+    p.targets.push(t);
 }
 
 /// `data` followed by each window mirrored about the canonical x axis (`y -> -y`, `v -> -v`).
@@ -118,18 +157,31 @@ pub fn mirrored(mut data: Prepared) -> Prepared {
         data.features.push(f);
         data.cv_step_m.push(data.cv_step_m[i]);
         data.targets.push(t);
+        let k = data.k;
+        for j in 0..k {
+            let src = (i * k + j) * NB_DIM;
+            let mut g: [f32; NB_DIM] = std::array::from_fn(|d| data.nb_feats[src + d]);
+            // the y components: relative position, velocity, relative velocity
+            for d in [1, 3, 5] {
+                g[d] = -g[d];
+            }
+            data.nb_feats.extend(g);
+            data.nb_mask.push(data.nb_mask[i * k + j]);
+        }
     }
     data
 }
 
 /// Weights initialised as described in the module documentation.
-pub fn init_weights(hidden: usize, seed: u64) -> MemberWeights {
-    MemberWeights::random(hidden, seed)
+pub fn init_weights(hidden: usize, social: bool, seed: u64) -> MemberWeights {
+    MemberWeights::random_with(hidden, social, seed)
 }
 
 /// The member as candle variables, in [`net::param_shapes`] order.
 pub struct CandleMember {
     pub hidden: usize,
+    /// With the social encoder (its variables follow the 13 others).
+    pub social: bool,
     pub vars: Vec<Var>,
     /// Floor of the Cholesky diagonal (units of the position scale).
     pub min_diag: f64,
@@ -152,17 +204,23 @@ impl CandleMember {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(CandleMember {
             hidden: w.hidden,
+            social: w.social.is_some(),
             vars,
             min_diag,
         })
     }
 
     pub fn to_weights(&self) -> Result<MemberWeights, PredictError> {
-        let mut it = self.vars.iter();
-        MemberWeights::from_named(self.hidden, |_, _| {
+        let tensors: Vec<&Tensor> = self.vars.iter().map(|v| v.as_tensor()).collect();
+        self.weights_of(&tensors)
+    }
+
+    /// Weights from tensors in the order of `vars` (the variables or their average).
+    fn weights_of(&self, tensors: &[&Tensor]) -> Result<MemberWeights, PredictError> {
+        let mut it = tensors.iter();
+        MemberWeights::from_named(self.hidden, self.social, |_, _| {
             let v = it.next().ok_or("missing var")?;
-            v.as_tensor()
-                .flatten_all()
+            v.flatten_all()
                 .and_then(|t| t.to_vec1::<f32>())
                 .map_err(|e| e.to_string())
         })
@@ -189,13 +247,36 @@ impl CandleMember {
         &n + (z * (h - &n)?)?
     }
 
-    /// Forward pass: features `(B, 8, 4)`, cv `(B, 1)`; returns per step `(mean (B, 2),
+    /// The social encoder's offset of the decoder's initial state: neighbour features
+    /// `(B, K, NB_DIM)` and mask `(B, K)` give `(B, H)` (see `net::SocialWeights::offset`).
+    fn social_offset(&self, g: &Tensor, mask: &Tensor) -> candle_core::Result<Tensor> {
+        let (b, k, _) = g.dims3()?;
+        let x = g.reshape((b * k, NB_DIM))?;
+        let h1 = x
+            .matmul(&self.v(13).t()?)?
+            .broadcast_add(self.v(14))?
+            .relu()?;
+        let h2 = h1
+            .matmul(&self.v(15).t()?)?
+            .broadcast_add(self.v(16))?
+            .relu()?;
+        // every phi_j >= 0, so zeroing the padding and taking the maximum over all K slots
+        // is the maximum over the neighbours present, or 0 without any
+        let h2 = h2
+            .reshape((b, k, net::SOCIAL_HIDDEN))?
+            .broadcast_mul(&mask.unsqueeze(2)?)?;
+        h2.max(1)?.matmul(&self.v(17).t()?)
+    }
+
+    /// Forward pass: features `(B, 8, 4)`, cv `(B, 1)`, neighbours `(features (B, K, 8),
+    /// mask (B, K))` for a member with the social encoder; returns per step `(mean (B, 2),
     /// chol (B, 3))`.
     pub fn forward(
         &self,
         feats: &Tensor,
         cv: &Tensor,
         pos_scale_m: f64,
+        nb: Option<&(Tensor, Tensor)>,
     ) -> candle_core::Result<Vec<(Tensor, Tensor)>> {
         let b = feats.dim(0)?;
         let dev = feats.device();
@@ -208,6 +289,9 @@ impl CandleMember {
         }
         let e = Tensor::stack(&enc, 1)?; // (B, 8, H)
         let ew = e.broadcast_matmul(&self.v(8).t()?)?; // (B, 8, H)
+        if let (true, Some((g, m))) = (self.social, nb) {
+            h = (h + self.social_offset(g, m)?)?;
+        }
         let mut prev = Tensor::zeros((b, DEC_IN), DType::F32, dev)?;
         let mut out = Vec::with_capacity(PRED_LEN);
         for k in 0..PRED_LEN {
@@ -306,6 +390,7 @@ pub fn eval_member(
                 .map(|i| data.prior_step_m(i))
                 .collect::<Vec<_>>(),
             pos_scale_m as f32,
+            data.neighbours(start..end),
         );
         for (o, t) in out.iter().zip(&data.targets[start..end]) {
             for k in 0..PRED_LEN {
@@ -366,27 +451,51 @@ pub fn cv_errors(data: &Prepared) -> (f64, f64) {
     disp.mean(data.len())
 }
 
-fn batch_tensors(
-    data: &Prepared,
-    idx: &[usize],
-    dev: &Device,
-) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+/// One batch as tensors.
+struct Batch {
+    /// `(B, 8, 4)`.
+    feats: Tensor,
+    /// `(B, 1)`.
+    cv: Tensor,
+    /// `(B, 12, 2)`.
+    targets: Tensor,
+    /// Neighbour features `(B, K, NB_DIM)` and mask `(B, K)`, when the data has them.
+    nb: Option<(Tensor, Tensor)>,
+}
+
+fn batch_tensors(data: &Prepared, idx: &[usize], dev: &Device) -> candle_core::Result<Batch> {
     let mut f = Vec::with_capacity(idx.len() * OBS_LEN * IN_DIM);
     let mut c = Vec::with_capacity(idx.len());
     let mut t = Vec::with_capacity(idx.len() * PRED_LEN * 2);
+    let k = data.k;
+    let (mut g, mut m) = (
+        Vec::with_capacity(idx.len() * k * NB_DIM),
+        Vec::with_capacity(idx.len() * k),
+    );
     for &i in idx {
         f.extend_from_slice(&data.features[i]);
         c.push(data.prior_step_m(i));
         for p in &data.targets[i] {
             t.extend_from_slice(p);
         }
+        g.extend_from_slice(&data.nb_feats[i * k * NB_DIM..(i + 1) * k * NB_DIM]);
+        m.extend_from_slice(&data.nb_mask[i * k..(i + 1) * k]);
     }
     let b = idx.len();
-    Ok((
-        Tensor::from_vec(f, (b, OBS_LEN, IN_DIM), dev)?,
-        Tensor::from_vec(c, (b, 1), dev)?,
-        Tensor::from_vec(t, (b, PRED_LEN, 2), dev)?,
-    ))
+    let nb = if k > 0 {
+        Some((
+            Tensor::from_vec(g, (b, k, NB_DIM), dev)?,
+            Tensor::from_vec(m, (b, k), dev)?,
+        ))
+    } else {
+        None
+    };
+    Ok(Batch {
+        feats: Tensor::from_vec(f, (b, OBS_LEN, IN_DIM), dev)?,
+        cv: Tensor::from_vec(c, (b, 1), dev)?,
+        targets: Tensor::from_vec(t, (b, PRED_LEN, 2), dev)?,
+        nb,
+    })
 }
 
 /// Scale `grads` so that their global norm is at most `clip` (when that norm is finite);
@@ -426,6 +535,8 @@ struct MemberRun<'a> {
     opt: AdamW,
     dev: Device,
     label: &'a str,
+    /// The exponential moving average of the variables (`TrainConfig::weight_average`).
+    average: Option<Vec<Tensor>>,
 }
 
 impl MemberRun<'_> {
@@ -441,6 +552,25 @@ impl MemberRun<'_> {
             self.opt.learning_rate(),
             start.elapsed().as_secs_f64()
         );
+    }
+
+    /// `avg = d avg + (1 - d) w` for every variable, `d = TrainConfig::weight_average`.
+    fn update_average(&mut self) -> candle_core::Result<()> {
+        let d = self.cfg.weight_average;
+        if let Some(avg) = &mut self.average {
+            for (a, v) in avg.iter_mut().zip(&self.member.vars) {
+                *a = ((&*a * d)? + (v.as_tensor() * (1.0 - d))?)?.detach();
+            }
+        }
+        Ok(())
+    }
+
+    /// The weights validation sees: the moving average when there is one, else the variables.
+    fn current_weights(&self) -> Result<MemberWeights, PredictError> {
+        match &self.average {
+            Some(avg) => self.member.weights_of(&avg.iter().collect::<Vec<_>>()),
+            None => self.member.to_weights(),
+        }
     }
 
     /// One pass over `order` in batches of `cfg.batch`, with a progress bar: the sum of the
@@ -462,16 +592,17 @@ impl MemberRun<'_> {
         pb.set_prefix(format!("{} epoch {epoch}", self.label));
         let mut sum_loss = 0.0;
         for (bi, idx) in order.chunks(self.cfg.batch).enumerate() {
-            let (f, c, t) = batch_tensors(train, idx, &self.dev).map_err(ce)?;
+            let b = batch_tensors(train, idx, &self.dev).map_err(ce)?;
             let out = self
                 .member
-                .forward(&f, &c, self.norm.pos_scale_m)
+                .forward(&b.feats, &b.cv, self.norm.pos_scale_m, b.nb.as_ref())
                 .map_err(ce)?;
-            let loss = nll_loss(&out, &t, self.cfg.beta_nll).map_err(ce)?;
+            let loss = nll_loss(&out, &b.targets, self.cfg.beta_nll).map_err(ce)?;
             let mut grads = loss.backward().map_err(ce)?;
             let norm_g = clip_gradients(&self.member, &mut grads, self.cfg.grad_clip)?;
             if norm_g.is_finite() {
                 self.opt.step(&grads).map_err(ce)?;
+                self.update_average().map_err(ce)?;
             }
             let l = loss.to_scalar::<f32>().map_err(ce)? as f64;
             sum_loss += l;
@@ -496,7 +627,7 @@ pub fn train_member(
 ) -> Result<(MemberWeights, MemberMeta), PredictError> {
     let dev = Device::Cpu;
     let start = Instant::now();
-    let init = init_weights(cfg.hidden, seed);
+    let init = init_weights(cfg.hidden, cfg.neighbours > 0, seed);
     let member = CandleMember::from_weights(&init, cfg.min_diag, &dev)?;
     let params = ParamsAdamW {
         lr: cfg.learning_rate,
@@ -504,6 +635,19 @@ pub fn train_member(
         ..Default::default()
     };
     let opt = AdamW::new(member.vars.clone(), params).map_err(ce)?;
+    // a copy, not a view: the optimiser updates the variables' storage in place
+    let average = if cfg.weight_average > 0.0 {
+        Some(
+            member
+                .vars
+                .iter()
+                .map(|v| v.as_tensor().copy())
+                .collect::<candle_core::Result<Vec<_>>>()
+                .map_err(ce)?,
+        )
+    } else {
+        None
+    };
     let mut run = MemberRun {
         cfg,
         norm,
@@ -511,10 +655,11 @@ pub fn train_member(
         opt,
         dev,
         label,
+        average,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05ee_d0fb_a7c4);
     let mut order: Vec<usize> = (0..train.len()).collect();
-    let mut best = (f64::INFINITY, init.clone(), 0usize);
+    let mut best = (f64::INFINITY, init.clone(), 0usize, None::<ValMetrics>);
     let mut since_best = 0;
     let mut epochs_run = 0;
     let mut stopped = "max_epochs";
@@ -525,12 +670,15 @@ pub fn train_member(
         order.shuffle(&mut rng);
         let sum_loss = run.epoch(train, &order, epoch)?;
         epochs_run = epoch;
-        let w = run.member.to_weights()?;
+        let w = run.current_weights()?;
         let vm = eval_member(&w, cfg.min_diag, val, norm.pos_scale_m);
-        let v = vm.nll;
+        let v = match cfg.early_stop {
+            EarlyStop::Nll => vm.nll,
+            EarlyStop::Ade => vm.ade,
+        };
         run.report(epoch, sum_loss / batches.max(1) as f64, &vm, start);
         if v < best.0 {
-            best = (v, w, epoch);
+            best = (v, w, epoch, Some(vm));
             since_best = 0;
         } else {
             since_best += 1;
@@ -548,14 +696,15 @@ pub fn train_member(
             break;
         }
     }
-    let (best_nll, weights, best_epoch) = best;
+    let (_, weights, best_epoch, best_vm) = best;
     let meta = MemberMeta {
         file: String::new(),
         sha256: String::new(),
         seed,
         epochs_run,
         best_epoch,
-        best_val_nll: best_nll,
+        best_val_nll: best_vm.map_or(f64::INFINITY, |m| m.nll),
+        best_val_ade: best_vm.map(|m| m.ade),
         train_time_s: start.elapsed().as_secs_f64(),
         stopped: stopped.to_string(),
     };
@@ -571,8 +720,10 @@ pub fn candle_forward(
     let dev = Device::Cpu;
     let m = CandleMember::from_weights(w, net::MIN_DIAG as f64, &dev)?;
     let idx: Vec<usize> = (0..data.len()).collect();
-    let (f, c, _) = batch_tensors(data, &idx, &dev).map_err(ce)?;
-    let out = m.forward(&f, &c, pos_scale_m).map_err(ce)?;
+    let b = batch_tensors(data, &idx, &dev).map_err(ce)?;
+    let out = m
+        .forward(&b.feats, &b.cv, pos_scale_m, b.nb.as_ref())
+        .map_err(ce)?;
     let mut res = vec![[net::StepOut::default(); PRED_LEN]; data.len()];
     for (k, (mean, chol)) in out.iter().enumerate() {
         let mv = mean.to_vec2::<f32>().map_err(ce)?;
@@ -588,7 +739,8 @@ pub fn candle_forward(
     Ok(res)
 }
 
-/// Train an ensemble on `split` (train part; early stopping and calibration on the val part),
+/// Train an ensemble on `split` (train part; early stopping on the val part, or on its first half
+/// with `split_val`),
 /// write `out/member<i>.safetensors` and `out/model.json`, and return the metadata.
 /// Members are written as soon as each is trained (and `model.json` rewritten), so an
 /// interrupted run keeps what is done.
@@ -604,7 +756,12 @@ pub fn train_ensemble(
     cfg.validate()?;
     let de = |e: crate::data::DataError| PredictError::Other(e.to_string());
     let train_s = load_samples(data_dir, split, Split::Train).map_err(de)?;
-    let val_s = load_samples(data_dir, split, Split::Val).map_err(de)?;
+    let val_s = if cfg.split_val {
+        crate::predict::eval::load_val_half(data_dir, split, crate::predict::eval::ValHalf::Stop)
+    } else {
+        load_samples(data_dir, split, Split::Val)
+    }
+    .map_err(de)?;
     let mut checksums = std::collections::BTreeMap::new();
     for part in [Split::Train, Split::Val] {
         for f in split_files(data_dir, split, part).map_err(de)? {
@@ -619,11 +776,11 @@ pub fn train_ensemble(
         }
     }
     let norm = fit_normalisation(&train_s, crate::data::ETHUCY_DT_S);
-    let mut train = prepare(&train_s, &norm, cfg.cv_prior);
+    let mut train = prepare(&train_s, &norm, cfg.cv_prior, cfg.neighbours);
     if cfg.mirror {
         train = mirrored(train);
     }
-    let val = prepare(&val_s, &norm, cfg.cv_prior);
+    let val = prepare(&val_s, &norm, cfg.cv_prior, cfg.neighbours);
     eprintln!(
         "{split}: {} training and {} validation samples; pos scale {:.3} m, vel scale {:.3} m/s",
         train.len(),
