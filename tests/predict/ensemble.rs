@@ -215,7 +215,13 @@ fn forward_equals_candle(hidden: usize) {
         })
         .collect();
     let data = prepare(&samples, &norm, true, 0);
-    let plain = forward(&w, &data.features, &data.cv_step_m, norm.pos_scale_m as f32, None);
+    let plain = forward(
+        &w,
+        &data.features,
+        &data.cv_step_m,
+        norm.pos_scale_m as f32,
+        None,
+    );
     let cand = candle_forward(&w, &data, norm.pos_scale_m).expect("candle runs");
     let mut max_diff = 0f32;
     for (a, b) in plain.iter().zip(&cand) {
@@ -260,10 +266,20 @@ fn hand_written_forward_with_neighbours_equals_candle() {
         }
     }
     let data = prepare(&samples, &norm, true, 4);
-    assert_eq!(data.nb_mask.iter().sum::<f32>(), 40.0, "neighbour pairs of windows of 1..5");
+    assert_eq!(
+        data.nb_mask.iter().sum::<f32>(),
+        40.0,
+        "neighbour pairs of windows of 1..5"
+    );
     let n = data.len();
     let ps = norm.pos_scale_m as f32;
-    let plain = forward(&w, &data.features, &data.cv_step_m, ps, data.neighbours(0..n));
+    let plain = forward(
+        &w,
+        &data.features,
+        &data.cv_step_m,
+        ps,
+        data.neighbours(0..n),
+    );
     let alone = forward(&w, &data.features, &data.cv_step_m, ps, None);
     let cand = candle_forward(&w, &data, norm.pos_scale_m).expect("candle runs");
     let (mut max_diff, mut social) = (0f32, 0f32);
@@ -306,7 +322,10 @@ fn neighbour_features_are_in_the_walkers_frame_nearest_first() {
     for (slot, w) in want.iter().enumerate() {
         for (d, &x) in w.iter().enumerate() {
             let got = f64::from(f[slot * 8 + d]);
-            assert!((got - x).abs() < 1e-6, "slot {slot} feature {d}: {got}, want {x}");
+            assert!(
+                (got - x).abs() < 1e-6,
+                "slot {slot} feature {d}: {got}, want {x}"
+            );
         }
     }
     assert!(f[16..].iter().all(|&x| x == 0.0), "padding is zero");
@@ -605,7 +624,10 @@ fn a_member_with_neighbours_trains_its_social_encoder() {
     let norm = meta(1).normalisation;
     let mut samples = straight_samples(24);
     for (i, s) in samples.iter_mut().enumerate() {
-        *s = Sample { window: i / 3, ..s.clone() };
+        *s = Sample {
+            window: i / 3,
+            ..s.clone()
+        };
     }
     let train = prepare(&samples, &norm, true, 2);
     let val = prepare(&samples[..6], &norm, true, 2);
@@ -622,6 +644,11 @@ fn a_member_with_neighbours_trains_its_social_encoder() {
     assert_eq!(a, b);
     let init = init_weights(8, true, 3);
     let (sa, si) = (a.social.expect("social"), init.social.expect("social"));
-    let moved = sa.w1.iter().zip(&si.w1).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    let moved = sa
+        .w1
+        .iter()
+        .zip(&si.w1)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
     assert!(moved > 1e-4, "soc.w1 moved by {moved}");
 }

@@ -487,8 +487,7 @@ fn scene_neighbours(
                 .filter(|&(q, _)| q != p)
                 .map(|(_, s)| *s),
         );
-        let (f, m) =
-            features::neighbour_features(c, &others, k, n.pos_scale_m, n.vel_scale_mps);
+        let (f, m) = features::neighbour_features(c, &others, k, n.pos_scale_m, n.vel_scale_mps);
         feats.extend(f);
         mask.extend(m);
     }

@@ -595,11 +595,7 @@ pub fn forward_fast(
 /// The social encoder's offsets of the decoder's initial state, `n * hidden` values (`None`
 /// for a member without one). Pedestrians without neighbour input get zero.
 #[inline(always)]
-fn social_offsets(
-    f: &FastWeights,
-    n: usize,
-    nb: Option<NeighbourInput<'_>>,
-) -> Option<Vec<f32>> {
+fn social_offsets(f: &FastWeights, n: usize, nb: Option<NeighbourInput<'_>>) -> Option<Vec<f32>> {
     let (sw, st) = (f.w.social.as_ref()?, f.social_t.as_ref()?);
     let hd = f.w.hidden;
     let mut out = vec![0f32; n * hd];

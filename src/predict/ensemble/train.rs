@@ -108,7 +108,10 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool, k: usiz
         nb_mask: Vec::with_capacity(samples.len() * k),
     };
     for group in crate::predict::eval::scene_groups(samples) {
-        let states: Vec<_> = group.iter().map(|s| last_state(&s.obs, norm.dt_s)).collect();
+        let states: Vec<_> = group
+            .iter()
+            .map(|s| last_state(&s.obs, norm.dt_s))
+            .collect();
         for (i, s) in group.iter().enumerate() {
             let c = canonicalise(&s.obs, norm.dt_s, norm.pos_scale_m, norm.vel_scale_mps);
             if k > 0 {
@@ -819,8 +822,13 @@ pub fn train_ensemble(
         std::fs::write(out.join(&m.file), &bytes)
             .map_err(|e| PredictError::Other(format!("{}: {e}", out.display())))?;
         eprintln!(
-            "{label}: best val NLL {:.4} at epoch {} of {} ({}), {:.0} s",
-            m.best_val_nll, m.best_epoch, m.epochs_run, m.stopped, m.train_time_s
+            "{label}: kept epoch {} of {} ({}): val NLL {:.4}, ADE {:.3}, {:.0} s",
+            m.best_epoch,
+            m.epochs_run,
+            m.stopped,
+            m.best_val_nll,
+            m.best_val_ade.unwrap_or(f64::NAN),
+            m.train_time_s
         );
         meta.members.push(m);
         write_meta(&meta)?;
