@@ -124,3 +124,37 @@ fn eval_json_has_the_documented_shape() {
         / 2.0;
     assert!((avg["ade"].as_f64().unwrap() - mean_ade).abs() < 1e-12);
 }
+
+/// The shipped models with neighbours use them: a pedestrian walking at 1 m/s along +x with
+/// another standing 1.5 m straight ahead gets another forecast than alone (its mean moves by
+/// more than 1 cm at 4.8 s).
+#[test]
+fn shipped_models_with_neighbours_react_to_a_pedestrian_ahead() {
+    let walker = || Observation {
+        id: 1,
+        positions: (0..8).map(|t| Vector2::new(0.4 * t as f64, 0.0)).collect(),
+        future: None,
+    };
+    let standing = |x: f64| Observation {
+        id: 2,
+        positions: vec![Vector2::new(x, 0.0); 8],
+        future: None,
+    };
+    let mut checked = 0;
+    for (split, ens) in shipped() {
+        if ens.meta.config.neighbours == 0 {
+            continue;
+        }
+        checked += 1;
+        let alone = ens.predict(&[walker()], 12, 0.4).expect("predicts");
+        let near = ens
+            .predict(&[walker(), standing(2.8 + 1.5)], 12, 0.4)
+            .expect("predicts");
+        let moved = (near.mean_at(0, 11) - alone.mean_at(0, 11)).norm();
+        assert!(
+            moved > 0.01,
+            "{split}: a pedestrian ahead moved the forecast by {moved} m"
+        );
+    }
+    assert!(checked > 0, "no shipped model with neighbours");
+}
