@@ -545,13 +545,17 @@ fn rotated_input_gives_the_rotated_forecast() {
     }
 }
 
-/// Training is repeatable: two trainings of a member with the same seed give the same weights
-/// bit for bit (and the record says how it stopped); another seed gives other weights.
+/// A tiny training set-up: 24 straight walks to train on, 6 to validate, hidden 8, batch 8,
+/// 3 epochs.
 #[cfg(feature = "train")]
-#[test]
-fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
+fn tiny_training() -> (
+    crowdspec::predict::ensemble::Normalisation,
+    crowdspec::predict::ensemble::train::Prepared,
+    crowdspec::predict::ensemble::train::Prepared,
+    crowdspec::predict::ensemble::TrainConfig,
+) {
     use crowdspec::predict::ensemble::TrainConfig;
-    use crowdspec::predict::ensemble::train::{prepare, train_member};
+    use crowdspec::predict::ensemble::train::prepare;
     let norm = meta(1).normalisation;
     let train = prepare(&straight_samples(24), &norm, true, 0);
     let val = prepare(&straight_samples(6), &norm, true, 0);
@@ -562,6 +566,16 @@ fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
         patience: 10,
         ..TrainConfig::default()
     };
+    (norm, train, val, cfg)
+}
+
+/// Training is repeatable: two trainings of a member with the same seed give the same weights
+/// bit for bit (and the record says how it stopped); another seed gives other weights.
+#[cfg(feature = "train")]
+#[test]
+fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
+    use crowdspec::predict::ensemble::train::train_member;
+    let (norm, train, val, cfg) = tiny_training();
     let (a, meta_a) = train_member(&cfg, &norm, &train, &val, 7, "a").expect("trains");
     let (b, _) = train_member(&cfg, &norm, &train, &val, 7, "b").expect("trains");
     let (c, _) = train_member(&cfg, &norm, &train, &val, 8, "c").expect("trains");
@@ -579,17 +593,8 @@ fn a_member_trained_twice_with_one_seed_has_the_same_weights() {
 #[test]
 fn the_weight_average_starts_at_the_initial_weights_and_is_kept() {
     use crowdspec::predict::ensemble::TrainConfig;
-    use crowdspec::predict::ensemble::train::{init_weights, prepare, train_member};
-    let norm = meta(1).normalisation;
-    let train = prepare(&straight_samples(24), &norm, true, 0);
-    let val = prepare(&straight_samples(6), &norm, true, 0);
-    let cfg = TrainConfig {
-        hidden: 8,
-        batch: 8,
-        max_epochs: 3,
-        patience: 10,
-        ..TrainConfig::default()
-    };
+    use crowdspec::predict::ensemble::train::{init_weights, train_member};
+    let (norm, train, val, cfg) = tiny_training();
     let max_change = |w: &MemberWeights| {
         let init = init_weights(8, false, 7);
         w.named()
