@@ -251,7 +251,8 @@ impl CandleMember {
     }
 
     /// The social encoder's offset of the decoder's initial state: neighbour features
-    /// `(B, K, NB_DIM)` and mask `(B, K)` give `(B, H)` (the hand-written pass: `net::social_offsets`).
+    /// `(B, K, NB_DIM)` and mask `(B, K)` give `(B, H)` (the hand-written pass:
+    /// `net::social_offsets`).
     fn social_offset(&self, g: &Tensor, mask: &Tensor) -> candle_core::Result<Tensor> {
         let (b, k, _) = g.dims3()?;
         let x = g.reshape((b * k, NB_DIM))?;
