@@ -10,6 +10,7 @@
 
 use nalgebra::{Matrix2, Vector2};
 
+use super::Normalisation;
 use crate::data::OBS_LEN;
 
 /// Feature width per observed step.
@@ -153,4 +154,33 @@ pub fn last_state(h: &[Vector2<f64>], dt_s: f64) -> (Vector2<f64>, Vector2<f64>)
         Vector2::zeros()
     };
     (p, v)
+}
+
+/// The neighbour input of every pedestrian of one scene: the others' last states (see
+/// [`neighbour_features`]), flattened: `histories` (non-empty each) were observed up to the
+/// same instant and `canon[p]` is history `p`'s canonical frame.
+pub fn scene_neighbours(
+    histories: &[&[Vector2<f64>]],
+    canon: &[Canonical],
+    k: usize,
+    n: &Normalisation,
+) -> (Vec<f32>, Vec<f32>) {
+    let states: Vec<_> = histories.iter().map(|h| last_state(h, n.dt_s)).collect();
+    let mut feats = Vec::with_capacity(histories.len() * k * NB_DIM);
+    let mut mask = Vec::with_capacity(histories.len() * k);
+    let mut others = Vec::with_capacity(states.len());
+    for (p, c) in canon.iter().enumerate() {
+        others.clear();
+        others.extend(
+            states
+                .iter()
+                .enumerate()
+                .filter(|&(q, _)| q != p)
+                .map(|(_, s)| *s),
+        );
+        let (f, m) = neighbour_features(c, &others, k, n.pos_scale_m, n.vel_scale_mps);
+        feats.extend(f);
+        mask.extend(m);
+    }
+    (feats, mask)
 }

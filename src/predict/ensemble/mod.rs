@@ -421,7 +421,7 @@ impl Ensemble {
             .collect();
         let k = self.meta.config.neighbours;
         let (nb_feats, nb_mask) = if k > 0 {
-            scene_neighbours(histories, &canon, k, &n)
+            features::scene_neighbours(histories, &canon, k, &n)
         } else {
             (Vec::new(), Vec::new())
         };
@@ -461,37 +461,6 @@ impl Ensemble {
             })
             .collect()
     }
-}
-
-/// The neighbour input of every pedestrian of one scene: the others' last states (see
-/// [`features::neighbour_features`]), flattened.
-fn scene_neighbours(
-    histories: &[&[Vector2<f64>]],
-    canon: &[features::Canonical],
-    k: usize,
-    n: &Normalisation,
-) -> (Vec<f32>, Vec<f32>) {
-    let states: Vec<_> = histories
-        .iter()
-        .map(|h| features::last_state(h, n.dt_s))
-        .collect();
-    let mut feats = Vec::with_capacity(histories.len() * k * features::NB_DIM);
-    let mut mask = Vec::with_capacity(histories.len() * k);
-    let mut others = Vec::with_capacity(states.len());
-    for (p, c) in canon.iter().enumerate() {
-        others.clear();
-        others.extend(
-            states
-                .iter()
-                .enumerate()
-                .filter(|&(q, _)| q != p)
-                .map(|(_, s)| *s),
-        );
-        let (f, m) = features::neighbour_features(c, &others, k, n.pos_scale_m, n.vel_scale_mps);
-        feats.extend(f);
-        mask.extend(m);
-    }
-    (feats, mask)
 }
 
 /// Moments of the equal-weight mixture of member Gaussians `(mu_i, Sigma_i)`:

@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use super::features::{IN_DIM, NB_DIM, canonicalise, last_state, neighbour_features};
+use super::features::{Canonical, IN_DIM, NB_DIM, canonicalise, scene_neighbours};
 use super::net::{self, DEC_IN, MemberWeights, NeighbourInput, OUT_DIM};
 use super::{EarlyStop, MemberMeta, Normalisation, TrainConfig};
 use crate::data::{OBS_LEN, PRED_LEN};
@@ -108,24 +108,17 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool, k: usiz
         nb_mask: Vec::with_capacity(samples.len() * k),
     };
     for group in crate::predict::eval::scene_groups(samples) {
-        let states: Vec<_> = group
+        let canon: Vec<Canonical> = group
             .iter()
-            .map(|s| last_state(&s.obs, norm.dt_s))
+            .map(|s| canonicalise(&s.obs, norm.dt_s, norm.pos_scale_m, norm.vel_scale_mps))
             .collect();
-        for (i, s) in group.iter().enumerate() {
-            let c = canonicalise(&s.obs, norm.dt_s, norm.pos_scale_m, norm.vel_scale_mps);
-            if k > 0 {
-                let others: Vec<_> = states
-                    .iter()
-                    .enumerate()
-                    .filter(|&(j, _)| j != i)
-                    .map(|(_, st)| *st)
-                    .collect();
-                let (f, m) =
-                    neighbour_features(&c, &others, k, norm.pos_scale_m, norm.vel_scale_mps);
-                p.nb_feats.extend(f);
-                p.nb_mask.extend(m);
-            }
+        if k > 0 {
+            let histories: Vec<&[Vector2<f64>]> = group.iter().map(|s| &s.obs[..]).collect();
+            let (f, m) = scene_neighbours(&histories, &canon, k, norm);
+            p.nb_feats.extend(f);
+            p.nb_mask.extend(m);
+        }
+        for (s, c) in group.iter().zip(canon) {
             push_sample(&mut p, s, c, norm);
         }
     }
@@ -133,7 +126,7 @@ pub fn prepare(samples: &[Sample], norm: &Normalisation, cv_prior: bool, k: usiz
 }
 
 /// Append one sample's canonical features, prior and targets.
-fn push_sample(p: &mut Prepared, s: &Sample, c: super::features::Canonical, norm: &Normalisation) {
+fn push_sample(p: &mut Prepared, s: &Sample, c: Canonical, norm: &Normalisation) {
     let inv = c.rot.transpose();
     let t: [[f32; 2]; PRED_LEN] = std::array::from_fn(|k| {
         let q: Vector2<f64> = inv * (s.fut[k] - c.origin);
