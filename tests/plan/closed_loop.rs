@@ -5,6 +5,7 @@ use crowdspec::plan::dynamics::rk4_step;
 use crowdspec::plan::{
     Mpc, MpcSettings, PlanRequest, Planner, SolveReport, SolveStatus, State, StepOutcome,
 };
+use crowdspec::predict::Forecast;
 use crowdspec::scenario::{ConstraintSpec, SolverMode};
 use nalgebra::Vector2;
 
@@ -48,6 +49,23 @@ fn run(settings: &MpcSettings, scene: &BenchScene, steps: usize) -> Trace {
     t
 }
 
+/// The request of a wall-free bench scene at state `x0`.
+fn open_request<'a>(
+    x0: State,
+    goal: Vector2<f64>,
+    forecast: &'a Forecast,
+    radii: &'a [f64],
+) -> PlanRequest<'a> {
+    PlanRequest {
+        x0,
+        goal,
+        forecast,
+        pedestrian_radius_m: radii,
+        half_planes: &[],
+        wall_segments: &[],
+    }
+}
+
 /// The closed loop of `scene` for `steps` steps with settings `s`, the robot moving by the
 /// planner's own model: `seen` gets each step's outcome and report, `plant` the state after the
 /// model's step (and may move it: a plant off the model).
@@ -67,14 +85,7 @@ fn scene_loop(
     x[2] = scene.robot_start[2];
     for step in 0..steps {
         let f = scene.forecast(step as f64 * s.dt_s, s.horizon_steps, s.dt_s);
-        let req = PlanRequest {
-            x0: x,
-            goal,
-            forecast: &f,
-            pedestrian_radius_m: &radii,
-            half_planes: &[],
-            wall_segments: &[],
-        };
+        let req = open_request(x, goal, &f, &radii);
         let out = mpc.step(&req);
         seen(&out, mpc.last_report().expect("report"));
         x = rk4_step(&x, &out.input, s.dt_s, &s.bicycle);
@@ -328,14 +339,7 @@ fn active_set_newton_reaches_the_same_kkt_points_with_fewer_qps() {
         let (mut qps_on, mut qps_off, mut newton, mut compared) = (0u32, 0u32, 0u32, 0u32);
         for step in 0..40 {
             let f = scene.forecast(step as f64 * on.dt_s, on.horizon_steps, on.dt_s);
-            let req = PlanRequest {
-                x0: x,
-                goal,
-                forecast: &f,
-                pedestrian_radius_m: &radii,
-                half_planes: &[],
-                wall_segments: &[],
-            };
+            let req = open_request(x, goal, &f, &radii);
             let oa = a.step(&req);
             let ob = b.step(&req);
             qps_on += oa.sqp_iterations;
