@@ -163,8 +163,9 @@ fn shipped_models_with_neighbours_react_to_a_pedestrian_ahead() {
             .predict(&[walker(), oncoming], 12, 0.4)
             .expect("predicts");
         let moved2 = (head_on.mean_at(0, 11) - alone.mean_at(0, 11)).norm();
-        // the learned effect is small (book/src/prediction.md: 0.2 mm to 4 cm); this checks the
-        // social path is live in the shipped weights
+        // the learned effect is small (the book quotes these lines, printed with
+        // `--nocapture`); this checks the social path is live in the shipped weights
+        eprintln!("{split}: standing ahead {moved:.2e} m, oncoming {moved2:.2e} m");
         assert!(
             moved.max(moved2) > 1e-4,
             "{split}: the neighbours moved the 4.8 s mean by {moved} m (standing ahead) and \
