@@ -41,15 +41,6 @@ pub enum StopOn {
     Ade,
 }
 
-impl StopOn {
-    fn as_str(self) -> &'static str {
-        match self {
-            StopOn::Nll => "nll",
-            StopOn::Ade => "ade",
-        }
-    }
-}
-
 impl From<StopOn> for crate::predict::ensemble::EarlyStop {
     fn from(s: StopOn) -> Self {
         match s {
@@ -542,7 +533,9 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 out.display(),
                 if mirror { " --mirror" } else { "" },
                 if no_cv_prior { " --no-cv-prior" } else { "" },
-                early_stop.as_str(),
+                clap::ValueEnum::to_possible_value(&early_stop)
+                    .map(|v| v.get_name().to_string())
+                    .unwrap_or_default(),
                 if whole_val { " --whole-val" } else { "" }
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;
