@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use clap::Subcommand;
 
 use super::{CliError, CliResult, EXIT_OK, GlobalArgs};
-use crate::data::{self, ETHUCY_SPLITS, Split, WindowSettings};
+use crate::data::{self, ETHUCY_SCENES, ETHUCY_SPLITS, Split, WindowSettings};
 use crate::predict::baseline::{BaselinesFile, ConstantVelocity, Kalman, KalmanParams, Oracle};
 use crate::predict::ensemble::{Ensemble, TrainConfig, calibrate};
 use crate::predict::eval::{self, EvalReport, Sample};
@@ -103,8 +103,26 @@ pub enum PredictCommand {
         /// optimiser step (0: the weights themselves).
         #[arg(long, default_value_t = 0.0)]
         weight_average: f64,
+        /// Train without this scene's files (a transfer fold of `predict shrink`): eth, hotel,
+        /// univ, zara1, zara2 or zara3. The model is not calibrated.
+        #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(ETHUCY_SCENES))]
+        leave_out: Option<String>,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+    },
+    /// Choose how far a trained ensemble's mean shrinks toward the constant-velocity prior,
+    /// on transfer folds (models trained with `--leave-out SCENE`, evaluated on that scene's
+    /// training and validation windows; no test data), record it in its model.json and
+    /// recalibrate. Prints the criterion over the grid and the folds.
+    Shrink {
+        #[arg(long)]
+        model: PathBuf,
+        /// Folder holding one fold model per left-out scene, `<scene>/model.json`.
+        #[arg(long)]
+        folds: PathBuf,
+        /// Set this alpha instead of choosing it (1: remove the shrinkage).
+        #[arg(long)]
+        alpha: Option<f64>,
     },
     /// Fit (or refit) the split-conformal calibration of a trained ensemble on the split's
     /// val part and record raw and calibrated test metrics in its model.json.
@@ -414,7 +432,7 @@ fn calibrate_cli(dir: &Path, model: &Path, level: f64) -> Result<(), CliError> {
     let split = ens.meta.split.clone();
     let (val, source) = if ens.meta.config.split_val {
         (
-            eval::load_val_half(dir, &split, eval::ValHalf::Calibrate).map_err(data_err)?,
+            eval::load_val_half(dir, &split, eval::ValHalf::Calibrate, None).map_err(data_err)?,
             format!("ethucy/{split}/val/*.txt, the second half of each file's windows"),
         )
     } else {
@@ -438,6 +456,97 @@ fn calibrate_cli(dir: &Path, model: &Path, level: f64) -> Result<(), CliError> {
     std::fs::write(model.join("model.json"), text + "\n")
         .map_err(|e| CliError::internal(format!("{}: {e}", model.display())))?;
     Ok(())
+}
+
+/// `crowdspec predict shrink`: evaluate every fold model of `folds` on its left-out scene,
+/// choose (or set) `alpha`, print the evidence and write it into `model`'s model.json.
+fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Result<(), CliError> {
+    use crate::predict::ensemble::{ModelMeta, shrink};
+    if let Some(a) = alpha.filter(|a| !(0.0..=1.0).contains(a)) {
+        return Err(CliError::bad_input(format!(
+            "--alpha {a}: must be in [0, 1]"
+        )));
+    }
+    let mut meta = ModelMeta::read(model).map_err(pred_err)?;
+    let split = meta.split.clone();
+    let mut fcs = Vec::new();
+    for scene in data::ETHUCY_SPLITS.iter().filter(|s| **s != split) {
+        let fdir = folds.join(scene);
+        let fold = Ensemble::load(&fdir, false).map_err(pred_err)?;
+        if fold.meta.split != split || fold.meta.config.leave_out.as_deref() != Some(*scene) {
+            return Err(CliError::bad_input(format!(
+                "{}: a fold of split `{split}` trained with `--leave-out {scene}` expected                  (it is split `{}`, left out {:?})",
+                fdir.display(),
+                fold.meta.split,
+                fold.meta.config.leave_out
+            )));
+        }
+        let samples = scene_samples(dir, &split, scene)?;
+        let fc = shrink::FoldForecasts::new(&fold, &samples).map_err(pred_err)?;
+        eprintln!("fold {scene}: {} samples", fc.len());
+        fcs.push((
+            scene.to_string(),
+            fdir.display().to_string(),
+            fold.meta.command.clone(),
+            fc,
+        ));
+    }
+    let command = format!(
+        "crowdspec predict shrink --model {} --folds {}{}",
+        model.display(),
+        folds.display(),
+        alpha.map(|a| format!(" --alpha {a}")).unwrap_or_default()
+    );
+    let mut chosen = shrink::choose(&fcs, &command).map_err(pred_err)?;
+    if let Some(a) = alpha {
+        chosen.alpha = a;
+        chosen.criterion = "set by --alpha".into();
+    }
+    print!("{}", shrink_table(&chosen));
+    meta.shrink = Some(chosen);
+    let text =
+        serde_json::to_string_pretty(&meta).map_err(|e| CliError::internal(e.to_string()))?;
+    std::fs::write(model.join("model.json"), text + "\n")
+        .map_err(|e| CliError::internal(format!("{}: {e}", model.display())))
+}
+
+/// The samples of `scene`'s files in `split`'s train and val parts (a transfer fold's data).
+fn scene_samples(dir: &Path, split: &str, scene: &str) -> Result<Vec<Sample>, CliError> {
+    let mut windows = Vec::new();
+    for part in [Split::Train, Split::Val] {
+        let w = data::load_split_windows(dir, split, part, &WindowSettings::default())
+            .map_err(data_err)?;
+        windows.extend(
+            w.into_iter()
+                .filter(|w| data::scene_of(&w.file) == Some(scene)),
+        );
+    }
+    Ok(eval::samples(&windows))
+}
+
+/// The criterion curve and the folds of a [`Shrink`](crate::predict::ensemble::shrink::Shrink).
+fn shrink_table(s: &crate::predict::ensemble::shrink::Shrink) -> String {
+    let mut out = String::from("alpha  ade/prior  fde/prior\n");
+    for p in &s.curve {
+        let mark = if (p.alpha - s.alpha).abs() < 1e-12 {
+            "  <-"
+        } else {
+            ""
+        };
+        out.push_str(&format!(
+            "{:>5.2}  {:>9.4}  {:>9.4}{mark}\n",
+            p.alpha, p.ade_ratio, p.fde_ratio
+        ));
+    }
+    out.push_str("\nfold   samples  prior ADE/FDE  net ADE/FDE    at alpha ADE/FDE\n");
+    for f in &s.folds {
+        out.push_str(&format!(
+            "{:<6} {:>7}  {:.3}/{:.3}    {:.3}/{:.3}    {:.3}/{:.3}\n",
+            f.scene, f.samples, f.prior_ade, f.prior_fde, f.net_ade, f.net_fde, f.ade, f.fde
+        ));
+    }
+    out.push_str(&format!("alpha {} ({})\n", s.alpha, s.criterion));
+    out
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -500,6 +609,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             early_stop,
             whole_val,
             weight_average,
+            leave_out,
             seed,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
@@ -521,6 +631,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 early_stop: early_stop.into(),
                 split_val: !whole_val,
                 weight_average,
+                leave_out: leave_out.clone(),
                 ..TrainConfig::default()
             };
             // a bad setting is the user's input (exit 2), found before any data is read
@@ -529,17 +640,33 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
                 "crowdspec predict train --split {split} --out {} --members {members} \
                  --max-epochs {max_epochs} --patience {patience} --max-minutes {max_minutes} \
                  --batch {batch} --lr {lr} --lr-decay {lr_decay} --min-diag {min_diag} --beta-nll {beta_nll}{}{} --neighbours {neighbours} \
-                 --early-stop {}{} --weight-average {weight_average} --seed {seed}",
+                 --early-stop {}{} --weight-average {weight_average}{} --seed {seed}",
                 out.display(),
                 if mirror { " --mirror" } else { "" },
                 if no_cv_prior { " --no-cv-prior" } else { "" },
                 clap::ValueEnum::to_possible_value(&early_stop)
                     .map(|v| v.get_name().to_string())
                     .unwrap_or_default(),
-                if whole_val { " --whole-val" } else { "" }
+                if whole_val { " --whole-val" } else { "" },
+                leave_out
+                    .as_ref()
+                    .map(|s| format!(" --leave-out {s}"))
+                    .unwrap_or_default()
             );
             train_cli(&dir, &split, &out, &cfg, &command)?;
-            calibrate_cli(&dir, &out, 0.95)?;
+            if leave_out.is_none() {
+                calibrate_cli(&dir, &out, 0.95)?;
+            }
+            Ok(EXIT_OK)
+        }
+        PredictCommand::Shrink {
+            model,
+            folds,
+            alpha,
+        } => {
+            let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
+            shrink_cli(&dir, &model, &folds, alpha)?;
+            calibrate_cli(&dir, &model, 0.95)?;
             Ok(EXIT_OK)
         }
         PredictCommand::Calibrate { model, level } => {
@@ -796,6 +923,7 @@ fn bench_ensemble(dir: &Path) -> Result<(Ensemble, String), CliError> {
         command: String::new(),
         calibration: None,
         metrics: None,
+        shrink: None,
     };
     Ok((
         Ensemble::new(meta, members, false, dir),

@@ -16,8 +16,8 @@ pub mod fetch;
 pub mod windows;
 
 pub use windows::{
-    ETHUCY_SPLITS, OBS_LEN, PRED_LEN, SEQ_LEN, Split, Window, WindowSettings, load_split_windows,
-    load_windows_file, scene_windows,
+    ETHUCY_SCENES, ETHUCY_SPLITS, OBS_LEN, PRED_LEN, SEQ_LEN, Split, Window, WindowSettings,
+    load_split_windows, load_windows_file, scene_of, scene_windows,
 };
 
 /// Time between rows of the ETH/UCY files (the literature's value, also for `eth`).

@@ -64,12 +64,27 @@ pub fn scene_groups(samples: &[Sample]) -> impl Iterator<Item = &[Sample]> {
 
 /// Samples of one split part with the default window settings.
 pub fn load_samples(data_dir: &Path, split: &str, part: Split) -> Result<Vec<Sample>, DataError> {
-    Ok(samples(&load_split_windows(
-        data_dir,
-        split,
-        part,
-        &WindowSettings::default(),
-    )?))
+    load_samples_leaving_out(data_dir, split, part, None)
+}
+
+/// [`load_samples`] without the files of scene `leave_out` ([`crate::data::scene_of`]), for
+/// models that estimate how the network transfers to a scene it has not seen.
+pub fn load_samples_leaving_out(
+    data_dir: &Path,
+    split: &str,
+    part: Split,
+    leave_out: Option<&str>,
+) -> Result<Vec<Sample>, DataError> {
+    let windows = load_split_windows(data_dir, split, part, &WindowSettings::default())?;
+    Ok(samples(&without_scene(windows, leave_out)))
+}
+
+/// `windows` less those of the files of scene `leave_out` (all of them for `None`).
+fn without_scene(mut windows: Vec<Window>, leave_out: Option<&str>) -> Vec<Window> {
+    if let Some(scene) = leave_out {
+        windows.retain(|w| crate::data::scene_of(&w.file) != Some(scene));
+    }
+    windows
 }
 
 /// The two halves of a validation part: each file's windows in time order, the first half
@@ -81,13 +96,17 @@ pub enum ValHalf {
     Calibrate,
 }
 
-/// The samples of one half of `split`'s val part (see [`ValHalf`]).
+/// The samples of one half of `split`'s val part (see [`ValHalf`]), without scene `leave_out`.
 pub fn load_val_half(
     data_dir: &Path,
     split: &str,
     half: ValHalf,
+    leave_out: Option<&str>,
 ) -> Result<Vec<Sample>, DataError> {
-    let windows = load_split_windows(data_dir, split, Split::Val, &WindowSettings::default())?;
+    let windows = without_scene(
+        load_split_windows(data_dir, split, Split::Val, &WindowSettings::default())?,
+        leave_out,
+    );
     let mut kept = Vec::with_capacity(windows.len() / 2 + 1);
     for file in windows.chunk_by(|a, b| a.file == b.file) {
         let mut idx: Vec<usize> = (0..file.len()).collect();

@@ -153,3 +153,50 @@ fn missing_data_dir_says_how_to_get_it() {
         "{msg}"
     );
 }
+
+/// The scene of each Social-GAN file name, and `--leave-out`'s loading: the samples of a split
+/// without one scene's files are those of the other files (the scene's train and val files
+/// both dropped), and leaving out a scene the split has no file of leaves everything.
+#[test]
+fn leaving_a_scene_out_drops_exactly_its_files() {
+    use crowdspec::data::{Split, scene_of};
+    use crowdspec::predict::eval::{ValHalf, load_samples_leaving_out, load_val_half};
+    for (stem, scene) in [
+        ("biwi_eth_train", Some("eth")),
+        ("biwi_hotel", Some("hotel")),
+        ("students001_val", Some("univ")),
+        ("uni_examples_train", Some("univ")),
+        ("crowds_zara01_train", Some("zara1")),
+        ("crowds_zara02_val", Some("zara2")),
+        ("crowds_zara03_train", Some("zara3")),
+        ("hermes_corridor", None),
+    ] {
+        assert_eq!(scene_of(stem), scene, "{stem}");
+    }
+    // two pedestrians for `frames` frames: `frames - 19` windows of 2 samples
+    let walk = |frames: i64| {
+        (0..frames)
+            .map(|f| format!("{} 1 {} 0\n{} 2 0 {}\n", f * 10, f, f * 10, f))
+            .collect::<String>()
+    };
+    let root = tempfile::tempdir().expect("temp dir");
+    for (part, eth, zara) in [("train", 22, 25), ("val", 21, 24)] {
+        let d = root.path().join("ethucy/hotel").join(part);
+        std::fs::create_dir_all(&d).expect("dir");
+        std::fs::write(d.join(format!("biwi_eth_{part}.txt")), walk(eth)).expect("write");
+        std::fs::write(d.join(format!("crowds_zara01_{part}.txt")), walk(zara)).expect("write");
+    }
+    let n = |part, leave| {
+        load_samples_leaving_out(root.path(), "hotel", part, leave)
+            .expect("loads")
+            .len()
+    };
+    assert_eq!(n(Split::Train, None), 2 * (3 + 6));
+    assert_eq!(n(Split::Train, Some("eth")), 2 * 6);
+    assert_eq!(n(Split::Train, Some("zara1")), 2 * 3);
+    assert_eq!(n(Split::Val, Some("eth")), 2 * 5);
+    assert_eq!(n(Split::Val, Some("univ")), 2 * (2 + 5));
+    // the early-stopping half of each remaining val file: 5 windows -> the first 2
+    let half = load_val_half(root.path(), "hotel", ValHalf::Stop, Some("eth")).expect("loads");
+    assert_eq!(half.len(), 2 * 2);
+}

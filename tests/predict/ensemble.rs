@@ -46,6 +46,7 @@ fn meta(members: usize) -> ModelMeta {
             step_scale: vec![2.0; 12],
         }),
         metrics: None,
+        shrink: None,
     }
 }
 
@@ -656,4 +657,119 @@ fn a_member_with_neighbours_trains_its_social_encoder() {
         .map(|(x, y)| (x - y).abs())
         .fold(0f32, f32::max);
     assert!(moved > 1e-4, "soc.w1 moved by {moved}");
+}
+
+/// Shrinkage toward the prior (`ModelMeta::shrink`): at alpha 0 every member's mean is the
+/// constant-velocity extrapolation exactly (whatever the weights), at 1 the network's mean
+/// unchanged, in between the point `alpha` of the way from the prior to it; the covariance
+/// of each member is not touched, the epistemic part (the spread of the member means) scales
+/// by `alpha^2`.
+#[test]
+fn a_shrunk_ensemble_moves_its_mean_toward_constant_velocity() {
+    use crowdspec::predict::ensemble::shrink::Shrink;
+    let v = Vector2::new(0.9, -0.3);
+    let obs = [walk(1, v, 8), walk(2, Vector2::new(-0.5, 0.7), 8)];
+    let (dir, members) = fixture_model();
+    let plain = Ensemble::load(dir.path(), false).expect("loads");
+    let f1 = plain.predict(&obs, 12, 0.4).expect("predicts");
+    let with = |alpha: f64| {
+        let mut m = plain.meta.clone();
+        m.shrink = Some(Shrink {
+            alpha,
+            criterion: "test".into(),
+            curve: Vec::new(),
+            folds: Vec::new(),
+            command: String::new(),
+        });
+        Ensemble::new(m, members.clone(), false, dir.path())
+            .predict(&obs, 12, 0.4)
+            .expect("predicts")
+    };
+    let (f0, fh) = (with(0.0), with(0.5));
+    for (p, o) in obs.iter().enumerate() {
+        let last = o.positions[7];
+        let vel = (last - o.positions[6]) / 0.4;
+        for k in 0..12 {
+            let i = p * 12 + k;
+            let cv = last + vel * (0.4 * (k + 1) as f64);
+            assert!((f0.mean[i] - cv).norm() < 1e-9, "alpha 0 is the prior");
+            assert!((fh.mean[i] - (cv + f1.mean[i]) / 2.0).norm() < 1e-9);
+            assert!(
+                (f0.aleatoric.as_ref().unwrap()[i] - f1.aleatoric.as_ref().unwrap()[i]).norm()
+                    < 1e-12
+            );
+            let (e1, eh) = (
+                f1.epistemic.as_ref().unwrap()[i],
+                fh.epistemic.as_ref().unwrap()[i],
+            );
+            assert!((eh - e1 * 0.25).norm() < 1e-9 * (1.0 + e1.norm()));
+        }
+        assert!(
+            (f1.mean[p * 12 + 11] - f0.mean[p * 12 + 11]).norm() > 1e-3,
+            "the network moves the mean"
+        );
+    }
+    let mut bad = plain.meta.clone();
+    bad.shrink = Some(Shrink {
+        alpha: 1.5,
+        criterion: String::new(),
+        curve: Vec::new(),
+        folds: Vec::new(),
+        command: String::new(),
+    });
+    write_model(dir.path(), bad, &members).expect("writes");
+    let e = Ensemble::load(dir.path(), false).expect_err("alpha outside [0, 1]");
+    assert!(e.to_string().contains("shrink alpha 1.5"), "{e}");
+}
+
+/// `shrink::choose` on known answers: a fold whose truth lies 30 % of the way from the prior
+/// to the network is best at alpha 0.3 (ADE 0 there), and the criterion is the mean of the
+/// per-fold ratios, checked against the closed form with a second fold where the network is exact:
+/// the choice is where
+/// the mean ratio is least.
+#[test]
+fn the_shrinkage_is_chosen_where_the_mean_ade_ratio_is_least() {
+    use crowdspec::predict::ensemble::shrink::{FoldForecasts, choose};
+    let track = |x0: f64, pull: f64| -> [[Vector2<f64>; 12]; 3] {
+        let prior = std::array::from_fn(|k| Vector2::new(x0 + k as f64 + 1.0, 0.0));
+        let net = std::array::from_fn(|k| Vector2::new(x0 + k as f64 + 1.0, 0.1 * (k + 1) as f64));
+        let truth =
+            std::array::from_fn(|k| Vector2::new(x0 + k as f64 + 1.0, pull * 0.1 * (k + 1) as f64));
+        [prior, net, truth]
+    };
+    let fold = |pull: f64| {
+        let t: Vec<_> = (0..4).map(|i| track(i as f64, pull)).collect();
+        FoldForecasts::from_parts(
+            t.iter().map(|x| x[0]).collect(),
+            t.iter().map(|x| x[1]).collect(),
+            t.iter().map(|x| x[2]).collect(),
+        )
+    };
+    let one = vec![("a".to_string(), String::new(), String::new(), fold(0.3))];
+    let s = choose(&one, "cmd").expect("chooses");
+    assert!((s.alpha - 0.3).abs() < 1e-12, "{}", s.alpha);
+    assert!(s.folds[0].ade < 1e-12);
+    assert!((s.folds[0].net_ade / s.folds[0].prior_ade - 0.7 / 0.3).abs() < 1e-9);
+    assert_eq!(s.curve.len(), 21);
+    // a second fold where the network is exact: the mean ratio
+    // (|alpha - 0.3| / 0.3 + |alpha - 1|) / 2 still rises from 0.3 on
+    let two = vec![
+        ("a".to_string(), String::new(), String::new(), fold(0.3)),
+        ("b".to_string(), String::new(), String::new(), fold(1.0)),
+    ];
+    let s2 = choose(&two, "cmd").expect("chooses");
+    assert!((s2.alpha - 0.3).abs() < 1e-12, "{}", s2.alpha);
+    let r = |a: f64| (((a - 0.3) as f64).abs() / 0.3 + (a - 1.0).abs()) / 2.0;
+    for p in &s2.curve {
+        assert!((p.ade_ratio - r(p.alpha)).abs() < 1e-9, "{p:?}");
+    }
+    // no fold, or a fold without samples, is an error
+    let empty = vec![(
+        "c".to_string(),
+        String::new(),
+        String::new(),
+        FoldForecasts::from_parts(Vec::new(), Vec::new(), Vec::new()),
+    )];
+    assert!(choose(&empty, "cmd").is_err());
+    assert!(choose(&[], "cmd").is_err());
 }

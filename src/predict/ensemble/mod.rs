@@ -26,6 +26,7 @@ use crate::data::{OBS_LEN, PRED_LEN};
 pub mod calibrate;
 pub mod features;
 pub mod net;
+pub mod shrink;
 #[cfg(feature = "train")]
 pub mod train;
 
@@ -104,6 +105,11 @@ pub struct TrainConfig {
     /// themselves, as the study). Default 0.
     #[serde(default)]
     pub weight_average: f64,
+    /// Train without the files of this scene (`crate::data::scene_of`): the models of the
+    /// transfer folds that choose `ModelMeta::shrink`, which then see the left-out scene as a
+    /// shipped model sees its test scene. `None`: every training scene. Default `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leave_out: Option<String>,
 }
 
 /// The validation figure early stopping watches (`TrainConfig::early_stop`).
@@ -149,6 +155,7 @@ impl Default for TrainConfig {
             early_stop: EarlyStop::Nll,
             split_val: true,
             weight_average: 0.0,
+            leave_out: None,
         }
     }
 }
@@ -226,6 +233,10 @@ pub struct ModelMeta {
     pub calibration: Option<Calibration>,
     /// Test metrics written by training (`raw` and `calibrated`), for the record.
     pub metrics: Option<serde_json::Value>,
+    /// The shrinkage of each member's mean toward the constant-velocity prior and the transfer
+    /// folds that chose it (`crowdspec predict shrink`); `None`: the network's mean as it is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shrink: Option<shrink::Shrink>,
 }
 
 /// A loaded ensemble.
@@ -343,6 +354,14 @@ impl Ensemble {
             return Err(model_err(dir, "no members"));
         }
         meta.config.validate().map_err(|e| model_err(dir, e))?;
+        if let Some(s) = &meta.shrink
+            && !(0.0..=1.0).contains(&s.alpha)
+        {
+            return Err(model_err(
+                dir,
+                format!("shrink alpha {} not in [0, 1]", s.alpha),
+            ));
+        }
         if calibrated {
             match &meta.calibration {
                 Some(c)
@@ -442,14 +461,20 @@ impl Ensemble {
                 }
             })
             .collect();
+        let alpha = self.meta.shrink.as_ref().map(|s| s.alpha);
         self.fast
             .iter()
             .map(|w| {
                 let out = net::forward_fast(w, &feats, &cv, n.pos_scale_m as f32, nb);
                 let mut v = Vec::with_capacity(out.len() * PRED_LEN);
                 for (c, steps) in canon.iter().zip(&out) {
-                    for s in steps {
-                        let mean = Vector2::new(s.mean[0] as f64, s.mean[1] as f64);
+                    for (k, s) in steps.iter().enumerate() {
+                        let mut mean = Vector2::new(s.mean[0] as f64, s.mean[1] as f64);
+                        if let Some(a) = alpha {
+                            // the prior in the canonical frame: (speed dt (k + 1), 0)
+                            let cv = Vector2::new(c.speed_mps * n.dt_s * (k + 1) as f64, 0.0);
+                            mean = cv + (mean - cv) * a;
+                        }
                         let (l11, l21, l22) =
                             (s.chol[0] as f64, s.chol[1] as f64, s.chol[2] as f64);
                         let cov =

@@ -749,19 +749,26 @@ pub fn train_ensemble(
     command: &str,
 ) -> Result<super::ModelMeta, PredictError> {
     use crate::data::{Split, windows::split_files};
-    use crate::predict::eval::load_samples;
+    use crate::predict::eval::{ValHalf, load_samples_leaving_out};
     cfg.validate()?;
     let de = |e: crate::data::DataError| PredictError::Other(e.to_string());
-    let train_s = load_samples(data_dir, split, Split::Train).map_err(de)?;
+    let leave_out = cfg.leave_out.as_deref();
+    let train_s = load_samples_leaving_out(data_dir, split, Split::Train, leave_out).map_err(de)?;
     let val_s = if cfg.split_val {
-        crate::predict::eval::load_val_half(data_dir, split, crate::predict::eval::ValHalf::Stop)
+        crate::predict::eval::load_val_half(data_dir, split, ValHalf::Stop, leave_out)
     } else {
-        load_samples(data_dir, split, Split::Val)
+        load_samples_leaving_out(data_dir, split, Split::Val, leave_out)
     }
     .map_err(de)?;
     let mut checksums = std::collections::BTreeMap::new();
+    let mut left_out_files = 0;
     for part in [Split::Train, Split::Val] {
         for f in split_files(data_dir, split, part).map_err(de)? {
+            let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned());
+            if leave_out.is_some() && stem.as_deref().and_then(crate::data::scene_of) == leave_out {
+                left_out_files += 1;
+                continue;
+            }
             let bytes = std::fs::read(&f)
                 .map_err(|e| PredictError::Other(format!("{}: {e}", f.display())))?;
             let rel = f
@@ -770,6 +777,13 @@ pub fn train_ensemble(
                 .to_string_lossy()
                 .into_owned();
             checksums.insert(rel, super::sha256_hex(&bytes));
+        }
+    }
+    if let Some(scene) = leave_out {
+        if left_out_files == 0 || train_s.is_empty() {
+            return Err(PredictError::Other(format!(
+                "--leave-out {scene}: split {split} trains on no file of that scene"
+            )));
         }
     }
     let norm = fit_normalisation(&train_s, crate::data::ETHUCY_DT_S);
@@ -799,6 +813,7 @@ pub fn train_ensemble(
         command: command.to_string(),
         calibration: None,
         metrics: None,
+        shrink: None,
     };
     let write_meta = |meta: &super::ModelMeta| -> Result<(), PredictError> {
         let text =
