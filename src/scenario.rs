@@ -341,9 +341,14 @@ pub enum PredictorKind {
         measurement_noise_m: Option<f64>,
     },
     /// Deep ensemble; `model` is a model directory (resolved relative to the scenario
-    /// file, or `models/<split>` in the crate).
+    /// file, or `models/<split>` in the crate). `model_digest` is what the compiler read
+    /// there ([`crate::predict::ensemble::ModelMeta::digest`]: weights, configuration,
+    /// calibration, shrinkage), so a retrained model changes the plan's hash and a run refuses
+    /// a model that changed since; `None` (plans built in code): not checked.
     Ensemble {
         model: String,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        model_digest: Option<String>,
     },
     Oracle,
 }

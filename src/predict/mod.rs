@@ -153,9 +153,21 @@ pub fn from_spec(
             Arc::new(Kalman::new_with(params)?)
         }
         PredictorKind::Oracle => Arc::new(Oracle),
-        PredictorKind::Ensemble { model } => {
+        PredictorKind::Ensemble {
+            model,
+            model_digest,
+        } => {
             let dir = base_dir.join(model);
-            Arc::new(ensemble::Ensemble::load(&dir, spec.calibrated)?)
+            let ens = ensemble::Ensemble::load(&dir, spec.calibrated)?;
+            let now = ens.meta.digest();
+            if let Some(d) = model_digest.as_ref().filter(|d| **d != now) {
+                return Err(PredictError::Other(format!(
+                    "ensemble model {}: changed since the scenario was compiled (digest {now}, \
+                     the plan has {d}); check the scenario again",
+                    dir.display()
+                )));
+            }
+            Arc::new(ens)
         }
     };
     Ok(if spec.stochastic {

@@ -234,6 +234,7 @@ pub fn bench_mc(s: &BenchMcSettings) -> Result<BenchMcReport, String> {
     let (p, predictor) = match prepared(
         PredictorKind::Ensemble {
             model: model.clone(),
+            model_digest: None,
         },
         s.data_dir.as_ref(),
         &s.behavior,

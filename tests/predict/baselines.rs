@@ -178,6 +178,7 @@ fn from_spec_builds_baselines_without_files() {
     let spec = PredictorSpec {
         kind: PredictorKind::Ensemble {
             model: "missing".into(),
+            model_digest: None,
         },
         stochastic: true,
         horizon_steps: 12,

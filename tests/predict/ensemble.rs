@@ -773,3 +773,38 @@ fn the_shrinkage_is_chosen_where_the_mean_ade_ratio_is_least() {
     assert!(choose(&empty, "cmd").is_err());
     assert!(choose(&[], "cmd").is_err());
 }
+
+/// The digest a compiled plan records: equal for the same model read twice and after a
+/// re-evaluation (test metrics), different after a retraining (a member's file digest) or a
+/// new calibration; a plan whose digest no longer matches the model directory is refused.
+#[test]
+fn a_plan_refuses_an_ensemble_that_changed_since_it_was_compiled() {
+    use crowdspec::predict::from_spec;
+    use crowdspec::scenario::{PredictorKind, PredictorSpec};
+    let (dir, _) = fixture_model();
+    let meta = ModelMeta::read(dir.path()).expect("reads");
+    let d = meta.digest();
+    let mut m = meta.clone();
+    m.metrics = Some(serde_json::json!({"test": 1}));
+    assert_eq!(m.digest(), d, "metrics are a record, not the model");
+    m.members[0].sha256 = "0".repeat(64);
+    assert_ne!(m.digest(), d, "retrained member");
+    let mut c = meta.clone();
+    c.calibration.as_mut().unwrap().step_scale[3] = 2.5;
+    assert_ne!(c.digest(), d, "recalibrated");
+    let spec = |digest: &str| PredictorSpec {
+        kind: PredictorKind::Ensemble {
+            model: dir.path().display().to_string(),
+            model_digest: Some(digest.to_string()),
+        },
+        stochastic: true,
+        horizon_steps: 12,
+        calibrated: false,
+    };
+    assert!(from_spec(&spec(&d), std::path::Path::new(".")).is_ok());
+    let e = from_spec(&spec(&m.digest()), std::path::Path::new("."))
+        .err()
+        .expect("a changed model is refused")
+        .to_string();
+    assert!(e.contains("changed since the scenario was compiled"), "{e}");
+}

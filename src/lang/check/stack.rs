@@ -6,7 +6,7 @@ impl<'a> Checker<'a> {
     /// Leave-one-scene-out: an ensemble trained for another split has the replayed scene in
     /// its training data, so the checks would run on forecasts of what it has seen.
     pub(super) fn unseen_scenes(&mut self, p: &PredictorSpec, scenes: &[(String, Span)]) {
-        let PredictorKind::Ensemble { model } = &p.kind else {
+        let PredictorKind::Ensemble { model, .. } = &p.kind else {
             return;
         };
         let Some(trained) = model_split(model) else {
@@ -137,9 +137,21 @@ impl<'a> Checker<'a> {
         let model = self.string(mv, "`model`")?;
         let found = self.find_upwards(mv.span, &model);
         match found {
-            Some(p) => Some(PredictorKind::Ensemble {
-                model: display_path(&p),
-            }),
+            Some(p) => match crate::predict::ensemble::ModelMeta::read(&p) {
+                Ok(meta) => Some(PredictorKind::Ensemble {
+                    model: display_path(&p),
+                    model_digest: Some(meta.digest()),
+                }),
+                Err(e) => {
+                    self.err_hint(
+                        Code::Model,
+                        mv.span,
+                        e.to_string(),
+                        "a model directory holds the `model.json` and member files `crowdspec predict train` writes",
+                    );
+                    None
+                }
+            },
             None => {
                 self.err_hint(
                     Code::Model,

@@ -318,6 +318,22 @@ pub fn member_to_safetensors(w: &MemberWeights) -> Result<Vec<u8>, String> {
 }
 
 impl ModelMeta {
+    /// SHA-256 (hex) of everything in the model that changes a forecast: format, configuration,
+    /// normalisation, each member's file digest, the calibration's step scales and the
+    /// shrinkage. Not the training record or the test metrics: recalibrating or re-evaluating
+    /// without a change keeps the digest.
+    pub fn digest(&self) -> String {
+        let v = serde_json::json!({
+            "format": self.format,
+            "config": self.config,
+            "normalisation": self.normalisation,
+            "members": self.members.iter().map(|m| &m.sha256).collect::<Vec<_>>(),
+            "step_scale": self.calibration.as_ref().map(|c| &c.step_scale),
+            "shrink": self.shrink.as_ref().map(|s| s.alpha),
+        });
+        sha256_hex(v.to_string().as_bytes())
+    }
+
     /// Read `dir/model.json` (parsed only; [`Ensemble::load`] checks it against this build
     /// and the member files).
     pub fn read(dir: &Path) -> Result<Self, PredictError> {
