@@ -470,17 +470,8 @@ fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Res
     let mut meta = ModelMeta::read(model).map_err(pred_err)?;
     let split = meta.split.clone();
     let mut fcs = Vec::new();
-    for scene in data::ETHUCY_SPLITS.iter().filter(|s| **s != split) {
-        let fdir = folds.join(scene);
-        let fold = Ensemble::load(&fdir, false).map_err(pred_err)?;
-        if fold.meta.split != split || fold.meta.config.leave_out.as_deref() != Some(*scene) {
-            return Err(CliError::bad_input(format!(
-                "{}: a fold of split `{split}` trained with `--leave-out {scene}` expected                  (it is split `{}`, left out {:?})",
-                fdir.display(),
-                fold.meta.split,
-                fold.meta.config.leave_out
-            )));
-        }
+    for scene in fold_scenes(dir, &split)? {
+        let (fdir, fold) = find_fold(dir, &split, scene, folds)?;
         let samples = scene_samples(dir, &split, scene)?;
         let fc = shrink::FoldForecasts::new(&fold, &samples).map_err(pred_err)?;
         eprintln!("fold {scene}: {} samples", fc.len());
@@ -508,6 +499,90 @@ fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Res
         serde_json::to_string_pretty(&meta).map_err(|e| CliError::internal(e.to_string()))?;
     std::fs::write(model.join("model.json"), text + "\n")
         .map_err(|e| CliError::internal(format!("{}: {e}", model.display())))
+}
+
+/// The fold model for `split` without `scene`: a directory under `folds` whose model was
+/// trained with `--leave-out scene` on exactly `split`'s training and validation files less
+/// that scene's (by name and SHA-256; the fold of split `a` without `b` is the fold of `b`
+/// without `a`, so one model serves both).
+fn find_fold(
+    dir: &Path,
+    split: &str,
+    scene: &str,
+    folds: &Path,
+) -> Result<(PathBuf, Ensemble), CliError> {
+    let want = fold_files(dir, split, scene)?;
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(folds)
+        .map_err(|e| CliError::bad_input(format!("{}: {e}", folds.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("model.json").is_file())
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        let Ok(meta) = crate::predict::ensemble::ModelMeta::read(&d) else {
+            continue;
+        };
+        let have: std::collections::BTreeSet<(String, String)> = meta
+            .data_checksums
+            .iter()
+            .map(|(k, v)| (file_name(Path::new(k)), v.clone()))
+            .collect();
+        if meta.config.leave_out.as_deref() == Some(scene) && have == want {
+            let ens = Ensemble::load(&d, false).map_err(pred_err)?;
+            return Ok((d, ens));
+        }
+    }
+    Err(CliError::bad_input(format!(
+        "{}: no fold model for split `{split}` without `{scene}`; train one with `crowdspec \
+         predict train --split {split} --leave-out {scene} --out {}/{split}-{scene}` (and the \
+         shipped model's other settings)",
+        folds.display(),
+        folds.display()
+    )))
+}
+
+/// The test scenes among `split`'s training files: one transfer fold each (`zara3` only ever
+/// trains, so it has none).
+fn fold_scenes(dir: &Path, split: &str) -> Result<Vec<&'static str>, CliError> {
+    let mut scenes = Vec::new();
+    for f in data::windows::split_files(dir, split, Split::Train).map_err(data_err)? {
+        let stem = f.file_stem().map(|n| n.to_string_lossy().into_owned());
+        if let Some(s) = stem.as_deref().and_then(data::scene_of)
+            && ETHUCY_SPLITS.contains(&s)
+            && !scenes.contains(&s)
+        {
+            scenes.push(s);
+        }
+    }
+    Ok(scenes)
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// (file name, SHA-256) of `split`'s training and validation files not of `scene`: what its
+/// fold model must have trained on.
+fn fold_files(
+    dir: &Path,
+    split: &str,
+    scene: &str,
+) -> Result<std::collections::BTreeSet<(String, String)>, CliError> {
+    let mut want = std::collections::BTreeSet::new();
+    for part in [Split::Train, Split::Val] {
+        for f in data::windows::split_files(dir, split, part).map_err(data_err)? {
+            let stem = f.file_stem().map(|n| n.to_string_lossy().into_owned());
+            if stem.as_deref().and_then(data::scene_of) == Some(scene) {
+                continue;
+            }
+            let bytes = std::fs::read(&f)
+                .map_err(|e| CliError::internal(format!("{}: {e}", f.display())))?;
+            want.insert((file_name(&f), crate::predict::ensemble::sha256_hex(&bytes)));
+        }
+    }
+    Ok(want)
 }
 
 /// The samples of `scene`'s files in `split`'s train and val parts (a transfer fold's data).

@@ -759,7 +759,7 @@ fn the_shrinkage_is_chosen_where_the_mean_ade_ratio_is_least() {
     ];
     let s2 = choose(&two, "cmd").expect("chooses");
     assert!((s2.alpha - 0.3).abs() < 1e-12, "{}", s2.alpha);
-    let r = |a: f64| (((a - 0.3) as f64).abs() / 0.3 + (a - 1.0).abs()) / 2.0;
+    let r = |a: f64| ((a - 0.3).abs() / 0.3 + (a - 1.0).abs()) / 2.0;
     for p in &s2.curve {
         assert!((p.ade_ratio - r(p.alpha)).abs() < 1e-9, "{p:?}");
     }
@@ -807,4 +807,138 @@ fn a_plan_refuses_an_ensemble_that_changed_since_it_was_compiled() {
         .expect("a changed model is refused")
         .to_string();
     assert!(e.contains("changed since the scenario was compiled"), "{e}");
+}
+
+/// `crowdspec predict shrink` end to end on a fixture split (`hotel` with an eth and a zara1
+/// file in train and val): it finds each fold model by what it trained on (left-out scene and
+/// the remaining files' SHA-256), evaluates it on the left-out scene, writes the chosen alpha
+/// (one of the grid) and the folds into model.json and recalibrates; `--alpha` sets it; a fold
+/// trained on other files is not taken.
+#[test]
+fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
+    use crowdspec::predict::ensemble::sha256_hex;
+    use std::process::Command;
+    let root = tempfile::tempdir().expect("temp dir");
+    // curving walks: the prior is off, random networks are off differently
+    let walk = |frames: i64, bend: f64| {
+        (0..frames)
+            .map(|f| {
+                let t = f as f64 * 0.4;
+                format!(
+                    "{} 1 {} {}\n{} 2 {} {}\n",
+                    f * 10,
+                    1.2 * t,
+                    bend * t * t,
+                    f * 10,
+                    5.0 - t,
+                    1.0 + 0.5 * bend * t
+                )
+            })
+            .collect::<String>()
+    };
+    let split = root.path().join("ethucy/hotel");
+    let mut sums = BTreeMap::new();
+    for (part, n) in [("train", 30), ("val", 60)] {
+        std::fs::create_dir_all(split.join(part)).expect("dir");
+        for (name, bend) in [("biwi_eth", 0.05), ("crowds_zara01", -0.08)] {
+            let file = format!("{name}_{part}.txt");
+            let text = walk(n, bend);
+            std::fs::write(split.join(part).join(&file), &text).expect("write");
+            sums.insert(
+                format!("ethucy/hotel/{part}/{file}"),
+                sha256_hex(text.as_bytes()),
+            );
+        }
+    }
+    std::fs::create_dir_all(split.join("test")).expect("dir");
+    std::fs::write(split.join("test/biwi_hotel.txt"), walk(24, 0.02)).expect("write");
+    let model_meta = |leave_out: Option<&str>| {
+        let mut m = meta(1);
+        m.split = "hotel".into();
+        m.calibration = None;
+        m.config.leave_out = leave_out.map(str::to_string);
+        m.data_checksums = sums
+            .iter()
+            .filter(|(k, _)| {
+                leave_out
+                    .is_none_or(|l| !k.contains(if l == "eth" { "biwi_eth" } else { "zara01" }))
+            })
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        m
+    };
+    let model = root.path().join("model");
+    let folds = root.path().join("folds");
+    write_model(&model, model_meta(None), &[MemberWeights::random(16, 3)]).expect("writes");
+    for (i, l) in ["eth", "zara1"].iter().enumerate() {
+        let w = [MemberWeights::random(16, 20 + i as u64)];
+        write_model(&folds.join(format!("hotel-{l}")), model_meta(Some(l)), &w).expect("writes");
+    }
+    // a decoy: left out zara1 but trained on the eth files only of another version
+    let mut decoy = model_meta(Some("zara1"));
+    for v in decoy.data_checksums.values_mut() {
+        *v = "0".repeat(64);
+    }
+    write_model(
+        &folds.join("a-decoy"),
+        decoy,
+        &[MemberWeights::random(16, 9)],
+    )
+    .expect("writes");
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_crowdspec"))
+            .args(["predict", "shrink", "--model"])
+            .arg(&model)
+            .arg("--folds")
+            .arg(&folds)
+            .args(extra)
+            .env("CROWDSPEC_DATA", root.path())
+            .output()
+            .expect("runs")
+    };
+    let out = run(&[]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("alpha  ade/prior") && text.contains("<-"),
+        "{text}"
+    );
+    let m = ModelMeta::read(&model).expect("reads");
+    let s = m.shrink.as_ref().expect("shrink recorded");
+    assert!(
+        (s.alpha * 20.0 - (s.alpha * 20.0).round()).abs() < 1e-9,
+        "on the grid"
+    );
+    let scenes: Vec<&str> = s.folds.iter().map(|f| f.scene.as_str()).collect();
+    assert_eq!(scenes, ["eth", "zara1"]);
+    assert!(s.folds[1].model.ends_with("hotel-zara1"), "not the decoy");
+    assert_eq!(s.folds[0].samples, 2 * (11 + 41));
+    let best = s
+        .curve
+        .iter()
+        .map(|p| p.ade_ratio)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        s.curve
+            .iter()
+            .any(|p| p.alpha == s.alpha && p.ade_ratio == best)
+    );
+    assert!(m.calibration.is_some(), "recalibrated with the shrinkage");
+    // --alpha sets it
+    assert!(run(&["--alpha", "0.25"]).status.success());
+    let m = ModelMeta::read(&model).expect("reads");
+    assert_eq!(m.shrink.as_ref().map(|s| s.alpha), Some(0.25));
+    assert!(!run(&["--alpha", "2"]).status.success());
+    // without the eth fold there is nothing to choose from
+    std::fs::remove_dir_all(folds.join("hotel-eth")).expect("rm");
+    let out = run(&[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no fold model for split `hotel` without `eth`"),
+        "{err}"
+    );
 }

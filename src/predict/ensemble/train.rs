@@ -779,12 +779,12 @@ pub fn train_ensemble(
             checksums.insert(rel, super::sha256_hex(&bytes));
         }
     }
-    if let Some(scene) = leave_out {
-        if left_out_files == 0 || train_s.is_empty() {
-            return Err(PredictError::Other(format!(
-                "--leave-out {scene}: split {split} trains on no file of that scene"
-            )));
-        }
+    if let Some(scene) = leave_out
+        && (left_out_files == 0 || train_s.is_empty())
+    {
+        return Err(PredictError::Other(format!(
+            "--leave-out {scene}: split {split} trains on no file of that scene"
+        )));
     }
     let norm = fit_normalisation(&train_s, crate::data::ETHUCY_DT_S);
     let mut train = prepare(&train_s, &norm, cfg.cv_prior, cfg.neighbours);
