@@ -502,9 +502,9 @@ fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Res
 }
 
 /// The fold model for `split` without `scene`: a directory under `folds` whose model was
-/// trained with `--leave-out scene` on exactly `split`'s training and validation files less
-/// that scene's (by name and SHA-256; the fold of split `a` without `b` is the fold of `b`
-/// without `a`, so one model serves both).
+/// trained with `--leave-out` on exactly `split`'s training and validation files less that
+/// scene's (by name and SHA-256: the fold of split `a` without `b` trained on the same files
+/// as the fold of `b` without `a`, so one model serves both).
 fn find_fold(
     dir: &Path,
     split: &str,
@@ -527,7 +527,7 @@ fn find_fold(
             .iter()
             .map(|(k, v)| (file_name(Path::new(k)), v.clone()))
             .collect();
-        if meta.config.leave_out.as_deref() == Some(scene) && have == want {
+        if meta.config.leave_out.is_some() && have == want {
             let ens = Ensemble::load(&d, false).map_err(pred_err)?;
             return Ok((d, ens));
         }

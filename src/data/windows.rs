@@ -25,19 +25,28 @@ pub const SEQ_LEN: usize = OBS_LEN + PRED_LEN;
 pub const ETHUCY_SPLITS: [&str; 5] = ["eth", "hotel", "univ", "zara1", "zara2"];
 
 /// The ETH/UCY scenes of the splits' training files ([`scene_of`]): the five test scenes and
-/// `zara3`, which only ever trains.
-pub const ETHUCY_SCENES: [&str; 6] = ["eth", "hotel", "univ", "zara1", "zara2", "zara3"];
+/// `zara3` and `uni_examples`, which only ever train (the `univ` split trains on
+/// `uni_examples` and tests on `students001` and `students003`).
+pub const ETHUCY_SCENES: [&str; 7] = [
+    "eth",
+    "hotel",
+    "univ",
+    "zara1",
+    "zara2",
+    "zara3",
+    "uni_examples",
+];
 
 /// The ETH/UCY scene a Social-GAN sequence file belongs to, from its file stem
 /// (`biwi_eth_train` is `eth`, `students003_val` is `univ`): one of [`ETHUCY_SPLITS`], or
-/// `zara3` for `crowds_zara03` (a training-only sequence of the zara scene's camera). `None`
-/// for a name of none of these.
+/// `zara3` (`crowds_zara03`) or `uni_examples`, the two training-only sequences (every split
+/// trains on them, the `univ` split included). `None` for a name of none of these.
 pub fn scene_of(stem: &str) -> Option<&'static str> {
     const SCENES: [(&str, &str); 7] = [
         ("biwi_eth", "eth"),
         ("biwi_hotel", "hotel"),
         ("students", "univ"),
-        ("uni_examples", "univ"),
+        ("uni_examples", "uni_examples"),
         ("crowds_zara01", "zara1"),
         ("crowds_zara02", "zara2"),
         ("crowds_zara03", "zara3"),

@@ -165,7 +165,7 @@ fn leaving_a_scene_out_drops_exactly_its_files() {
         ("biwi_eth_train", Some("eth")),
         ("biwi_hotel", Some("hotel")),
         ("students001_val", Some("univ")),
-        ("uni_examples_train", Some("univ")),
+        ("uni_examples_train", Some("uni_examples")),
         ("crowds_zara01_train", Some("zara1")),
         ("crowds_zara02_val", Some("zara2")),
         ("crowds_zara03_train", Some("zara3")),
