@@ -14,11 +14,9 @@ use super::assemble::Rows;
 use super::kkt;
 use super::newton::{ACTIVE_MULTIPLIER, ACTIVE_RESIDUAL, Factored};
 
-/// A prepared solution is kept when every inactive row is violated by at most this at the
-/// feedback's solution (m; `kkt_primal_tol`'s default)...
-const INACTIVE_TOL: f64 = 1e-5;
-/// ...and every active inequality row's multiplier is at least minus this times
-/// [`kkt::multiplier_scale`].
+/// A prepared solution is kept when every inactive row is violated by at most the settings'
+/// `kkt_primal_tol` at the feedback's solution (`Parametric::inactive_tol`), and every active
+/// inequality row's multiplier is at least minus this times [`kkt::multiplier_scale`].
 const NEGATIVE_MULTIPLIER_TOL: f64 = 1e-8;
 
 /// The prepared QP's active rows and its factorised KKT matrix on them.
@@ -29,6 +27,8 @@ pub(super) struct Parametric {
     /// The active rows in order.
     rows: Vec<usize>,
     yscale: f64,
+    /// Largest violation of an inactive row the feedback accepts (`kkt_primal_tol`, m).
+    inactive_tol: f64,
 }
 
 /// Rounds of active-set corrections in the preparation (rows the solve violates enter, rows
@@ -42,14 +42,14 @@ impl Parametric {
     /// right-hand side (an interior-point solution leaves weakly active rows with multipliers
     /// near 0 that a threshold misses). None when that does not settle within
     /// [`PREPARE_ROUNDS`], or the reduced Hessian is not positive definite or the rows dependent
-    /// (the factorisation's inertia).
+    /// (the factorisation's inertia). `inactive_tol`: see [`Parametric::inactive_tol`].
     pub fn prepare(
         l: &Layout,
         p_trip: &[(usize, usize, f64)],
         q: &[f64],
         rows: &Rows,
-        z: &[f64],
-        y: &[f64],
+        (z, y): (&[f64], &[f64]),
+        inactive_tol: f64,
     ) -> Option<Parametric> {
         let (nv, nr, nd) = (l.num_vars(), l.num_rows(), l.num_dyn_rows());
         if z.len() != nv || y.len() != nr {
@@ -68,6 +68,7 @@ impl Parametric {
             .collect();
         for _ in 0..PREPARE_ROUNDS {
             let mut p = Parametric::factor(l, &hess, rows, &in_w, yscale)?;
+            p.inactive_tol = inactive_tol;
             let (zs, ys) = p.solve(l, q, rows)?;
             let misplaced = p.misplaced(l, rows, &zs, &ys);
             if misplaced.is_empty() {
@@ -101,6 +102,7 @@ impl Parametric {
             widx,
             rows: members,
             yscale,
+            inactive_tol: 0.0,
         })
     }
 
@@ -123,14 +125,14 @@ impl Parametric {
     }
 
     /// The inequality rows on the wrong side: out of the set and violated by more than
-    /// [`INACTIVE_TOL`], or in it with a multiplier below minus [`NEGATIVE_MULTIPLIER_TOL`]
+    /// [`Parametric::inactive_tol`], or in it with a multiplier below minus [`NEGATIVE_MULTIPLIER_TOL`]
     /// times the multiplier scale.
     fn misplaced(&self, l: &Layout, rows: &Rows, z: &[f64], y: &[f64]) -> Vec<usize> {
         let az = rows.a_times(z);
         (l.num_dyn_rows()..l.num_rows())
             .filter(|&r| {
                 if self.widx[r] == usize::MAX {
-                    az[r] - rows.b[r] > INACTIVE_TOL
+                    az[r] - rows.b[r] > self.inactive_tol
                 } else {
                     y[r] < -NEGATIVE_MULTIPLIER_TOL * self.yscale
                 }

@@ -294,8 +294,8 @@ impl StepState {
                 &prepared.p_trip,
                 &prepared.q_qp,
                 &self.rows,
-                &z,
-                &y,
+                (&z, &y),
+                s.kkt_primal_tol,
             );
         }
         prepared

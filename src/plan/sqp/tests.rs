@@ -543,7 +543,7 @@ fn the_parametric_rti_feedback_is_the_qp_solution_while_its_active_set_holds() {
     let (_, q, mut rows) = toy_nlp(&l);
     let p_trip = vec![(l.u(0, 0), l.u(0, 0), 1.0), (l.u(0, 1), l.u(0, 1), 1.0)];
     let (z, y) = toy_point(&l, 0.5, 0.0, 0.5, PENALTY - 0.5);
-    let mut p = super::rti::Parametric::prepare(&l, &p_trip, &q, &rows, &z, &y)
+    let mut p = super::rti::Parametric::prepare(&l, &p_trip, &q, &rows, (&z, &y), 1e-5)
         .expect("the toy's active set factorises");
     let c = l.coll_row(1, 0);
     rows.b[c] = 0.6;
