@@ -302,6 +302,14 @@ fn eval_predictor(
             };
             let ens = Ensemble::load(&dir, calibrated).map_err(pred_err)?;
             ens.ensure_held_out(split).map_err(pred_err)?;
+            if let Some(s) = &ens.meta.shrink {
+                eprintln!(
+                    "note: {} shrinks its mean toward constant velocity, alpha {} ({})",
+                    dir.display(),
+                    s.alpha,
+                    s.criterion
+                );
+            }
             Ok(Box::new(ens))
         }
         _ => Err(CliError::bad_input(format!(
