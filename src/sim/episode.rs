@@ -18,7 +18,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use super::crowd::RobotDisc;
-use super::geometry::{Walls, closest_approach, first_overlap};
+use super::geometry::{ROUTE_CORNER_CLEARANCE_M, Walls, closest_approach, first_overlap};
 use super::pedestrians::Crowd;
 use super::sample::{ReplayData, SampleError, SampledScene, episode_steps, sample_scene};
 use super::seed::{STREAM_NOISE_BASE, stream_rng};
@@ -425,9 +425,11 @@ impl<'a> Episode<'a> {
     /// One planner step on `forecast`.
     fn plan(&mut self, forecast: &Forecast, step: usize) -> Result<StepOutcome, EpisodeError> {
         self.walls.half_planes(&mut self.half_planes);
+        let here = Vector2::new(self.x[0], self.x[1]);
+        let clear = self.r_robot + ROUTE_CORNER_CLEARANCE_M;
         let request = PlanRequest {
             x0: self.x,
-            goal: self.goal,
+            goal: self.walls.route_goal(here, self.goal, clear),
             forecast,
             pedestrian_radius_m: &self.radii,
             half_planes: &self.half_planes,

@@ -135,6 +135,48 @@ fn boundary_distance(poly: &[Vector2<f64>], p: &Vector2<f64>) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// A route waypoint is visible when no wall segment comes closer than this to the straight
+/// line to it (m): a line through a segment's end point is blocked.
+const ROUTE_VISIBILITY_EPS_M: f64 = 1e-9;
+
+/// Extra clearance, beyond the robot's radius, of the waypoints round a wall's end that
+/// [`Walls::route_goal`] steers at when the goal is hidden (m).
+pub const ROUTE_CORNER_CLEARANCE_M: f64 = 0.3;
+
+/// Dijkstra on the complete graph over `nodes` (Euclidean lengths, an edge where `visible`),
+/// from node 0 to node 1: the second node of the shortest path, if there is one.
+fn shortest_first_hop(
+    nodes: &[Vector2<f64>],
+    visible: impl Fn(usize, usize) -> bool,
+) -> Option<usize> {
+    let n = nodes.len();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev = vec![usize::MAX; n];
+    let mut done = vec![false; n];
+    dist[0] = 0.0;
+    loop {
+        let u = (0..n)
+            .filter(|&i| !done[i] && dist[i].is_finite())
+            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))?;
+        if u == 1 {
+            break;
+        }
+        done[u] = true;
+        for v in (0..n).filter(|&v| !done[v]) {
+            let d = dist[u] + (nodes[v] - nodes[u]).norm();
+            if d < dist[v] && visible(u, v) {
+                dist[v] = d;
+                prev[v] = u;
+            }
+        }
+    }
+    let mut v = 1;
+    while prev[v] != 0 {
+        v = prev[v];
+    }
+    Some(v)
+}
+
 /// A disc touches a wall when it overlaps it by more than this: the planner keeps the
 /// disc on a wall's boundary only to its solver tolerance, and such a graze is no contact.
 pub const WALL_CONTACT_TOLERANCE_M: f64 = 1e-3;
@@ -217,6 +259,59 @@ impl Walls {
         }
         w.crowd.extend_from_slice(&w.segments);
         w
+    }
+
+    /// Where the planner steers from `p`: `goal` itself when the straight line to it crosses
+    /// no wall segment (always in a corridor, whose walls are half-planes); otherwise the first
+    /// waypoint of the shortest path to it through the segments' ends, each end offset by
+    /// `clear` beyond the end and to either side (nodes inside an obstacle, outside the room or
+    /// closer than `clear / 2` to a wall are dropped). A local MPC steering at a goal behind a
+    /// wall stays in the basin in front of the wall (a robot pushed out past a corridor wall's
+    /// end circles there); a route round the ends is the usual global guidance. `goal` when
+    /// no such path exists.
+    pub fn route_goal(&self, p: Vector2<f64>, goal: Vector2<f64>, clear: f64) -> Vector2<f64> {
+        if self.segments.is_empty() || self.visible(p, goal) {
+            return goal;
+        }
+        let mut nodes = vec![p, goal];
+        nodes.extend(self.route_corners(clear));
+        match shortest_first_hop(&nodes, |a, b| self.visible(nodes[a], nodes[b])) {
+            Some(i) => nodes[i],
+            None => goal,
+        }
+    }
+
+    /// No wall segment crosses or touches the straight line `a -> b`.
+    fn visible(&self, a: Vector2<f64>, b: Vector2<f64>) -> bool {
+        let line = Segment { a, b };
+        self.segments
+            .iter()
+            .all(|s| s.distance_to_segment(&line) > ROUTE_VISIBILITY_EPS_M)
+    }
+
+    /// The candidate waypoints of [`Walls::route_goal`]: two per segment end.
+    fn route_corners(&self, clear: f64) -> Vec<Vector2<f64>> {
+        let mut out = Vec::with_capacity(4 * self.segments.len());
+        for s in &self.segments {
+            for (e, o) in [(s.a, s.b), (s.b, s.a)] {
+                let d = e - o;
+                if d.norm() <= 0.0 {
+                    continue;
+                }
+                let d = d / d.norm();
+                let n = Vector2::new(-d.y, d.x);
+                for side in [1.0, -1.0] {
+                    let q = e + (d + n * side) * clear;
+                    let free = self.room.as_ref().is_none_or(|r| inside_polygon(r, &q))
+                        && !self.solids.iter().any(|poly| inside_polygon(poly, &q))
+                        && self.segments.iter().all(|w| w.distance(&q) >= clear / 2.0);
+                    if free {
+                        out.push(q);
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// Every wall as a segment (corridor walls included), for the crowd models.

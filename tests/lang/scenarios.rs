@@ -34,13 +34,14 @@ fn data_dir() -> Option<PathBuf> {
 }
 
 /// Top-level files need no data; subfolders may.
-/// The top level, `scenarios/crowd/` (reactive crowds, scripted) and `scenarios/payoff/`
-/// (the forecasters on scripted scenes) need no data.
+/// The top level, `scenarios/crowd/` (reactive crowds, scripted), `scenarios/payoff/` (the
+/// forecasters on scripted scenes) and `scenarios/world/` (geometry scenes) need no data.
 fn is_data_free(p: &Path) -> bool {
     [
         Path::new("scenarios"),
         Path::new("scenarios/crowd"),
         Path::new("scenarios/payoff"),
+        Path::new("scenarios/world"),
     ]
     .iter()
     .any(|d| p.parent() == Some(d))

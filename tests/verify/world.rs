@@ -372,3 +372,89 @@ fn a_reactive_replay_without_a_robot_nearby_follows_its_recording() {
         "largest displacement from the recording {worst} m"
     );
 }
+
+/// The route round a wall's end (`Walls::route_goal`), known answers in HERMES's corridor
+/// (walls x = 0 and x = 3 from y = -5 to 5, waypoints 0.55 m beyond and beside each end):
+/// from outside the left wall, with the line to the goal crossing it, the first waypoint is
+/// the one beyond the wall's top end on the robot's side, (-0.55, 5.55); with the line clear
+/// (from above the wall's end) and inside the corridor the goal itself; in a corridor, whose
+/// walls are half-planes, always the goal; and the goal when no route exists (a goal inside a
+/// closed box).
+#[test]
+fn a_goal_behind_a_wall_is_steered_at_round_the_walls_end() {
+    use crowdspec::sim::geometry::Walls;
+    use nalgebra::Vector2;
+    let wall = |x: f64| Obstacle::Segment {
+        a: [x, -5.0],
+        b: [x, 5.0],
+    };
+    let world = |obstacles: Vec<Obstacle>, shape: WorldShape| World {
+        shape,
+        obstacles,
+        dt_s: 0.4,
+        time_limit_s: 30.0,
+    };
+    let w = Walls::new(&world(vec![wall(0.0), wall(3.0)], WorldShape::Open), 0.25);
+    let goal = Vector2::new(1.5, 4.0);
+    let c = 0.55;
+    let first = w.route_goal(Vector2::new(-1.0, 3.0), goal, c);
+    assert!(
+        (first - Vector2::new(-0.55, 5.55)).norm() < 1e-12,
+        "{first}"
+    );
+    // a start further down the wall: still round the top end (shorter than the bottom one)
+    let low = w.route_goal(Vector2::new(-1.0, -1.0), goal, c);
+    assert!((low - Vector2::new(-0.55, 5.55)).norm() < 1e-12, "{low}");
+    // near the bottom end the bottom route is shorter, and the line to the waypoint on the far
+    // side, (0.55, -5.55), already clears the end (it crosses x = 0 at y = -5.18)
+    let bottom = w.route_goal(Vector2::new(-1.0, -4.5), Vector2::new(1.5, -3.0), c);
+    assert!(
+        (bottom - Vector2::new(0.55, -5.55)).norm() < 1e-12,
+        "{bottom}"
+    );
+    for p in [Vector2::new(-1.0, 6.0), Vector2::new(1.0, -4.0)] {
+        assert_eq!(w.route_goal(p, goal, c), goal, "visible from {p}");
+    }
+    let corridor = Walls::new(&world(vec![], CORRIDOR), 0.25);
+    assert_eq!(corridor.route_goal(Vector2::new(1.0, 0.5), goal, c), goal);
+    let boxed = Walls::new(
+        &world(
+            vec![Obstacle::Polygon {
+                vertices: vec![[1.0, 3.0], [2.0, 3.0], [2.0, 5.0], [1.0, 5.0]],
+            }],
+            WorldShape::Open,
+        ),
+        0.25,
+    );
+    assert_eq!(
+        boxed.route_goal(Vector2::new(-1.0, 4.0), goal, c),
+        goal,
+        "no route into a box"
+    );
+}
+
+/// The shipped scene `scenarios/world/behind_wall.crowd`: a robot starting behind the left
+/// wall of HERMES's corridor reaches the goal inside it in every run of both modes (before the
+/// route, 0 of 10 did: the plans stayed in front of the wall), with no wall collision.
+#[test]
+fn a_robot_behind_a_walls_end_goes_round_it_in_both_modes() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_crowdspec"))
+        .args(["check", "--format", "json"])
+        .arg(root.join("scenarios/world/behind_wall.crowd"))
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let cells = r["scenarios"].as_array().expect("scenarios");
+    assert_eq!(cells.len(), 2);
+    for s in cells {
+        let m = &s["metrics"];
+        assert_eq!(m["goal_rate"].as_f64(), Some(1.0), "{}", s["name"]);
+        assert_eq!(m["collisions_wall"].as_u64(), Some(0), "{}", s["name"]);
+    }
+}
