@@ -435,7 +435,7 @@ fn a_goal_behind_a_wall_is_steered_at_round_the_walls_end() {
 
 /// The shipped scene `scenarios/world/behind_wall.crowd`: a robot starting behind the left
 /// wall of HERMES's corridor reaches the goal inside it in every run of both modes (before the
-/// route, 0 of 10 did: the plans stayed in front of the wall), with no wall collision.
+/// route, 0 of 30 did: the plans stayed in front of the wall), with no wall collision.
 #[test]
 fn a_robot_behind_a_walls_end_goes_round_it_in_both_modes() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
