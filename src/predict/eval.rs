@@ -127,19 +127,31 @@ pub fn evaluate(
     samples: &[Sample],
 ) -> Result<EvalMetrics, PredictError> {
     let mut acc = MetricAccumulator::new(PRED_LEN);
+    for_each_window(predictor, samples, |chunk, f| {
+        for (p, s) in chunk.iter().enumerate() {
+            let r = p * PRED_LEN..(p + 1) * PRED_LEN;
+            acc.add(&f.mean[r.clone()], &f.cov[r], &s.fut);
+        }
+    })?;
+    Ok(acc.finish())
+}
+
+/// `predictor`'s 12-step forecast of every window of `samples` ([`scene_groups`], one call
+/// per window, the samples in order as ids 0, 1, ...), handed to `f` with the window's samples.
+pub fn for_each_window(
+    predictor: &dyn Predictor,
+    samples: &[Sample],
+    mut f: impl FnMut(&[Sample], &super::Forecast),
+) -> Result<(), PredictError> {
     for chunk in scene_groups(samples) {
         let obs: Vec<Observation> = chunk
             .iter()
             .enumerate()
             .map(|(i, s)| s.observation(i as u64, true))
             .collect();
-        let f = predictor.predict(&obs, PRED_LEN, ETHUCY_DT_S)?;
-        for (p, s) in chunk.iter().enumerate() {
-            let r = p * PRED_LEN..(p + 1) * PRED_LEN;
-            acc.add(&f.mean[r.clone()], &f.cov[r], &s.fut);
-        }
+        f(chunk, &predictor.predict(&obs, PRED_LEN, ETHUCY_DT_S)?);
     }
-    Ok(acc.finish())
+    Ok(())
 }
 
 /// The JSON report of `crowdspec predict eval --json`.

@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use super::Ensemble;
 use crate::data::{ETHUCY_DT_S, OBS_LEN, PRED_LEN};
+use crate::predict::PredictError;
 use crate::predict::baseline::backward_velocity;
-use crate::predict::eval::{Sample, scene_groups};
-use crate::predict::{Observation, PredictError, Predictor};
+use crate::predict::eval::{Sample, for_each_window};
 
 /// Step of the `alpha` grid `0, ALPHA_STEP, ..., 1`.
 pub const ALPHA_STEP: f64 = 0.05;
@@ -81,20 +81,14 @@ impl FoldForecasts {
             net: Vec::with_capacity(samples.len()),
             truth: Vec::with_capacity(samples.len()),
         };
-        for chunk in scene_groups(samples) {
-            let obs: Vec<Observation> = chunk
-                .iter()
-                .enumerate()
-                .map(|(i, s)| s.observation(i as u64, true))
-                .collect();
-            let f = ens.predict(&obs, PRED_LEN, ETHUCY_DT_S)?;
+        for_each_window(ens, samples, |chunk, f| {
             for (p, s) in chunk.iter().enumerate() {
                 out.net
                     .push(std::array::from_fn(|k| f.mean[p * PRED_LEN + k]));
                 out.prior.push(cv_prior(&s.obs));
                 out.truth.push(s.fut);
             }
-        }
+        })?;
         Ok(out)
     }
 
