@@ -141,7 +141,7 @@ const ROUTE_VISIBILITY_EPS_M: f64 = 1e-9;
 
 /// Extra clearance, beyond the robot's radius, of the waypoints round a wall's end that
 /// [`Walls::route_goal`] steers at when the goal is hidden (m).
-pub const ROUTE_CORNER_CLEARANCE_M: f64 = 0.3;
+pub const ROUTE_CORNER_CLEARANCE_M: f64 = 0.5;
 
 /// Dijkstra on the complete graph over `nodes` (Euclidean lengths, an edge where `visible`),
 /// from node 0 to node 1: the second node of the shortest path, if there is one.
