@@ -554,8 +554,7 @@ fn find_fold(
 fn fold_scenes(dir: &Path, split: &str) -> Result<Vec<&'static str>, CliError> {
     let mut scenes = Vec::new();
     for f in data::windows::split_files(dir, split, Split::Train).map_err(data_err)? {
-        let stem = f.file_stem().map(|n| n.to_string_lossy().into_owned());
-        if let Some(s) = stem.as_deref().and_then(data::scene_of)
+        if let Some(s) = data::scene_of_file(&f)
             && ETHUCY_SPLITS.contains(&s)
             && !scenes.contains(&s)
         {
@@ -578,19 +577,12 @@ fn fold_files(
     split: &str,
     scene: &str,
 ) -> Result<std::collections::BTreeSet<(String, String)>, CliError> {
-    let mut want = std::collections::BTreeSet::new();
-    for part in [Split::Train, Split::Val] {
-        for f in data::windows::split_files(dir, split, part).map_err(data_err)? {
-            let stem = f.file_stem().map(|n| n.to_string_lossy().into_owned());
-            if stem.as_deref().and_then(data::scene_of) == Some(scene) {
-                continue;
-            }
-            let bytes = std::fs::read(&f)
-                .map_err(|e| CliError::internal(format!("{}: {e}", f.display())))?;
-            want.insert((file_name(&f), crate::predict::ensemble::sha256_hex(&bytes)));
-        }
-    }
-    Ok(want)
+    let (sums, _) = crate::predict::ensemble::training_file_digests(dir, split, Some(scene))
+        .map_err(pred_err)?;
+    Ok(sums
+        .into_iter()
+        .map(|(k, v)| (file_name(Path::new(&k)), v))
+        .collect())
 }
 
 /// The samples of `scene`'s files in `split`'s train and val parts (a transfer fold's data).

@@ -17,7 +17,7 @@ pub mod windows;
 
 pub use windows::{
     ETHUCY_SCENES, ETHUCY_SPLITS, OBS_LEN, PRED_LEN, SEQ_LEN, Split, Window, WindowSettings,
-    load_split_windows, load_windows_file, scene_of, scene_windows,
+    load_split_windows, load_windows_file, scene_of, scene_of_file, scene_windows,
 };
 
 /// Time between rows of the ETH/UCY files (the literature's value, also for `eth`).

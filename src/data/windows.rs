@@ -57,6 +57,11 @@ pub fn scene_of(stem: &str) -> Option<&'static str> {
         .map(|&(_, scene)| scene)
 }
 
+/// [`scene_of`] of a file path's stem.
+pub fn scene_of_file(path: &Path) -> Option<&'static str> {
+    scene_of(&path.file_stem()?.to_string_lossy())
+}
+
 /// Which part of a split.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Split {

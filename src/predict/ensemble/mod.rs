@@ -251,6 +251,38 @@ pub struct Ensemble {
     pub dir: PathBuf,
 }
 
+/// SHA-256 of each of `split`'s training and validation files not of scene `leave_out`
+/// ([`crate::data::scene_of_file`]), by path relative to `data_dir` (what
+/// `ModelMeta::data_checksums` records), and how many files were left out.
+pub fn training_file_digests(
+    data_dir: &Path,
+    split: &str,
+    leave_out: Option<&str>,
+) -> Result<(BTreeMap<String, String>, usize), PredictError> {
+    use crate::data::{Split, windows::split_files};
+    let mut sums = BTreeMap::new();
+    let mut left_out = 0;
+    for part in [Split::Train, Split::Val] {
+        for f in
+            split_files(data_dir, split, part).map_err(|e| PredictError::Other(e.to_string()))?
+        {
+            if leave_out.is_some() && crate::data::scene_of_file(&f) == leave_out {
+                left_out += 1;
+                continue;
+            }
+            let bytes = std::fs::read(&f)
+                .map_err(|e| PredictError::Other(format!("{}: {e}", f.display())))?;
+            let rel = f
+                .strip_prefix(data_dir)
+                .unwrap_or(&f)
+                .to_string_lossy()
+                .into_owned();
+            sums.insert(rel, sha256_hex(&bytes));
+        }
+    }
+    Ok((sums, left_out))
+}
+
 /// SHA-256 of a byte string, lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     hex::encode(Sha256::digest(bytes))

@@ -748,7 +748,7 @@ pub fn train_ensemble(
     cfg: &TrainConfig,
     command: &str,
 ) -> Result<super::ModelMeta, PredictError> {
-    use crate::data::{Split, windows::split_files};
+    use crate::data::Split;
     use crate::predict::eval::{ValHalf, load_samples_leaving_out};
     cfg.validate()?;
     let de = |e: crate::data::DataError| PredictError::Other(e.to_string());
@@ -760,25 +760,7 @@ pub fn train_ensemble(
         load_samples_leaving_out(data_dir, split, Split::Val, leave_out)
     }
     .map_err(de)?;
-    let mut checksums = std::collections::BTreeMap::new();
-    let mut left_out_files = 0;
-    for part in [Split::Train, Split::Val] {
-        for f in split_files(data_dir, split, part).map_err(de)? {
-            let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned());
-            if leave_out.is_some() && stem.as_deref().and_then(crate::data::scene_of) == leave_out {
-                left_out_files += 1;
-                continue;
-            }
-            let bytes = std::fs::read(&f)
-                .map_err(|e| PredictError::Other(format!("{}: {e}", f.display())))?;
-            let rel = f
-                .strip_prefix(data_dir)
-                .unwrap_or(&f)
-                .to_string_lossy()
-                .into_owned();
-            checksums.insert(rel, super::sha256_hex(&bytes));
-        }
-    }
+    let (checksums, left_out_files) = super::training_file_digests(data_dir, split, leave_out)?;
     if let Some(scene) = leave_out
         && (left_out_files == 0 || train_s.is_empty())
     {
