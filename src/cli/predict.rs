@@ -123,6 +123,10 @@ pub enum PredictCommand {
         /// Set this alpha instead of choosing it (1: remove the shrinkage).
         #[arg(long)]
         alpha: Option<f64>,
+        /// Set the covariance blend's beta instead of choosing it (0: the members' own
+        /// covariances).
+        #[arg(long)]
+        beta: Option<f64>,
     },
     /// Fit (or refit) the split-conformal calibration of a trained ensemble on the split's
     /// val part and record raw and calibrated test metrics in its model.json.
@@ -467,13 +471,22 @@ fn calibrate_cli(dir: &Path, model: &Path, level: f64) -> Result<(), CliError> {
 }
 
 /// `crowdspec predict shrink`: evaluate every fold model of `folds` on its left-out scene,
-/// choose (or set) `alpha`, print the evidence and write it into `model`'s model.json.
-fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Result<(), CliError> {
+/// choose (or set) `alpha` and then the covariance blend's `beta`, print the evidence and write
+/// it into `model`'s model.json.
+fn shrink_cli(
+    dir: &Path,
+    model: &Path,
+    folds: &Path,
+    alpha: Option<f64>,
+    beta: Option<f64>,
+) -> Result<(), CliError> {
     use crate::predict::ensemble::{ModelMeta, shrink};
-    if let Some(a) = alpha.filter(|a| !(0.0..=1.0).contains(a)) {
-        return Err(CliError::bad_input(format!(
-            "--alpha {a}: must be in [0, 1]"
-        )));
+    for (name, v) in [("alpha", alpha), ("beta", beta)] {
+        if let Some(a) = v.filter(|a| !(0.0..=1.0).contains(a)) {
+            return Err(CliError::bad_input(format!(
+                "--{name} {a}: must be in [0, 1]"
+            )));
+        }
     }
     let mut meta = ModelMeta::read(model).map_err(pred_err)?;
     let split = meta.split.clone();
@@ -481,7 +494,10 @@ fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Res
     for scene in fold_scenes(dir, &split)? {
         let (fdir, fold) = find_fold(dir, &split, scene, folds)?;
         let samples = scene_samples(dir, &split, scene)?;
-        let fc = shrink::FoldForecasts::new(&fold, &samples).map_err(pred_err)?;
+        let fold_train = eval::load_samples_leaving_out(dir, &split, Split::Train, Some(scene))
+            .map_err(data_err)?;
+        let fc = shrink::FoldForecasts::new(&fold, &samples, &eval::fit_cv(&fold_train))
+            .map_err(pred_err)?;
         eprintln!("fold {scene}: {} samples", fc.len());
         fcs.push((
             scene.to_string(),
@@ -491,16 +507,26 @@ fn shrink_cli(dir: &Path, model: &Path, folds: &Path, alpha: Option<f64>) -> Res
         ));
     }
     let command = format!(
-        "crowdspec predict shrink --model {} --folds {}{}",
+        "crowdspec predict shrink --model {} --folds {}{}{}",
         model.display(),
         folds.display(),
-        alpha.map(|a| format!(" --alpha {a}")).unwrap_or_default()
+        alpha.map(|a| format!(" --alpha {a}")).unwrap_or_default(),
+        beta.map(|b| format!(" --beta {b}")).unwrap_or_default()
     );
     let mut chosen = shrink::choose(&fcs, &command).map_err(pred_err)?;
     if let Some(a) = alpha {
         chosen.alpha = a;
         chosen.criterion = "set by --alpha".into();
     }
+    let baselines = BaselinesFile::shipped().map_err(pred_err)?;
+    let cv = baselines.get(&split).map_err(pred_err)?;
+    let mut blend =
+        shrink::choose_blend(&fcs, chosen.alpha, &cv.cv, &cv.fitted_on).map_err(pred_err)?;
+    if let Some(b) = beta {
+        blend.beta = b;
+        blend.criterion = "set by --beta".into();
+    }
+    chosen.cov = Some(blend);
     print!("{}", shrink_table(&chosen));
     meta.shrink = Some(chosen);
     let text =
@@ -621,6 +647,25 @@ fn shrink_table(s: &crate::predict::ensemble::shrink::Shrink) -> String {
         ));
     }
     out.push_str(&format!("alpha {} ({})\n", s.alpha, s.criterion));
+    if let Some(b) = &s.cov {
+        out.push_str("\nbeta  NLL - CV NLL\n");
+        for p in &b.curve {
+            let mark = if (p.beta - b.beta).abs() < 1e-12 {
+                "  <-"
+            } else {
+                ""
+            };
+            out.push_str(&format!("{:>4.2}  {:>11.4}{mark}\n", p.beta, p.nll_gap));
+        }
+        out.push_str("\nfold   CV NLL  net NLL  at beta NLL\n");
+        for f in &b.folds {
+            out.push_str(&format!(
+                "{:<6} {:>6.3}  {:>7.3}  {:>11.3}\n",
+                f.scene, f.cv_nll, f.net_nll, f.nll
+            ));
+        }
+        out.push_str(&format!("beta {} ({})\n", b.beta, b.criterion));
+    }
     out
 }
 
@@ -738,9 +783,10 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             model,
             folds,
             alpha,
+            beta,
         } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
-            shrink_cli(&dir, &model, &folds, alpha)?;
+            shrink_cli(&dir, &model, &folds, alpha, beta)?;
             calibrate_cli(&dir, &model, 0.95)?;
             Ok(EXIT_OK)
         }

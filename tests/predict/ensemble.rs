@@ -680,6 +680,7 @@ fn a_shrunk_ensemble_moves_its_mean_toward_constant_velocity() {
             curve: Vec::new(),
             folds: Vec::new(),
             command: String::new(),
+            cov: None,
         });
         Ensemble::new(m, members.clone(), false, dir.path())
             .predict(&obs, 12, 0.4)
@@ -716,6 +717,7 @@ fn a_shrunk_ensemble_moves_its_mean_toward_constant_velocity() {
         curve: Vec::new(),
         folds: Vec::new(),
         command: String::new(),
+        cov: None,
     });
     write_model(dir.path(), bad, &members).expect("writes");
     let e = Ensemble::load(dir.path(), false).expect_err("alpha outside [0, 1]");
@@ -742,7 +744,9 @@ fn the_shrinkage_is_chosen_where_the_mean_ade_ratio_is_least() {
         FoldForecasts::from_parts(
             t.iter().map(|x| x[0]).collect(),
             t.iter().map(|x| x[1]).collect(),
+            vec![[Matrix2::identity(); 12]; t.len()],
             t.iter().map(|x| x[2]).collect(),
+            [Matrix2::identity(); 12],
         )
     };
     let one = vec![("a".to_string(), String::new(), String::new(), fold(0.3))];
@@ -768,10 +772,158 @@ fn the_shrinkage_is_chosen_where_the_mean_ade_ratio_is_least() {
         "c".to_string(),
         String::new(),
         String::new(),
-        FoldForecasts::from_parts(Vec::new(), Vec::new(), Vec::new()),
+        FoldForecasts::from_parts(
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            [Matrix2::identity(); 12],
+        ),
     )];
     assert!(choose(&empty, "cmd").is_err());
     assert!(choose(&[], "cmd").is_err());
+}
+
+/// The covariance blend (`Shrink::cov`): each member's covariance becomes
+/// `(1 - beta) Sigma_member + beta Sigma_cv[k]`, so with `alpha = 0` (every member's mean the
+/// prior, no spread) and `beta = 1` the forecast is the constant-velocity Gaussian exactly, at
+/// `beta = 0.5` the aleatoric part is the midpoint of the members' and the CV covariance, and
+/// the means do not move. A blend outside [0, 1] or with a wrong step count is refused at load;
+/// the blend is part of the digest, a model without one keeps its digest.
+#[test]
+fn a_covariance_blend_moves_each_members_covariance_toward_the_cv_gaussian() {
+    use crowdspec::predict::ensemble::shrink::{CovBlend, Shrink};
+    let obs = [
+        walk(1, Vector2::new(0.9, -0.3), 8),
+        walk(2, Vector2::new(-0.5, 0.7), 8),
+    ];
+    let (dir, members) = fixture_model();
+    let plain = Ensemble::load(dir.path(), false).expect("loads");
+    let cv: Vec<[f64; 3]> = (1..=12)
+        .map(|k| [0.01 * k as f64, 0.002 * k as f64, 0.02 * k as f64])
+        .collect();
+    let meta_with = |alpha: f64, beta: f64, cv: Vec<[f64; 3]>| {
+        let mut m = plain.meta.clone();
+        m.shrink = Some(Shrink {
+            alpha,
+            criterion: "test".into(),
+            curve: Vec::new(),
+            folds: Vec::new(),
+            command: String::new(),
+            cov: Some(CovBlend {
+                beta,
+                cv_step_cov: cv,
+                cv_fitted_on: "test".into(),
+                criterion: "test".into(),
+                curve: Vec::new(),
+                folds: Vec::new(),
+            }),
+        });
+        m
+    };
+    let with = |alpha: f64, beta: f64| {
+        Ensemble::new(
+            meta_with(alpha, beta, cv.clone()),
+            members.clone(),
+            false,
+            dir.path(),
+        )
+        .predict(&obs, 12, 0.4)
+        .expect("predicts")
+    };
+    let cv_m = |k: usize| Matrix2::new(cv[k][0], cv[k][1], cv[k][1], cv[k][2]);
+    let (f1, f0_1, fh) = (
+        plain.predict(&obs, 12, 0.4).unwrap(),
+        with(0.0, 1.0),
+        with(1.0, 0.5),
+    );
+    for i in 0..obs.len() * 12 {
+        let k = i % 12;
+        assert!(
+            (f0_1.cov[i] - cv_m(k)).norm() < 1e-12,
+            "alpha 0, beta 1 is the CV Gaussian"
+        );
+        let alea = (f1.aleatoric.as_ref().unwrap()[i] + cv_m(k)) / 2.0;
+        assert!((fh.aleatoric.as_ref().unwrap()[i] - alea).norm() < 1e-9);
+        assert!(
+            (fh.epistemic.as_ref().unwrap()[i] - f1.epistemic.as_ref().unwrap()[i]).norm() < 1e-12
+        );
+        assert!(
+            (fh.mean[i] - f1.mean[i]).norm() < 1e-12,
+            "the blend leaves the mean"
+        );
+    }
+    let d = |m: &ModelMeta| m.digest();
+    assert_ne!(
+        d(&meta_with(1.0, 0.5, cv.clone())),
+        d(&meta_with(1.0, 0.4, cv.clone()))
+    );
+    let mut no_blend = meta_with(1.0, 0.5, cv.clone());
+    no_blend.shrink.as_mut().unwrap().cov = None;
+    let mut old = no_blend.clone();
+    old.shrink.as_mut().unwrap().curve.clear();
+    assert_eq!(d(&no_blend), d(&old));
+    for (bad, what) in [
+        (meta_with(1.0, 1.2, cv.clone()), "beta 1.2 not in [0, 1]"),
+        (
+            meta_with(1.0, 0.5, cv[..11].to_vec()),
+            "11 step covariances",
+        ),
+        (
+            meta_with(1.0, 0.5, [[1.0, 2.0, 1.0]; 12].to_vec()),
+            "not positive semi-definite",
+        ),
+    ] {
+        write_model(dir.path(), bad, &members).expect("writes");
+        let e = Ensemble::load(dir.path(), false).expect_err(what);
+        assert!(e.to_string().contains(what), "{e}");
+    }
+}
+
+/// `shrink::choose_blend` on a known answer: every error is the same vector `d` with
+/// `|d|^2 = 1.2`, the network's covariance `0.1 I`, the CV covariance `1.1 I`, so
+/// `NLL(beta) = 0.6 / s + ln s + ln 2 pi` with `s = 0.1 + beta`, least at `s = 0.6`
+/// (`beta = 0.5`), and the fold's CV NLL is that at `s = 1.1`.
+#[test]
+fn the_covariance_blend_is_chosen_where_the_mean_nll_gap_is_least() {
+    use crowdspec::predict::baseline::CvParams;
+    use crowdspec::predict::ensemble::shrink::{FoldForecasts, choose_blend};
+    let d = Vector2::new(0.6f64.sqrt(), 0.6f64.sqrt());
+    let n = 5;
+    let prior: Vec<[Vector2<f64>; 12]> = (0..n)
+        .map(|i| std::array::from_fn(|k| Vector2::new(i as f64, k as f64)))
+        .collect();
+    let truth: Vec<[Vector2<f64>; 12]> = prior.iter().map(|p| p.map(|x| x + d)).collect();
+    let fold = FoldForecasts::from_parts(
+        prior.clone(),
+        prior,
+        vec![[Matrix2::identity() * 0.1; 12]; n],
+        truth,
+        [Matrix2::identity() * 1.1; 12],
+    );
+    let nll = |s: f64| 0.6 / s + s.ln() + (2.0 * std::f64::consts::PI).ln();
+    assert!((fold.nll(0.0, 1.0) - nll(1.1)).abs() < 1e-12);
+    let cv = CvParams {
+        step_cov: vec![[1.1, 0.0, 1.1]; 12],
+    };
+    let folds = vec![("a".to_string(), String::new(), String::new(), fold)];
+    let b = choose_blend(&folds, 0.7, &cv, "fixture").expect("chooses");
+    assert!((b.beta - 0.5).abs() < 1e-12, "{}", b.beta);
+    assert_eq!(b.curve.len(), 21);
+    for p in &b.curve {
+        assert!(
+            (p.nll_gap - (nll(0.1 + p.beta) - nll(1.1))).abs() < 1e-9,
+            "{p:?}"
+        );
+    }
+    assert!((b.folds[0].net_nll - nll(0.1)).abs() < 1e-12);
+    assert!((b.folds[0].nll - nll(0.6)).abs() < 1e-12);
+    assert_eq!(b.cv_step_cov, cv.step_cov);
+    let short = CvParams {
+        step_cov: vec![[1.0, 0.0, 1.0]; 3],
+    };
+    assert!(choose_blend(&folds, 0.7, &short, "fixture").is_err());
+    assert!(choose_blend(&[], 0.7, &cv, "fixture").is_err());
 }
 
 /// The digest a compiled plan records: equal for the same model read twice and after a
@@ -816,6 +968,7 @@ fn a_plan_refuses_an_ensemble_that_changed_since_it_was_compiled() {
 /// trained on other files is not taken.
 #[test]
 fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
+    use crowdspec::predict::BaselinesFile;
     use crowdspec::predict::ensemble::sha256_hex;
     use std::process::Command;
     let root = tempfile::tempdir().expect("temp dir");
@@ -933,6 +1086,32 @@ fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
     let m = ModelMeta::read(&model).expect("reads");
     assert_eq!(m.shrink.as_ref().map(|s| s.alpha), Some(0.25));
     assert!(!run(&["--alpha", "2"]).status.success());
+    // the covariance blend is chosen at that alpha, toward the split's CV Gaussian
+    let b = m
+        .shrink
+        .as_ref()
+        .and_then(|s| s.cov.as_ref())
+        .expect("blend");
+    let hotel = &BaselinesFile::shipped().unwrap().splits["hotel"];
+    assert_eq!(b.cv_step_cov, hotel.cv.step_cov);
+    assert_eq!(b.curve.len(), 21);
+    let least = b
+        .curve
+        .iter()
+        .map(|p| p.nll_gap)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        b.curve
+            .iter()
+            .any(|p| p.beta == b.beta && p.nll_gap == least)
+    );
+    let fold_gap = b.folds.iter().map(|f| f.nll - f.cv_nll).sum::<f64>() / 2.0;
+    assert!((fold_gap - least).abs() < 1e-9, "{fold_gap} vs {least}");
+    assert!(text.contains("beta  NLL - CV NLL"), "{text}");
+    assert!(run(&["--beta", "0.4"]).status.success());
+    let m = ModelMeta::read(&model).expect("reads");
+    assert_eq!(m.shrink.and_then(|s| s.cov).map(|b| b.beta), Some(0.4));
+    assert!(!run(&["--beta", "-0.1"]).status.success());
     // without the eth fold there is nothing to choose from
     std::fs::remove_dir_all(folds.join("hotel-eth")).expect("rm");
     let out = run(&[]);

@@ -249,6 +249,9 @@ pub struct Ensemble {
     /// Apply `meta.calibration`.
     pub calibrated: bool,
     pub dir: PathBuf,
+    /// `meta.shrink`'s covariance blend as `(beta, per-step covariance)` (built by
+    /// [`Ensemble::new`]).
+    blend: Option<(f64, [Matrix2<f64>; PRED_LEN])>,
 }
 
 /// SHA-256 of each of `split`'s training and validation files not of scene `leave_out`
@@ -363,6 +366,11 @@ impl ModelMeta {
             "step_scale": self.calibration.as_ref().map(|c| &c.step_scale),
             "shrink": self.shrink.as_ref().map(|s| s.alpha),
         });
+        let mut v = v;
+        // only when present, so models without a blend keep the digest they had
+        if let Some(b) = self.shrink.as_ref().and_then(|s| s.cov.as_ref()) {
+            v["cov_blend"] = serde_json::json!({ "beta": b.beta, "cv_step_cov": b.cv_step_cov });
+        }
         sha256_hex(v.to_string().as_bytes())
     }
 
@@ -410,6 +418,11 @@ impl Ensemble {
                 format!("shrink alpha {} not in [0, 1]", s.alpha),
             ));
         }
+        if let Some(b) = meta.shrink.as_ref().and_then(|s| s.cov.as_ref())
+            && let Err(e) = check_blend(b)
+        {
+            return Err(model_err(dir, e));
+        }
         if calibrated {
             match &meta.calibration {
                 Some(c)
@@ -448,12 +461,18 @@ impl Ensemble {
             .iter()
             .map(|w| net::FastWeights::with_min_diag(w, d))
             .collect();
+        let blend = meta
+            .shrink
+            .as_ref()
+            .and_then(|s| s.cov.as_ref())
+            .map(|b| (b.beta, shrink::step_cov_matrices(&b.cv_step_cov)));
         Ensemble {
             meta,
             members,
             fast,
             calibrated,
             dir: dir.to_path_buf(),
+            blend,
         }
     }
 
@@ -527,13 +546,42 @@ impl Ensemble {
                             (s.chol[0] as f64, s.chol[1] as f64, s.chol[2] as f64);
                         let cov =
                             Matrix2::new(l11 * l11, l11 * l21, l11 * l21, l21 * l21 + l22 * l22);
-                        v.push((c.to_world(mean), c.cov_to_world(cov)));
+                        let mut cov = c.cov_to_world(cov);
+                        if let Some((beta, cv)) = &self.blend {
+                            cov = cov * (1.0 - beta) + cv[k] * *beta;
+                        }
+                        v.push((c.to_world(mean), cov));
                     }
                 }
                 v
             })
             .collect()
     }
+}
+
+/// A covariance blend a model may carry: `beta` in [0, 1], `PRED_LEN` finite positive
+/// semi-definite step covariances.
+fn check_blend(b: &shrink::CovBlend) -> Result<(), String> {
+    if !(0.0..=1.0).contains(&b.beta) {
+        return Err(format!("covariance blend beta {} not in [0, 1]", b.beta));
+    }
+    if b.cv_step_cov.len() != PRED_LEN {
+        return Err(format!(
+            "covariance blend has {} step covariances, expected {PRED_LEN}",
+            b.cv_step_cov.len()
+        ));
+    }
+    for (k, [xx, xy, yy]) in b.cv_step_cov.iter().enumerate() {
+        let finite = [xx, xy, yy].iter().all(|v| v.is_finite());
+        if !(finite && *xx >= 0.0 && *yy >= 0.0 && xx * yy - xy * xy >= 0.0) {
+            return Err(format!(
+                "covariance blend step {} covariance [{xx}, {xy}, {yy}] is not positive \
+                 semi-definite",
+                k + 1
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Moments of the equal-weight mixture of member Gaussians `(mu_i, Sigma_i)`:
