@@ -31,6 +31,11 @@ pub struct BenchPlannerArgs {
     /// = 5; it is off by default).
     #[arg(long)]
     pub multi_start: bool,
+    /// Move the plant's measured position (m) and speed (m/s) after every step by seeded
+    /// uniform errors up to this size (0: the plant is the planner's model). What RTI's
+    /// feedback must absorb: see `fb_noqp`.
+    #[arg(long, default_value_t = 0.0)]
+    pub state_noise: f64,
 }
 
 /// CPU model and core count, from `/proc/cpuinfo` where there is one.
@@ -52,7 +57,7 @@ pub fn machine_description() -> String {
 
 fn row(r: &BenchResult) -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>6.2} {:>6.2} {:>6.3} {:>6.2} {:>6.1} {:>6.0}% {:>5} {:>5} {:>5} {:>5} {:>5} {:>7.2}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>6.2} {:>6.2} {:>6.3} {:>6.2} {:>6.1} {:>6.0}% {:>5} {:>5} {:>5} {:>7} {:>5} {:>5} {:>7.2}",
         r.constraint,
         r.mode,
         r.pedestrians,
@@ -70,6 +75,7 @@ fn row(r: &BenchResult) -> String {
         r.failures,
         r.fallbacks,
         r.with_slack,
+        r.feedback_without_qp,
         r.steps,
         if r.goal_reached { "yes" } else { "no" },
         r.min_distance_m,
@@ -78,7 +84,7 @@ fn row(r: &BenchResult) -> String {
 
 fn header() -> String {
     format!(
-        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>8} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>5} {:>5} {:>7}",
+        "{:<7} {:<4} {:>5} {:>3} {:>9} {:>9} {:>9} {:>8} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>5} {:>5} {:>5} {:>7} {:>5} {:>5} {:>7}",
         "constr",
         "mode",
         "peds",
@@ -96,6 +102,7 @@ fn header() -> String {
         "fail",
         "fallb",
         "slack",
+        "fb_noqp",
         "steps",
         "goal",
         "min_d_m"
@@ -144,6 +151,12 @@ pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
     if a.repeats == 0 {
         return Err(CliError::bad_input("--repeats must be at least 1"));
     }
+    if !(a.state_noise.is_finite() && a.state_noise >= 0.0) {
+        return Err(CliError::bad_input(format!(
+            "--state-noise {}: must be a size of at least 0",
+            a.state_noise
+        )));
+    }
     let opts = BenchOptions {
         seed: a.seed,
         repeats: a.repeats,
@@ -155,6 +168,7 @@ pub fn run_bench_planner(_g: &GlobalArgs, a: BenchPlannerArgs) -> CliResult {
         } else {
             BenchOptions::default().multi_start_max
         },
+        state_noise: a.state_noise,
         ..BenchOptions::default()
     };
     let report = run_bench(machine_description(), &opts)

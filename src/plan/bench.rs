@@ -129,16 +129,38 @@ pub struct Episode {
     pub min_distance_m: f64,
 }
 
-/// Closed loop: the robot follows `u_0` of each plan (RK4, the planner's own model), pedestrians
-/// follow their scripts; the episode ends `extra_steps` after the robot is within
-/// `goal_tolerance_m` of the goal, or after `max_steps`.
+/// An error between the planner's model and the plant: after every step the measured `px`,
+/// `py` (m) and `v` (m/s) are moved by independent uniform errors in
+/// `[-amplitude, amplitude]`, drawn from a stream seeded with `seed` (the same errors for every
+/// configuration of a benchmark). RTI prepares at the predicted state, so this is what its
+/// feedback has to absorb.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateNoise {
+    pub amplitude: f64,
+    pub seed: u64,
+}
+
+impl StateNoise {
+    fn stream(&self) -> (f64, rand_chacha::ChaCha8Rng) {
+        (
+            self.amplitude,
+            rand_chacha::ChaCha8Rng::seed_from_u64(self.seed),
+        )
+    }
+}
+
+/// Closed loop: the robot follows `u_0` of each plan (RK4, the planner's own model, plus
+/// `noise` where given), pedestrians follow their scripts; the episode ends when the robot is
+/// within `goal_tolerance_m` of the goal, or after `max_steps`.
 pub fn run_episode(
     settings: &MpcSettings,
     scene: &BenchScene,
     max_steps: usize,
     goal_tolerance_m: f64,
+    noise: Option<StateNoise>,
     mut export: Option<&mut Vec<OcpInstance>>,
 ) -> Result<Episode, PlanError> {
+    let mut noise = noise.map(|n| n.stream());
     let mut mpc = Mpc::new(settings.clone())?;
     let dt = settings.dt_s;
     let mut x = State::zeros();
@@ -174,6 +196,11 @@ pub fn run_episode(
             after
         };
         x = super::dynamics::rk4_step(&x, &out.input, dt, &settings.bicycle);
+        if let Some((a, rng)) = noise.as_mut() {
+            for i in [0usize, 1, 3] {
+                x[i] += rng.random_range(-*a..=*a);
+            }
+        }
         let p = Vector2::new(x[0], x[1]);
         let mut dmin = f64::INFINITY;
         for (i, ped) in scene.pedestrians.iter().enumerate() {
@@ -250,6 +277,10 @@ pub struct BenchResult {
     pub fallbacks: usize,
     /// Steps that ended with `SolvedWithSlack`.
     pub with_slack: usize,
+    /// RTI steps whose feedback solved no QP (the active set prepared at the predicted state
+    /// held; the step's one QP is the preparation's); 0 for SQP rows.
+    #[serde(default)]
+    pub feedback_without_qp: usize,
     pub steps: usize,
     pub goal_reached: bool,
     pub min_distance_m: f64,
@@ -334,6 +365,11 @@ pub fn summarize(
         }),
         fallbacks: count(&|s| s == SolveStatus::Fallback),
         with_slack: count(&|s| s == SolveStatus::SolvedWithSlack),
+        feedback_without_qp: if mode == mode_name(SolverMode::Rti) {
+            steps.iter().filter(|s| s.sqp_iterations == 1).count()
+        } else {
+            0
+        },
         steps: n,
         goal_reached: first.goal_reached,
         min_distance_m: first.min_distance_m,
@@ -379,6 +415,9 @@ pub struct BenchOptions {
     pub active_set_newton: bool,
     /// The planner's `MpcSettings::multi_start_max`. Default the planner's default.
     pub multi_start_max: u32,
+    /// The plant's state error per step ([`StateNoise::amplitude`], seeded with `seed`);
+    /// 0 (the default): the plant is the planner's model.
+    pub state_noise: f64,
 }
 
 impl Default for BenchOptions {
@@ -391,6 +430,7 @@ impl Default for BenchOptions {
             export: false,
             active_set_newton: MpcSettings::default().active_set_newton,
             multi_start_max: MpcSettings::default().multi_start_max,
+            state_noise: 0.0,
         }
     }
 }
@@ -501,6 +541,10 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
     let (configs, canonical) = bench_configs(opts);
     let mut episodes: Vec<Vec<Episode>> = vec![Vec::new(); configs.len()];
     let mut export = Vec::new();
+    let noise = (opts.state_noise > 0.0).then_some(StateNoise {
+        amplitude: opts.state_noise,
+        seed: opts.seed,
+    });
     for r in 0..opts.repeats.max(1) {
         for (c, eps) in configs.iter().zip(episodes.iter_mut()) {
             let mut recorded = Vec::new();
@@ -510,6 +554,7 @@ pub fn run_bench(machine: String, opts: &BenchOptions) -> Result<BenchReport, Pl
                 &c.scene,
                 opts.max_steps,
                 0.6,
+                noise,
                 rec,
             )?);
             if let (0, Some(name)) = (r, &c.export) {

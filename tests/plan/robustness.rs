@@ -563,7 +563,7 @@ fn bench_counts_every_clarabel_solve_and_its_interior_point_iterations() {
             mode,
             ..MpcSettings::default()
         };
-        let ep = run_episode(&settings, &scene, 12, 0.6, None).expect("episode");
+        let ep = run_episode(&settings, &scene, 12, 0.6, None, None).expect("episode");
         let mut solves = 0;
         for s in &ep.steps {
             assert!(
@@ -584,4 +584,63 @@ fn bench_counts_every_clarabel_solve_and_its_interior_point_iterations() {
         let r = summarize("cbf", "x", 20, 12, std::slice::from_ref(&ep));
         assert!(r.ipm_per_qp >= 1.0 && r.us_per_ipm > 0.0, "{r:?}");
     }
+}
+
+/// `bench planner --state-noise`: with the plant off the model by up to 1 cm (1 cm/s) per step,
+/// RTI's feedback keeps the prepared active set on most steps of the canonical CBF closed loop
+/// (`feedback_without_qp`), on fewer with 5 cm; amplitude 0 is the noise-free loop to the bit,
+/// and an SQP row counts none.
+#[test]
+fn the_bench_planners_state_noise_is_what_rtis_feedback_absorbs() {
+    use crowdspec::plan::bench::StateNoise;
+    let scene = canonical_scene(20, 1);
+    let settings = |mode| MpcSettings {
+        constraint: ConstraintSpec::Cbf { gamma: 0.3 },
+        mode,
+        ..MpcSettings::default()
+    };
+    let run = |mode, a: Option<f64>| {
+        let noise = a.map(|amplitude| StateNoise { amplitude, seed: 7 });
+        let ep = run_episode(&settings(mode), &scene, 40, 0.6, noise, None).expect("episode");
+        summarize(
+            "cbf",
+            if mode == SolverMode::Rti {
+                "rti"
+            } else {
+                "sqp"
+            },
+            20,
+            12,
+            &[ep],
+        )
+    };
+    let clean = run_episode(&settings(SolverMode::Rti), &scene, 40, 0.6, None, None).unwrap();
+    let zero = run_episode(
+        &settings(SolverMode::Rti),
+        &scene,
+        40,
+        0.6,
+        Some(StateNoise {
+            amplitude: 0.0,
+            seed: 7,
+        }),
+        None,
+    )
+    .unwrap();
+    assert_eq!(
+        clean.final_distance_to_goal_m,
+        zero.final_distance_to_goal_m
+    );
+    let (cm1, cm5) = (
+        run(SolverMode::Rti, Some(0.01)),
+        run(SolverMode::Rti, Some(0.05)),
+    );
+    assert!(
+        cm1.feedback_without_qp * 10 >= cm1.steps * 8,
+        "1 cm: {} of {}",
+        cm1.feedback_without_qp,
+        cm1.steps
+    );
+    assert!(cm5.feedback_without_qp < cm1.feedback_without_qp, "{cm5:?}");
+    assert_eq!(run(SolverMode::Sqp, Some(0.01)).feedback_without_qp, 0);
 }
