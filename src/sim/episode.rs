@@ -308,6 +308,8 @@ struct Episode<'a> {
     goal: Vector2<f64>,
     oracle: bool,
     walls: Walls,
+    /// `walls.route_corners` at the robot's clearance, built once.
+    route_corners: Vec<Vector2<f64>>,
     planner: Box<dyn Planner>,
     /// Robot state now.
     x: State,
@@ -345,6 +347,8 @@ impl<'a> Episode<'a> {
             .collect();
         let planner = (stack.planner)().map_err(EpisodeError::Planner)?;
         let [sx, sy, sh] = scene.robot_start;
+        let walls = Walls::new(&plan.world, plan.robot.radius_m);
+        let route_corners = walls.route_corners(plan.robot.radius_m + ROUTE_CORNER_CLEARANCE_M);
         Ok(Episode {
             plan,
             stack,
@@ -353,7 +357,8 @@ impl<'a> Episode<'a> {
             r_robot: plan.robot.radius_m,
             goal: Vector2::new(scene.goal[0], scene.goal[1]),
             oracle: matches!(plan.predictor.kind, PredictorKind::Oracle),
-            walls: Walls::new(&plan.world, plan.robot.radius_m),
+            walls,
+            route_corners,
             planner,
             x: State::from_column_slice(&[sx, sy, sh, 0.0, 0.0, 0.0, 0.0]),
             crowd: Crowd::new(scene, plan.world.dt_s),
@@ -426,10 +431,11 @@ impl<'a> Episode<'a> {
     fn plan(&mut self, forecast: &Forecast, step: usize) -> Result<StepOutcome, EpisodeError> {
         self.walls.half_planes(&mut self.half_planes);
         let here = Vector2::new(self.x[0], self.x[1]);
-        let clear = self.r_robot + ROUTE_CORNER_CLEARANCE_M;
         let request = PlanRequest {
             x0: self.x,
-            goal: self.walls.route_goal(here, self.goal, clear),
+            goal: self
+                .walls
+                .route_goal_via(&self.route_corners, here, self.goal),
             forecast,
             pedestrian_radius_m: &self.radii,
             half_planes: &self.half_planes,

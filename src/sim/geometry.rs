@@ -270,11 +270,23 @@ impl Walls {
     /// end circles there); a route round the ends is the usual global guidance. `goal` when
     /// no such path exists.
     pub fn route_goal(&self, p: Vector2<f64>, goal: Vector2<f64>, clear: f64) -> Vector2<f64> {
+        self.route_goal_via(&self.route_corners(clear), p, goal)
+    }
+
+    /// [`Walls::route_goal`] through `corners`, the waypoints [`Walls::route_corners`] gave
+    /// for its `clear` (they depend on the walls and `clear` only, so an episode builds them
+    /// once).
+    pub fn route_goal_via(
+        &self,
+        corners: &[Vector2<f64>],
+        p: Vector2<f64>,
+        goal: Vector2<f64>,
+    ) -> Vector2<f64> {
         if self.segments.is_empty() || self.visible(p, goal) {
             return goal;
         }
         let mut nodes = vec![p, goal];
-        nodes.extend(self.route_corners(clear));
+        nodes.extend_from_slice(corners);
         match shortest_first_hop(&nodes, |a, b| self.visible(nodes[a], nodes[b])) {
             Some(i) => nodes[i],
             None => goal,
@@ -290,7 +302,7 @@ impl Walls {
     }
 
     /// The candidate waypoints of [`Walls::route_goal`]: two per segment end.
-    fn route_corners(&self, clear: f64) -> Vec<Vector2<f64>> {
+    pub fn route_corners(&self, clear: f64) -> Vec<Vector2<f64>> {
         let mut out = Vec::with_capacity(4 * self.segments.len());
         for s in &self.segments {
             for (e, o) in [(s.a, s.b), (s.b, s.a)] {
