@@ -313,6 +313,15 @@ fn eval_predictor(
                     s.alpha,
                     s.criterion
                 );
+                if let Some(b) = &s.cov {
+                    eprintln!(
+                        "note: {} blends each member's covariance toward the constant-velocity \
+                         Gaussian, beta {} ({})",
+                        dir.display(),
+                        b.beta,
+                        b.criterion
+                    );
+                }
             }
             Ok(Box::new(ens))
         }
