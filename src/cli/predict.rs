@@ -128,6 +128,16 @@ pub enum PredictCommand {
         #[arg(long)]
         beta: Option<f64>,
     },
+    /// Merge ensembles trained apart (same configuration but the seed, same training files)
+    /// into one model; it has no calibration or shrinkage until `predict calibrate` or
+    /// `predict shrink` is run on it.
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+        /// The model directories, in member order.
+        #[arg(required = true, num_args = 2..)]
+        models: Vec<PathBuf>,
+    },
     /// Fit (or refit) the split-conformal calibration of a trained ensemble on the split's
     /// val part and record raw and calibrated test metrics in its model.json.
     Calibrate {
@@ -797,6 +807,31 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
             shrink_cli(&dir, &model, &folds, alpha, beta)?;
             calibrate_cli(&dir, &model, 0.95)?;
+            Ok(EXIT_OK)
+        }
+        PredictCommand::Merge { out, models } => {
+            let command = format!(
+                "crowdspec predict merge --out {} {}",
+                out.display(),
+                models
+                    .iter()
+                    .map(|m| m.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+            let srcs: Vec<&Path> = models.iter().map(PathBuf::as_path).collect();
+            let meta =
+                crate::predict::ensemble::merge::merge(&srcs, &out, &command).map_err(pred_err)?;
+            println!(
+                "{}: {} members (seeds {})",
+                out.display(),
+                meta.members.len(),
+                meta.members
+                    .iter()
+                    .map(|m| m.seed.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
             Ok(EXIT_OK)
         }
         PredictCommand::Calibrate { model, level } => {

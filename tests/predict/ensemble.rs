@@ -1121,3 +1121,82 @@ fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
         "{err}"
     );
 }
+
+/// `predict merge`: members trained apart form one ensemble whose forecast is the mixture of
+/// all of them (the same as one model written with all the members), member files copied
+/// byte for byte, seeds kept, no calibration or shrinkage carried over; models trained on
+/// other files, with another configuration or with a repeated seed are refused.
+#[test]
+fn merged_models_forecast_as_one_ensemble_of_all_their_members() {
+    use crowdspec::predict::ensemble::merge::merge;
+    let root = tempfile::tempdir().expect("temp dir");
+    let w: Vec<MemberWeights> = (0..3).map(|i| MemberWeights::random(16, 40 + i)).collect();
+    let one = |seed: u64| {
+        let mut m = meta(1);
+        m.members[0].seed = seed;
+        m.config.seed = seed;
+        m.config.members = 1;
+        m
+    };
+    let (a, b) = (root.path().join("a"), root.path().join("b"));
+    write_model(&a, one(1), &w[..1]).expect("writes");
+    let mut two = meta(2);
+    two.members[0].seed = 2;
+    two.members[1].seed = 3;
+    two.config.seed = 2;
+    two.config.members = 2;
+    write_model(&b, two, &w[1..]).expect("writes");
+    let whole = root.path().join("whole");
+    let mut m3 = meta(3);
+    for (i, m) in m3.members.iter_mut().enumerate() {
+        m.seed = i as u64 + 1;
+    }
+    write_model(&whole, m3, &w).expect("writes");
+    let out = root.path().join("merged");
+    let merged = merge(&[a.as_path(), b.as_path()], &out, "test merge").expect("merges");
+    let seeds: Vec<u64> = merged.members.iter().map(|m| m.seed).collect();
+    assert_eq!(seeds, [1, 2, 3]);
+    assert_eq!((merged.config.members, merged.config.seed), (3, 1));
+    assert!(merged.calibration.is_none() && merged.shrink.is_none());
+    assert_eq!(
+        std::fs::read(out.join("member1.safetensors")).unwrap(),
+        std::fs::read(b.join("member0.safetensors")).unwrap()
+    );
+    let obs = [
+        walk(1, Vector2::new(0.9, -0.3), 8),
+        walk(2, Vector2::new(-0.5, 0.7), 8),
+    ];
+    let f = Ensemble::load(&out, false)
+        .unwrap()
+        .predict(&obs, 12, 0.4)
+        .unwrap();
+    let g = Ensemble::load(&whole, false)
+        .unwrap()
+        .predict(&obs, 12, 0.4)
+        .unwrap();
+    for i in 0..24 {
+        assert!((f.mean[i] - g.mean[i]).norm() < 1e-12 && (f.cov[i] - g.cov[i]).norm() < 1e-12);
+    }
+    // refused: other training files, another configuration, a repeated seed, one model
+    let other = |edit: &dyn Fn(&mut ModelMeta), name: &str| {
+        let d = root.path().join(name);
+        let mut m = one(9);
+        edit(&mut m);
+        write_model(&d, m, &w[..1]).expect("writes");
+        merge(&[a.as_path(), d.as_path()], &root.path().join("x"), "t")
+            .expect_err(name)
+            .to_string()
+    };
+    let e = other(
+        &|m| {
+            m.data_checksums.insert("f.txt".into(), "0".repeat(64));
+        },
+        "files",
+    );
+    assert!(e.contains("training files"), "{e}");
+    let e = other(&|m| m.config.max_epochs = 7, "config");
+    assert!(e.contains("training configuration"), "{e}");
+    let e = other(&|m| m.members[0].seed = 1, "seed");
+    assert!(e.contains("seed 1"), "{e}");
+    assert!(merge(&[a.as_path()], &root.path().join("y"), "t").is_err());
+}

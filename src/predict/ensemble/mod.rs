@@ -25,6 +25,7 @@ use crate::data::{OBS_LEN, PRED_LEN};
 
 pub mod calibrate;
 pub mod features;
+pub mod merge;
 pub mod net;
 pub mod shrink;
 #[cfg(feature = "train")]
