@@ -1070,16 +1070,8 @@ fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
     assert_eq!(scenes, ["eth", "zara1"]);
     assert!(s.folds[1].model.ends_with("hotel-zara1"), "not the decoy");
     assert_eq!(s.folds[0].samples, 2 * (11 + 41));
-    let best = s
-        .curve
-        .iter()
-        .map(|p| p.ade_ratio)
-        .fold(f64::INFINITY, f64::min);
-    assert!(
-        s.curve
-            .iter()
-            .any(|p| p.alpha == s.alpha && p.ade_ratio == best)
-    );
+    let points: Vec<(f64, f64)> = s.curve.iter().map(|p| (p.alpha, p.ade_ratio)).collect();
+    assert_chosen_is_least(&points, s.alpha);
     assert!(m.calibration.is_some(), "recalibrated with the shrinkage");
     // --alpha sets it
     assert!(run(&["--alpha", "0.25"]).status.success());
@@ -1095,16 +1087,8 @@ fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
     let hotel = &BaselinesFile::shipped().unwrap().splits["hotel"];
     assert_eq!(b.cv_step_cov, hotel.cv.step_cov);
     assert_eq!(b.curve.len(), 21);
-    let least = b
-        .curve
-        .iter()
-        .map(|p| p.nll_gap)
-        .fold(f64::INFINITY, f64::min);
-    assert!(
-        b.curve
-            .iter()
-            .any(|p| p.beta == b.beta && p.nll_gap == least)
-    );
+    let points: Vec<(f64, f64)> = b.curve.iter().map(|p| (p.beta, p.nll_gap)).collect();
+    let least = assert_chosen_is_least(&points, b.beta);
     let fold_gap = b.folds.iter().map(|f| f.nll - f.cv_nll).sum::<f64>() / 2.0;
     assert!((fold_gap - least).abs() < 1e-9, "{fold_gap} vs {least}");
     assert!(text.contains("beta  NLL - CV NLL"), "{text}");
@@ -1120,6 +1104,16 @@ fn predict_shrink_chooses_alpha_on_the_folds_and_records_them() {
         err.contains("no fold model for split `hotel` without `eth`"),
         "{err}"
     );
+}
+
+/// The criterion's least value over `(grid point, criterion)`, checked to be at `chosen`.
+fn assert_chosen_is_least(points: &[(f64, f64)], chosen: f64) -> f64 {
+    let least = points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    assert!(
+        points.iter().any(|&(x, c)| x == chosen && c == least),
+        "{chosen} is not where the criterion is least: {points:?}"
+    );
+    least
 }
 
 /// `predict merge`: members trained apart form one ensemble whose forecast is the mixture of
