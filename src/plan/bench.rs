@@ -141,11 +141,8 @@ pub struct StateNoise {
 }
 
 impl StateNoise {
-    fn stream(&self) -> (f64, rand_chacha::ChaCha8Rng) {
-        (
-            self.amplitude,
-            rand_chacha::ChaCha8Rng::seed_from_u64(self.seed),
-        )
+    fn stream(&self) -> (f64, ChaCha8Rng) {
+        (self.amplitude, ChaCha8Rng::seed_from_u64(self.seed))
     }
 }
 
