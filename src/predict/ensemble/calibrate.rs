@@ -9,9 +9,9 @@
 
 use super::{Calibration, Ensemble};
 use crate::data::PRED_LEN;
-use crate::predict::eval::Sample;
+use crate::predict::PredictError;
+use crate::predict::eval::{Sample, for_each_window};
 use crate::predict::metrics::{chi2_2_quantile, mahalanobis2};
-use crate::predict::{PredictError, Predictor};
 
 /// The conformal quantile of `scores` at `level` (`+inf` when there are too few scores).
 pub fn conformal_quantile(scores: &mut [f64], level: f64) -> f64 {
@@ -43,13 +43,7 @@ pub fn calibrate(
     let mut scores: Vec<Vec<f64>> = (0..PRED_LEN)
         .map(|_| Vec::with_capacity(samples.len()))
         .collect();
-    for chunk in crate::predict::eval::scene_groups(samples) {
-        let obs: Vec<_> = chunk
-            .iter()
-            .enumerate()
-            .map(|(i, s)| s.observation(i as u64, false))
-            .collect();
-        let f = raw.predict(&obs, PRED_LEN, raw.meta.normalisation.dt_s)?;
+    for_each_window(&raw, samples, |chunk, f| {
         for (p, s) in chunk.iter().enumerate() {
             for (k, sc) in scores.iter_mut().enumerate() {
                 let d2 = mahalanobis2(&s.fut[k], &f.mean_at(p, k), &f.cov_at(p, k))
@@ -57,7 +51,7 @@ pub fn calibrate(
                 sc.push(d2);
             }
         }
-    }
+    })?;
     let target = chi2_2_quantile(level);
     let mut step_scale = Vec::with_capacity(PRED_LEN);
     for sc in &mut scores {

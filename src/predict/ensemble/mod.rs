@@ -359,7 +359,7 @@ impl ModelMeta {
     /// shrinkage. Not the training record or the test metrics: recalibrating or re-evaluating
     /// without a change keeps the digest.
     pub fn digest(&self) -> String {
-        let v = serde_json::json!({
+        let mut v = serde_json::json!({
             "format": self.format,
             "config": self.config,
             "normalisation": self.normalisation,
@@ -367,7 +367,6 @@ impl ModelMeta {
             "step_scale": self.calibration.as_ref().map(|c| &c.step_scale),
             "shrink": self.shrink.as_ref().map(|s| s.alpha),
         });
-        let mut v = v;
         // only when present, so models without a blend keep the digest they had
         if let Some(b) = self.shrink.as_ref().and_then(|s| s.cov.as_ref()) {
             v["cov_blend"] = serde_json::json!({ "beta": b.beta, "cv_step_cov": b.cv_step_cov });
