@@ -809,31 +809,7 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
             calibrate_cli(&dir, &model, 0.95)?;
             Ok(EXIT_OK)
         }
-        PredictCommand::Merge { out, models } => {
-            let command = format!(
-                "crowdspec predict merge --out {} {}",
-                out.display(),
-                models
-                    .iter()
-                    .map(|m| m.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            );
-            let srcs: Vec<&Path> = models.iter().map(PathBuf::as_path).collect();
-            let meta =
-                crate::predict::ensemble::merge::merge(&srcs, &out, &command).map_err(pred_err)?;
-            println!(
-                "{}: {} members (seeds {})",
-                out.display(),
-                meta.members.len(),
-                meta.members
-                    .iter()
-                    .map(|m| m.seed.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
-            Ok(EXIT_OK)
-        }
+        PredictCommand::Merge { out, models } => merge_cli(&out, &models),
         PredictCommand::Calibrate { model, level } => {
             let dir = data::resolve_data_dir(g.data_dir.as_deref()).map_err(data_err)?;
             calibrate_cli(&dir, &model, level)?;
@@ -842,6 +818,31 @@ pub fn run_predict(g: &GlobalArgs, c: PredictCommand) -> CliResult {
         PredictCommand::Eval(a) => run_eval(g, a),
         PredictCommand::FitBaselines { out } => fit_baselines_cli(g, &out),
     }
+}
+
+/// `crowdspec predict merge`: join `models` (in member order) into one ensemble at `out`.
+fn merge_cli(out: &Path, models: &[PathBuf]) -> CliResult {
+    let list = |items: Vec<String>, sep: &str| items.join(sep);
+    let command = format!(
+        "crowdspec predict merge --out {} {}",
+        out.display(),
+        list(
+            models.iter().map(|m| m.display().to_string()).collect(),
+            " "
+        )
+    );
+    let srcs: Vec<&Path> = models.iter().map(PathBuf::as_path).collect();
+    let meta = crate::predict::ensemble::merge::merge(&srcs, out, &command).map_err(pred_err)?;
+    println!(
+        "{}: {} members (seeds {})",
+        out.display(),
+        meta.members.len(),
+        list(
+            meta.members.iter().map(|m| m.seed.to_string()).collect(),
+            ", "
+        )
+    );
+    Ok(EXIT_OK)
 }
 
 /// `crowdspec predict eval`: on the ETH/UCY splits, or on the recorded files of `--data`.
