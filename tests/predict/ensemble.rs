@@ -659,6 +659,21 @@ fn a_member_with_neighbours_trains_its_social_encoder() {
     assert!(moved > 1e-4, "soc.w1 moved by {moved}");
 }
 
+/// A shrinkage record with `alpha` and `cov` and no evidence (for tests of what it does).
+fn bare_shrink(
+    alpha: f64,
+    cov: Option<crowdspec::predict::ensemble::shrink::CovBlend>,
+) -> crowdspec::predict::ensemble::shrink::Shrink {
+    crowdspec::predict::ensemble::shrink::Shrink {
+        alpha,
+        criterion: "test".into(),
+        curve: Vec::new(),
+        folds: Vec::new(),
+        command: String::new(),
+        cov,
+    }
+}
+
 /// Shrinkage toward the prior (`ModelMeta::shrink`): at alpha 0 every member's mean is the
 /// constant-velocity extrapolation exactly (whatever the weights), at 1 the network's mean
 /// unchanged, in between the point `alpha` of the way from the prior to it; the covariance
@@ -666,7 +681,6 @@ fn a_member_with_neighbours_trains_its_social_encoder() {
 /// by `alpha^2`.
 #[test]
 fn a_shrunk_ensemble_moves_its_mean_toward_constant_velocity() {
-    use crowdspec::predict::ensemble::shrink::Shrink;
     let v = Vector2::new(0.9, -0.3);
     let obs = [walk(1, v, 8), walk(2, Vector2::new(-0.5, 0.7), 8)];
     let (dir, members) = fixture_model();
@@ -674,14 +688,7 @@ fn a_shrunk_ensemble_moves_its_mean_toward_constant_velocity() {
     let f1 = plain.predict(&obs, 12, 0.4).expect("predicts");
     let with = |alpha: f64| {
         let mut m = plain.meta.clone();
-        m.shrink = Some(Shrink {
-            alpha,
-            criterion: "test".into(),
-            curve: Vec::new(),
-            folds: Vec::new(),
-            command: String::new(),
-            cov: None,
-        });
+        m.shrink = Some(bare_shrink(alpha, None));
         Ensemble::new(m, members.clone(), false, dir.path())
             .predict(&obs, 12, 0.4)
             .expect("predicts")
@@ -711,14 +718,7 @@ fn a_shrunk_ensemble_moves_its_mean_toward_constant_velocity() {
         );
     }
     let mut bad = plain.meta.clone();
-    bad.shrink = Some(Shrink {
-        alpha: 1.5,
-        criterion: String::new(),
-        curve: Vec::new(),
-        folds: Vec::new(),
-        command: String::new(),
-        cov: None,
-    });
+    bad.shrink = Some(bare_shrink(1.5, None));
     write_model(dir.path(), bad, &members).expect("writes");
     let e = Ensemble::load(dir.path(), false).expect_err("alpha outside [0, 1]");
     assert!(e.to_string().contains("shrink alpha 1.5"), "{e}");
@@ -792,7 +792,7 @@ fn the_shrinkage_is_chosen_where_the_mean_ade_ratio_is_least() {
 /// the blend is part of the digest, a model without one keeps its digest.
 #[test]
 fn a_covariance_blend_moves_each_members_covariance_toward_the_cv_gaussian() {
-    use crowdspec::predict::ensemble::shrink::{CovBlend, Shrink};
+    use crowdspec::predict::ensemble::shrink::CovBlend;
     let obs = [
         walk(1, Vector2::new(0.9, -0.3), 8),
         walk(2, Vector2::new(-0.5, 0.7), 8),
@@ -804,13 +804,9 @@ fn a_covariance_blend_moves_each_members_covariance_toward_the_cv_gaussian() {
         .collect();
     let meta_with = |alpha: f64, beta: f64, cv: Vec<[f64; 3]>| {
         let mut m = plain.meta.clone();
-        m.shrink = Some(Shrink {
+        m.shrink = Some(bare_shrink(
             alpha,
-            criterion: "test".into(),
-            curve: Vec::new(),
-            folds: Vec::new(),
-            command: String::new(),
-            cov: Some(CovBlend {
+            Some(CovBlend {
                 beta,
                 cv_step_cov: cv,
                 cv_fitted_on: "test".into(),
@@ -818,7 +814,7 @@ fn a_covariance_blend_moves_each_members_covariance_toward_the_cv_gaussian() {
                 curve: Vec::new(),
                 folds: Vec::new(),
             }),
-        });
+        ));
         m
     };
     let with = |alpha: f64, beta: f64| {
